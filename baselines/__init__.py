@@ -1,0 +1,1 @@
+"""Controllers, experiment protocol and CLI for swarm-relay."""

@@ -1,0 +1,115 @@
+"""The one small protocol every controller implements, and the registry that makes a controller one line.
+
+A controller acts for the whole swarm but must be *decentralised*: robot i's action may depend only on robot i's
+own observation, its own ``infos`` entry (neighbours, routes, inbox: what its radio told it) and its own internal
+state. Controllers never read ``env.poses``, ``env.network`` or ``env.state()``; the evaluation loop hands them
+only ``observations`` and ``infos``.
+
+* :class:`SwarmController`: the protocol (``reset``, ``act``, ``outgoing``, ``summary``); calling it is
+  ``policy(observations, infos) -> actions``, so RL users can evaluate against it directly.
+* :class:`RobotController` + :class:`PerRobot`: write the per-robot logic once; ``PerRobot`` runs one instance per
+  robot with its own generator spawned from the episode seed.
+* :func:`register_controller` / :func:`make_controller`: the CLI and the sweep look controllers up by name.
+"""
+
+from __future__ import annotations
+
+import abc
+from collections.abc import Callable, Mapping, Sequence
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+__all__ = [
+    "SwarmController", "RobotController", "PerRobot", "register_controller", "make_controller",
+    "controller_names", "CONTROLLERS",
+]
+
+Action = NDArray[np.float32]
+
+
+class SwarmController(abc.ABC):
+    """Acts for every live robot from what each robot could know."""
+
+    name: str = "controller"
+    #: True if the controller reads ``infos[agent]['inbox']`` / emits messages (the env channel).
+    uses_channel: bool = False
+
+    @abc.abstractmethod
+    def reset(self, agents: Sequence[str], seed: int | None, env_config: Any) -> None:
+        """Start an episode. ``env_config`` is the scenario (robot specs, ranges), never the world state."""
+
+    @abc.abstractmethod
+    def act(self, observations: Mapping[str, NDArray[np.float32]], infos: Mapping[str, dict]) -> dict[str, Action]:
+        """Actions for every agent in ``observations`` (wheel fractions in [-1, 1])."""
+
+    def outgoing(self) -> dict[str, Any]:
+        """Messages to broadcast after the last ``act``: {agent: payload}. Default: none."""
+        return {}
+
+    def summary(self) -> dict[str, Any]:
+        """Controller-specific numbers for the run summary (e.g. odNEAT's genomes exchanged)."""
+        return {}
+
+    def __call__(self, observations: Mapping[str, NDArray[np.float32]], infos: Mapping[str, dict]) -> dict[str, Action]:
+        return self.act(observations, infos)
+
+
+class RobotController(abc.ABC):
+    """Per-robot logic; one instance per robot, each with its own generator."""
+
+    @abc.abstractmethod
+    def reset(self, robot_index: int, rng: np.random.Generator, env_config: Any) -> None: ...
+
+    @abc.abstractmethod
+    def act(self, observation: NDArray[np.float32], info: dict) -> Action: ...
+
+
+class PerRobot(SwarmController):
+    """A swarm of independent :class:`RobotController` instances (generators spawned from the episode seed)."""
+
+    def __init__(self, factory: Callable[[], RobotController], name: str) -> None:
+        self._factory = factory
+        self.name = name
+        self.robots: dict[str, RobotController] = {}
+
+    def reset(self, agents: Sequence[str], seed: int | None, env_config: Any) -> None:
+        children = np.random.SeedSequence(seed).spawn(len(agents))
+        self.robots = {}
+        for i, (agent, ss) in enumerate(zip(agents, children)):
+            robot = self._factory()
+            robot.reset(i, np.random.default_rng(ss), env_config)
+            self.robots[agent] = robot
+
+    def act(self, observations: Mapping[str, NDArray[np.float32]], infos: Mapping[str, dict]) -> dict[str, Action]:
+        robots = self.robots
+        return {a: robots[a].act(o, infos[a]) for a, o in observations.items()}
+
+
+CONTROLLERS: dict[str, Callable[..., SwarmController]] = {}
+
+
+def register_controller(name: str, factory: Callable[..., SwarmController]) -> None:
+    """Make ``name`` usable in ``swarm-relay run --controller NAME`` and in sweeps."""
+    if not name or not all(c.isalnum() or c in "-_" for c in name):
+        raise ValueError(f"controller name {name!r} must be non-empty letters, digits, '-' or '_'")
+    CONTROLLERS[name] = factory
+
+
+def _load_builtin() -> None:
+    # Importing the modules registers them; optional ones (torch) register lazily-failing factories.
+    from . import controllers  # noqa: F401
+
+
+def controller_names() -> list[str]:
+    _load_builtin()
+    return sorted(CONTROLLERS)
+
+
+def make_controller(name: str, **kwargs: Any) -> SwarmController:
+    """Build a registered controller by name; unknown names raise with the list of known ones."""
+    _load_builtin()
+    if name not in CONTROLLERS:
+        raise ValueError(f"unknown controller {name!r}: known controllers are {', '.join(sorted(CONTROLLERS))}")
+    return CONTROLLERS[name](**kwargs)

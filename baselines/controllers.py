@@ -1,0 +1,41 @@
+"""Built-in controllers, registered by name with lazy imports (torch is imported only when 'ppo' is built).
+
+=============  =====================================  ===============================================
+name           class                                  what it is
+=============  =====================================  ===============================================
+random-walk    baselines.random_walk.RandomWalk       SPEC.md 4: a new direction every 100 steps
+home-route     baselines.home_route.HomeRoute         SPEC.md 4: pre-programmed "longest home route"
+odneat         baselines.odneat_controller.Odneat...  odNEAT per robot, genomes over the env channel
+ppo            baselines.ppo.PPOController            parameter-shared PPO policy (needs the rl extra)
+=============  =====================================  ===============================================
+"""
+
+from __future__ import annotations
+
+import importlib
+import importlib.util
+from typing import Any
+
+from .base import SwarmController, register_controller
+
+_BUILTIN = {
+    "random-walk": "baselines.random_walk:RandomWalk",
+    "home-route": "baselines.home_route:HomeRoute",
+    "odneat": "baselines.odneat_controller:OdneatController",
+    "ppo": "baselines.ppo:PPOController",
+}
+
+
+def _lazy(target: str):
+    module, _, attr = target.partition(":")
+
+    def factory(**kwargs: Any) -> SwarmController:
+        return getattr(importlib.import_module(module), attr)(**kwargs)
+
+    factory.__doc__ = f"Builds {target} (imported on first use)."
+    return factory
+
+
+for _name, _target in _BUILTIN.items():
+    if importlib.util.find_spec(_target.partition(":")[0]) is not None:
+        register_controller(_name, _lazy(_target))

@@ -1,0 +1,348 @@
+"""Communication graph, home/sink routes, longest home route, optimal range, full connectivity (SPEC.md 3).
+
+Pure functions over numpy arrays (numba-compiled), tested on hand-built layouts.
+
+Definitions
+-----------
+* Two robots are neighbours when their centres are within ``comm_range`` (1.0 m). A robot is in range of Home
+  (Sink) when its centre is within ``comm_range`` of that corner point.
+* A robot's **home route** is a chain ``[Home, r_a, ..., r_k]`` (itself excluded) through which it reaches Home;
+  ``[Home]`` when it is in range of Home; empty when it has none. Its hop count is ``len(route)``. Sink routes
+  likewise. Routes are stored as ``(route, length)`` arrays: ``length == -1`` means no route, ``0`` means
+  ``[Home]``, ``k`` means ``[Home, route[0], ..., route[k-1]]``.
+* Routing modes (``RelayConfig.routing``):
+
+  - ``"propagate"`` (default, ours): each robot takes, among its current neighbours that held a route at the
+    previous step not containing itself, the one with the fewest hops (ties: lowest id), and extends that
+    neighbour's previous-step route by the neighbour. Knowledge travels one hop per step, as in a radio network.
+  - ``"sequential"`` (the reference): the same rule applied in place in robot id order, so a robot already sees
+    this step's routes of lower-id neighbours.
+  - ``"exact"``: shortest-hop routes by BFS on the current graph (ties: lowest id), every step.
+* The **longest home route** is the longest of all robots' home routes extended by the robot itself (ties: lowest
+  id). The robots on it are flagged ``on_longest_home``. Longest sink route likewise (ours: symmetric; the
+  reference omits the +1 for sink routes).
+* A robot is **in optimal range** when every robot that is on the longest home route and is its neighbour lies
+  more than ``optimal_range`` (0.7 m) away; an empty set counts as true.
+* **Full connectivity**: Home and Sink are connected through the communication graph (exact, independent of how
+  fast route knowledge propagates).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numba as nb
+import numpy as np
+from numpy.typing import NDArray
+
+__all__ = [
+    "HOME",
+    "SINK",
+    "ROUTING_CODES",
+    "NetworkState",
+    "compute_network",
+    "route_tuple",
+    "connectivity_progress",
+]
+
+#: Marker used for the Home station in route tuples.
+HOME = -1
+#: Marker used for the Sink station in route tuples.
+SINK = -2
+ROUTING_CODES = {"propagate": 0, "sequential": 1, "exact": 2}
+
+
+@nb.njit(cache=True)
+def _adjacency(pos, station, comm_range, adj, dist, in_station):  # pragma: no cover
+    n = pos.shape[0]
+    r2 = comm_range * comm_range
+    for i in range(n):
+        dist[i, i] = 0.0
+        adj[i, i] = False
+        for j in range(i + 1, n):
+            dx = pos[i, 0] - pos[j, 0]
+            dy = pos[i, 1] - pos[j, 1]
+            d2 = dx * dx + dy * dy
+            d = np.sqrt(d2)
+            dist[i, j] = d
+            dist[j, i] = d
+            a = d2 <= r2
+            adj[i, j] = a
+            adj[j, i] = a
+        for s in range(2):
+            dx = pos[i, 0] - station[s, 0]
+            dy = pos[i, 1] - station[s, 1]
+            in_station[s, i] = dx * dx + dy * dy <= r2
+
+
+@nb.njit(cache=True)
+def _contains(route, length, x):  # pragma: no cover
+    for k in range(length):
+        if route[k] == x:
+            return True
+    return False
+
+
+@nb.njit(cache=True)
+def _route_step(adj, in_station, old_route, old_len, new_route, new_len, in_place):  # pragma: no cover
+    """One distance-vector pass. ``in_place``: read routes updated earlier in this pass (reference order)."""
+    n = adj.shape[0]
+    src_route = new_route if in_place else old_route
+    src_len = new_len if in_place else old_len
+    if in_place:
+        for i in range(n):
+            new_len[i] = old_len[i]
+            for k in range(old_len[i]):
+                new_route[i, k] = old_route[i, k]
+    for i in range(n):
+        if in_station[i]:
+            new_len[i] = 0
+            continue
+        best = -1
+        best_len = 1 << 30
+        for j in range(n):
+            if not adj[i, j]:
+                continue
+            lj = src_len[j]
+            if lj < 0 or lj >= n - 1 or lj >= best_len:
+                continue
+            if _contains(src_route[j], lj, i):
+                continue
+            best = j
+            best_len = lj
+        if best < 0:
+            new_len[i] = -1
+        else:
+            for k in range(best_len):
+                new_route[i, k] = src_route[best, k]
+            new_route[i, best_len] = best
+            new_len[i] = best_len + 1
+
+
+@nb.njit(cache=True)
+def _route_bfs(adj, in_station, new_route, new_len):  # pragma: no cover
+    n = adj.shape[0]
+    hop = np.full(n, -1, dtype=np.int64)
+    order = np.empty(n, dtype=np.int64)
+    head = 0
+    tail = 0
+    for i in range(n):
+        if in_station[i]:
+            hop[i] = 0
+            order[tail] = i
+            tail += 1
+    while head < tail:
+        u = order[head]
+        head += 1
+        for v in range(n):
+            if adj[u, v] and hop[v] < 0:
+                hop[v] = hop[u] + 1
+                order[tail] = v
+                tail += 1
+    for i in range(n):
+        new_len[i] = -1
+    # Process in BFS order, so a parent's route is final before its children read it.
+    for q in range(tail):
+        i = order[q]
+        if hop[i] == 0:
+            new_len[i] = 0
+            continue
+        parent = -1
+        for j in range(n):  # lowest id among neighbours one hop closer
+            if adj[i, j] and hop[j] == hop[i] - 1:
+                parent = j
+                break
+        lp = new_len[parent]
+        for k in range(lp):
+            new_route[i, k] = new_route[parent, k]
+        new_route[i, lp] = parent
+        new_len[i] = lp + 1
+
+
+@nb.njit(cache=True)
+def _longest(route, length, on_longest):  # pragma: no cover
+    n = length.shape[0]
+    best = -1
+    best_len = -1
+    for i in range(n):
+        if length[i] >= 0 and length[i] > best_len:
+            best = i
+            best_len = length[i]
+    for i in range(n):
+        on_longest[i] = False
+    if best >= 0:
+        on_longest[best] = True
+        for k in range(best_len):
+            on_longest[route[best, k]] = True
+    return best
+
+
+@nb.njit(cache=True)
+def _optimal(adj, dist, on_longest, opt_range, out):  # pragma: no cover
+    n = adj.shape[0]
+    for i in range(n):
+        ok = True
+        for j in range(n):
+            if adj[i, j] and on_longest[j] and dist[i, j] <= opt_range:
+                ok = False
+                break
+        out[i] = ok
+
+
+@nb.njit(cache=True)
+def _component(adj, in_station, reach):  # pragma: no cover
+    """Robots connected (through the graph) to the station whose range flags are ``in_station``."""
+    n = adj.shape[0]
+    stack = np.empty(n, dtype=np.int64)
+    top = 0
+    for i in range(n):
+        reach[i] = in_station[i]
+        if reach[i]:
+            stack[top] = i
+            top += 1
+    while top > 0:
+        top -= 1
+        u = stack[top]
+        for v in range(n):
+            if adj[u, v] and not reach[v]:
+                reach[v] = True
+                stack[top] = v
+                top += 1
+
+
+@nb.njit(cache=True)
+def _network_kernel(pos, station, comm_range, opt_range, mode, route, length, new_route, new_len,
+                    adj, dist, in_station, on_longest, in_optimal, reach):  # pragma: no cover
+    _adjacency(pos, station, comm_range, adj, dist, in_station)
+    for s in range(2):
+        if mode == 2:
+            _route_bfs(adj, in_station[s], new_route[s], new_len[s])
+        else:
+            _route_step(adj, in_station[s], route[s], length[s], new_route[s], new_len[s], mode == 1)
+        _longest(new_route[s], new_len[s], on_longest[s])
+    _optimal(adj, dist, on_longest[0], opt_range, in_optimal)
+    _component(adj, in_station[0], reach)
+    connected = False
+    for i in range(pos.shape[0]):
+        if reach[i] and in_station[1, i]:
+            connected = True
+            break
+    # Progress of Home's component toward Sink: smallest distance to Sink among Home and robots reachable from it.
+    dx = station[0, 0] - station[1, 0]
+    dy = station[0, 1] - station[1, 1]
+    d_hs = np.sqrt(dx * dx + dy * dy)
+    best = d_hs
+    for i in range(pos.shape[0]):
+        if reach[i]:
+            ex = pos[i, 0] - station[1, 0]
+            ey = pos[i, 1] - station[1, 1]
+            d = np.sqrt(ex * ex + ey * ey)
+            if d < best:
+                best = d
+    if d_hs <= comm_range:
+        connected = True
+    return connected, best
+
+
+@dataclass
+class NetworkState:
+    """Everything the radio network knows after one step (arrays indexed by robot id).
+
+    ``route``/``length`` have a leading axis of 2: index 0 = home routes, 1 = sink routes.
+    """
+
+    adj: NDArray[np.bool_]
+    dist: NDArray[np.float64]
+    in_range: NDArray[np.bool_]  # (2, N): in range of Home, of Sink
+    route: NDArray[np.int64]  # (2, N, N)
+    length: NDArray[np.int64]  # (2, N); -1 = no route
+    on_longest: NDArray[np.bool_]  # (2, N)
+    in_optimal_range: NDArray[np.bool_]  # (N,)
+    home_component: NDArray[np.bool_]  # (N,) robots connected to Home through the graph
+    connected: bool
+    closest_to_sink_m: float  # smallest distance to Sink among Home and Home's component
+
+    @classmethod
+    def empty(cls, n: int) -> NetworkState:
+        return cls(
+            adj=np.zeros((n, n), dtype=np.bool_), dist=np.zeros((n, n)), in_range=np.zeros((2, n), dtype=np.bool_),
+            route=np.zeros((2, n, max(n, 1)), dtype=np.int64), length=np.full((2, n), -1, dtype=np.int64),
+            on_longest=np.zeros((2, n), dtype=np.bool_), in_optimal_range=np.ones(n, dtype=np.bool_),
+            home_component=np.zeros(n, dtype=np.bool_), connected=False, closest_to_sink_m=float("inf"),
+        )
+
+    def home_route(self, i: int) -> tuple[int, ...]:
+        return route_tuple(self.route[0, i], int(self.length[0, i]), HOME)
+
+    def sink_route(self, i: int) -> tuple[int, ...]:
+        return route_tuple(self.route[1, i], int(self.length[1, i]), SINK)
+
+
+def route_tuple(route: NDArray[np.int64], length: int, station: int) -> tuple[int, ...]:
+    """A stored route as ``(station, r_a, ..., r_k)``; ``()`` for no route."""
+    if length < 0:
+        return ()
+    return (station, *route[:length].tolist())
+
+
+def compute_network(
+    positions: NDArray[np.float64],
+    home_xy: tuple[float, float],
+    sink_xy: tuple[float, float],
+    comm_range: float = 1.0,
+    optimal_range: float = 0.7,
+    routing: str = "exact",
+    previous: NetworkState | None = None,
+    out: NetworkState | None = None,
+) -> NetworkState:
+    """The network state for robot centres ``positions`` (N, 2); ``previous`` feeds the propagating modes."""
+    if routing not in ROUTING_CODES:
+        raise ValueError(f"routing={routing!r} is unknown: allowed values are {', '.join(map(repr, ROUTING_CODES))}")
+    pos = np.ascontiguousarray(positions[:, :2], dtype=np.float64)
+    n = pos.shape[0]
+    prev = previous if previous is not None else NetworkState.empty(n)
+    res = out if out is not None else NetworkState.empty(n)
+    station = np.array([home_xy, sink_xy], dtype=np.float64)
+    connected, closest = _network_kernel(
+        pos, station, float(comm_range), float(optimal_range), ROUTING_CODES[routing], prev.route, prev.length,
+        res.route, res.length, res.adj, res.dist, res.in_range, res.on_longest, res.in_optimal_range,
+        res.home_component,
+    )
+    res.connected = bool(connected)
+    res.closest_to_sink_m = float(closest)
+    return res
+
+
+def connectivity_progress(closest_to_sink_m: float, home_sink_m: float, comm_range: float) -> float:
+    """Potential in [0, 1]: 0 while Home's component reaches no closer to Sink than Home itself, 1 when connected.
+
+    phi = 1 - (closest - range) / (D - range), clipped, where ``closest`` is the smallest distance to Sink among
+    Home and the robots connected to Home.
+    """
+    span = home_sink_m - comm_range
+    if span <= 0.0:
+        return 1.0
+    return float(min(1.0, max(0.0, 1.0 - (closest_to_sink_m - comm_range) / span)))
+
+
+@nb.njit(cache=True)
+def neighbour_lists(adj, dist):  # pragma: no cover
+    """Neighbour lists in CSR form: ``idx[ptr[i]:ptr[i+1]]`` are robot i's neighbours, ``d`` their distances."""
+    n = adj.shape[0]
+    ptr = np.zeros(n + 1, dtype=np.int64)
+    cnt = 0
+    for i in range(n):
+        for j in range(n):
+            if adj[i, j]:
+                cnt += 1
+        ptr[i + 1] = cnt
+    idx = np.empty(cnt, dtype=np.int64)
+    d = np.empty(cnt, dtype=np.float64)
+    q = 0
+    for i in range(n):
+        for j in range(n):
+            if adj[i, j]:
+                idx[q] = j
+                d[q] = dist[i, j]
+                q += 1
+    return ptr, idx, d

@@ -1,0 +1,274 @@
+"""Scenario configuration: one frozen, keyword-only dataclass and the paper's presets.
+
+Every number here comes from ``shared/SPEC.md`` (the seed paper and its reference code) unless the field's comment
+says **ours**. Build variants with :func:`dataclasses.replace` or :func:`make_config`; a misspelt field or an invalid
+value raises at once with a message that names the field and what is allowed.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass
+from typing import Any
+
+__all__ = [
+    "ARENAS",
+    "PAPER_ROBOT_COUNTS",
+    "IR_MOUNT_DEG",
+    "IR_DIRECTION_DEG",
+    "RelayConfig",
+    "make_config",
+    "paper_preset",
+]
+
+#: Arena presets of the paper: name -> (width_m, height_m).
+ARENAS: dict[str, tuple[float, float]] = {"2x5": (2.0, 5.0), "4x4": (4.0, 4.0)}
+#: Group sizes of the paper's protocol.
+PAPER_ROBOT_COUNTS: tuple[int, ...] = (10, 15, 20)
+
+#: IR sensor mount angles on the rim, robot frame, degrees (0 = forward, CCW positive). SPEC.md 2.
+IR_MOUNT_DEG: tuple[float, ...] = (37.0, 17.0, 0.0, -17.0, -37.0, 159.0, 201.0)
+#: IR sensor look directions, robot frame, degrees; both rear sensors look straight back. SPEC.md 2.
+IR_DIRECTION_DEG: tuple[float, ...] = (37.0, 17.0, 0.0, -17.0, -37.0, 180.0, 180.0)
+
+_ROUTING_MODES = ("propagate", "exact")
+_OBS_MODES = ("ir", "ir+comm")
+_WALL_MODES = ("slide", "reference")
+
+
+@dataclass(frozen=True, kw_only=True)
+class RelayConfig:
+    """Everything that defines a swarm-relay scenario. Units are in the names."""
+
+    # --- world (SPEC.md 1) -------------------------------------------------------------------------------------
+    arena_width_m: float = 4.0
+    """Width W of the free area [-W/2, W/2]."""
+    arena_height_m: float = 4.0
+    """Height H of the free area [-H/2, H/2]."""
+    n_robots: int = 20
+    """Number of Thymio robots (agents ``thymio_0 .. thymio_{N-1}``)."""
+    max_cycles: int = 10_000
+    """Episode length in control steps; the episode is truncated after this many steps."""
+    dt_s: float = 0.1
+    """Control step."""
+    physics_substeps: int = 4
+    """pymunk steps per control step (ours; wheel speeds are re-applied at every substep)."""
+    wall_contact: str = "slide"
+    """'slide' (ours, default): pymunk contact, a robot pushing a wall slides along it. 'reference': a robot that
+    ends a step in wall contact has that step's translation undone (rotation kept), as the reference's kinematics."""
+    robot_radius_m: float = 0.08
+    wheel_axle_m: float = 0.10
+    max_wheel_speed_mps: float = 0.2
+    motor_noise_sd: float = 0.0
+    """Multiplicative Gaussian noise on each wheel speed (ours: one knob for all controllers; reference: 0.05 on
+    neural controllers only)."""
+    placement_offset_m: float = 0.6
+    """Initial placement square starts this far from the Home corner on both axes."""
+    placement_span_m: float = 0.6364
+    """Side of the initial placement square."""
+
+    # --- IR proximity sensors (SPEC.md 2) ---------------------------------------------------------------------
+    ir_range_m: float = 0.18
+    ir_rays_per_sensor: int = 7
+    ir_ray_spacing_deg: float = 15.0
+    ir_top_k: int = 4
+    """A reading is the mean of the ``ir_top_k`` largest ray values."""
+    ir_detects_robots: bool = False
+    """The paper's configuration senses walls only; set True to make robots visible to IR (ours)."""
+    ir_noise_sd: float = 0.0
+    """Multiplicative Gaussian noise on each reading (reference: 0.05 available, off in the paper)."""
+
+    # --- communication and routes (SPEC.md 3) ------------------------------------------------------------------
+    comm_range_m: float = 1.0
+    optimal_range_m: float = 0.7
+    routing: str = "propagate"
+    """'propagate' (ours, default): a robot learns its routes from its neighbours' previous-step routes, one hop
+    per step, as a radio network would. 'exact': shortest-hop routes by BFS on the current graph every step."""
+    broadcast_range_m: float | None = None
+    """Range of the message channel (``env.broadcast``); None = unlimited (the reference's odNEAT setting)."""
+    broadcast_loss: float = 0.0
+    """Probability that one delivery of a broadcast message is lost (drawn from the env's seeded RNG)."""
+
+    # --- observations, reward, episode end ---------------------------------------------------------------------
+    observation_mode: str = "ir+comm"
+    """'ir': the 7 IR readings (what odNEAT sees). 'ir+comm': IR plus the robot's radio knowledge."""
+    reward_success: float = 10.0
+    """Team bonus paid on the step the communication graph first connects Home and Sink."""
+    reward_shaping: float = 1.0
+    """Weight of the potential-based shaping term (progress of Home's component toward Sink, in [0, 1])."""
+    reward_shaping_gamma: float = 1.0
+    """Discount used in the shaping term gamma * phi(s') - phi(s)."""
+    reward_collision: float = 0.01
+    """Penalty paid by each robot for each step it ends in contact with a wall or another robot."""
+    reward_time: float = 0.0
+    """Penalty paid by every robot every step (0 by default; success bonus and discounting already favour speed)."""
+    terminate_on_connection: bool = True
+    """All agents terminate at the first fully connected step."""
+
+    def __post_init__(self) -> None:
+        _check_number(self, "arena_width_m", lo=0.5, hi=100.0)
+        _check_number(self, "arena_height_m", lo=0.5, hi=100.0)
+        _check_int(self, "n_robots", lo=1, hi=1000)
+        _check_int(self, "max_cycles", lo=1, hi=10_000_000)
+        _check_number(self, "dt_s", lo=1e-4, hi=1.0)
+        _check_int(self, "physics_substeps", lo=1, hi=100)
+        _check_choice(self, "wall_contact", _WALL_MODES)
+        _check_number(self, "robot_radius_m", lo=0.005, hi=1.0)
+        _check_number(self, "wheel_axle_m", lo=0.001, hi=2.0)
+        _check_number(self, "max_wheel_speed_mps", lo=1e-4, hi=10.0)
+        _check_number(self, "motor_noise_sd", lo=0.0, hi=1.0, lo_inclusive=True)
+        _check_number(self, "placement_offset_m", lo=0.0, hi=100.0, lo_inclusive=True)
+        _check_number(self, "placement_span_m", lo=0.0, hi=100.0, lo_inclusive=True)
+        _check_number(self, "ir_range_m", lo=1e-3, hi=10.0)
+        _check_int(self, "ir_rays_per_sensor", lo=1, hi=361)
+        _check_number(self, "ir_ray_spacing_deg", lo=0.0, hi=180.0, lo_inclusive=True)
+        _check_int(self, "ir_top_k", lo=1, hi=self.ir_rays_per_sensor)
+        _check_bool(self, "ir_detects_robots")
+        _check_number(self, "ir_noise_sd", lo=0.0, hi=1.0, lo_inclusive=True)
+        _check_number(self, "comm_range_m", lo=1e-3, hi=1000.0)
+        _check_number(self, "optimal_range_m", lo=0.0, hi=1000.0, lo_inclusive=True)
+        _check_choice(self, "routing", _ROUTING_MODES)
+        if self.broadcast_range_m is not None:
+            _check_number(self, "broadcast_range_m", lo=0.0, hi=1e6, lo_inclusive=True)
+        _check_number(self, "broadcast_loss", lo=0.0, hi=1.0, lo_inclusive=True, hi_inclusive=True)
+        _check_choice(self, "observation_mode", _OBS_MODES)
+        for name in ("reward_success", "reward_shaping", "reward_collision", "reward_time"):
+            _check_number(self, name, lo=-1e6, hi=1e6, lo_inclusive=True)
+        _check_number(self, "reward_shaping_gamma", lo=0.0, hi=1.0, lo_inclusive=True, hi_inclusive=True)
+        _check_bool(self, "terminate_on_connection")
+        if self.robot_radius_m * 2.0 >= min(self.arena_width_m, self.arena_height_m):
+            raise ValueError(
+                f"robot_radius_m={self.robot_radius_m} does not fit an arena of "
+                f"{self.arena_width_m} x {self.arena_height_m} m"
+            )
+        side = self.placement_offset_m + self.placement_span_m + self.robot_radius_m
+        if side > min(self.arena_width_m, self.arena_height_m):
+            raise ValueError(
+                f"placement square (placement_offset_m + placement_span_m = "
+                f"{self.placement_offset_m + self.placement_span_m} m) does not fit in the "
+                f"{self.arena_width_m} x {self.arena_height_m} m arena"
+            )
+        if self.n_robots * math.pi * self.robot_radius_m**2 > 0.6 * self.arena_width_m * self.arena_height_m:
+            raise ValueError(f"n_robots={self.n_robots} robots of radius {self.robot_radius_m} m do not fit the arena")
+
+    # --- derived values ---------------------------------------------------------------------------------------
+    @property
+    def home_xy(self) -> tuple[float, float]:
+        """Home station: the corner (-W/2, -H/2)."""
+        return (-self.arena_width_m / 2.0, -self.arena_height_m / 2.0)
+
+    @property
+    def sink_xy(self) -> tuple[float, float]:
+        """Sink station: the opposite corner (+W/2, +H/2)."""
+        return (self.arena_width_m / 2.0, self.arena_height_m / 2.0)
+
+    @property
+    def home_sink_distance_m(self) -> float:
+        return math.hypot(self.arena_width_m, self.arena_height_m)
+
+    @property
+    def agent_ids(self) -> list[str]:
+        return [f"thymio_{i}" for i in range(self.n_robots)]
+
+    @property
+    def max_speed_mps(self) -> float:
+        return self.max_wheel_speed_mps
+
+    @property
+    def min_relays(self) -> int:
+        """Fewest robots that can connect Home and Sink: ceil(D / range) - 1."""
+        return max(0, math.ceil(self.home_sink_distance_m / self.comm_range_m - 1e-12) - 1)
+
+    @property
+    def kinematic_floor_steps(self) -> int:
+        """A lower bound on time to connectivity: the farthest relay must cover (D - range) at full speed.
+
+        D is the Home-Sink distance (SPEC.md 6 "bounds": about 220-260 steps for the paper's arenas)."""
+        d = self.home_sink_distance_m - self.comm_range_m
+        return max(0, math.ceil(d / self.max_wheel_speed_mps / self.dt_s - 1e-9))
+
+    @property
+    def arena_name(self) -> str:
+        for name, (w, h) in ARENAS.items():
+            if (w, h) == (self.arena_width_m, self.arena_height_m):
+                return name
+        return f"{self.arena_width_m:g}x{self.arena_height_m:g}"
+
+
+def _fail(cfg: Any, name: str, allowed: str) -> None:
+    raise ValueError(f"RelayConfig.{name}={getattr(cfg, name)!r} is invalid: {allowed}")
+
+
+def _check_number(
+    cfg: Any, name: str, *, lo: float, hi: float, lo_inclusive: bool = False, hi_inclusive: bool = True
+) -> None:
+    v = getattr(cfg, name)
+    if isinstance(v, bool) or not isinstance(v, (int, float)):
+        raise TypeError(f"RelayConfig.{name} must be a number, got {type(v).__name__} {v!r}")
+    ok_lo = v >= lo if lo_inclusive else v > lo
+    ok_hi = v <= hi if hi_inclusive else v < hi
+    if not (math.isfinite(v) and ok_lo and ok_hi):
+        _fail(cfg, name, f"allowed is {'[' if lo_inclusive else '('}{lo}, {hi}{']' if hi_inclusive else ')'}")
+
+
+def _check_int(cfg: Any, name: str, *, lo: int, hi: int) -> None:
+    v = getattr(cfg, name)
+    if isinstance(v, bool) or not isinstance(v, int):
+        raise TypeError(f"RelayConfig.{name} must be an int, got {type(v).__name__} {v!r}")
+    if not lo <= v <= hi:
+        _fail(cfg, name, f"allowed is an integer in [{lo}, {hi}]")
+
+
+def _check_bool(cfg: Any, name: str) -> None:
+    v = getattr(cfg, name)
+    if not isinstance(v, bool):
+        raise TypeError(f"RelayConfig.{name} must be True or False, got {type(v).__name__} {v!r}")
+
+
+def _check_choice(cfg: Any, name: str, choices: tuple[str, ...]) -> None:
+    if getattr(cfg, name) not in choices:
+        _fail(cfg, name, f"allowed values are {', '.join(repr(c) for c in choices)}")
+
+
+_FIELDS = {f.name for f in dataclasses.fields(RelayConfig)}
+
+
+def paper_preset(arena: str = "4x4", n_robots: int = 20) -> RelayConfig:
+    """One of the paper's six configurations (arena '2x5' or '4x4', 10/15/20 robots; other counts allowed)."""
+    if arena not in ARENAS:
+        raise ValueError(f"arena={arena!r} is unknown: allowed values are {', '.join(repr(a) for a in ARENAS)}")
+    w, h = ARENAS[arena]
+    return RelayConfig(arena_width_m=w, arena_height_m=h, n_robots=n_robots)
+
+
+def make_config(
+    config: RelayConfig | None = None, *, arena: str | None = None, n_robots: int | None = None, **overrides: Any
+) -> RelayConfig:
+    """Build a config from an optional base, an optional arena preset name, and field overrides.
+
+    Unknown field names raise ``TypeError`` listing the close matches and the allowed names.
+    """
+    unknown = sorted(set(overrides) - _FIELDS)
+    if unknown:
+        import difflib
+
+        hints = []
+        for u in unknown:
+            close = difflib.get_close_matches(u, sorted(_FIELDS), n=2)
+            hints.append(f"{u!r}" + (f" (did you mean {' or '.join(repr(c) for c in close)}?)" if close else ""))
+        raise TypeError(
+            f"unknown swarm_relay_v0 argument(s): {', '.join(hints)}. Allowed: arena, n_robots, config, "
+            f"{', '.join(sorted(_FIELDS))}"
+        )
+    if config is not None and not isinstance(config, RelayConfig):
+        raise TypeError(f"config must be a RelayConfig, got {type(config).__name__}")
+    base = config if config is not None else RelayConfig()
+    if arena is not None:
+        if arena not in ARENAS:
+            raise ValueError(f"arena={arena!r} is unknown: allowed values are {', '.join(repr(a) for a in ARENAS)}")
+        w, h = ARENAS[arena]
+        overrides = {"arena_width_m": w, "arena_height_m": h, **overrides}
+    if n_robots is not None:
+        overrides["n_robots"] = n_robots
+    return dataclasses.replace(base, **overrides) if overrides else base

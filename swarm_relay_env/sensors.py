@@ -1,0 +1,170 @@
+"""IR proximity sensors of the Thymio II, as modelled by the reference (SPEC.md 2), vectorised over robots.
+
+Each of the 7 sensors sits on the rim (radius r) at a mount angle and looks along a direction angle (robot frame,
+0 = forward, counter-clockwise positive). A sensor is a cone sampled by ``rays_per_sensor`` rays spaced
+``ray_spacing`` apart and centred on its direction. A ray that hits a wall (or, when enabled, another robot) at
+distance d < range from the mount point has value (range - d) / range, else 0. The reading is the mean of the
+``top_k`` largest ray values, so it lies in [0, 1].
+
+Walls are the four sides of the free area [-W/2, W/2] x [-H/2, H/2]. Home and Sink are not obstacles.
+Pure functions over numpy arrays (numba-compiled); no pymunk here.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba as nb
+import numpy as np
+from numpy.typing import NDArray
+
+from .config import IR_DIRECTION_DEG, IR_MOUNT_DEG, RelayConfig
+
+__all__ = ["SensorGeometry", "ir_readings", "ray_values"]
+
+
+class SensorGeometry:
+    """Precomputed angles (radians) for one sensor model."""
+
+    def __init__(self, cfg: RelayConfig) -> None:
+        self.mount_rad = np.deg2rad(np.asarray(IR_MOUNT_DEG, dtype=np.float64))
+        self.direction_rad = np.deg2rad(np.asarray(IR_DIRECTION_DEG, dtype=np.float64))
+        k = cfg.ir_rays_per_sensor
+        offsets = (np.arange(k, dtype=np.float64) - (k - 1) / 2.0) * math.radians(cfg.ir_ray_spacing_deg)
+        self.ray_offsets_rad = offsets
+        self.radius = float(cfg.robot_radius_m)
+        self.range = float(cfg.ir_range_m)
+        self.top_k = int(cfg.ir_top_k)
+        self.half_w = cfg.arena_width_m / 2.0
+        self.half_h = cfg.arena_height_m / 2.0
+        self.detect_robots = bool(cfg.ir_detects_robots)
+        self.mount_cs = np.stack([np.cos(self.mount_rad), np.sin(self.mount_rad)], axis=1)
+        ang = self.direction_rad[:, None] + offsets[None, :]
+        self.ray_cs = np.ascontiguousarray(np.stack([np.cos(ang), np.sin(ang)], axis=2))
+
+    @property
+    def n_sensors(self) -> int:
+        return int(self.mount_rad.shape[0])
+
+
+@nb.njit(cache=True, fastmath=False)
+def _ray_hit(ox, oy, dx, dy, half_w, half_h, poses, self_idx, radius, detect_robots, max_d):  # pragma: no cover
+    """Distance along the unit ray (ox, oy) + t (dx, dy) to the nearest obstacle, or max_d if none nearer."""
+    best = max_d
+    # Walls: the ray starts inside (or on the boundary of) the free area, so exactly one wall per axis faces it.
+    if dx > 1e-12:
+        t = (half_w - ox) / dx
+        if t < best:
+            best = t
+    elif dx < -1e-12:
+        t = (-half_w - ox) / dx
+        if t < best:
+            best = t
+    if dy > 1e-12:
+        t = (half_h - oy) / dy
+        if t < best:
+            best = t
+    elif dy < -1e-12:
+        t = (-half_h - oy) / dy
+        if t < best:
+            best = t
+    if best < 0.0:
+        best = 0.0
+    if detect_robots:
+        r2 = radius * radius
+        for j in range(poses.shape[0]):
+            if j == self_idx:
+                continue
+            cx = poses[j, 0] - ox
+            cy = poses[j, 1] - oy
+            proj = cx * dx + cy * dy
+            if proj < -radius:
+                continue
+            perp2 = cx * cx + cy * cy - proj * proj
+            if perp2 > r2:
+                continue
+            inside = cx * cx + cy * cy <= r2
+            if inside:
+                t = 0.0
+            else:
+                t = proj - math.sqrt(r2 - perp2)
+            if 0.0 <= t < best:
+                best = t
+    return best
+
+
+@nb.njit(cache=True)
+def _ir_kernel(poses, mount_cs, ray_cs, radius, rng_m, top_k, half_w, half_h, detect_robots, out, rays):
+    """mount_cs: (S, 2) cos/sin of mount angles; ray_cs: (S, K, 2) cos/sin of every ray's angle (robot frame)."""
+    n = poses.shape[0]
+    ns = mount_cs.shape[0]
+    nr = ray_cs.shape[1]
+    vals = np.empty(nr)
+    reach = radius + rng_m + 1e-9
+    for i in range(n):
+        x = poses[i, 0]
+        y = poses[i, 1]
+        if not detect_robots and (half_w - abs(x)) > reach and (half_h - abs(y)) > reach:
+            # no wall within reach of any sensor: every ray misses (the common case, and the cheap one)
+            for s in range(ns):
+                out[i, s] = 0.0
+                for k in range(nr):
+                    rays[i, s, k] = rng_m
+            continue
+        ch = math.cos(poses[i, 2])
+        sh = math.sin(poses[i, 2])
+        for s in range(ns):
+            mc = mount_cs[s, 0] * ch - mount_cs[s, 1] * sh
+            ms = mount_cs[s, 1] * ch + mount_cs[s, 0] * sh
+            ox = x + radius * mc
+            oy = y + radius * ms
+            for k in range(nr):
+                dx = ray_cs[s, k, 0] * ch - ray_cs[s, k, 1] * sh
+                dy = ray_cs[s, k, 1] * ch + ray_cs[s, k, 0] * sh
+                d = _ray_hit(ox, oy, dx, dy, half_w, half_h, poses, i, radius, detect_robots, rng_m)
+                v = (rng_m - d) / rng_m if d < rng_m else 0.0
+                vals[k] = v
+                rays[i, s, k] = d
+            # mean of the top_k largest values (partial selection sort; nr is tiny)
+            acc = 0.0
+            for m in range(top_k):
+                bi = m
+                for q in range(m + 1, nr):
+                    if vals[q] > vals[bi]:
+                        bi = q
+                tmp = vals[m]
+                vals[m] = vals[bi]
+                vals[bi] = tmp
+                acc += vals[m]
+            out[i, s] = acc / top_k
+
+
+def ir_readings(
+    poses: NDArray[np.float64], geom: SensorGeometry, out: NDArray[np.float64] | None = None,
+    rays_out: NDArray[np.float64] | None = None,
+) -> NDArray[np.float64]:
+    """IR readings of every robot.
+
+    Args:
+        poses: (N, 3) array of x [m], y [m], heading [rad].
+        geom: the sensor model.
+        out: optional (N, 7) output buffer.
+        rays_out: optional (N, 7, rays) buffer that receives each ray's hit distance (capped at the range).
+    Returns:
+        (N, 7) readings in [0, 1], sensor order as ``IR_MOUNT_DEG``.
+    """
+    n = poses.shape[0]
+    if out is None:
+        out = np.empty((n, geom.n_sensors), dtype=np.float64)
+    if rays_out is None:
+        rays_out = np.empty((n, geom.n_sensors, geom.ray_offsets_rad.shape[0]), dtype=np.float64)
+    _ir_kernel(
+        np.ascontiguousarray(poses, dtype=np.float64), geom.mount_cs, geom.ray_cs,
+        geom.radius, geom.range, geom.top_k, geom.half_w, geom.half_h, geom.detect_robots, out, rays_out,
+    )
+    return out
+
+
+def ray_values(distance: float, range_m: float) -> float:
+    """Value of one ray that hits at ``distance`` (reference formula, for tests and docs)."""
+    return (range_m - distance) / range_m if distance < range_m else 0.0
