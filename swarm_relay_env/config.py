@@ -32,7 +32,7 @@ IR_MOUNT_DEG: tuple[float, ...] = (37.0, 17.0, 0.0, -17.0, -37.0, 159.0, 201.0)
 #: IR sensor look directions, robot frame, degrees; both rear sensors look straight back. SPEC.md 2.
 IR_DIRECTION_DEG: tuple[float, ...] = (37.0, 17.0, 0.0, -17.0, -37.0, 180.0, 180.0)
 
-_ROUTING_MODES = ("propagate", "exact")
+_ROUTING_MODES = ("propagate", "sequential", "exact")
 _OBS_MODES = ("ir", "ir+comm")
 _WALL_MODES = ("slide", "reference")
 
@@ -53,13 +53,16 @@ class RelayConfig:
     dt_s: float = 0.1
     """Control step."""
     physics_substeps: int = 4
-    """pymunk steps per control step (ours; wheel speeds are re-applied at every substep)."""
+    """pymunk steps per control step (ours; the motor forces are re-applied at every substep)."""
     wall_contact: str = "slide"
     """'slide' (ours, default): pymunk contact, a robot pushing a wall slides along it. 'reference': a robot that
     ends a step in wall contact has that step's translation undone (rotation kept), as the reference's kinematics."""
     robot_radius_m: float = 0.08
+    """Thymio II body, a disc."""
     wheel_axle_m: float = 0.10
+    """Distance between the wheels (omega = (vr - vl) / axle)."""
     max_wheel_speed_mps: float = 0.2
+    """Top speed of each wheel; an action of +-1 maps to +-this."""
     motor_noise_sd: float = 0.0
     """Multiplicative Gaussian noise on each wheel speed (ours: one knob for all controllers; reference: 0.05 on
     neural controllers only)."""
@@ -70,8 +73,11 @@ class RelayConfig:
 
     # --- IR proximity sensors (SPEC.md 2) ---------------------------------------------------------------------
     ir_range_m: float = 0.18
+    """Sensing range, measured from the sensor's mount point on the rim."""
     ir_rays_per_sensor: int = 7
+    """Rays sampling each sensor's cone."""
     ir_ray_spacing_deg: float = 15.0
+    """Angle between neighbouring rays (7 rays x 15 degrees = a 90-degree cone)."""
     ir_top_k: int = 4
     """A reading is the mean of the ``ir_top_k`` largest ray values."""
     ir_detects_robots: bool = False
@@ -81,10 +87,13 @@ class RelayConfig:
 
     # --- communication and routes (SPEC.md 3) ------------------------------------------------------------------
     comm_range_m: float = 1.0
+    """Radio range, centre to centre (robot to corner point for Home and Sink)."""
     optimal_range_m: float = 0.7
+    """A robot is in optimal range when no neighbour on the longest home route is this close or closer."""
     routing: str = "propagate"
     """'propagate' (ours, default): a robot learns its routes from its neighbours' previous-step routes, one hop
-    per step, as a radio network would. 'exact': shortest-hop routes by BFS on the current graph every step."""
+    per step, as a radio network would. 'sequential' (the reference): the same rule applied in place in robot id
+    order within a step. 'exact': shortest-hop routes by BFS on the current graph every step."""
     broadcast_range_m: float | None = None
     """Range of the message channel (``env.broadcast``); None = unlimited (the reference's odNEAT setting)."""
     broadcast_loss: float = 0.0

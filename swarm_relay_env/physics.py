@@ -6,8 +6,9 @@ arrays after every step through ``pymunk.batch``, so nothing downstream touches 
 Model (SPEC.md 1):
 * a robot is a disc of radius r (0.08 m); wheel speeds vl, vr (each at most 0.2 m/s) give
   v = (vl + vr) / 2 along the heading and omega = (vr - vl) / axle (0.10 m);
-* wheel speeds are re-applied as body velocities at every physics substep (motors hold their speed; contact
-  impulses only act within a substep), so a robot pushing another slows down but is never driven through it;
+* each motor acts, at every physics substep, as the force and torque that bring the body to its commanded
+  velocity within that substep; contacts are solved after forces, so a robot pushing another slows down but is
+  never driven through it. A new command therefore takes effect after one substep (25 ms at the defaults);
 * walls are thick static segments whose inner faces are the boundary of the free area; Home and Sink are points;
 * friction 0 and elasticity 0 between all shapes; ``collision_slop`` 1e-5 m (pymunk's default 0.1 is sized for
   pixels) and several substeps per control step keep penetration well under a millimetre;

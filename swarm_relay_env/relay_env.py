@@ -264,13 +264,15 @@ class SwarmRelayEnv(ParallelEnv):
             raise KeyError("; ".join(parts) + f" (expected exactly the live agents thymio_0 .. thymio_{len(agents) - 1})")
         try:
             arr = np.array([actions[a] for a in agents])
-        except (ValueError, TypeError) as exc:
-            raise ValueError(f"each action must be an array of shape (2,) (left, right wheel in [-1, 1]): {exc}") from None
-        if arr.shape != (len(agents), 2):
+            ok = arr.shape == (len(agents), 2)
+        except (ValueError, TypeError):
+            ok = False
+        if not ok:
             for a in agents:
                 s = np.shape(actions[a])
                 if s != (2,):
                     raise ValueError(f"action for {a} has shape {s}: expected (2,) (left, right wheel in [-1, 1])")
+            raise ValueError("each action must be an array of shape (2,) (left, right wheel in [-1, 1])")
         if arr.dtype.kind not in "fiu":
             raise TypeError(f"actions must be real numbers (float or int arrays), got dtype {arr.dtype}")
         arr = arr.astype(np.float64)

@@ -1,0 +1,104 @@
+"""Routes, longest home route, optimal range and connectivity on hand-made layouts (SPEC.md 3)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from swarm_relay_env.comms import HOME, SINK, compute_network, connectivity_progress
+
+HOME_XY, SINK_XY = (-2.0, -2.0), (2.0, 2.0)  # the 4 x 4 arena
+
+
+def diagonal(distances):
+    """Robots on the Home-Sink diagonal, at these distances from Home."""
+    u = np.array([1.0, 1.0]) / math.sqrt(2.0)
+    return np.array([np.array(HOME_XY) + d * u for d in distances])
+
+
+CHAIN = diagonal([0.9, 1.8, 2.7, 3.6, 4.5, 5.4])  # 6 robots 0.9 m apart; the last is 0.257 m from Sink
+
+
+def net(pos, routing="exact", previous=None):
+    return compute_network(pos, HOME_XY, SINK_XY, 1.0, 0.7, routing, previous=previous)
+
+
+def test_chain_exact_routes():
+    s = net(CHAIN)
+    assert s.connected
+    assert s.home_route(0) == (HOME,)
+    assert s.home_route(3) == (HOME, 0, 1, 2)
+    assert s.home_route(5) == (HOME, 0, 1, 2, 3, 4)
+    assert s.sink_route(5) == (SINK,)
+    assert s.sink_route(0) == (SINK, 5, 4, 3, 2, 1)
+    assert s.on_longest[0].all() and s.on_longest[1].all()
+    assert s.in_optimal_range.all()  # neighbours on the route are 0.9 m > 0.7 m away
+    assert s.adj.sum() == 2 * 5  # only consecutive robots are neighbours
+
+
+def test_propagate_learns_one_hop_per_step():
+    s = None
+    for step in range(1, 7):
+        s = net(CHAIN, "propagate", previous=s)
+        known = [len(s.home_route(i)) for i in range(6)]
+        # after `step` steps robots 0 .. step-1 know their home route
+        assert known == [i + 1 if i < step else 0 for i in range(6)], (step, known)
+    assert s.home_route(5) == (HOME, 0, 1, 2, 3, 4)
+
+
+def test_sequential_reference_order():
+    # in id order along the chain, one in-place pass finds every route; reversed ids need one step per hop
+    s = net(CHAIN, "sequential")
+    assert s.home_route(5) == (HOME, 0, 1, 2, 3, 4)
+    rev = CHAIN[::-1].copy()  # robot 5 is now next to Home
+    s = net(rev, "sequential")
+    assert s.home_route(5) == (HOME,) and s.home_route(4) == ()
+    s = net(rev, "sequential", previous=s)
+    assert s.home_route(4) == (HOME, 5)
+
+
+def test_ties_go_to_lowest_id_and_no_self_loops():
+    # robots 1 and 2 both in Home's range; robot 0 hears both: it takes robot 1
+    pos = np.array([[-1.2, -1.0], [-1.5, -1.5], [-1.2, -1.8], [1.5, 1.5]])
+    s = net(pos)
+    assert s.home_route(1) == (HOME,) and s.home_route(2) == (HOME,)
+    assert s.home_route(0) == (HOME, 1)
+    assert s.home_route(3) == ()
+    assert not s.connected
+    # propagate mode never builds a route through the robot itself
+    s2 = None
+    for _ in range(5):
+        s2 = net(pos, "propagate", previous=s2)
+        for i in range(4):
+            assert i not in s2.home_route(i)[1:]
+
+
+def test_longest_route_and_optimal_range():
+    # chain of 3 from Home plus an extra robot 3 close (0.5 m) to robot 1, off the route
+    pos = np.vstack([diagonal([0.9, 1.8, 2.7]), diagonal([1.8])[0] + np.array([0.5, 0.0])])
+    s = net(pos)
+    # robot 3 hears robots 1 (0.5 m) and 2 -> route via robot 1: [Home, 0, 1]; so does robot 2: tie -> lowest id 2
+    longest = [i for i in range(4) if s.on_longest[0, i]]
+    assert s.home_route(2) == (HOME, 0, 1)
+    assert s.home_route(3) == (HOME, 0, 1)
+    assert longest == [0, 1, 2]  # robots 2 and 3 tie on length; robot 2 has the lower id
+    assert not s.in_optimal_range[3]  # robot 1 (on the longest route) is 0.5 m away
+    assert s.in_optimal_range[0] and s.in_optimal_range[2]
+
+
+def test_no_robot_in_range():
+    s = net(np.array([[0.0, 0.0], [0.5, 0.5]]))
+    assert s.home_route(0) == () and not s.on_longest.any() and not s.connected
+    assert s.in_optimal_range.all()  # empty set counts as true
+    assert s.closest_to_sink_m == pytest.approx(math.hypot(4, 4))
+
+
+def test_connectivity_progress_values():
+    d = math.hypot(4.0, 4.0)
+    assert connectivity_progress(d, d, 1.0) == 0.0
+    assert connectivity_progress(1.0, d, 1.0) == 1.0
+    assert connectivity_progress(0.2, d, 1.0) == 1.0
+    # robot at (-1.5, -1.5) in Home's range: 4.949747 m from Sink -> 1 - 3.949747 / 4.656854 = 0.151843
+    assert connectivity_progress(math.hypot(3.5, 3.5), d, 1.0) == pytest.approx(0.151843, abs=1e-6)
