@@ -34,6 +34,9 @@ __all__ = ["ArenaPhysics", "resolve_overlaps", "contact_flags"]
 
 _WALL_T = 0.5  # wall half-thickness [m]; thick walls cannot be tunnelled through
 _CONTACT_TOL = 1e-3
+#: Velocity kept per second of free motion: 1e-300 ** 0.025 s = 3e-8, i.e. bodies keep no momentum between
+#: substeps (a Thymio's wheels and floor friction stop it at once when its motors stop).
+_DAMPING = 1e-300
 _CLAMP_TOL = 5e-3  # [m]: contacts resolve over a few substeps (pymunk has no continuous collision)  # a robot within this gap of a wall/robot counts as in contact [m]
 _GET = pb.BodyFields.ANGLE | pb.BodyFields.POSITION | pb.BodyFields.VELOCITY | pb.BodyFields.ANGULAR_VELOCITY
 _SET_FORCE = pb.BodyFields.FORCE | pb.BodyFields.TORQUE
@@ -61,40 +64,26 @@ def contact_flags(pos, radius, half_w, half_h, tol, wall_out, robot_out):  # pra
 
 
 @nb.njit(cache=True)
-def _substep_kernel(rec, fparams, iparams, wheels, out, contacts, do_contacts):  # pragma: no cover
-    """Contact flags of the current state, and the motor force/torque for the next substep.
+def _motor_kernel(rec, fparams, iparams, wheels, out):  # pragma: no cover
+    """Force and torque, held for the whole control step, that drive each body at its wheel-commanded velocity.
 
-    The motor acts as the force (and torque) that brings each body to its wheel-commanded velocity within one
-    substep. Chipmunk integrates forces into velocities *before* it solves contacts, so such a motor is limited
-    by contacts; a velocity written directly would be integrated into positions unchecked.
+    The space's damping wipes a body's velocity at every substep (``_DAMPING``), so a constant force F gives the
+    velocity F h / m before contacts are solved; F = m v / h, along the heading at mid-step (the midpoint rule
+    for a differential-drive arc), and likewise for the torque. Chipmunk integrates forces into velocities
+    *before* it solves contacts, so such a motor is limited by contacts (a velocity written directly would be
+    integrated into positions unchecked).
     """
-    axle, mass, moment, h, radius, half_w, half_h, tol = (fparams[0], fparams[1], fparams[2], fparams[3],
-                                                         fparams[4], fparams[5], fparams[6], fparams[7])
-    n, ang, px, vx, wv, fx, tq = iparams[0], iparams[1], iparams[2], iparams[3], iparams[4], iparams[5], iparams[6]
-    if do_contacts:
-        lim_x = half_w - radius - tol
-        lim_y = half_h - radius - tol
-        d2min = (2.0 * radius + tol) ** 2
-        for i in range(n):
-            x = rec[i, px]
-            y = rec[i, px + 1]
-            if x <= -lim_x or x >= lim_x or y <= -lim_y or y >= lim_y:
-                contacts[0, i] = True
-            for j in range(i + 1, n):
-                dx = x - rec[j, px]
-                dy = y - rec[j, px + 1]
-                if dx * dx + dy * dy <= d2min:
-                    contacts[1, i] = True
-                    contacts[1, j] = True
+    axle, mass, moment, h, dt = fparams[0], fparams[1], fparams[2], fparams[3], fparams[4]
+    n, ang, fx, tq = iparams[0], iparams[1], iparams[5], iparams[6]
     for i in range(n):
         vl = wheels[i, 0]
         vr = wheels[i, 1]
         v = 0.5 * (vl + vr)
-        a = rec[i, ang]
         w = (vr - vl) / axle
-        out[i, fx] = mass * (v * math.cos(a) - rec[i, vx]) / h
-        out[i, fx + 1] = mass * (v * math.sin(a) - rec[i, vx + 1]) / h
-        out[i, tq] = moment * (w - rec[i, wv]) / h
+        a = rec[i, ang] + 0.5 * w * dt
+        out[i, fx] = mass * v * math.cos(a) / h
+        out[i, fx + 1] = mass * v * math.sin(a) / h
+        out[i, tq] = moment * w / h
 
 
 @nb.njit(cache=True)
@@ -148,6 +137,7 @@ class ArenaPhysics:
         space.collision_slop = 1e-5
         space.collision_bias = pow(1.0 - 0.3, 60.0)  # resolve overlaps quickly (per second, pymunk semantics)
         space.iterations = 10
+        space.damping = _DAMPING
         self.space = space
         hw, hh, t = self.half_w, self.half_h, _WALL_T
         big = max(hw, hh) + 2 * t
@@ -195,8 +185,7 @@ class ArenaPhysics:
         self._set_rec = np.zeros((self.n_records, self._set_stride), dtype=np.float64)
         self._set_buf = pb.Buffer()
         self._set_buf.set_float_buf(memoryview(self._set_rec.reshape(-1)))
-        self._fparams = np.array([cfg.wheel_axle_m, mass, moment, self.h, self.radius, self.half_w, self.half_h,
-                                  _CONTACT_TOL], dtype=np.float64)
+        self._fparams = np.array([cfg.wheel_axle_m, mass, moment, self.h, cfg.dt_s], dtype=np.float64)
         self._iparams = np.array([n, self._ang_off, self._pos_off, self._vel_off, self._angvel_off,
                                   self._force_off, self._torque_off], dtype=np.int64)
         self.contacts = np.zeros((2, n), dtype=np.bool_)  # [wall, robot] contact during the last step
@@ -243,13 +232,10 @@ class ArenaPhysics:
         start = self.poses.copy()
         self.contacts[:] = False
         wheels = np.ascontiguousarray(wheel_mps, dtype=np.float64)
-        rec, fp, ip, out, con, space, h = (self._rec, self._fparams, self._iparams, self._set_rec, self.contacts,
-                                           self.space, self.h)
-        for k in range(self.cfg.physics_substeps):
-            if k > 0:
-                self._fetch()
-            _substep_kernel(rec, fp, ip, wheels, out, con, k > 0)
-            pb.set_space_bodies(space, _SET_FORCE, self._set_buf)
+        _motor_kernel(self._rec, self._fparams, self._iparams, wheels, self._set_rec)
+        space, h, buf = self.space, self.h, self._set_buf
+        for _ in range(self.cfg.physics_substeps):
+            pb.set_space_bodies(space, _SET_FORCE, buf)  # Chipmunk clears forces after every step
             space.step(h)
         self._read()
         contact_flags(self.poses, self.radius, self.half_w, self.half_h, _CONTACT_TOL,
@@ -259,6 +245,8 @@ class ArenaPhysics:
             idx = self.wall_contact
             self.poses[idx, 0] = start[idx, 0]
             self.poses[idx, 1] = start[idx, 1]
+            # as the reference: robots that now overlap are pushed apart by half the overlap each
+            resolve_overlaps(self.poses, self.radius, self.half_w, self.half_h, 10)
             fix = True
         lim_x = self.half_w - self.radius
         lim_y = self.half_h - self.radius
