@@ -32,6 +32,62 @@ from .config import RelayConfig
 
 __all__ = ["ArenaPhysics", "resolve_overlaps", "contact_flags"]
 
+class _BatchCalls:
+    """The three pymunk calls of the hot loop, with their cffi arguments built once.
+
+    ``pymunk.batch.get_space_bodies`` / ``set_space_bodies`` and ``Space.step`` rebuild small cffi structs and
+    run Python checks on every call; here those are made once per space. Semantics are those of the public
+    functions (this space never adds or removes shapes during a step and uses no callbacks). Falls back to the
+    public API if pymunk's internals differ.
+    """
+
+    def __init__(self, space: pymunk.Space, get_buf: pb.Buffer, set_buf: pb.Buffer) -> None:
+        self.space = space
+        self.get_buf = get_buf
+        self.set_buf = set_buf
+        try:
+            ffi, lib = pb.ffi, pb.lib
+            self._lib = lib
+            self._cp_space = space._space
+            self._get_data = ffi.new("pmBatchedData *")
+            self._get_data.fields = _GET.value
+            self._get_data.floatArray = get_buf._float_arr
+            self._get_data.intArray = get_buf._int_arr
+            self._set_data = ffi.new("pmBatchedData *")
+            self._set_data.fields = _SET_FORCE.value
+            self._set_data.floatArray = set_buf._float_arr
+            self._set_data.intArray = set_buf._int_arr
+            self._get_fn = ffi.addressof(lib, "pmSpaceBodyGetIteratorFuncBatched")
+            self._set_fn = ffi.addressof(lib, "pmSpaceBodySetIteratorFuncBatched")
+            self._set_arr = set_buf._float_arr
+            self._get_arr = get_buf._float_arr
+            self.fast = True
+        except (AttributeError, TypeError):  # pragma: no cover - other pymunk versions
+            self.fast = False
+
+    def get(self) -> None:
+        if self.fast:
+            self._get_arr.num = 0
+            self._lib.cpSpaceEachBody(self._cp_space, self._get_fn, self._get_data)
+        else:  # pragma: no cover
+            self.get_buf.clear()
+            pb.get_space_bodies(self.space, _GET, self.get_buf)
+
+    def set_and_step(self, h: float, substeps: int) -> None:
+        if self.fast:
+            arr, n_set = self._set_arr, self._set_arr.num
+            lib, sp, fn, data = self._lib, self._cp_space, self._set_fn, self._set_data
+            for _ in range(substeps):
+                arr.num = 0  # the set iterator walks the array from its start
+                lib.cpSpaceEachBody(sp, fn, data)
+                arr.num = n_set
+                lib.cpSpaceStep(sp, h)  # Chipmunk clears forces after every step: set them again
+        else:  # pragma: no cover
+            for _ in range(substeps):
+                pb.set_space_bodies(self.space, _SET_FORCE, self.set_buf)
+                self.space.step(h)
+
+
 _WALL_T = 0.5  # wall half-thickness [m]; thick walls cannot be tunnelled through
 _CONTACT_TOL = 1e-3
 #: Velocity kept per second of free motion: 1e-300 ** 0.025 s = 3e-8, i.e. bodies keep no momentum between
@@ -186,6 +242,7 @@ class ArenaPhysics:
         self._set_buf = pb.Buffer()
         self._set_buf.set_float_buf(memoryview(self._set_rec.reshape(-1)))
         self._fparams = np.array([cfg.wheel_axle_m, mass, moment, self.h, cfg.dt_s], dtype=np.float64)
+        self._calls = _BatchCalls(space, self._buf, self._set_buf)
         self._iparams = np.array([n, self._ang_off, self._pos_off, self._vel_off, self._angvel_off,
                                   self._force_off, self._torque_off], dtype=np.int64)
         self.contacts = np.zeros((2, n), dtype=np.bool_)  # [wall, robot] contact during the last step
@@ -202,8 +259,7 @@ class ArenaPhysics:
         return len(ids)
 
     def _fetch(self) -> None:
-        self._buf.clear()
-        pb.get_space_bodies(self.space, _GET, self._buf)
+        self._calls.get()
 
     def _read(self) -> None:
         self._fetch()
@@ -233,10 +289,7 @@ class ArenaPhysics:
         self.contacts[:] = False
         wheels = np.ascontiguousarray(wheel_mps, dtype=np.float64)
         _motor_kernel(self._rec, self._fparams, self._iparams, wheels, self._set_rec)
-        space, h, buf = self.space, self.h, self._set_buf
-        for _ in range(self.cfg.physics_substeps):
-            pb.set_space_bodies(space, _SET_FORCE, buf)  # Chipmunk clears forces after every step
-            space.step(h)
+        self._calls.set_and_step(self.h, self.cfg.physics_substeps)
         self._read()
         contact_flags(self.poses, self.radius, self.half_w, self.half_h, _CONTACT_TOL,
                       self.wall_contact, self.robot_contact)
