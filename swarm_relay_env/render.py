@@ -56,7 +56,7 @@ class Renderer:
         self.scale = pixels_per_m if pixels_per_m is not None else 560.0 / longest
         self.margin = 20
         self.width = int(round(cfg.arena_width_m * self.scale)) + 2 * self.margin
-        self.height = int(round(cfg.arena_height_m * self.scale)) + 2 * self.margin + 24
+        self.height = int(round(cfg.arena_height_m * self.scale)) + 2 * self.margin + 40
         pygame.font.init()
         self.font = pygame.font.Font(None, 16)
         self.big_font = pygame.font.Font(None, 20)
@@ -87,7 +87,7 @@ class Renderer:
         comm_px = int(round(cfg.comm_range_m * self.scale))
         home = self.to_px(*cfg.home_xy)
         sink = self.to_px(*cfg.sink_xy)
-        arena = pg.Rect(self.margin, self.margin, self.width - 2 * self.margin, self.height - 2 * self.margin - 24)
+        arena = pg.Rect(self.margin, self.margin, self.width - 2 * self.margin, self.height - 2 * self.margin - 40)
         for centre, colour in ((home, _HOME), (sink, _SINK)):
             clip = s.get_clip()
             s.set_clip(arena)
@@ -142,10 +142,10 @@ class Renderer:
         m = env._metrics
         status = "CONNECTED" if net.connected else "not connected"
         first = m["first_connection_step"]
-        text = (f"{cfg.arena_name}  N={n}  step {m['step']}  {status}"
-                + (f" (first at step {first})" if first is not None else "")
-                + f"  distance {m['distance_m']:.1f} m")
-        s.blit(self.big_font.render(text, True, _OUTLINE), (self.margin, self.height - 22))
+        line1 = f"{cfg.arena_name}  N={n}  step {m['step']}  {status}"
+        line2 = (f"first at step {first}, " if first is not None else "") + f"travelled {m['distance_m']:.0f} m"
+        s.blit(self.big_font.render(line1, True, _OUTLINE), (self.margin, self.height - 38))
+        s.blit(self.font.render(line2, True, _OUTLINE), (self.margin, self.height - 18))
         if self.human:
             assert self.window is not None
             self.window.blit(s, (0, 0))
