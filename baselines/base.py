@@ -5,8 +5,8 @@ own observation, its own ``infos`` entry (neighbours, routes, inbox: what its ra
 state. Controllers never read ``env.poses``, ``env.network`` or ``env.state()``; the evaluation loop hands them
 only ``observations`` and ``infos``.
 
-* :class:`SwarmController`: the protocol (``reset``, ``act``, ``outgoing``, ``summary``); calling it is
-  ``policy(observations, infos) -> actions``, so RL users can evaluate against it directly.
+* :class:`SwarmController`: the protocol (``reset``, ``act``, ``outgoing``, ``on_episode_end``, ``summary``);
+  calling it is ``policy(observations, infos) -> actions``, so RL users can evaluate against it directly.
 * :class:`RobotController` + :class:`PerRobot`: write the per-robot logic once; ``PerRobot`` runs one instance per
   robot with its own generator spawned from the episode seed.
 * :func:`register_controller` / :func:`make_controller`: the CLI and the sweep look controllers up by name.
@@ -22,8 +22,14 @@ import numpy as np
 from numpy.typing import NDArray
 
 __all__ = [
-    "SwarmController", "RobotController", "PerRobot", "register_controller", "make_controller",
-    "controller_names", "CONTROLLERS",
+    "CONTROLLERS",
+    "PerRobot",
+    "RobotController",
+    "SwarmController",
+    "controller_names",
+    "make_controller",
+    "register_controller",
+    "robot_seed_sequences",
 ]
 
 Action = NDArray[np.float32]
@@ -48,6 +54,9 @@ class SwarmController(abc.ABC):
         """Messages to broadcast after the last ``act``: {agent: payload}. Default: none."""
         return {}
 
+    def on_episode_end(self) -> None:
+        """Called once after the episode's last step (e.g. odNEAT writes its final networks). Default: nothing."""
+
     def summary(self) -> dict[str, Any]:
         """Controller-specific numbers for the run summary (e.g. odNEAT's genomes exchanged)."""
         return {}
@@ -66,6 +75,21 @@ class RobotController(abc.ABC):
     def act(self, observation: NDArray[np.float32], info: dict) -> Action: ...
 
 
+#: Spawn-key prefix of controller streams. The env spawns its own streams from ``SeedSequence(seed)`` (spawn keys
+#: (0,), (1,), ...); a controller spawning from the same sequence would get the *same* streams (robot 0's walk would
+#: replay the placement draws), so controller streams live under a distinct key.
+CONTROLLER_SPAWN_KEY = 0x0C7A11E5
+
+
+def robot_seed_sequences(seed: int | None, n: int) -> list[np.random.SeedSequence]:
+    """One independent seed sequence per robot for a controller, derived from the episode ``seed``.
+
+    Independent of the env's own streams for the same seed; ``seed=None`` draws fresh OS entropy.
+    """
+    root = np.random.SeedSequence(seed, spawn_key=(CONTROLLER_SPAWN_KEY,))
+    return root.spawn(n)
+
+
 class PerRobot(SwarmController):
     """A swarm of independent :class:`RobotController` instances (generators spawned from the episode seed)."""
 
@@ -75,7 +99,7 @@ class PerRobot(SwarmController):
         self.robots: dict[str, RobotController] = {}
 
     def reset(self, agents: Sequence[str], seed: int | None, env_config: Any) -> None:
-        children = np.random.SeedSequence(seed).spawn(len(agents))
+        children = robot_seed_sequences(seed, len(agents))
         self.robots = {}
         for i, (agent, ss) in enumerate(zip(agents, children)):
             robot = self._factory()

@@ -68,6 +68,7 @@ def run_episode(
         steps += 1
         if on_step is not None:
             on_step(env)
+    controller.on_episode_end()
     m = env.metrics
     first = m["first_connection_step"]
     return EpisodeResult(

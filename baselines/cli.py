@@ -1,0 +1,459 @@
+"""The ``swarm-relay`` command line: run one episode, sweep the paper's protocol, report, reproduce, train PPO.
+
+::
+
+    swarm-relay run --controller home-route --arena 4x4 --robots 20 --seed 3 [--render human | --video out.gif]
+    swarm-relay sweep [--controllers random-walk,home-route] [--arenas 2x5,4x4] [--robots 10,15,20] [--runs 30]
+                      [--config sweep.toml] [--results results.jsonl] [--workers N] [--backend ray --address A]
+    swarm-relay report RESULTS [RESULTS ...] [--out DIR]
+    swarm-relay reproduce [--out DIR] [--runs N | --full]
+    swarm-relay train-ppo ...
+
+Every command accepts ``--fidelity MODE`` (a named set of env overrides; see ``baselines.sweep.FIDELITY_MODES``)
+and ``--set key=value`` (any :class:`~swarm_relay_env.RelayConfig` field; values are parsed as JSON, else kept as
+text). Bad input gives a one-line error and exit status 2; ``SWARM_RELAY_DEBUG=1`` shows tracebacks instead.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import importlib.util
+import json
+import os
+import sys
+import time
+import warnings
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+__all__ = ["CLIError", "main", "parse_set"]
+
+DEFAULT_RESULTS = "results/results.jsonl"
+DEFAULT_REPRODUCE_DIR = "swarm-relay-results"
+#: Runs per cell of ``swarm-relay reproduce`` without ``--full``: 10 keeps it to about a minute on 2 cores.
+REPRODUCE_RUNS = 10
+
+
+class CLIError(Exception):
+    """Bad command-line input: printed as one line, exit status 2."""
+
+
+# ---------------------------------------------------------------------------------------------------- parsing
+def parse_set(items: Sequence[str] | None) -> dict[str, Any]:
+    """``["max_cycles=500", "wall_contact=reference"]`` -> ``{"max_cycles": 500, "wall_contact": "reference"}``."""
+    out: dict[str, Any] = {}
+    for item in items or ():
+        key, sep, raw = item.partition("=")
+        key = key.strip()
+        if not sep or not key:
+            raise CLIError(f"--set expects key=value (a RelayConfig field), got {item!r}")
+        raw = raw.strip()
+        if raw in ("True", "False", "None"):
+            raw = {"True": "true", "False": "false", "None": "null"}[raw]
+        try:
+            value = json.loads(raw)
+        except json.JSONDecodeError:
+            value = raw
+        out[key] = value
+    return out
+
+
+def _csv(kind: type, name: str):
+    def parse(text: str) -> tuple[Any, ...]:
+        parts = [p.strip() for p in text.split(",") if p.strip()]
+        if not parts:
+            raise argparse.ArgumentTypeError(f"{name}: give a comma-separated list")
+        try:
+            return tuple(kind(p) for p in parts)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{name}: {text!r} is not a comma-separated list of {kind.__name__}") from None
+    return parse
+
+
+def _positive_int(name: str):
+    def parse(text: str) -> int:
+        try:
+            v = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{name} must be an integer, got {text!r}") from None
+        if v < 1:
+            raise argparse.ArgumentTypeError(f"{name} must be >= 1, got {v}")
+        return v
+    return parse
+
+
+def _nonneg_int(name: str):
+    def parse(text: str) -> int:
+        try:
+            v = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{name} must be an integer, got {text!r}") from None
+        if v < 0:
+            raise argparse.ArgumentTypeError(f"{name} must be >= 0, got {v}")
+        return v
+    return parse
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message: str):  # type: ignore[override]
+        self.print_usage(sys.stderr)
+        raise CLIError(message)
+
+
+def _add_env_options(p: argparse.ArgumentParser) -> None:
+    from .sweep import FIDELITY_MODES
+
+    p.add_argument("--fidelity", default=None, metavar="MODE",
+                   help=f"named env overrides: {', '.join(FIDELITY_MODES)} (default: default)")
+    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                   help="override a RelayConfig field, e.g. --set max_cycles=2000 (repeatable)")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    from .sweep import DEFAULT_CONTROLLERS
+
+    parser = _Parser(prog="swarm-relay", description="Self-organising Thymio relay swarms: episodes, sweeps, reports.")
+    from swarm_relay_env import __version__
+
+    parser.add_argument("--version", action="version", version=f"swarm-relay {__version__}")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
+
+    p = sub.add_parser("run", help="run one episode and print its metrics")
+    p.add_argument("--controller", default="home-route", help="controller name (default home-route)")
+    p.add_argument("--arena", default="4x4", help="arena preset: 2x5 or 4x4 (default 4x4)")
+    p.add_argument("--robots", type=int, default=20, help="number of robots (default 20)")
+    p.add_argument("--seed", type=_nonneg_int("--seed"), default=2, help="episode seed (default 2 = the paper's run 0)")
+    p.add_argument("--render", choices=["human"], default=None, help="show the episode in a window (real time)")
+    p.add_argument("--video", type=Path, default=None, metavar="PATH",
+                   help="save the episode as .gif (or .mp4 with imageio-ffmpeg), longest home route drawn")
+    p.add_argument("--video-every", type=_positive_int("--video-every"), default=10, metavar="K",
+                   help="one video frame every K steps (default 10: 1 s of simulated time per frame)")
+    p.add_argument("--checkpoint", default=None, help="passed to the controller as checkpoint= (odneat, ppo)")
+    p.add_argument("--save-networks", default=None, metavar="DIR",
+                   help="passed to the controller as save_networks= (odneat)")
+    p.add_argument("--json", action="store_true", help="print the result as one JSON object on the last line")
+    _add_env_options(p)
+
+    p = sub.add_parser("sweep", help="run a grid of episodes in parallel into a results file (resumable)")
+    p.add_argument("--config", type=Path, default=None, metavar="TOML", help="sweep file (flags override it)")
+    p.add_argument("--controllers", type=_csv(str, "--controllers"), default=None,
+                   help=f"comma-separated (default {','.join(DEFAULT_CONTROLLERS)})")
+    p.add_argument("--arenas", type=_csv(str, "--arenas"), default=None, help="comma-separated (default 2x5,4x4)")
+    p.add_argument("--robots", type=_csv(int, "--robots"), default=None, help="comma-separated (default 10,15,20)")
+    p.add_argument("--runs", type=_positive_int("--runs"), default=None, help="runs per cell (default 30)")
+    p.add_argument("--first-run", type=_nonneg_int("--first-run"), default=None,
+                   help="first run index (default 0; run r uses seed r + 2)")
+    p.add_argument("--results", type=Path, default=None, help=f"results file (default {DEFAULT_RESULTS})")
+    _add_pool_options(p)
+    _add_env_options(p)
+
+    p = sub.add_parser("report", help="tables, Welch t-tests and box plots of results files")
+    p.add_argument("results", nargs="+", type=Path, help="results file(s) written by 'swarm-relay sweep'")
+    p.add_argument("--out", type=Path, default=None, help="output directory (default: beside the first file)")
+    p.add_argument("--no-plots", action="store_true", help="skip the box plots")
+    p.add_argument("--quiet", action="store_true", help="do not print the report")
+
+    p = sub.add_parser("reproduce", help="the paper's protocol for the controllers that exist, then the report")
+    p.add_argument("--out", type=Path, default=Path(DEFAULT_REPRODUCE_DIR),
+                   help=f"output directory (default {DEFAULT_REPRODUCE_DIR})")
+    p.add_argument("--runs", type=_positive_int("--runs"), default=None,
+                   help=f"runs per cell (default {REPRODUCE_RUNS}; the paper: 30)")
+    p.add_argument("--full", action="store_true", help="30 runs per cell, as the paper")
+    p.add_argument("--controllers", type=_csv(str, "--controllers"), default=None,
+                   help="default: random-walk, home-route, and odneat / ppo where they can be built")
+    _add_pool_options(p)
+    _add_env_options(p)
+    p.add_argument("--no-plots", action="store_true", help="skip the box plots")
+
+    sub.add_parser("train-ppo", help="train the PPO baseline (baselines.ppo_train)", add_help=False)
+    return parser
+
+
+def _add_pool_options(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--workers", type=_positive_int("--workers"), default=None, help="worker processes (default: all cores)")
+    p.add_argument("--backend", choices=["process", "ray"], default=None, help="process pool (default) or ray")
+    p.add_argument("--address", default=None, help="Ray cluster address (with --backend ray; default: start locally)")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+
+
+# ---------------------------------------------------------------------------------------------------- commands
+def _controller_kwargs(args: argparse.Namespace) -> dict[str, Any]:
+    kw: dict[str, Any] = {}
+    if getattr(args, "checkpoint", None) is not None:
+        kw["checkpoint"] = args.checkpoint
+    if getattr(args, "save_networks", None) is not None:
+        kw["save_networks"] = args.save_networks
+    return kw
+
+
+def _make_controller(name: str, kwargs: dict[str, Any]):
+    from .base import controller_names, make_controller
+
+    known = controller_names()
+    if name not in known:
+        raise CLIError(f"unknown controller {name!r}: known controllers are {', '.join(known)}")
+    try:
+        return make_controller(name, **kwargs)
+    except TypeError as exc:
+        for k in kwargs:
+            if repr(k) in str(exc) or f"'{k}'" in str(exc):
+                flag = "--" + k.replace("_", "-")
+                raise CLIError(f"controller {name!r} does not accept {flag}") from None
+        raise
+    except ImportError as exc:
+        raise CLIError(f"controller {name!r} cannot be built: {exc}") from None
+
+
+def _check_cell(arena: str, robots: int) -> None:
+    from swarm_relay_env import ARENAS
+
+    if arena not in ARENAS:
+        raise CLIError(f"unknown arena {arena!r}: allowed values are {', '.join(ARENAS)}")
+    if robots < 1:
+        raise CLIError(f"--robots must be >= 1, got {robots}")
+
+
+def cmd_run(args: argparse.Namespace) -> int:
+    from .evaluate import run_episode
+    from .results import code_version
+    from .sweep import build_config
+
+    _check_cell(args.arena, args.robots)
+    if args.render and args.video:
+        raise CLIError("--render human and --video cannot be combined: pick one")
+    fidelity = args.fidelity or "default"
+    cfg = build_config(args.arena, args.robots, fidelity=fidelity, overrides=parse_set(args.set))
+    controller = _make_controller(args.controller, _controller_kwargs(args))
+    frames: list[Any] = []
+    on_step = None
+    render_mode = None
+    if args.video is not None:
+        suffix = args.video.suffix.lower()
+        if suffix not in (".gif", ".mp4"):
+            raise CLIError(f"--video must end in .gif or .mp4, got {args.video.name!r}")
+        if suffix == ".mp4" and importlib.util.find_spec("imageio_ffmpeg") is None:
+            raise CLIError("writing .mp4 needs imageio-ffmpeg: pip install imageio-ffmpeg (or save a .gif)")
+        render_mode = "rgb_array"
+        every = args.video_every
+
+        def on_step(env: Any) -> None:
+            if env.step_count % every == 0 or not env.agents:
+                frames.append(env.render())
+    elif args.render == "human":
+        render_mode = "human"
+    try:
+        result = run_episode(controller, cfg, args.seed, render_mode=render_mode, on_step=on_step)
+    except Exception as exc:
+        if render_mode == "human" and type(exc).__name__ == "error":  # pygame.error: no display
+            raise CLIError(f"cannot open a window ({exc}); use --video out.gif on a machine without a display") from None
+        raise
+    if args.video is not None:
+        _write_video(args.video, frames)
+    out = result.to_dict()
+    out["fidelity"] = fidelity
+    out["code_version"] = code_version(cfg, fidelity=fidelity, controller_options=_controller_kwargs(args))
+    if args.video is not None:
+        out["video"] = str(args.video)
+    status = "connected" if result.connected else f"never connected (censored at {cfg.max_cycles})"
+    print(f"{args.controller} on {args.arena} with {args.robots} robots, seed {args.seed} ({fidelity} fidelity):")
+    print(f"  time to connectivity: {result.time_to_connectivity} steps ({status})")
+    print(f"  distance travelled:   {result.distance_m:.2f} m")
+    print(f"  collisions:           {result.collisions} robot-steps")
+    print(f"  wall time:            {result.wall_time_s:.2f} s for {result.steps} steps")
+    if args.video is not None:
+        print(f"  video:                {args.video} ({len(frames)} frames)")
+    if args.json:
+        print(json.dumps(out, sort_keys=True))
+    return 0
+
+
+def _write_video(path: Path, frames: list[Any]) -> None:
+    try:
+        import imageio.v3 as iio
+    except ImportError:
+        raise CLIError('--video needs imageio: pip install "swarm-relay[render]"') from None
+    path.parent.mkdir(parents=True, exist_ok=True)
+    if path.suffix.lower() == ".gif":
+        iio.imwrite(path, frames, extension=".gif", duration=100, loop=0)
+    else:
+        iio.imwrite(path, frames, extension=".mp4", fps=10)
+
+
+def _sweep_settings(args: argparse.Namespace) -> tuple[dict[str, Any], dict[str, Any]]:
+    """(SweepSpec kwargs, run options) from a TOML file and flags; flags win."""
+    from .sweep import load_sweep_toml
+
+    spec: dict[str, Any] = {}
+    opts: dict[str, Any] = {}
+    if getattr(args, "config", None) is not None:
+        if not args.config.is_file():
+            raise CLIError(f"sweep file {str(args.config)!r} does not exist")
+        data = load_sweep_toml(args.config)
+        for k in ("workers", "results", "backend", "address"):
+            if k in data:
+                opts[k] = data.pop(k)
+        spec.update(data)
+    for name in ("controllers", "arenas", "robots", "runs", "first_run", "fidelity"):
+        v = getattr(args, name, None)
+        if v is not None:
+            spec[name] = v
+    overrides = {**spec.get("overrides", {}), **parse_set(args.set)}
+    if overrides:
+        spec["overrides"] = overrides
+    for name in ("workers", "backend", "address"):
+        v = getattr(args, name, None)
+        if v is not None:
+            opts[name] = v
+    if getattr(args, "results", None) is not None:
+        opts["results"] = args.results
+    return spec, opts
+
+
+def _run_sweep(spec_kwargs: dict[str, Any], opts: dict[str, Any], results: Path, *, progress: bool) -> Any:
+    from swarm_relay_env import ARENAS
+
+    from .base import controller_names
+    from .sweep import SweepSpec, run_sweep
+
+    known = controller_names()
+    for c in spec_kwargs.get("controllers", ()):
+        if c not in known:
+            raise CLIError(f"unknown controller {c!r}: known controllers are {', '.join(known)}")
+    for a in spec_kwargs.get("arenas", ()):
+        if a not in ARENAS:
+            raise CLIError(f"unknown arena {a!r}: allowed values are {', '.join(ARENAS)}")
+    for n in spec_kwargs.get("robots", ()):
+        if isinstance(n, int) and n < 1:
+            raise CLIError(f"--robots must be >= 1, got {n}")
+    spec = SweepSpec(**spec_kwargs)
+    print(f"sweep: {spec.describe()}: {spec.n_runs} runs -> {results}", file=sys.stderr)
+    t0 = time.perf_counter()
+    try:
+        outcome = run_sweep(spec, results, workers=opts.get("workers"), backend=opts.get("backend", "process"),
+                            address=opts.get("address"), progress=progress)
+    except KeyboardInterrupt:
+        print(f"\nsweep interrupted after {time.perf_counter() - t0:.0f} s: finished runs are saved in {results}; "
+              "rerun the same command to resume", file=sys.stderr)
+        raise SystemExit(130) from None
+    print(f"sweep: {outcome.describe()}", file=sys.stderr)
+    return outcome
+
+
+def cmd_sweep(args: argparse.Namespace) -> int:
+    spec, opts = _sweep_settings(args)
+    results = Path(opts.get("results", DEFAULT_RESULTS))
+    _run_sweep(spec, opts, results, progress=not args.no_progress)
+    return 0
+
+
+def cmd_report(args: argparse.Namespace) -> int:
+    from .report import write_report
+
+    for p in args.results:
+        if not p.is_file():
+            raise CLIError(f"results file {str(p)!r} does not exist")
+    out = args.out if args.out is not None else args.results[0].parent / "report"
+    files = write_report(args.results, out, plots=not args.no_plots)
+    if not args.quiet:
+        print(files.text)
+    print(f"report: {files.markdown}, {files.summary_csv}, {files.welch_csv}, {len(files.figures)} figure files",
+          file=sys.stderr)
+    return 0
+
+
+def reproduce_controllers() -> list[str]:
+    """random-walk and home-route, plus odneat and ppo where ``make_controller`` can build them here."""
+    from .base import controller_names, make_controller
+
+    names = [c for c in ("random-walk", "home-route") if c in controller_names()]
+    for extra in ("odneat", "ppo"):
+        if extra in controller_names():
+            try:
+                make_controller(extra)
+            except Exception:  # noqa: BLE001, S112 - not buildable here (missing extra or checkpoint): leave it out
+                continue
+            names.append(extra)
+    return names
+
+
+def cmd_reproduce(args: argparse.Namespace) -> int:
+    from .report import write_report
+
+    if args.full and args.runs is not None:
+        raise CLIError("--full means 30 runs per cell: give --full or --runs, not both")
+    runs = 30 if args.full else (args.runs or REPRODUCE_RUNS)
+    controllers = list(args.controllers) if args.controllers else reproduce_controllers()
+    spec, opts = _sweep_settings(args)
+    spec.update({"controllers": tuple(controllers), "runs": runs})
+    out = Path(args.out)
+    results = out / "results.jsonl"
+    _run_sweep(spec, opts, results, progress=not args.no_progress)
+    files = write_report([results], out, plots=not args.no_plots)
+    print(files.text)
+    print(f"report: {files.markdown} ({len(files.figures)} figure files in {out})", file=sys.stderr)
+    return 0
+
+
+def cmd_train_ppo(argv: Sequence[str]) -> int:
+    if importlib.util.find_spec("baselines.ppo_train") is None:
+        raise CLIError("train-ppo is not available: baselines.ppo_train is not part of this installation")
+    module = importlib.import_module("baselines.ppo_train")
+    rc = module.cli_main(list(argv))
+    return int(rc or 0)
+
+
+# ---------------------------------------------------------------------------------------------------- main
+def _format_warning(message, category, filename, lineno, file=None, line=None) -> None:
+    print(f"swarm-relay: warning: {message}", file=sys.stderr if file is None else file)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of the ``swarm-relay`` console script; returns the exit status."""
+    argv = list(sys.argv[1:] if argv is None else argv)
+    debug = os.environ.get("SWARM_RELAY_DEBUG", "") not in ("", "0")
+    from .results import ResultsFileError, ResultsWarning
+    from .sweep import SweepError
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("always", ResultsWarning)  # shown to the user as one line, never raised
+        warnings.showwarning = _format_warning
+        return _main(argv, debug, (CLIError, ResultsFileError, SweepError))
+
+
+def _main(argv: list[str], debug: bool, clean_errors: tuple[type[BaseException], ...]) -> int:
+    try:
+        if argv and argv[0] == "train-ppo":
+            return cmd_train_ppo(argv[1:])
+        parser = build_parser()
+        args = parser.parse_args(argv)
+        if args.command is None:
+            parser.print_help()
+            return 2
+        if getattr(args, "fidelity", None) is not None:
+            from .sweep import FIDELITY_MODES
+
+            if args.fidelity not in FIDELITY_MODES:
+                raise CLIError(f"unknown fidelity mode {args.fidelity!r}: allowed values are {', '.join(FIDELITY_MODES)}")
+        handler = {"run": cmd_run, "sweep": cmd_sweep, "report": cmd_report, "reproduce": cmd_reproduce}[args.command]
+        return handler(args)
+    except clean_errors as exc:
+        if debug:
+            raise
+        print(f"swarm-relay: error: {exc}", file=sys.stderr)
+        return 2
+    except (ValueError, TypeError, KeyError) as exc:  # configuration errors raised at the library boundary
+        if debug:
+            raise
+        msg = exc.args[0] if isinstance(exc, KeyError) and exc.args else exc
+        print(f"swarm-relay: error: {msg}", file=sys.stderr)
+        return 2
+    except BrokenPipeError:  # e.g. swarm-relay report ... | head: stop quietly, as a Unix filter does
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())  # so that the interpreter's final flush cannot fail again
+        return 0
+
+
+if __name__ == "__main__":  # pragma: no cover - python -m baselines.cli
+    sys.exit(main())

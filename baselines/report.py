@@ -1,0 +1,482 @@
+"""Statistics and plots of sweep results, laid out like the paper and side by side with the reference.
+
+For every variant in the results (a fidelity mode and code version) and every configuration (arena, group size):
+
+* a table per configuration: per controller the runs, success rate, time to full connectivity (median, quartiles,
+  mean; failed runs count as ``max_cycles``, censored, as in the paper), distance travelled and collisions, next to
+  the reference's median [Q1, Q3] and success (SPEC.md 6), and the bounds (minimum relays, kinematic time floor);
+* Welch two-sample t-tests (``scipy.stats.ttest_ind(equal_var=False)``) between every pair of controllers, on time
+  to connectivity and on distance, as the paper did for odNEAT vs pre-programmed;
+* one paper-layout table of all cells, ours vs reference, with the ratio of medians and a fidelity verdict (median
+  within a factor 1.5 of the reference; the faster of each controller pair the same as in the reference);
+* box plots of time and distance per arena, controllers side by side per group size (PNG and SVG, matplotlib Agg),
+  with the reference medians marked.
+
+Quartiles use linear interpolation between order statistics (numpy's default, R's type 7).
+Files written by :func:`write_report`: ``report.md``, ``summary.csv``, ``welch.csv``, ``time_<arena>.png|svg``,
+``distance_<arena>.png|svg``.
+"""
+
+from __future__ import annotations
+
+import csv
+import itertools
+import math
+import os
+import warnings
+from collections.abc import Iterable, Mapping, Sequence
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from swarm_relay_env import make_config
+
+from .reference import CONTROLLER_LABELS, PAPER_ODNEAT_MEDIANS, ReferenceCell, reference_cell
+from .results import load_many
+
+__all__ = [
+    "FIDELITY_FACTOR",
+    "CellSummary",
+    "WelchResult",
+    "bounds",
+    "fidelity_rows",
+    "render_markdown",
+    "summarise",
+    "welch_tests",
+    "write_report",
+]
+
+#: A cell's median is "close to the reference" when within this factor of it (the issue's goal).
+FIDELITY_FACTOR = 1.5
+_CONTROLLER_ORDER = ("random-walk", "home-route", "odneat", "ppo")
+
+
+def _controller_sort_key(name: str) -> tuple[int, str]:
+    return (_CONTROLLER_ORDER.index(name) if name in _CONTROLLER_ORDER else len(_CONTROLLER_ORDER), name)
+
+
+def _label(name: str) -> str:
+    return CONTROLLER_LABELS.get(name, name)
+
+
+@dataclass(frozen=True)
+class CellSummary:
+    """Statistics of one (variant, arena, robots, controller) cell."""
+
+    variant: str
+    arena: str
+    n_robots: int
+    controller: str
+    runs: int
+    connected: int
+    time_median: float
+    time_q1: float
+    time_q3: float
+    time_mean: float
+    time_sd: float
+    distance_median: float
+    distance_q1: float
+    distance_q3: float
+    distance_mean: float
+    collisions_mean: float
+    max_cycles: int
+
+    @property
+    def success_rate(self) -> float:
+        return self.connected / self.runs if self.runs else math.nan
+
+    @property
+    def reference(self) -> ReferenceCell | None:
+        return reference_cell(self.arena, self.n_robots, self.controller)
+
+
+@dataclass(frozen=True)
+class WelchResult:
+    """Welch's two-sample t-test between controllers ``a`` and ``b`` of one configuration, on one metric."""
+
+    variant: str
+    arena: str
+    n_robots: int
+    metric: str
+    a: str
+    b: str
+    n_a: int
+    n_b: int
+    mean_a: float
+    mean_b: float
+    t: float
+    df: float
+    p: float
+
+
+def bounds(arena: str, n_robots: int) -> tuple[int, int]:
+    """(minimum relays, kinematic floor in steps) of a configuration, from the env's config."""
+    cfg = make_config(arena=arena, n_robots=n_robots)
+    return cfg.min_relays, cfg.kinematic_floor_steps
+
+
+def _env_v(r: Mapping[str, Any]) -> str:
+    return r.get("env_version") or r["code_version"]
+
+
+def _controller_key(r: Mapping[str, Any]) -> str:
+    """The controller's name, with its options where it had any (so differently configured runs stay apart)."""
+    opts = r.get("controller_options") or {}
+    if not opts:
+        return r["controller"]
+    return f"{r['controller']}({', '.join(f'{k}={v}' for k, v in sorted(opts.items()))})"
+
+
+def _variant_labels(records: Sequence[Mapping[str, Any]]) -> dict[tuple[str, str], str]:
+    """A readable name per (fidelity, env version): the fidelity name, plus the version where a name has several."""
+    pairs = sorted({(r["fidelity"], _env_v(r)) for r in records})
+    by_fid: dict[str, list[str]] = {}
+    for fid, ver in pairs:
+        by_fid.setdefault(fid, []).append(ver)
+    return {(fid, ver): fid if len(by_fid[fid]) == 1 else f"{fid} @ {ver}" for fid, ver in pairs}
+
+
+def _group(records: Sequence[Mapping[str, Any]]) -> dict[tuple[str, str, int, str], list[Mapping[str, Any]]]:
+    labels = _variant_labels(records)
+    groups: dict[tuple[str, str, int, str], list[Mapping[str, Any]]] = {}
+    for r in records:
+        key = (labels[(r["fidelity"], _env_v(r))], r["arena"], int(r["n_robots"]), _controller_key(r))
+        groups.setdefault(key, []).append(r)
+    return dict(sorted(groups.items(), key=lambda kv: (kv[0][0], kv[0][1], kv[0][2], _controller_sort_key(kv[0][3]))))
+
+
+def summarise(records: Sequence[Mapping[str, Any]]) -> list[CellSummary]:
+    """One :class:`CellSummary` per (variant, arena, robots, controller), in report order."""
+    out = []
+    for (variant, arena, n, controller), rs in _group(records).items():
+        t = np.array([r["time_to_connectivity"] for r in rs], dtype=np.float64)
+        d = np.array([r["distance_m"] for r in rs], dtype=np.float64)
+        c = np.array([r["collisions"] for r in rs], dtype=np.float64)
+        tq1, tmed, tq3 = np.percentile(t, [25, 50, 75])
+        dq1, dmed, dq3 = np.percentile(d, [25, 50, 75])
+        out.append(CellSummary(
+            variant=variant, arena=arena, n_robots=n, controller=controller, runs=len(rs),
+            connected=sum(bool(r["connected"]) for r in rs),
+            time_median=float(tmed), time_q1=float(tq1), time_q3=float(tq3), time_mean=float(t.mean()),
+            time_sd=float(t.std(ddof=1)) if len(t) > 1 else math.nan,
+            distance_median=float(dmed), distance_q1=float(dq1), distance_q3=float(dq3),
+            distance_mean=float(d.mean()), collisions_mean=float(c.mean()),
+            max_cycles=max(int(r["max_cycles"]) for r in rs),
+        ))
+    return out
+
+
+def welch_tests(records: Sequence[Mapping[str, Any]]) -> list[WelchResult]:
+    """Welch's t-test for every pair of controllers in each configuration, on time and on distance.
+
+    A pair where either sample has fewer than 2 runs, or both have zero variance, gets t = p = NaN.
+    """
+    from scipy import stats
+
+    by_conf: dict[tuple[str, str, int], dict[str, list[Mapping[str, Any]]]] = {}
+    for (variant, arena, n, controller), rs in _group(records).items():
+        by_conf.setdefault((variant, arena, n), {})[controller] = rs
+    out = []
+    for (variant, arena, n), per in by_conf.items():
+        for a, b in itertools.combinations(sorted(per, key=_controller_sort_key), 2):
+            for metric, field_name in (("time", "time_to_connectivity"), ("distance", "distance_m")):
+                xa = np.array([r[field_name] for r in per[a]], dtype=np.float64)
+                xb = np.array([r[field_name] for r in per[b]], dtype=np.float64)
+                t = df = p = math.nan
+                if len(xa) >= 2 and len(xb) >= 2:
+                    va, vb = xa.var(ddof=1) / len(xa), xb.var(ddof=1) / len(xb)
+                    if va + vb > 0:
+                        with warnings.catch_warnings():
+                            # scipy warns of "precision loss" when one sample is constant (e.g. every run
+                            # censored at 10,000); the statistic is still exact then
+                            warnings.simplefilter("ignore", RuntimeWarning)
+                            res = stats.ttest_ind(xa, xb, equal_var=False)
+                        t, p = float(res.statistic), float(res.pvalue)
+                        df = float((va + vb) ** 2 / (va**2 / (len(xa) - 1) + vb**2 / (len(xb) - 1)))
+                out.append(WelchResult(variant, arena, n, metric, a, b, len(xa), len(xb), float(xa.mean()),
+                                       float(xb.mean()), t, df, p))
+    return out
+
+
+# ------------------------------------------------------------------------------------------------ formatting
+def _f(x: float, digits: int = 0) -> str:
+    if x is None or (isinstance(x, float) and math.isnan(x)):
+        return "-"
+    return f"{x:.{digits}f}"
+
+
+def _p(p: float) -> str:
+    if math.isnan(p):
+        return "-"
+    return f"{p:.4g}"
+
+
+def _mqq(median: float, q1: float, q3: float, digits: int = 0) -> str:
+    return f"{_f(median, digits)} [{_f(q1, digits)}, {_f(q3, digits)}]"
+
+
+def fidelity_rows(summaries: Sequence[CellSummary]) -> list[dict[str, Any]]:
+    """Per cell with a reference: ours vs reference medians, their ratio, and whether it is within the factor."""
+    rows = []
+    for s in summaries:
+        ref = s.reference
+        if ref is None:
+            continue
+        ratio = s.time_median / ref.median if ref.median > 0 else math.nan
+        rows.append({
+            "variant": s.variant, "arena": s.arena, "n_robots": s.n_robots, "controller": s.controller,
+            "ours": s, "reference": ref, "ratio": ratio,
+            "within": (1.0 / FIDELITY_FACTOR) <= ratio <= FIDELITY_FACTOR,
+        })
+    return rows
+
+
+def _ordering_checks(summaries: Sequence[CellSummary]) -> list[tuple[str, str, int, str, str, bool | None]]:
+    """Per configuration and controller pair: does the faster (lower median) controller match the reference?"""
+    by_conf: dict[tuple[str, str, int], dict[str, CellSummary]] = {}
+    for s in summaries:
+        by_conf.setdefault((s.variant, s.arena, s.n_robots), {})[s.controller] = s
+    out = []
+    for (variant, arena, n), per in by_conf.items():
+        for a, b in itertools.combinations(sorted(per, key=_controller_sort_key), 2):
+            ra, rb = per[a].reference, per[b].reference
+            if ra is None or rb is None:
+                continue
+            ours = np.sign(per[a].time_median - per[b].time_median)
+            ref = np.sign(ra.median - rb.median)
+            same: bool | None = None if ref == 0 else bool(ours == ref)
+            out.append((variant, arena, n, a, b, same))
+    return out
+
+
+def render_markdown(records: Sequence[Mapping[str, Any]], *, sources: Sequence[str] = (),
+                    figures: Sequence[str] = ()) -> str:
+    """The whole report as markdown."""
+    summaries = summarise(records)
+    tests = welch_tests(records)
+    lines: list[str] = ["# swarm-relay experiment report", ""]
+    if sources:
+        lines.append("Results: " + ", ".join(f"`{s}`" for s in sources) + f" ({len(records)} runs).")
+        lines.append("")
+    lines += [
+        ("Time to full connectivity is in control steps (0.1 s); a run that never connects counts as its step "
+         "budget (censored, as in the paper), so read medians together with the success rate. Quartiles: linear "
+         "interpolation (numpy default). Reference: the paper's own simulator re-run, 30 runs per cell (SPEC.md 6)."),
+        "",
+    ]
+    variants = sorted({s.variant for s in summaries})
+    for variant in variants:
+        vs = [s for s in summaries if s.variant == variant]
+        labels = _variant_labels(records)
+        versions = sorted({_env_v(r) for r in records if labels[(r["fidelity"], _env_v(r))] == variant})
+        lines += [f"## Fidelity mode `{variant}`", "", f"Env version: {', '.join(versions)}.", ""]
+        lines += _paper_table(vs)
+        lines += _fidelity_summary(vs)
+        for (arena, n), cells in itertools.groupby(vs, key=lambda s: (s.arena, s.n_robots)):
+            cells = list(cells)
+            relays, floor = bounds(arena, n)
+            lines += [f"### {arena}, {n} robots", "",
+                      (f"Bounds: at least {relays} relays for a 1 m range; kinematic floor {floor} steps "
+                       "(the farthest relay covers D - 1 m at 0.2 m/s)."), ""]
+            lines += [("| controller | runs | success | time median [Q1, Q3] | time mean | reference median [Q1, Q3] "
+                       "| reference success | distance median [Q1, Q3] (m) | distance mean (m) | collisions mean |"),
+                      "|---|---|---|---|---|---|---|---|---|---|"]
+            for s in cells:
+                ref = s.reference
+                ref_t = _mqq(ref.median, ref.q1, ref.q3) if ref else "-"
+                ref_s = f"{ref.connected}/{ref.runs}" if ref else "-"
+                lines.append(
+                    f"| {_label(s.controller)} | {s.runs} | {s.connected}/{s.runs} ({100 * s.success_rate:.0f} %) | "
+                    f"{_mqq(s.time_median, s.time_q1, s.time_q3)} | {_f(s.time_mean)} | {ref_t} | {ref_s} | "
+                    f"{_mqq(s.distance_median, s.distance_q1, s.distance_q3, 1)} | {_f(s.distance_mean, 1)} | "
+                    f"{_f(s.collisions_mean, 1)} |")
+            lines.append("")
+            conf_tests = [t for t in tests if (t.variant, t.arena, t.n_robots) == (variant, arena, n)]
+            if conf_tests:
+                lines += ["Welch two-sample t-tests:", "",
+                          "| metric | A | B | mean A | mean B | t | df | p |", "|---|---|---|---|---|---|---|---|"]
+                for t in conf_tests:
+                    digits = 0 if t.metric == "time" else 1
+                    lines.append(f"| {t.metric} | {_label(t.a)} | {_label(t.b)} | {_f(t.mean_a, digits)} | "
+                                 f"{_f(t.mean_b, digits)} | {_f(t.t, 3)} | {_f(t.df, 1)} | {_p(t.p)} |")
+                lines.append("")
+    if figures:
+        lines += ["## Figures", ""] + [f"![{Path(f).stem}]({f})" for f in figures] + [""]
+    return "\n".join(lines)
+
+
+def _paper_table(vs: Sequence[CellSummary]) -> list[str]:
+    controllers = sorted({s.controller for s in vs}, key=_controller_sort_key)
+    head = "| arena | robots | " + " | ".join(
+        f"{_label(c)}: ours | {_label(c)}: reference" for c in controllers) + " |"
+    lines = ["### All cells: time to full connectivity, median [Q1, Q3], connected runs", "", head,
+             "|---|---|" + "---|---|" * len(controllers)]
+    cells = {(s.arena, s.n_robots, s.controller): s for s in vs}
+    for arena, n in sorted({(s.arena, s.n_robots) for s in vs}):
+        row = [arena, str(n)]
+        for c in controllers:
+            s = cells.get((arena, n, c))
+            ours = f"{_mqq(s.time_median, s.time_q1, s.time_q3)}, {s.connected}/{s.runs}" if s else "-"
+            ref = reference_cell(arena, n, c)
+            if ref is not None:
+                ref_s = f"{_mqq(ref.median, ref.q1, ref.q3)}, {ref.connected}/{ref.runs}"
+            elif c == "odneat" and (arena, n) in PAPER_ODNEAT_MEDIANS:
+                ref_s = f"{PAPER_ODNEAT_MEDIANS[(arena, n)]:.0f} (paper)"
+            else:
+                ref_s = "-"
+            row += [ours, ref_s]
+        lines.append("| " + " | ".join(row) + " |")
+    lines.append("")
+    return lines
+
+
+def _fidelity_summary(vs: Sequence[CellSummary]) -> list[str]:
+    rows = fidelity_rows(vs)
+    if not rows:
+        return []
+    lines = [f"Ratio of medians ours / reference (goal: within a factor {FIDELITY_FACTOR:g}):", "",
+             "| arena | robots | controller | ours | reference | ratio | within |", "|---|---|---|---|---|---|---|"]
+    for r in rows:
+        lines.append(f"| {r['arena']} | {r['n_robots']} | {_label(r['controller'])} | {_f(r['ours'].time_median)} | "
+                     f"{_f(r['reference'].median)} | {r['ratio']:.2f} | {'yes' if r['within'] else '**no**'} |")
+    n_ok = sum(r["within"] for r in rows)
+    lines += ["", f"{n_ok} of {len(rows)} cells within a factor {FIDELITY_FACTOR:g} of the reference median."]
+    checks = _ordering_checks(vs)
+    if checks:
+        decided = [c for c in checks if c[5] is not None]
+        same = sum(bool(c[5]) for c in decided)
+        differ = [f"{a} N={n} ({_label(x)} vs {_label(y)})" for _, a, n, x, y, s in decided if not s]
+        lines.append(f"Faster controller per configuration as in the reference: {same} of {len(decided)}"
+                     + (f"; differs in {', '.join(differ)}." if differ else "."))
+    lines.append("")
+    return lines
+
+
+# ------------------------------------------------------------------------------------------------ CSV
+def _write_csv(path: Path, rows: Iterable[Mapping[str, Any]], fields: Sequence[str]) -> None:
+    with path.open("w", newline="") as fh:
+        w = csv.DictWriter(fh, fieldnames=list(fields), lineterminator="\n")
+        w.writeheader()
+        for r in rows:
+            w.writerow({k: r.get(k, "") for k in fields})
+
+
+def _summary_rows(summaries: Sequence[CellSummary]) -> list[dict[str, Any]]:
+    rows = []
+    for s in summaries:
+        row = asdict(s)
+        row["success_rate"] = s.success_rate
+        ref = s.reference
+        row.update({"ref_median": ref.median if ref else "", "ref_q1": ref.q1 if ref else "",
+                    "ref_q3": ref.q3 if ref else "", "ref_connected": ref.connected if ref else "",
+                    "ref_runs": ref.runs if ref else ""})
+        relays, floor = bounds(s.arena, s.n_robots)
+        row.update({"min_relays": relays, "kinematic_floor_steps": floor})
+        rows.append(row)
+    return rows
+
+
+# ------------------------------------------------------------------------------------------------ plots
+def _box_plots(records: Sequence[Mapping[str, Any]], out_dir: Path) -> list[Path]:
+    import matplotlib
+
+    matplotlib.use("Agg", force=False)
+    import matplotlib.pyplot as plt
+
+    labels = _variant_labels(records)
+    variants = sorted(set(labels.values()))
+    files: list[Path] = []
+    colours = {"random-walk": "#8c8c8c", "home-route": "#4c72b0", "odneat": "#dd8452", "ppo": "#55a868"}
+    groups = _group(records)
+    for variant in variants:
+        suffix = "" if len(variants) == 1 else "_" + "".join(ch if ch.isalnum() else "-" for ch in variant)
+        for arena in sorted({k[1] for k in groups if k[0] == variant}):
+            keys = [k for k in groups if k[0] == variant and k[1] == arena]
+            sizes = sorted({k[2] for k in keys})
+            controllers = sorted({k[3] for k in keys}, key=_controller_sort_key)
+            width = 0.8 / len(controllers)
+            for metric, field_name, ylabel in (("time", "time_to_connectivity", "time to full connectivity (steps)"),
+                                               ("distance", "distance_m", "total distance travelled (m)")):
+                fig, ax = plt.subplots(figsize=(1.6 + 1.4 * len(sizes) * max(1, len(controllers) / 2), 4.0))
+                handles = []
+                ref_handle = None
+                for ci, c in enumerate(controllers):
+                    data, pos = [], []
+                    for si, n in enumerate(sizes):
+                        rs = groups.get((variant, arena, n, c))
+                        if rs:
+                            data.append([r[field_name] for r in rs])
+                            pos.append(si + (ci - (len(controllers) - 1) / 2) * width)
+                    if not data:
+                        continue
+                    bp = ax.boxplot(data, positions=pos, widths=width * 0.85, patch_artist=True,
+                                    medianprops={"color": "black"}, flierprops={"markersize": 3})
+                    for box in bp["boxes"]:
+                        box.set_facecolor(colours.get(c, "#cccccc"))
+                    handles.append((bp["boxes"][0], _label(c)))
+                    if metric == "time":
+                        ref_pos, ref_med, ref_lo, ref_hi = [], [], [], []
+                        for si, n in enumerate(sizes):
+                            ref = reference_cell(arena, n, c)
+                            if ref is not None and groups.get((variant, arena, n, c)):
+                                ref_pos.append(si + (ci - (len(controllers) - 1) / 2) * width + width * 0.3)
+                                ref_med.append(ref.median)
+                                ref_lo.append(ref.median - ref.q1)
+                                ref_hi.append(ref.q3 - ref.median)
+                        if ref_pos:
+                            ref_handle = ax.errorbar(ref_pos, ref_med, yerr=[ref_lo, ref_hi], fmt="D", ms=4,
+                                                     color="crimson", elinewidth=1, capsize=2, zorder=5)
+                ax.set_xticks(range(len(sizes)), [f"{n} robots" for n in sizes])
+                ax.set_ylabel(ylabel)
+                ax.set_title(f"{arena} arena: {metric}" + (f" ({variant})" if len(variants) > 1 else ""))
+                ax.grid(axis="y", alpha=0.3)
+                if ref_handle is not None:
+                    handles.append((ref_handle, "reference median [Q1, Q3]"))
+                if handles:
+                    ax.legend([h for h, _ in handles], [lbl for _, lbl in handles], fontsize=8, loc="upper right")
+                fig.tight_layout()
+                for ext in ("png", "svg"):
+                    path = out_dir / f"{metric}_{arena}{suffix}.{ext}"
+                    fig.savefig(path, dpi=120, metadata={"Date": None} if ext == "svg" else None)
+                    files.append(path)
+                plt.close(fig)
+    return files
+
+
+# ------------------------------------------------------------------------------------------------ entry point
+@dataclass
+class ReportFiles:
+    markdown: Path
+    summary_csv: Path
+    welch_csv: Path
+    figures: list[Path]
+    text: str
+
+
+def write_report(results: Sequence[str | os.PathLike[str]] | Sequence[Mapping[str, Any]], out_dir: str | os.PathLike[str],
+                 *, plots: bool = True) -> ReportFiles:
+    """Write the report of results files (or already loaded records) into ``out_dir``."""
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    if results and all(isinstance(r, (str, os.PathLike)) for r in results):
+        sources = [str(r) for r in results]
+        records = load_many(results)  # type: ignore[arg-type]
+    else:
+        sources = []
+        records = list(results)  # type: ignore[arg-type]
+    if not records:
+        raise ValueError("no runs to report: the results hold no records" + (f" ({', '.join(sources)})" if sources else ""))
+    figures = _box_plots(records, out) if plots else []
+    rel = [f.name for f in figures if f.suffix == ".png"]
+    text = render_markdown(records, sources=sources, figures=rel)
+    md = out / "report.md"
+    md.write_text(text)
+    summaries = summarise(records)
+    s_rows = _summary_rows(summaries)
+    summary_csv = out / "summary.csv"
+    _write_csv(summary_csv, s_rows, list(s_rows[0]))
+    welch_csv = out / "welch.csv"
+    _write_csv(welch_csv, [asdict(t) for t in welch_tests(records)], [f for f in WelchResult.__dataclass_fields__])
+    return ReportFiles(md, summary_csv, welch_csv, figures, text)

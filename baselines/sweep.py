@@ -1,0 +1,467 @@
+"""Sweeps: the paper's protocol (or any subset) in parallel worker processes, resumable, with a progress bar.
+
+* A :class:`SweepSpec` names the grid: controllers x arenas x group sizes x runs, plus the fidelity mode (a named
+  set of env overrides, :data:`FIDELITY_MODES`), further env overrides and controller options. The default is the
+  paper's protocol for the heuristic controllers: random walk and pre-programmed x {2x5, 4x4} x {10, 15, 20} robots
+  x 30 runs, run r with seed r + 2 (SPEC.md 5).
+* :func:`run_sweep` skips every run already in the results file (same key, see :mod:`baselines.results`), runs the
+  rest in a ``spawn`` process pool (all cores by default; ``workers=1`` runs in-process) or on a Ray cluster
+  (``backend='ray'``), and appends each finished run from the parent process, atomically. A killed sweep loses at
+  most the runs that were in flight; rerunning the same command resumes it.
+* Runs are dispatched longest-expected first (from the reference medians), so the pool does not idle on one long
+  4x4 run at the end.
+"""
+
+from __future__ import annotations
+
+import datetime as _dt
+import os
+import signal
+import time
+import traceback
+from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from swarm_relay_env import ARENAS, PAPER_ROBOT_COUNTS, RelayConfig, make_config
+
+from .reference import REFERENCE_RUNS, reference_cell, seed_of_run
+from .results import ResultsStore, RunKey, code_version, env_version
+
+__all__ = [
+    "DEFAULT_CONTROLLERS",
+    "FIDELITY_MODES",
+    "FIDELITY_NOTES",
+    "SweepError",
+    "SweepOutcome",
+    "SweepSpec",
+    "Task",
+    "build_config",
+    "default_workers",
+    "fidelity_overrides",
+    "load_sweep_toml",
+    "make_tasks",
+    "run_sweep",
+    "run_task",
+]
+
+#: Named sets of env-config overrides. 'default' is the env as shipped (ours). 'reference' mimics the reference's
+#: kinematics (a robot touching a wall has that step's translation undone) and its routing (one in-place
+#: distance-vector pass in robot id order per step). The mode's name and the resulting config are both in every
+#: result's code version, so runs of different modes never mix.
+FIDELITY_MODES: dict[str, dict[str, Any]] = {
+    "default": {},
+    "reference": {"wall_contact": "reference", "routing": "sequential"},
+    "reference-walls": {"wall_contact": "reference"},
+}
+FIDELITY_NOTES: dict[str, str] = {
+    "default": "ours: pymunk contacts (robots slide along walls), routes propagate one hop per step",
+    "reference": "the reference's wall contact (translation undone) and its sequential in-place routing pass",
+    "reference-walls": "the reference's wall contact only; our one-hop-per-step routing",
+}
+
+#: The controllers of the paper's protocol that exist without training: random walk and pre-programmed.
+DEFAULT_CONTROLLERS: tuple[str, ...] = ("random-walk", "home-route")
+
+
+class SweepError(RuntimeError):
+    """A sweep that could not run or whose runs failed (the message says which and why)."""
+
+
+def default_workers() -> int:
+    """All cores this process may use."""
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except AttributeError:  # pragma: no cover - macOS / Windows
+        return max(1, os.cpu_count() or 1)
+
+
+def fidelity_overrides(name: str) -> dict[str, Any]:
+    """The env overrides of a fidelity mode; unknown names raise with the allowed ones."""
+    if name not in FIDELITY_MODES:
+        raise ValueError(f"fidelity mode {name!r} is unknown: allowed values are {', '.join(map(repr, FIDELITY_MODES))}")
+    return dict(FIDELITY_MODES[name])
+
+
+def build_config(arena: str, n_robots: int, *, fidelity: str = "default",
+                 overrides: Mapping[str, Any] | None = None) -> RelayConfig:
+    """The env config of one cell: the paper preset, then the fidelity mode, then explicit overrides."""
+    if arena not in ARENAS:
+        raise ValueError(f"arena {arena!r} is unknown: allowed values are {', '.join(map(repr, ARENAS))}")
+    if isinstance(n_robots, bool) or not isinstance(n_robots, int) or n_robots < 1:
+        raise ValueError(f"the number of robots must be an integer >= 1, got {n_robots!r}")
+    merged = {**fidelity_overrides(fidelity), **dict(overrides or {})}
+    for k in ("arena_width_m", "arena_height_m", "n_robots"):
+        if k in merged:
+            raise ValueError(f"{k} cannot be overridden in a sweep: use the arena and robots settings")
+    return make_config(arena=arena, n_robots=n_robots, **merged)
+
+
+def _as_tuple(value: Any, name: str, kind: type) -> tuple[Any, ...]:
+    if isinstance(value, (str, int)) and not isinstance(value, bool):
+        value = (value,)
+    try:
+        items = tuple(value)
+    except TypeError:
+        raise TypeError(f"SweepSpec.{name} must be a list of {kind.__name__}, got {value!r}") from None
+    if not items:
+        raise ValueError(f"SweepSpec.{name} must not be empty")
+    for v in items:
+        if not isinstance(v, kind) or isinstance(v, bool):
+            raise TypeError(f"SweepSpec.{name} must hold {kind.__name__} values, got {v!r}")
+    if len(set(items)) != len(items):
+        raise ValueError(f"SweepSpec.{name} has duplicates: {list(items)}")
+    return items
+
+
+@dataclass(frozen=True, kw_only=True)
+class SweepSpec:
+    """The grid of one sweep. Default: the paper's protocol for random walk and pre-programmed."""
+
+    controllers: tuple[str, ...] = DEFAULT_CONTROLLERS
+    """Registered controller names (``swarm-relay run --help`` lists them)."""
+    arenas: tuple[str, ...] = ("2x5", "4x4")
+    robots: tuple[int, ...] = PAPER_ROBOT_COUNTS
+    runs: int = REFERENCE_RUNS
+    """Runs per cell; run r uses seed r + 2."""
+    first_run: int = 0
+    """Index of the first run (so runs first_run .. first_run + runs - 1, seeds first_run + 2 ...)."""
+    fidelity: str = "default"
+    """A name in :data:`FIDELITY_MODES`."""
+    overrides: Mapping[str, Any] = field(default_factory=dict)
+    """Env config overrides applied after the fidelity mode (e.g. ``{"max_cycles": 2000}``)."""
+    controller_options: Mapping[str, Mapping[str, Any]] = field(default_factory=dict)
+    """Keyword arguments per controller name, passed to its factory."""
+
+    def __post_init__(self) -> None:
+        from .base import controller_names
+
+        object.__setattr__(self, "controllers", _as_tuple(self.controllers, "controllers", str))
+        object.__setattr__(self, "arenas", _as_tuple(self.arenas, "arenas", str))
+        object.__setattr__(self, "robots", _as_tuple(self.robots, "robots", int))
+        known = controller_names()
+        for c in self.controllers:
+            if c not in known:
+                raise ValueError(f"unknown controller {c!r}: known controllers are {', '.join(known)}")
+        for a in self.arenas:
+            if a not in ARENAS:
+                raise ValueError(f"arena {a!r} is unknown: allowed values are {', '.join(map(repr, ARENAS))}")
+        for n in self.robots:
+            if n < 1:
+                raise ValueError(f"the number of robots must be >= 1, got {n}")
+        for name in ("runs", "first_run"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, int) or v < (1 if name == "runs" else 0):
+                raise ValueError(f"SweepSpec.{name} must be an integer >= {1 if name == 'runs' else 0}, got {v!r}")
+        fidelity_overrides(self.fidelity)
+        object.__setattr__(self, "overrides", dict(self.overrides))
+        unknown = sorted(set(self.controller_options) - set(self.controllers))
+        if unknown:
+            raise ValueError(f"controller options given for {unknown}, which are not in the sweep's controllers")
+        object.__setattr__(self, "controller_options", {k: dict(v) for k, v in self.controller_options.items()})
+        for a in self.arenas:  # validate the overrides once, with the arenas and group sizes of the sweep
+            for n in self.robots:
+                build_config(a, n, fidelity=self.fidelity, overrides=self.overrides)
+
+    @property
+    def n_runs(self) -> int:
+        return len(self.controllers) * len(self.arenas) * len(self.robots) * self.runs
+
+    def describe(self) -> str:
+        return (f"{', '.join(self.controllers)} x arenas {', '.join(self.arenas)} x robots "
+                f"{', '.join(map(str, self.robots))} x {self.runs} runs (seeds {seed_of_run(self.first_run)}.."
+                f"{seed_of_run(self.first_run + self.runs - 1)}), fidelity {self.fidelity!r}"
+                + (f", overrides {dict(self.overrides)}" if self.overrides else ""))
+
+
+@dataclass(frozen=True)
+class Task:
+    """One run of a sweep (picklable: sent to worker processes)."""
+
+    controller: str
+    arena: str
+    n_robots: int
+    run: int
+    seed: int
+    fidelity: str
+    overrides: tuple[tuple[str, Any], ...]
+    controller_options: tuple[tuple[str, Any], ...]
+    code_version: str
+    env_version: str
+
+    @property
+    def key(self) -> RunKey:
+        return RunKey(self.controller, self.arena, self.n_robots, self.seed, self.code_version)
+
+    def label(self) -> str:
+        return f"{self.controller} {self.arena} N={self.n_robots} seed={self.seed}"
+
+
+def make_tasks(spec: SweepSpec) -> list[Task]:
+    """Every run of the grid, in grid order (controller, arena, robots, run)."""
+    tasks = []
+    overrides = tuple(sorted(spec.overrides.items()))
+    for c in spec.controllers:
+        opts = dict(spec.controller_options.get(c, {}))
+        for a in spec.arenas:
+            for n in spec.robots:
+                cfg = build_config(a, n, fidelity=spec.fidelity, overrides=spec.overrides)
+                version = code_version(cfg, fidelity=spec.fidelity, controller_options=opts)
+                env_v = env_version(cfg, fidelity=spec.fidelity)
+                for r in range(spec.first_run, spec.first_run + spec.runs):
+                    tasks.append(Task(c, a, n, r, seed_of_run(r), spec.fidelity, overrides,
+                                      tuple(sorted(opts.items())), version, env_v))
+    return tasks
+
+
+def _expected_cost(task: Task) -> float:
+    """A rough relative cost: expected steps (reference median, else half the budget) x per-step cost."""
+    cfg_max = dict(task.overrides).get("max_cycles", 10_000)
+    ref = reference_cell(task.arena, task.n_robots, task.controller)
+    steps = min(cfg_max, ref.median if ref is not None else cfg_max / 2)
+    return steps * (task.n_robots + 10)
+
+
+def run_task(task: Task) -> dict[str, Any]:
+    """Run one task and return its results record (executed in a worker)."""
+    from .base import make_controller
+    from .evaluate import run_episode
+
+    cfg = build_config(task.arena, task.n_robots, fidelity=task.fidelity, overrides=dict(task.overrides))
+    controller = make_controller(task.controller, **dict(task.controller_options))
+    res = run_episode(controller, cfg, task.seed)
+    return {
+        "controller": task.controller,
+        "arena": task.arena,
+        "n_robots": task.n_robots,
+        "run": task.run,
+        "seed": task.seed,
+        "code_version": task.code_version,
+        "env_version": task.env_version,
+        "fidelity": task.fidelity,
+        "overrides": dict(task.overrides),
+        "controller_options": dict(task.controller_options),
+        "connected": res.connected,
+        "time_to_connectivity": res.time_to_connectivity,
+        "max_cycles": cfg.max_cycles,
+        "steps": res.steps,
+        "distance_m": res.distance_m,
+        "collisions": res.collisions,
+        "wall_time_s": round(res.wall_time_s, 4),
+        "extra": res.extra,
+        "finished": _dt.datetime.now(_dt.timezone.utc).replace(microsecond=0).isoformat(),
+    }
+
+
+def _safe_run(task: Task) -> tuple[Task, dict[str, Any] | None, str | None]:
+    try:
+        return task, run_task(task), None
+    except Exception:  # noqa: BLE001 - reported by the parent with the task's label; the sweep goes on
+        return task, None, traceback.format_exc(limit=8)
+
+
+def _worker_init() -> None:
+    # Ctrl-C goes to the parent, which stops the pool; workers must not die with their own tracebacks first.
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    import swarm_relay_env  # noqa: F401  (warm the imports and numba's cache before the first task)
+
+
+@dataclass
+class SweepOutcome:
+    """What a sweep did."""
+
+    results_path: Path
+    total: int
+    skipped: int
+    completed: int = 0
+    failed: list[tuple[str, str]] = field(default_factory=list)
+    wall_time_s: float = 0.0
+    interrupted: bool = False
+
+    def describe(self) -> str:
+        s = (f"{self.completed} runs done, {self.skipped} already in {self.results_path}, {len(self.failed)} failed, "
+             f"{self.total} in the sweep; {self.wall_time_s:.1f} s")
+        if self.interrupted:
+            s += " (interrupted: rerun the same command to resume)"
+        return s
+
+
+Result = tuple[Task, "dict[str, Any] | None", "str | None"]
+
+
+def _iter_serial(tasks: Sequence[Task]) -> Iterator[Result]:
+    for t in tasks:
+        yield _safe_run(t)
+
+
+def _iter_pool(tasks: Sequence[Task], workers: int, start_method: str) -> Iterator[Result]:
+    import multiprocessing as mp
+
+    ctx = mp.get_context(start_method)
+    pool = ctx.Pool(workers, initializer=_worker_init)
+    try:
+        yield from pool.imap_unordered(_safe_run, tasks, chunksize=1)
+        pool.close()
+        pool.join()
+    finally:
+        pool.terminate()  # on an interrupt: stop the in-flight runs now (they are redone on resume)
+        pool.join()
+
+
+def _iter_ray(tasks: Sequence[Task], workers: int | None, address: str | None) -> Iterator[Result]:
+    try:
+        import ray
+    except ImportError:
+        raise SweepError('--backend ray needs Ray: pip install "swarm-relay[ray]" (or pip install ray)') from None
+    started = not ray.is_initialized()
+    if started:
+        kwargs: dict[str, Any] = {"include_dashboard": False, "log_to_driver": False}
+        if address is None:
+            kwargs["num_cpus"] = workers
+        ray.init(address=address, **kwargs)
+    remote = ray.remote(num_cpus=1)(_safe_run)
+    try:
+        pending = [remote.remote(t) for t in tasks]
+        while pending:
+            done, pending = ray.wait(pending, num_returns=1)
+            yield ray.get(done[0])
+    finally:
+        if started:
+            ray.shutdown()
+
+
+def run_sweep(
+    spec: SweepSpec,
+    results_path: str | os.PathLike[str],
+    *,
+    workers: int | None = None,
+    backend: str = "process",
+    address: str | None = None,
+    progress: bool = True,
+    start_method: str = "spawn",
+    on_record: Callable[[dict[str, Any]], None] | None = None,
+) -> SweepOutcome:
+    """Run every run of ``spec`` that ``results_path`` does not hold yet; append each as it finishes.
+
+    Args:
+        workers: worker processes (default: all cores); 1 runs in this process. With Ray: CPUs of a local instance.
+        backend: 'process' (a multiprocessing pool) or 'ray' (``address`` of a cluster; None starts a local one).
+        progress: show a tqdm progress bar with an ETA (on stderr).
+        on_record: called with each new record after it is stored.
+
+    Raises:
+        SweepError: some runs failed (the others are stored) or the backend is unavailable.
+        KeyboardInterrupt: after the stored runs are safe (the outcome is lost; rerun to resume).
+    """
+    if backend not in ("process", "ray"):
+        raise ValueError(f"backend {backend!r} is unknown: allowed values are 'process', 'ray'")
+    if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int) or workers < 1):
+        raise ValueError(f"workers must be an integer >= 1, got {workers!r}")
+    if address is not None and backend != "ray":
+        raise ValueError("an address is only used with backend='ray'")
+    tasks = make_tasks(spec)
+    t0 = time.perf_counter()
+    with ResultsStore(results_path) as store:
+        pending = [t for t in tasks if t.key not in store]
+        outcome = SweepOutcome(Path(results_path), total=len(tasks), skipped=len(tasks) - len(pending))
+        pending.sort(key=_expected_cost, reverse=True)
+        n_workers = workers if workers is not None else default_workers()
+        if not pending:
+            results: Iterable[Result] = ()
+        elif backend == "ray":
+            results = _iter_ray(pending, workers, address)
+        elif n_workers == 1 or len(pending) == 1:
+            results = _iter_serial(pending)
+        else:
+            results = _iter_pool(pending, min(n_workers, len(pending)), start_method)
+        bar = _progress_bar(len(pending), outcome.skipped, enabled=progress and bool(pending))
+        try:
+            for task, record, error in results:
+                if record is None:
+                    outcome.failed.append((task.label(), error or "unknown error"))
+                else:
+                    store.append(record)
+                    outcome.completed += 1
+                    if on_record is not None:
+                        on_record(record)
+                if bar is not None:
+                    bar.update(1)
+                    if outcome.failed:
+                        bar.set_postfix_str(f"{len(outcome.failed)} failed", refresh=False)
+        except KeyboardInterrupt:
+            outcome.interrupted = True
+            raise
+        finally:
+            if bar is not None:
+                bar.close()
+            close = getattr(results, "close", None)
+            if close is not None:
+                close()  # stops the pool / Ray at once on an interrupt
+            outcome.wall_time_s = time.perf_counter() - t0
+    if outcome.failed:
+        first_label, first_error = outcome.failed[0]
+        raise SweepError(
+            f"{len(outcome.failed)} of {len(pending)} runs failed ({outcome.completed} stored in {results_path}); "
+            f"first failure, {first_label}:\n{first_error}"
+        )
+    return outcome
+
+
+def _progress_bar(total: int, skipped: int, *, enabled: bool):
+    if not enabled:
+        return None
+    try:
+        from tqdm.auto import tqdm
+    except ImportError:  # pragma: no cover - tqdm is in the experiments extra
+        return None
+    return tqdm(total=total, unit="run", desc="sweep", dynamic_ncols=True, smoothing=0.05,
+                postfix=f"{skipped} already done" if skipped else None)
+
+
+# ---------------------------------------------------------------------------------------------------- TOML files
+_TOML_KEYS = {"controllers", "arenas", "robots", "runs", "first_run", "fidelity", "env", "controller", "workers",
+              "results", "backend", "address"}
+
+
+def load_sweep_toml(path: str | os.PathLike[str]) -> dict[str, Any]:
+    """Read a sweep file; returns SweepSpec keyword arguments plus 'workers', 'results', 'backend', 'address'.
+
+    Example::
+
+        controllers = ["home-route"]
+        arenas = ["2x5"]
+        robots = [10, 20]
+        runs = 5
+        fidelity = "reference"
+        [env]                   # RelayConfig overrides
+        max_cycles = 5000
+        [controller.home-route] # options of one controller
+        pick_interval_steps = 100
+    """
+    try:
+        import tomllib
+    except ModuleNotFoundError:  # pragma: no cover - Python 3.10
+        try:
+            import tomli as tomllib  # type: ignore[no-redef]
+        except ModuleNotFoundError:
+            raise SweepError("reading TOML on Python 3.10 needs tomli: pip install tomli") from None
+    p = Path(path)
+    try:
+        data = tomllib.loads(p.read_text())
+    except tomllib.TOMLDecodeError as exc:
+        raise ValueError(f"{p}: not valid TOML: {exc}") from None
+    unknown = sorted(set(data) - _TOML_KEYS)
+    if unknown:
+        raise ValueError(f"{p}: unknown key(s) {', '.join(unknown)}: allowed are {', '.join(sorted(_TOML_KEYS))}")
+    out: dict[str, Any] = {k: data[k] for k in ("controllers", "arenas", "robots", "runs", "first_run", "fidelity",
+                                                 "workers", "results", "backend", "address") if k in data}
+    if "env" in data:
+        if not isinstance(data["env"], dict):
+            raise ValueError(f"{p}: [env] must be a table of RelayConfig fields")
+        out["overrides"] = dict(data["env"])
+    if "controller" in data:
+        if not isinstance(data["controller"], dict) or not all(isinstance(v, dict) for v in data["controller"].values()):
+            raise ValueError(f"{p}: [controller.NAME] must be tables of controller options")
+        out["controller_options"] = dict(data["controller"])
+    return out

@@ -1,0 +1,109 @@
+"""The report against a small example computed by hand."""
+
+from __future__ import annotations
+
+import csv
+import math
+from pathlib import Path
+
+import pytest
+
+from baselines.reference import REFERENCE_TIME, reference_cell, seed_of_run
+from baselines.report import bounds, fidelity_rows, render_markdown, summarise, welch_tests, write_report
+
+from .conftest import record, write_results
+
+RW_TIMES = [100, 200, 300, 400]
+HR_TIMES = [200, 400, 600, 10_000]  # the last never connected (censored at the budget)
+
+
+def _example() -> list[dict]:
+    recs = [record("random-walk", "2x5", 10, 2 + i, t, distance=10.0 * (i + 1)) for i, t in enumerate(RW_TIMES)]
+    recs += [record("home-route", "2x5", 10, 2 + i, t, connected=t < 10_000, distance=5.0)
+             for i, t in enumerate(HR_TIMES)]
+    return recs
+
+
+def test_summary_statistics_by_hand() -> None:
+    rw, hr = summarise(_example())  # report order: random walk first
+    assert (rw.controller, hr.controller) == ("random-walk", "home-route")
+    # random walk: sorted 100 200 300 400 -> median 250; Q1 at position 0.75: 100 + 0.75 * 100 = 175; Q3 325
+    assert (rw.time_median, rw.time_q1, rw.time_q3, rw.time_mean) == (250, 175, 325, 250)
+    assert (rw.connected, rw.runs, rw.success_rate) == (4, 4, 1.0)
+    assert (rw.distance_median, rw.distance_mean) == (25.0, 25.0)
+    # pre-programmed: 200 400 600 10000 -> median 500; Q1 200 + 0.75 * 200 = 350; Q3 600 + 0.25 * 9400 = 2950
+    assert (hr.time_median, hr.time_q1, hr.time_q3, hr.time_mean) == (500, 350, 2950, 2800)
+    assert (hr.connected, hr.success_rate) == (3, 0.75)
+
+
+def test_welch_t_tests_by_hand() -> None:
+    time_t, dist_t = welch_tests(_example())
+    # time: var_a = 50000 / 3, var_b = 69.2e6 / 3; se^2 = var_a / 4 + var_b / 4 = 5,770,833.3
+    se2 = 50_000 / 3 / 4 + 69.2e6 / 3 / 4
+    assert time_t.metric == "time" and (time_t.a, time_t.b) == ("random-walk", "home-route")
+    assert time_t.t == pytest.approx((250 - 2800) / math.sqrt(se2))  # -1.0615
+    assert time_t.t == pytest.approx(-1.0615, abs=1e-4)
+    df = se2**2 / ((50_000 / 3 / 4) ** 2 / 3 + (69.2e6 / 3 / 4) ** 2 / 3)
+    assert time_t.df == pytest.approx(df) and time_t.df == pytest.approx(3.0043, abs=1e-4)
+    from scipy import stats
+
+    assert time_t.p == pytest.approx(2 * stats.t.sf(abs(time_t.t), df))
+    # distance: b has zero variance, so se^2 = var_a / 4 = 41.667, t = 20 / 6.455 = 3.0984, df = 3 exactly
+    assert dist_t.t == pytest.approx(20 / math.sqrt(500 / 3 / 4)) and dist_t.df == pytest.approx(3.0)
+
+
+def test_markdown_tables_show_ours_the_reference_bounds_and_tests() -> None:
+    text = render_markdown(_example())
+    assert "| random walk | 4 | 4/4 (100 %) | 250 [175, 325] | 250 | 7384 [4671, 10000] | 20/30 |" in text
+    assert "| pre-programmed | 4 | 3/4 (75 %) | 500 [350, 2950] | 2800 | 3377 [2608, 5628] | 30/30 |" in text
+    assert "| time | random walk | pre-programmed | 250 | 2800 | -1.062 | 3.0 |" in text
+    assert "| 2x5 | 10 | 250 [175, 325], 4/4 | 7384 [4671, 10000], 20/30 | 500 [350, 2950], 3/4 |" in text
+    assert "at least 5 relays" in text and "kinematic floor 220 steps" in text
+    # ratio of medians: 250 / 7384 = 0.03 (outside 1.5x), 500 / 3377 = 0.15
+    assert "| 2x5 | 10 | random walk | 250 | 7384 | 0.03 | **no** |" in text
+    assert "0 of 2 cells within a factor 1.5" in text
+
+
+def test_fidelity_rows_and_bounds() -> None:
+    rows = fidelity_rows(summarise(_example()))
+    assert [r["within"] for r in rows] == [False, False]
+    assert bounds("2x5", 10) == (5, 220) and bounds("4x4", 20) == (5, 233)
+
+
+def test_reference_data_is_spec_section_6() -> None:
+    assert len(REFERENCE_TIME) == 18
+    cell = reference_cell("4x4", 10, "random-walk")
+    assert cell is not None and (cell.median, cell.connected) == (10000, 1)
+    assert reference_cell("4x4", 12, "random-walk") is None
+    assert seed_of_run(0) == 2 and seed_of_run(29) == 31
+    with pytest.raises(ValueError, match="non-negative"):
+        seed_of_run(-1)
+
+
+def test_write_report_files(tmp_path: Path) -> None:
+    path = write_results(tmp_path / "r.jsonl", _example())
+    files = write_report([path], tmp_path / "out")
+    assert files.markdown.read_text() == files.text
+    names = sorted(f.name for f in files.figures)
+    assert names == ["distance_2x5.png", "distance_2x5.svg", "time_2x5.png", "time_2x5.svg"]
+    assert all(f.stat().st_size > 1000 for f in files.figures)
+    assert files.figures[0].read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    rows = list(csv.DictReader(files.summary_csv.read_text().splitlines()))
+    assert [(r["controller"], float(r["time_median"]), r["ref_median"]) for r in rows] == [
+        ("random-walk", 250.0, "7384"), ("home-route", 500.0, "3377")]
+    welch = list(csv.DictReader(files.welch_csv.read_text().splitlines()))
+    assert [w["metric"] for w in welch] == ["time", "distance"]
+
+
+def test_variants_are_reported_apart() -> None:
+    recs = _example() + [dict(r, fidelity="reference", code_version="0.0.0+ref", env_version="0.0.0+ref")
+                         for r in _example()]
+    text = render_markdown(recs)
+    assert "## Fidelity mode `default`" in text and "## Fidelity mode `reference`" in text
+    assert len(summarise(recs)) == 4
+
+
+def test_empty_results_are_refused(tmp_path: Path) -> None:
+    path = write_results(tmp_path / "r.jsonl", [])
+    with pytest.raises(ValueError, match="no runs to report"):
+        write_report([path], tmp_path / "out")

@@ -1,0 +1,189 @@
+"""Sweeps: the grid, resume after an interruption (in-process and a killed process pool), failures, TOML, Ray."""
+
+from __future__ import annotations
+
+import importlib.util
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+import baselines.sweep as sweep_mod
+from baselines.results import RunKey, read_results
+from baselines.sweep import SweepError, SweepSpec, load_sweep_toml, make_tasks, run_sweep
+
+REPO = Path(__file__).resolve().parents[2]
+
+
+def _comparable(records: list[dict]) -> dict[RunKey, tuple]:
+    return {RunKey.of(r): (r["time_to_connectivity"], r["distance_m"], r["collisions"], r["steps"]) for r in records}
+
+
+def test_default_spec_is_the_papers_protocol_for_the_heuristics() -> None:
+    spec = SweepSpec()
+    tasks = make_tasks(spec)
+    assert spec.n_runs == len(tasks) == 2 * 2 * 3 * 30
+    assert {t.controller for t in tasks} == {"random-walk", "home-route"}
+    assert {(t.arena, t.n_robots) for t in tasks} == {(a, n) for a in ("2x5", "4x4") for n in (10, 15, 20)}
+    assert sorted({t.seed for t in tasks}) == list(range(2, 32))  # run r uses seed r + 2
+    assert len({t.key for t in tasks}) == len(tasks)
+    assert len({t.code_version for t in tasks}) == 1
+
+
+@pytest.mark.parametrize(("kwargs", "message"), [
+    ({"controllers": ("nope",)}, "unknown controller 'nope'"),
+    ({"arenas": ("3x3",)}, "arena '3x3' is unknown"),
+    ({"robots": (0,)}, "must be >= 1"),
+    ({"runs": 0}, "runs must be an integer >= 1"),
+    ({"fidelity": "exactish"}, "fidelity mode 'exactish' is unknown"),
+    ({"overrides": {"n_robots": 3}}, "n_robots cannot be overridden"),
+    ({"overrides": {"max_cycle": 3}}, "did you mean 'max_cycles'"),
+    ({"controller_options": {"odneat": {}}}, "not in the sweep's controllers"),
+])
+def test_bad_specs_raise_clearly(kwargs: dict, message: str) -> None:
+    with pytest.raises((ValueError, TypeError), match=message):
+        SweepSpec(**kwargs)
+
+
+def test_serial_sweep_then_rerun_skips_everything(tmp_path: Path, tiny_overrides: dict) -> None:
+    spec = SweepSpec(arenas=("2x5",), robots=(5, 8), runs=2, overrides=tiny_overrides)
+    out = tmp_path / "r.jsonl"
+    first = run_sweep(spec, out, workers=1, progress=False)
+    assert (first.completed, first.skipped) == (8, 0)
+    again = run_sweep(spec, out, workers=1, progress=False)
+    assert (again.completed, again.skipped) == (0, 8)
+    recs = read_results(out).records
+    assert len(recs) == 8 and all(r["max_cycles"] == 40 for r in recs)
+    bigger = run_sweep(SweepSpec(arenas=("2x5",), robots=(5, 8), runs=3, overrides=tiny_overrides), out, workers=1,
+                       progress=False)
+    assert (bigger.completed, bigger.skipped) == (4, 8)
+
+
+def test_interrupted_sweep_resumes_with_nothing_lost_or_duplicated(tmp_path: Path, tiny_overrides: dict,
+                                                                  monkeypatch: pytest.MonkeyPatch) -> None:
+    spec = SweepSpec(arenas=("2x5", "4x4"), robots=(4,), runs=3, overrides=tiny_overrides)
+    out = tmp_path / "r.jsonl"
+    real = sweep_mod.run_task
+    calls = {"n": 0}
+
+    def flaky(task):
+        calls["n"] += 1
+        if calls["n"] == 6:
+            raise KeyboardInterrupt  # Ctrl-C in the middle of the sixth run
+        return real(task)
+
+    monkeypatch.setattr(sweep_mod, "run_task", flaky)
+    with pytest.raises(KeyboardInterrupt):
+        run_sweep(spec, out, workers=1, progress=False)
+    before = out.read_text().splitlines()
+    assert len(before) == 1 + 5
+    monkeypatch.setattr(sweep_mod, "run_task", real)
+    outcome = run_sweep(spec, out, workers=1, progress=False)
+    assert (outcome.completed, outcome.skipped) == (7, 5)
+    after = out.read_text().splitlines()
+    assert after[: len(before)] == before  # stored runs untouched
+    keys = [RunKey.of(r) for r in read_results(out).records]
+    assert len(keys) == len(set(keys)) == spec.n_runs
+    assert set(keys) == {t.key for t in make_tasks(spec)}
+
+
+def test_failed_runs_are_reported_and_the_rest_stored(tmp_path: Path, tiny_overrides: dict,
+                                                      monkeypatch: pytest.MonkeyPatch) -> None:
+    real = sweep_mod.run_task
+
+    def broken(task):
+        if task.seed == 3:
+            raise ValueError("boom")
+        return real(task)
+
+    monkeypatch.setattr(sweep_mod, "run_task", broken)
+    spec = SweepSpec(controllers=("home-route",), arenas=("2x5",), robots=(4,), runs=3, overrides=tiny_overrides)
+    with pytest.raises(SweepError, match=r"(?s)1 of 3 runs failed .*home-route 2x5 N=4 seed=3.*ValueError: boom"):
+        run_sweep(spec, tmp_path / "r.jsonl", workers=1, progress=False)
+    assert sorted(r["seed"] for r in read_results(tmp_path / "r.jsonl").records) == [2, 4]
+
+
+def test_killed_process_pool_sweep_resumes_and_matches_a_serial_sweep(tmp_path: Path) -> None:
+    """SIGKILL a real ``swarm-relay sweep`` with 2 workers mid-way, add a half-written line, resume, compare."""
+    out = tmp_path / "pool.jsonl"
+    args = ["--controllers", "home-route", "--arenas", "2x5", "--robots", "10", "--runs", "6",
+            "--set", "max_cycles=800", "--no-progress"]
+    cmd = [sys.executable, "-m", "baselines.cli", "sweep", *args, "--workers", "2", "--results", str(out)]
+    log = tmp_path / "sweep.log"
+    with log.open("wb") as err:
+        proc = subprocess.Popen(cmd, cwd=REPO, stdout=subprocess.DEVNULL, stderr=err, start_new_session=True)
+        deadline = time.monotonic() + 60
+        try:
+            while time.monotonic() < deadline and proc.poll() is None:
+                if out.exists() and len(out.read_bytes().splitlines()) >= 3:  # header + 2 runs
+                    break
+                time.sleep(0.05)
+        finally:
+            if proc.poll() is None:
+                os.killpg(proc.pid, signal.SIGKILL)  # the parent and its workers, at once
+            proc.wait(10)
+    stored = read_results(out).records
+    assert len(stored) >= 2, log.read_text()
+    if len(stored) < 6:
+        with out.open("ab") as fh:  # as if the kill had landed in the middle of a write
+            fh.write(b'{"controller": "home-route", "arena": "2x5", "n_ro')
+    spec = SweepSpec(controllers=("home-route",), arenas=("2x5",), robots=(10,), runs=6,
+                     overrides={"max_cycles": 800})
+    with pytest.warns() if len(stored) < 6 else _nullcontext():
+        resumed = run_sweep(spec, out, workers=1, progress=False)
+    assert resumed.completed + resumed.skipped == 6 and resumed.skipped == len(stored)
+    pool = read_results(out).records
+    assert len(pool) == 6 and len({RunKey.of(r) for r in pool}) == 6
+    serial = tmp_path / "serial.jsonl"
+    run_sweep(spec, serial, workers=1, progress=False)
+    assert _comparable(pool) == _comparable(read_results(serial).records)
+
+
+class _nullcontext:
+    def __enter__(self) -> None:
+        return None
+
+    def __exit__(self, *exc: object) -> None:
+        return None
+
+
+def test_toml_sweep_file(tmp_path: Path) -> None:
+    path = tmp_path / "s.toml"
+    path.write_text('controllers = ["home-route"]\narenas = ["2x5"]\nrobots = [10, 20]\nruns = 5\n'
+                    'fidelity = "reference-walls"\nworkers = 2\n[env]\nmax_cycles = 5000\n'
+                    '[controller.home-route]\npick_interval_steps = 50\n')
+    kw = load_sweep_toml(path)
+    assert kw.pop("workers") == 2
+    spec = SweepSpec(**kw)
+    assert spec.robots == (10, 20) and spec.overrides == {"max_cycles": 5000}
+    assert spec.controller_options == {"home-route": {"pick_interval_steps": 50}}
+    path.write_text("controlers = ['home-route']\n")
+    with pytest.raises(ValueError, match=r"unknown key\(s\) controlers"):
+        load_sweep_toml(path)
+    path.write_text("runs = [\n")
+    with pytest.raises(ValueError, match="not valid TOML"):
+        load_sweep_toml(path)
+
+
+@pytest.mark.skipif(importlib.util.find_spec("ray") is None, reason="ray is not installed (pip install ray)")
+@pytest.mark.filterwarnings("ignore::DeprecationWarning", "ignore::FutureWarning", "ignore::ResourceWarning")
+def test_ray_backend_on_a_local_instance(tmp_path: Path, tiny_overrides: dict) -> None:
+    spec = SweepSpec(controllers=("random-walk",), arenas=("2x5",), robots=(4,), runs=2, overrides=tiny_overrides)
+    out = tmp_path / "ray.jsonl"
+    outcome = run_sweep(spec, out, backend="ray", workers=1, progress=False)
+    assert outcome.completed == 2
+    serial = tmp_path / "serial.jsonl"
+    run_sweep(spec, serial, workers=1, progress=False)
+    assert _comparable(read_results(out).records) == _comparable(read_results(serial).records)
+
+
+def test_ray_backend_without_ray_says_how_to_install(tmp_path: Path, tiny_overrides: dict,
+                                                      monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setitem(sys.modules, "ray", None)  # import ray -> ImportError
+    spec = SweepSpec(controllers=("random-walk",), arenas=("2x5",), robots=(4,), runs=1, overrides=tiny_overrides)
+    with pytest.raises(SweepError, match=r"pip install \"swarm-relay\[ray\]\""):
+        run_sweep(spec, tmp_path / "r.jsonl", backend="ray", progress=False)
