@@ -1,0 +1,334 @@
+"""odNEAT for the connectivity task, the paper's third arm (SPEC.md 4, ODNEAT.md top table).
+
+Every robot runs its own odNEAT learner (:class:`odneat.OdneatSwarm` holds them all, one compiled call per step for
+the whole group). A robot's network sees the robot's **7 IR readings** (observation columns
+``swarm_relay_env.observations.IR_NAMES``, in [0, 1]) and drives its **2 wheels**: an output o in [0, 1] becomes the
+wheel fraction ``2 o - 1`` (ours; with ``reference_output_mapping=True``, the reference's ``0.8 o - 0.6`` m/s clamped
+to +-0.2 m/s, divided by the robot's top speed). Genomes travel over the env's broadcast channel (``env.broadcast``,
+range ``broadcast_range_m``, unlimited by default as in the reference): every 10 steps a robot sends its active
+genome (a :class:`odneat.GenomeMessage`) with probability species score / sum of scores.
+
+One step of robot i, with the flags of its own ``infos`` entry (what its radio told it after the last step):
+
+1. **Energy of the last step** (SPEC.md 4), for the controller that chose the last action: on the longest home
+   route and in optimal range -> ``energy := 1``; else collided during the last step -> ``energy := 0``; else
+   ``energy -= 0.001``; clamped to [1e-5, 1000]. Then the learner's end of cycle (:mod:`odneat.learner`): received
+   genomes, age, replacement when ``energy <= 1e-5`` and ``age >= 500``, fitness sample, maybe a broadcast.
+2. **Act**: the active network steps once on the IR readings. If the robot is on the longest home route and in
+   optimal range, its motors are forced to stand still (the network's output is overridden).
+
+So the energy of the stand-still state and the override come from the same flags; a new controller starts at
+energy 0.01; messages returned in step t are broadcast before the env step and processed in step t + 1.
+
+Motor noise: the reference multiplied neural controllers' wheel speeds by ``1 + N(0, 0.05)``. Here that is the
+env's ``motor_noise_sd`` (one knob for all robots, default 0); the odNEAT arm of our protocol keeps the default 0 so
+that all three arms run the same env and are compared within one results variant (docs/odneat.md says how much
+the noise matters).
+
+``save_networks=DIR`` writes every robot's network at the start and at the end of the episode (the paper's two
+network figures): ``robot_03_start.dot`` / ``.json`` / ``.png`` and ``robot_03_end.*``, plus ``networks.json``
+(per robot and moment: genome id, hidden nodes, links, fitness, energy, file names). The JSON files are odNEAT
+genome files (:func:`odneat.load_genome` reads them); the pictures come from :func:`odneat.viz.render` (Graphviz,
+else matplotlib) and are skipped with one warning when neither is installed.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import difflib
+import json
+import math
+import os
+import warnings
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from odneat import (
+    REFERENCE,
+    DependencyNotInstalled,
+    GenomeMessage,
+    OdneatConfig,
+    OdneatSwarm,
+    outputs_to_wheel_speeds,
+    render,
+    save_genome,
+    to_dot,
+)
+from odneat.network import REFERENCE_WHEEL_LIMIT_MPS
+from swarm_relay_env.observations import IR_NAMES
+
+from .base import CONTROLLER_SPAWN_KEY, Action, SwarmController
+
+__all__ = [
+    "COLLISION_ENERGY",
+    "ENERGY_DECAY",
+    "N_INPUTS",
+    "N_OUTPUTS",
+    "PRESETS",
+    "STAND_STILL_ENERGY",
+    "OdneatController",
+]
+
+#: Network inputs: the 7 IR readings (observation columns 0-6 in both observation modes).
+N_INPUTS = len(IR_NAMES)
+#: Network outputs: left and right wheel.
+N_OUTPUTS = 2
+#: Energy of a robot on the longest home route and in optimal range (SPEC.md 4).
+STAND_STILL_ENERGY = 1.0
+#: Energy after a collision (SPEC.md 4).
+COLLISION_ENERGY = 0.0
+#: Energy lost per step otherwise (SPEC.md 4).
+ENERGY_DECAY = 0.001
+
+_CONFIG_FIELDS = tuple(f.name for f in dataclasses.fields(OdneatConfig))
+
+
+#: Named configurations for ``config="NAME"`` (sweep files and the CLI cannot build an OdneatConfig).
+PRESETS: dict[str, OdneatConfig] = {"default": OdneatConfig(), "reference": REFERENCE}
+
+
+def _build_config(config: OdneatConfig | str | None, overrides: Mapping[str, Any]) -> OdneatConfig:
+    if isinstance(config, str):
+        if config not in PRESETS:
+            raise ValueError(f"config={config!r} is unknown: allowed names are {', '.join(map(repr, PRESETS))}")
+        config = PRESETS[config]
+    if config is not None and not isinstance(config, OdneatConfig):
+        raise TypeError(f"config must be an odneat.OdneatConfig, a preset name or None, got {type(config).__name__}")
+    unknown = sorted(set(overrides) - set(_CONFIG_FIELDS))
+    if unknown:
+        hints = []
+        for u in unknown:
+            close = difflib.get_close_matches(u, _CONFIG_FIELDS, n=2)
+            hints.append(repr(u) + (f" (did you mean {' or '.join(map(repr, close))}?)" if close else ""))
+        raise TypeError(
+            f"OdneatController got unknown option(s) {', '.join(hints)}: allowed are config, save_networks, "
+            f"render_networks and the OdneatConfig fields {', '.join(_CONFIG_FIELDS)}"
+        )
+    base = config if config is not None else OdneatConfig()
+    return dataclasses.replace(base, **overrides) if overrides else base
+
+
+class OdneatController(SwarmController):
+    """odNEAT on every robot, genomes exchanged over the env channel (see the module docstring).
+
+    Args:
+        config: the odNEAT parameters (default :class:`odneat.OdneatConfig`, the project's decision table), or a
+            name in :data:`PRESETS` ("reference": :data:`odneat.REFERENCE`, the reference code's quirks).
+        save_networks: a directory; every robot's network is written there at the start and end of each episode.
+        render_networks: with ``save_networks``, also draw PNG pictures (default True).
+        **overrides: :class:`odneat.OdneatConfig` fields replacing those of ``config`` (e.g. ``p_crossover=0.25``).
+    """
+
+    name = "odneat"
+    uses_channel = True
+
+    def __init__(
+        self,
+        config: OdneatConfig | str | None = None,
+        save_networks: str | os.PathLike[str] | None = None,
+        *,
+        render_networks: bool = True,
+        **overrides: Any,
+    ) -> None:
+        self.config = _build_config(config, overrides)
+        if save_networks is not None and not isinstance(save_networks, (str, os.PathLike)):
+            raise TypeError(f"save_networks must be a directory path or None, got {type(save_networks).__name__}")
+        self.save_networks = None if save_networks is None else Path(save_networks)
+        if not isinstance(render_networks, bool):
+            raise TypeError(f"render_networks must be True or False, got {render_networks!r}")
+        self.render_networks = render_networks
+        self.swarm: OdneatSwarm | None = None
+        self._agents: list[str] = []
+        self._outbox: dict[str, GenomeMessage] = {}
+        self._started = False
+        self._gain = 1.0
+        self._offset = -1.0
+        self._speed_scale = 1.0
+        self._clip = False
+        self._hold_steps = 0
+        self._foreign = 0
+        self._saved: dict[str, list[dict[str, Any]]] = {}
+        self._warned_render = False
+
+    # ------------------------------------------------------------------ protocol
+    def reset(self, agents: Sequence[str], seed: int | None, env_config: Any = None) -> None:
+        """Fresh learners for ``agents`` (robot ids 0 .. N-1 in this order), seeded from the episode ``seed``."""
+        agents = list(agents)
+        if not agents:
+            raise ValueError("OdneatController.reset needs at least one agent")
+        # The same streams as baselines.base.robot_seed_sequences(seed, N): independent of the env's own.
+        root = np.random.SeedSequence(seed, spawn_key=(CONTROLLER_SPAWN_KEY,))
+        self.swarm = OdneatSwarm(len(agents), N_INPUTS, N_OUTPUTS, self.config, root)
+        self._agents = agents
+        self._outbox = {}
+        self._started = False
+        self._hold_steps = 0
+        self._foreign = 0
+        self._saved = {}
+        vmax = getattr(env_config, "max_wheel_speed_mps", None)
+        vmax = float(vmax) if vmax is not None else self.config.max_wheel_speed_mps
+        if not (math.isfinite(vmax) and vmax > 0.0):
+            raise ValueError(f"env_config.max_wheel_speed_mps must be a positive number, got {vmax!r}")
+        # ours: wheel fraction = (2 o - 1) * v_net / v_robot, exactly 2 o - 1 when both are 0.2 m/s
+        ratio = self.config.max_wheel_speed_mps / vmax
+        self._gain, self._offset = 2.0 * ratio, -ratio
+        self._speed_scale = 1.0 / vmax
+        # outputs lie in [0, 1]: the fractions can leave [-1, 1] only when the network's top speed exceeds the robot's
+        top = REFERENCE_WHEEL_LIMIT_MPS if self.config.reference_output_mapping else self.config.max_wheel_speed_mps
+        self._clip = top > vmax
+        if self.save_networks is not None:
+            self._write_networks("start")
+
+    def act(self, observations: Mapping[str, NDArray[np.float32]], infos: Mapping[str, dict]) -> dict[str, Action]:
+        if self.swarm is None:  # used as a bare policy without reset(): start a fresh, unseeded episode
+            self.reset(list(observations), None)
+        swarm = self.swarm
+        assert swarm is not None
+        agents = self._agents
+        n = len(agents)
+        if len(observations) != n:
+            self._check_agents(observations)
+        energy: list[float] = []  # SPEC.md 4, per robot: the new energy, or a delta where is_delta
+        is_delta: list[bool] = []
+        held: list[int] = []  # robots whose motors the stand-still rule overrides this step
+        rows: list[NDArray[np.float32]] = []
+        boxes: list[list[GenomeMessage]] | None = None
+        try:
+            for i, a in enumerate(agents):
+                info = infos[a]
+                rows.append(observations[a])
+                if info["on_longest_home_route"] and info["in_optimal_range"]:
+                    held.append(i)
+                    energy.append(STAND_STILL_ENERGY)
+                    is_delta.append(False)
+                elif info["collided"]:
+                    energy.append(COLLISION_ENERGY)
+                    is_delta.append(False)
+                else:
+                    energy.append(-ENERGY_DECAY)
+                    is_delta.append(True)
+                inbox = info["inbox"]
+                if inbox:
+                    if boxes is None:
+                        boxes = [[] for _ in range(n)]
+                    box = boxes[i]
+                    for _sender, payload in inbox:
+                        if type(payload) is GenomeMessage:
+                            box.append(payload)
+                        else:  # another protocol's packet on the shared channel: not ours to read
+                            self._foreign += 1
+        except KeyError:
+            self._check_agents(observations)
+            raise
+        # 1. finish the last cycle: its energy, received genomes, replacement, broadcast
+        outbox: dict[str, GenomeMessage] = {}
+        if self._started:
+            sent = swarm.end_step_all(np.array(energy), boxes, is_delta=np.array(is_delta, dtype=np.bool_))
+            for i, msg in enumerate(sent):
+                if msg is not None:
+                    outbox[agents[i]] = msg
+        self._outbox = outbox
+        self._started = True
+        # 2. act: every network steps once on its IR readings; the stand-still rule overrides the motors
+        out = swarm.act_all(np.array(rows, dtype=np.float64)[:, :N_INPUTS])
+        if self.config.reference_output_mapping:
+            wheels = outputs_to_wheel_speeds(out, self.config) * self._speed_scale
+        else:
+            wheels = out * self._gain + self._offset
+        if self._clip:
+            np.clip(wheels, -1.0, 1.0, out=wheels)
+        acts = wheels.astype(np.float32)
+        if held:
+            acts[held] = 0.0
+            self._hold_steps += len(held)
+        return dict(zip(agents, acts))
+
+    def _check_agents(self, observations: Mapping[str, Any]) -> None:
+        agents = self._agents
+        missing = [a for a in agents if a not in observations]
+        extra = [a for a in observations if a not in agents]
+        if missing or extra:
+            raise KeyError(
+                f"OdneatController needs an observation (and an infos entry) for exactly the agents given to "
+                f"reset(): missing {missing[:5]}, unknown {extra[:5]}"
+            )
+
+    def outgoing(self) -> dict[str, GenomeMessage]:
+        """The genomes broadcast this step: ``{agent: GenomeMessage}``."""
+        return dict(self._outbox)
+
+    def on_episode_end(self) -> None:
+        """Write the final networks (with ``save_networks``)."""
+        if self.save_networks is not None and self.swarm is not None:
+            self._write_networks("end")
+
+    def summary(self) -> dict[str, Any]:
+        """Totals over robots (controllers generated, genomes received / accepted, ...) and the final networks."""
+        if self.swarm is None:
+            return {}
+        stats = self.swarm.stats()
+        hidden = [int(s["hidden_nodes"]) for s in stats]
+        links = [int(s["links"]) for s in stats]
+
+        def total(key: str) -> int:
+            return int(sum(int(s[key]) for s in stats))
+
+        out: dict[str, Any] = {
+            "controllers_generated": total("controllers_generated"),
+            "replacements": total("replacements"),
+            "broadcasts": total("broadcasts"),
+            "genomes_received": total("genomes_received"),
+            "genomes_accepted": total("genomes_accepted"),
+            "genomes_known": total("genomes_known"),
+            "genomes_rejected_tabu": total("genomes_rejected_tabu"),
+            "genomes_dropped_duplicate": total("genomes_dropped_duplicate"),
+            "hidden_nodes_end": int(sum(hidden)),
+            "hidden_nodes_max_end": int(max(hidden)),
+            "robots_with_hidden_nodes_end": int(sum(h > 0 for h in hidden)),
+            "links_end": int(sum(links)),
+            "links_mean_end": round(float(np.mean(links)), 3),
+            "hidden_nodes_per_robot_end": hidden,
+            "links_per_robot_end": links,
+            "mean_energy_end": round(float(np.mean([s["energy"] for s in stats])), 6),
+            "stand_still_robot_steps": int(self._hold_steps),
+        }
+        if self._foreign:
+            out["foreign_messages_ignored"] = int(self._foreign)
+        if self.save_networks is not None:
+            out["networks_dir"] = str(self.save_networks)
+        return out
+
+    # ------------------------------------------------------------------ network files
+    def _write_networks(self, moment: str) -> None:
+        swarm = self.swarm
+        assert swarm is not None and self.save_networks is not None
+        d = self.save_networks
+        d.mkdir(parents=True, exist_ok=True)
+        width = max(2, len(str(len(self._agents) - 1)))
+        rows = []
+        for i, learner in enumerate(swarm.learners):
+            ind = learner.active_individual
+            g = ind.genome
+            stem = f"robot_{i:0{width}d}_{moment}"
+            title = f"robot {i} ({self._agents[i]}), {moment}: genome {g.genome_id}"
+            (d / f"{stem}.dot").write_text(to_dot(g, title=title), encoding="utf-8")
+            save_genome(g, d / f"{stem}.json")
+            files = [f"{stem}.dot", f"{stem}.json"]
+            if self.render_networks and not self._warned_render:
+                try:
+                    render(g, d / f"{stem}.png", title=title)
+                    files.append(f"{stem}.png")
+                except DependencyNotInstalled as exc:
+                    self._warned_render = True
+                    warnings.warn(f"network pictures skipped: {exc}", stacklevel=3)
+            rows.append({
+                "robot": i, "agent": self._agents[i], "genome_id": g.genome_id, "hidden_nodes": g.n_hidden,
+                "links": g.n_enabled_links, "fitness": float(ind.fitness), "energy": float(ind.energy),
+                "controllers_generated": int(learner.stats["controllers_generated"]), "files": files,
+            })
+        self._saved[moment] = rows
+        (d / "networks.json").write_text(json.dumps(self._saved, indent=1) + "\n", encoding="utf-8")

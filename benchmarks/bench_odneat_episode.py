@@ -1,0 +1,109 @@
+"""Benchmark: one 10,000-step odNEAT episode with 20 robots, split into the env part and the controller part.
+
+    python benchmarks/bench_odneat_episode.py                      # 2x5, 20 robots, 3 repeats
+    python benchmarks/bench_odneat_episode.py --arena 4x4 --robots 10 --repeats 5 --steps 10000
+
+The loop is :func:`baselines.evaluate.run_episode`'s (act, broadcast ``outgoing()``, ``env.step``) with
+``terminate_on_connection=False``, so every episode runs the full length, as the reference's timing (SPEC.md 7:
+odNEAT with 20 robots 9.7 s, 1,030 steps/s; 10 robots 5.1 s). "env" is ``env.step`` (physics, IR, routes,
+observations, infos, message delivery); "controller" is ``act`` + ``outgoing`` + ``env.broadcast`` (odNEAT, the
+energy rule, the override, building actions). A warm-up episode first loads the numba caches.
+
+Each repeat prints wall time and CPU time (``time.process_time``: what this process itself used, so less
+sensitive to other processes on a shared machine). The summary takes the median over repeats; the controller
+share is a ratio within each run, so it survives a busy machine better than absolute times.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import statistics
+import time
+
+
+def episode(arena: str, n_robots: int, steps: int, seed: int) -> dict[str, float]:
+    """One full-length episode; returns the wall/CPU split (seconds) and step counts."""
+    from baselines.odneat_controller import OdneatController
+    from swarm_relay_env import SwarmRelayEnv, make_config
+
+    cfg = make_config(arena=arena, n_robots=n_robots, max_cycles=steps, terminate_on_connection=False)
+    env = SwarmRelayEnv(cfg)
+    ctrl = OdneatController()
+    clock = time.perf_counter
+    wall0, cpu0 = clock(), time.process_time()
+    obs, infos = env.reset(seed=seed)
+    ctrl.reset(list(env.agents), seed, env.config)
+    t_ctrl = t_env = 0.0
+    cpu_ctrl = 0.0
+    n = 0
+    while env.agents:
+        t0, c0 = clock(), time.process_time()
+        actions = ctrl.act(obs, infos)
+        for agent, payload in ctrl.outgoing().items():
+            env.broadcast(agent, payload)
+        t1, c1 = clock(), time.process_time()
+        obs, _r, _te, _tr, infos = env.step(actions)
+        t2 = clock()
+        t_ctrl += t1 - t0
+        cpu_ctrl += c1 - c0
+        t_env += t2 - t1
+        n += 1
+    ctrl.on_episode_end()
+    extra = ctrl.summary()
+    wall, cpu = clock() - wall0, time.process_time() - cpu0
+    return {
+        "steps": n, "wall_s": wall, "cpu_s": cpu, "env_s": t_env, "controller_s": t_ctrl,
+        "controller_cpu_s": cpu_ctrl, "controller_share": t_ctrl / (t_ctrl + t_env),
+        "controllers_generated": extra["controllers_generated"], "genomes_received": extra["genomes_received"],
+        "hidden_nodes_end": extra["hidden_nodes_end"],
+    }
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    p.add_argument("--arena", default="2x5", choices=["2x5", "4x4"])
+    p.add_argument("--robots", type=int, default=20)
+    p.add_argument("--steps", type=int, default=10_000)
+    p.add_argument("--repeats", type=int, default=3)
+    p.add_argument("--seed", type=int, default=2)
+    p.add_argument("--json", action="store_true", help="also print the summary as one JSON line")
+    args = p.parse_args(argv)
+
+    t0 = time.perf_counter()
+    episode(args.arena, args.robots, 50, args.seed)  # warm-up: numba caches, imports
+    print(f"warm-up (imports, numba cache load): {time.perf_counter() - t0:.2f} s")
+    rows = []
+    for r in range(args.repeats):
+        row = episode(args.arena, args.robots, args.steps, args.seed + r)
+        rows.append(row)
+        print(f"repeat {r}: {row['steps']} steps, wall {row['wall_s']:.3f} s (cpu {row['cpu_s']:.3f} s), "
+              f"env {row['env_s']:.3f} s, controller {row['controller_s']:.3f} s "
+              f"({100 * row['controller_share']:.1f} %), {row['steps'] / row['wall_s']:.0f} steps/s, "
+              f"{row['controllers_generated']} controllers, {row['genomes_received']} genomes received")
+
+    def med(key: str) -> float:
+        return statistics.median(row[key] for row in rows)
+
+    summary = {
+        "arena": args.arena, "n_robots": args.robots, "steps": args.steps, "repeats": args.repeats,
+        "wall_s": round(med("wall_s"), 3), "cpu_s": round(med("cpu_s"), 3), "env_s": round(med("env_s"), 3),
+        "controller_s": round(med("controller_s"), 3), "controller_share": round(med("controller_share"), 3),
+        "env_us_per_step": round(med("env_s") / args.steps * 1e6, 1),
+        "controller_us_per_step": round(med("controller_s") / args.steps * 1e6, 1),
+        "steps_per_s": round(args.steps / med("wall_s")),
+        "load_average_1min": round(os.getloadavg()[0], 2),
+    }
+    print(f"median of {args.repeats}: wall {summary['wall_s']} s (cpu {summary['cpu_s']} s), "
+          f"{summary['steps_per_s']} steps/s; env {summary['env_us_per_step']} us/step, controller "
+          f"{summary['controller_us_per_step']} us/step ({100 * summary['controller_share']:.1f} % of the loop); "
+          f"load average {summary['load_average_1min']}")
+    print("reference (SPEC.md 7): odNEAT 20 robots 9.7 s (1,030 steps/s), 10 robots 5.1 s")
+    if args.json:
+        print(json.dumps(summary, sort_keys=True))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

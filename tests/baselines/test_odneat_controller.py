@@ -1,0 +1,228 @@
+"""The odNEAT controller: the energy rule and override of SPEC.md 4, the output mapping, the channel, network files,
+determinism, and behaviour in 2x5 with 20 robots (exchange, complexification, faster than random walk)."""
+
+from __future__ import annotations
+
+import copy
+import dataclasses
+import json
+import statistics
+
+import numpy as np
+import pytest
+
+from baselines.base import make_controller
+from baselines.evaluate import run_episode
+from baselines.odneat_controller import N_INPUTS, OdneatController
+from odneat import REFERENCE, GenomeMessage, OdneatConfig, load_genome
+from swarm_relay_env import make_config
+
+AGENTS = ["thymio_0", "thymio_1", "thymio_2", "thymio_3"]
+
+
+def _info(*, hold: bool = False, collided: bool = False, inbox: list | None = None) -> dict:
+    return {"on_longest_home_route": hold, "in_optimal_range": hold, "collided": collided, "inbox": inbox or []}
+
+
+def _obs(rng: np.random.Generator, n: int = len(AGENTS), width: int = 17) -> dict[str, np.ndarray]:
+    x = rng.random((n, width)).astype(np.float32)
+    return {f"thymio_{i}": x[i] for i in range(n)}
+
+
+def _controller(**kw) -> OdneatController:
+    c = OdneatController(**kw)
+    c.reset(AGENTS, 7, make_config(arena="2x5", n_robots=len(AGENTS)))
+    return c
+
+
+# ---------------------------------------------------------------------------------------------- construction
+def test_registered_and_built_by_name():
+    c = make_controller("odneat")
+    assert isinstance(c, OdneatController)
+    assert c.name == "odneat" and c.uses_channel
+    assert c.config == OdneatConfig()
+
+
+def test_overrides_replace_config_fields_and_typos_raise():
+    c = OdneatController(OdneatConfig(pop_max=10), p_crossover=0.25)
+    assert c.config.pop_max == 10 and c.config.p_crossover == 0.25
+    with pytest.raises(TypeError, match=r"'p_crosover' \(did you mean 'p_crossover'\?\)"):
+        OdneatController(p_crosover=0.25)
+    with pytest.raises(TypeError, match="config must be an odneat.OdneatConfig, a preset name"):
+        OdneatController(config={"pop_max": 10})  # type: ignore[arg-type]
+    with pytest.raises(ValueError, match="p_crossover"):
+        OdneatController(p_crossover=2.0)
+    assert OdneatController("reference", tabu=True).config == dataclasses.replace(REFERENCE, tabu=True)
+    with pytest.raises(ValueError, match="config='paper' is unknown"):
+        OdneatController("paper")
+
+
+# ---------------------------------------------------------------------------------------------- energy rule
+def test_energy_rule_and_stand_still_override():
+    rng = np.random.default_rng(0)
+    c = _controller()
+    first = c.act(_obs(rng), {a: _info() for a in AGENTS})  # cycle 0: no energy update before the first action
+    assert set(first) == set(AGENTS)
+    np.testing.assert_array_equal(c.swarm.energies, np.full(4, 0.01))
+    infos = {
+        "thymio_0": _info(hold=True),                  # on the longest home route, in optimal range
+        "thymio_1": _info(collided=True),              # collided in the last step
+        "thymio_2": _info(),                           # neither: -0.001
+        "thymio_3": _info(hold=True, collided=True),   # the stand-still rule comes first
+    }
+    acts = c.act(_obs(rng), infos)
+    np.testing.assert_allclose(c.swarm.energies, [1.0, 1e-5, 0.009, 1.0])  # 0 is clamped to e_min
+    for a in ("thymio_0", "thymio_3"):
+        np.testing.assert_array_equal(acts[a], [0.0, 0.0])  # motors forced to stand still
+    assert c.summary()["stand_still_robot_steps"] == 2
+    # only on the route but not in optimal range: no override, plain decay
+    c.act(_obs(rng), {a: {**_info(), "on_longest_home_route": True} for a in AGENTS})
+    np.testing.assert_allclose(c.swarm.energies, [0.999, 1e-5, 0.008, 0.999])
+
+
+def test_actions_are_two_o_minus_one_of_the_network_outputs():
+    rng = np.random.default_rng(1)
+    c = _controller()
+    obs = _obs(rng)
+    twin = copy.deepcopy(c.swarm)
+    acts = c.act(obs, {a: _info() for a in AGENTS})
+    x = np.array([obs[a][:N_INPUTS] for a in AGENTS], dtype=np.float64)
+    o = twin.act_all(x)
+    for i, a in enumerate(AGENTS):
+        assert acts[a].dtype == np.float32 and acts[a].shape == (2,)
+        np.testing.assert_allclose(acts[a], 2.0 * o[i] - 1.0, rtol=0, atol=1e-6)
+
+
+def test_reference_output_mapping_switch():
+    rng = np.random.default_rng(2)
+    c = _controller(reference_output_mapping=True)
+    obs = _obs(rng)
+    twin = copy.deepcopy(c.swarm)
+    acts = c.act(obs, {a: _info() for a in AGENTS})
+    o = twin.act_all(np.array([obs[a][:N_INPUTS] for a in AGENTS], dtype=np.float64))
+    expected = np.clip(0.8 * o - 0.6, -0.2, 0.2) / 0.2  # m/s of the reference, as fractions of 0.2 m/s
+    np.testing.assert_allclose(np.array([acts[a] for a in AGENTS]), expected, rtol=0, atol=1e-6)
+
+
+def test_ir_only_observations_work_too():
+    rng = np.random.default_rng(3)
+    c = _controller()
+    acts = c.act(_obs(rng, width=N_INPUTS), {a: _info() for a in AGENTS})
+    assert all(np.all(np.abs(v) <= 1.0) for v in acts.values())
+
+
+def test_agent_mismatch_raises():
+    rng = np.random.default_rng(4)
+    c = _controller()
+    obs = _obs(rng)
+    del obs["thymio_2"]
+    with pytest.raises(KeyError, match=r"missing \['thymio_2'\]"):
+        c.act(obs, {a: _info() for a in AGENTS})
+
+
+# ---------------------------------------------------------------------------------------------- channel
+def test_messages_go_out_every_ten_steps_and_are_received():
+    rng = np.random.default_rng(5)
+    c = _controller()
+    infos = {a: _info() for a in AGENTS}
+    sent_at = []
+    for step in range(31):
+        c.act(_obs(rng), infos)
+        out = c.outgoing()
+        assert all(isinstance(m, GenomeMessage) for m in out.values())
+        if out:
+            sent_at.append(step)
+        infos = {a: _info() for a in AGENTS}
+        for sender, msg in out.items():  # deliver to everyone else, as the env's unlimited channel does
+            for a in AGENTS:
+                if a != sender:
+                    infos[a]["inbox"].append((AGENTS.index(sender), msg))
+        infos["thymio_0"]["inbox"].append((9, "not a genome"))  # a foreign packet is ignored
+    assert sent_at and all(s % 10 == 0 for s in sent_at)  # act call k ends the learners' k-th cycle
+    s = c.summary()
+    assert s["broadcasts"] >= len(sent_at)
+    assert s["genomes_received"] >= 1
+    assert s["foreign_messages_ignored"] == 30  # the last step's inboxes are never read
+
+
+# ---------------------------------------------------------------------------------------------- episodes
+def test_one_seed_gives_the_same_run_twice():
+    cfg = make_config(arena="2x5", n_robots=20, max_cycles=1500, terminate_on_connection=False)
+    a = run_episode(make_controller("odneat"), cfg, 11)
+    b = run_episode(make_controller("odneat"), cfg, 11)
+    assert (a.time_to_connectivity, a.distance_m, a.collisions, a.extra) == (
+        b.time_to_connectivity, b.distance_m, b.collisions, b.extra)
+    c = run_episode(make_controller("odneat"), cfg, 12)
+    assert (c.distance_m, c.extra) != (a.distance_m, a.extra)
+
+
+def test_summary_reports_the_issue_numbers():
+    cfg = make_config(arena="2x5", n_robots=5, max_cycles=60)
+    res = run_episode(make_controller("odneat"), cfg, 3)
+    for key in ("controllers_generated", "hidden_nodes_end", "links_end", "genomes_received", "genomes_accepted"):
+        assert isinstance(res.extra[key], int), key
+    assert res.extra["controllers_generated"] >= 5
+    assert res.extra["links_end"] == 5 * 7 * 2  # inputs fully connected to outputs, nothing evolved yet
+    json.dumps(res.extra)  # goes into a results file
+
+
+def test_save_networks_writes_start_and_end(tmp_path):
+    cfg = make_config(arena="2x5", n_robots=3, max_cycles=30)
+    res = run_episode(make_controller("odneat", save_networks=str(tmp_path)), cfg, 4)
+    for i in range(3):
+        for moment in ("start", "end"):
+            stem = tmp_path / f"robot_{i:02d}_{moment}"
+            assert stem.with_suffix(".dot").read_text().startswith("digraph")
+            g = load_genome(stem.with_suffix(".json"))
+            assert g.n_inputs == N_INPUTS and g.n_outputs == 2
+            assert stem.with_suffix(".png").read_bytes()[:4] == b"\x89PNG"
+    index = json.loads((tmp_path / "networks.json").read_text())
+    assert [r["robot"] for r in index["end"]] == [0, 1, 2]
+    assert res.extra["networks_dir"] == str(tmp_path)
+
+
+def test_save_networks_without_pictures(tmp_path):
+    cfg = make_config(arena="2x5", n_robots=2, max_cycles=5)
+    run_episode(OdneatController(save_networks=tmp_path, render_networks=False), cfg, 4)
+    assert sorted(p.name for p in tmp_path.iterdir()) == [
+        "networks.json", "robot_00_end.dot", "robot_00_end.json", "robot_00_start.dot", "robot_00_start.json",
+        "robot_01_end.dot", "robot_01_end.json", "robot_01_start.dot", "robot_01_start.json"]
+
+
+def test_cli_run_save_networks(tmp_path, capsys):
+    from baselines.cli import main
+
+    out = tmp_path / "nets"
+    rc = main(["run", "--controller", "odneat", "--arena", "2x5", "--robots", "2", "--seed", "3",
+               "--set", "max_cycles=20", "--save-networks", str(out), "--json"])
+    assert rc == 0
+    assert (out / "robot_01_end.json").is_file() and (out / "robot_00_start.dot").is_file()
+    line = capsys.readouterr().out.strip().splitlines()[-1]
+    assert json.loads(line)["extra"]["controllers_generated"] >= 2
+
+
+# ---------------------------------------------------------------------------------------------- behaviour
+def test_genomes_travel_and_networks_complexify_within_10000_steps():
+    """2x5, 20 robots, one full 10,000-step episode (no stop on connection): the paper's task length."""
+    cfg = make_config(arena="2x5", n_robots=20, terminate_on_connection=False)
+    ctrl = make_controller("odneat")
+    res = run_episode(ctrl, cfg, 2)
+    s = res.extra
+    assert s["genomes_received"] > 1000 and s["genomes_accepted"] > 100
+    assert s["controllers_generated"] > 2 * 20  # controllers are replaced and bred
+    learners = ctrl.swarm.learners
+    # genomes bred by other robots live in (and drive) this robot: genome ids name their breeder
+    foreign = [sum(ind.genome_id.split(".")[0] != str(lr.robot_id) for ind in lr.population) for lr in learners]
+    assert min(foreign) > 0
+    # complexification: hidden nodes in active networks and in the populations
+    assert s["hidden_nodes_max_end"] >= 1 and s["robots_with_hidden_nodes_end"] >= 1
+    assert sum(ind.genome.n_hidden > 0 for lr in learners for ind in lr.population) >= 20
+
+
+def test_median_time_beats_random_walk_in_2x5_with_20_robots():
+    """The first 8 protocol seeds (runs 0-7, seeds 2-9); reference medians: odNEAT 470, random walk 1014."""
+    cfg = make_config(arena="2x5", n_robots=20)
+    seeds = range(2, 10)
+    od = [run_episode(make_controller("odneat"), cfg, s).time_to_connectivity for s in seeds]
+    rw = [run_episode(make_controller("random-walk"), cfg, s).time_to_connectivity for s in seeds]
+    assert statistics.median(od) < statistics.median(rw), (od, rw)
