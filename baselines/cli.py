@@ -264,6 +264,12 @@ def cmd_run(args: argparse.Namespace) -> int:
     print(f"  wall time:            {result.wall_time_s:.2f} s for {result.steps} steps")
     if args.video is not None:
         print(f"  video:                {args.video} ({len(frames)} frames)")
+    scalars = {k: v for k, v in result.extra.items() if isinstance(v, (int, float, str)) and not isinstance(v, bool)}
+    if scalars:  # the controller's own summary (odNEAT: controllers generated, genomes received/accepted, ...)
+        print(f"  {args.controller}:")
+        width = max(len(k) for k in scalars) + 1
+        for k, v in scalars.items():
+            print(f"    {k + ':':<{width}} {v}")
     if args.json:
         print(json.dumps(out, sort_keys=True))
     return 0

@@ -33,7 +33,7 @@ import numpy as np
 
 from swarm_relay_env import make_config
 
-from .reference import CONTROLLER_LABELS, PAPER_ODNEAT_MEDIANS, ReferenceCell, reference_cell
+from .reference import CONTROLLER_LABELS, PAPER_ODNEAT_MEDIANS, PAPER_WELCH_P, ReferenceCell, reference_cell
 from .results import load_many
 
 __all__ = [
@@ -274,6 +274,7 @@ def render_markdown(records: Sequence[Mapping[str, Any]], *, sources: Sequence[s
         lines += [f"## Fidelity mode `{variant}`", "", f"Env version: {', '.join(versions)}.", ""]
         lines += _paper_table(vs)
         lines += _fidelity_summary(vs)
+        lines += _paper_welch_table([t for t in tests if t.variant == variant])
         for (arena, n), cells in itertools.groupby(vs, key=lambda s: (s.arena, s.n_robots)):
             cells = list(cells)
             relays, floor = bounds(arena, n)
@@ -328,6 +329,26 @@ def _paper_table(vs: Sequence[CellSummary]) -> list[str]:
                 ref_s = "-"
             row += [ours, ref_s]
         lines.append("| " + " | ".join(row) + " |")
+    lines.append("")
+    return lines
+
+
+def _paper_welch_table(tests: Sequence[WelchResult]) -> list[str]:
+    """The paper's statistic: Welch's t-test odNEAT vs pre-programmed on time, per configuration, beside the
+    paper's p-values (given for 20 robots; 'not significant' at 10 and 15)."""
+    rows = [t for t in tests if t.metric == "time" and {t.a, t.b} == {"home-route", "odneat"}]
+    if not rows:
+        return []
+    lines = ["odNEAT vs pre-programmed, Welch two-sample t-test on time to connectivity (the paper's test):", "",
+             "| arena | robots | mean odNEAT | mean pre-programmed | t (odNEAT - pre-programmed) | p ours | p paper |",
+             "|---|---|---|---|---|---|---|"]
+    for t in sorted(rows, key=lambda t: (t.arena, t.n_robots)):
+        sign = 1.0 if t.a == "odneat" else -1.0
+        m_od, m_pp = (t.mean_a, t.mean_b) if t.a == "odneat" else (t.mean_b, t.mean_a)
+        paper = PAPER_WELCH_P.get((t.arena, t.n_robots))
+        paper_s = _p(paper) if paper is not None else "> 0.05 (not significant)"
+        lines.append(f"| {t.arena} | {t.n_robots} | {_f(m_od)} | {_f(m_pp)} | {_f(sign * t.t + 0.0, 3)} | {_p(t.p)} | "
+                     f"{paper_s} |")
     lines.append("")
     return lines
 

@@ -107,3 +107,19 @@ def test_empty_results_are_refused(tmp_path: Path) -> None:
     path = write_results(tmp_path / "r.jsonl", [])
     with pytest.raises(ValueError, match="no runs to report"):
         write_report([path], tmp_path / "out")
+
+
+def test_odneat_vs_pre_programmed_beside_the_papers_p_values() -> None:
+    # odNEAT 100, 200, 300 vs pre-programmed 400, 500, 600 in 2x5 with 20 robots: equal variances 10,000, so
+    # se^2 = 2 * 10,000 / 3, t = (200 - 500) / sqrt(6,666.7) = -3.674, df = 4.
+    recs = [record("odneat", "2x5", 20, 2 + i, t) for i, t in enumerate([100, 200, 300])]
+    recs += [record("home-route", "2x5", 20, 2 + i, t) for i, t in enumerate([400, 500, 600])]
+    recs += [record("odneat", "4x4", 10, 2 + i, t) for i, t in enumerate([100, 200, 300])]
+    recs += [record("home-route", "4x4", 10, 2 + i, t) for i, t in enumerate([100, 200, 300])]
+    text = render_markdown(recs)
+    from scipy import stats
+
+    p = 2 * stats.t.sf(300 / math.sqrt(20_000 / 3), 4)
+    assert f"| 2x5 | 20 | 200 | 500 | -3.674 | {p:.4g} | 2.603e-07 |" in text
+    # identical samples: t = 0, p = 1; the paper found no significant difference at 10 robots
+    assert "| 4x4 | 10 | 200 | 200 | 0.000 | 1 | > 0.05 (not significant) |" in text
