@@ -1,11 +1,21 @@
 """Steps per second of swarm_relay_v0 through the ParallelEnv API, and a per-stage breakdown.
 
-Usage: python benchmarks/bench_env.py [--steps 3000] [--robots 10 20] [--substeps 4]
+Usage: python benchmarks/bench_env.py [--steps 3000] [--robots 10 20] [--substeps 4] [--repeats 3]
 
-Random actions (a new draw every 100 steps, as a random walk), default config, terminate_on_connection=False.
-The breakdown times each stage of a step in isolation on the same states (physics, IR sensors, comms/routes,
-observation building, infos building); 'API overhead' is the rest (action parsing, dicts, rewards).
-Numbers vary with machine load: compare stages as ratios within one run.
+Random actions (float32 arrays, a new draw every 100 steps, as a random walk), default config,
+terminate_on_connection=False. ``us/step`` is the best of ``--repeats`` timed runs of ``--steps`` env.step() calls
+after 200 warm-up steps (numba kernels are compiled once and cached on disk).
+
+A noise-free step runs actions, physics, sensors, network and observation arrays as one compiled call
+(``swarm_relay_env.fused.step_kernel``). For the breakdown the same episode runs once more with that fusion off
+(``SwarmRelayEnv._fuse_step = False``: the same functions, one compiled call per stage, bit-identical results)
+and a timer around each stage: ``actions`` (validating and converting the action dict), ``physics``
+(ArenaPhysics.step: motor forces, pymunk substeps, contacts), ``sense`` (IR sensors, radio network and routes,
+the observation array and the arrays the infos are built from), ``observations`` (the obs dict), ``infos`` (the
+infos dicts) and ``rest`` (rewards, metrics, termination dicts, the step's own code and the timers' overhead);
+``staged`` is that run's us/step. ``sensors`` and ``comms`` are the IR and network kernels timed alone (through
+their public wrappers) on the final state. Numbers vary with machine load: compare stages as ratios within one
+run, and repeat.
 """
 
 from __future__ import annotations
@@ -16,44 +26,85 @@ import time
 import numpy as np
 
 from swarm_relay_env import swarm_relay_v0
-from swarm_relay_env.comms import compute_network
+from swarm_relay_env.comms import NetworkState, compute_network
+from swarm_relay_env.physics import ArenaPhysics
 from swarm_relay_env.sensors import ir_readings
 
+STAGES = ("actions", "physics", "sense", "observations", "infos")
 
-def bench(n: int, steps: int, substeps: int) -> dict[str, float]:
-    env = swarm_relay_v0.parallel_env(n_robots=n, terminate_on_connection=False, physics_substeps=substeps)
+
+def _run(env, pool, steps: int) -> float:
     env.reset(seed=0)
-    rng = np.random.default_rng(0)
-    pool = [{a: rng.uniform(-1, 1, 2).astype(np.float32) for a in env.agents} for _ in range(64)]
-    for k in range(200):  # warm-up (numba compiled and cached on first import)
-        env.step(pool[k % 64])
+    for k in range(200):  # warm-up
+        env.step(pool[k % len(pool)])
     t = time.perf_counter()
     for k in range(steps):
-        env.step(pool[(k // 100) % 64])
-    api_us = (time.perf_counter() - t) / steps * 1e6
-    # stage breakdown on the final state
-    phys = env._physics
-    wheels = np.full((n, 2), 0.1)
-    reps = max(200, steps // 5)
+        env.step(pool[(k // 100) % len(pool)])
+    return (time.perf_counter() - t) / steps * 1e6
 
-    def timeit(fn):
+
+def _best(fn, reps: int) -> float:
+    best = float("inf")
+    for _ in range(5):
         t0 = time.perf_counter()
         for _ in range(reps):
             fn()
-        return (time.perf_counter() - t0) / reps * 1e6
+        best = min(best, (time.perf_counter() - t0) / reps * 1e6)
+    return best
 
-    cfg = env.config
-    out = {
-        "api_us": api_us,
-        "physics_us": timeit(lambda: phys.step(wheels)),
-        "sensors_us": timeit(lambda: ir_readings(phys.poses, env._geom, out=env._ir, rays_out=env._rays)),
-        "comms_us": timeit(lambda: compute_network(phys.poses, cfg.home_xy, cfg.sink_xy, cfg.comm_range_m,
-                                                   cfg.optimal_range_m, cfg.routing, previous=env._net_prev,
-                                                   out=env._net)),
-        "observations_us": timeit(env._observations),
-        "infos_us": timeit(lambda: env._infos(phys.wall_contact, [[] for _ in range(n)])),
-    }
-    out["api_overhead_us"] = out["api_us"] - sum(v for k, v in out.items() if k != "api_us")
+
+def bench(n: int, steps: int, substeps: int, repeats: int = 3) -> dict[str, float]:
+    env = swarm_relay_v0.parallel_env(n_robots=n, terminate_on_connection=False, physics_substeps=substeps,
+                                      max_cycles=steps + 1000)
+    env.reset(seed=0)
+    rng = np.random.default_rng(0)
+    pool = [{a: rng.uniform(-1, 1, 2).astype(np.float32) for a in env.agents} for _ in range(64)]
+    api_us = min(_run(env, pool, steps) for _ in range(repeats))
+
+    # the same episode again, one compiled call per stage, with a timer around each stage
+    env._fuse_step = False
+    acc = dict.fromkeys(STAGES, 0.0)
+    clock = time.perf_counter
+
+    def timed(fn, stage):
+        def wrapper(*args, **kwargs):
+            t0 = clock()
+            try:
+                return fn(*args, **kwargs)
+            finally:
+                acc[stage] += clock() - t0
+        return wrapper
+
+    physics_step = ArenaPhysics.step
+    for name, stage in (("_parse_actions", "actions"), ("_sense_and_route", "sense"),
+                        ("_observations", "observations"), ("_infos", "infos")):
+        setattr(env, name, timed(getattr(env, name), stage))
+    ArenaPhysics.step = timed(physics_step, "physics")  # type: ignore[method-assign]
+    try:
+        env.reset(seed=0)
+        for k in range(200):
+            env.step(pool[k % len(pool)])
+        for key in acc:
+            acc[key] = 0.0
+        t = clock()
+        for k in range(steps):
+            env.step(pool[(k // 100) % len(pool)])
+        total_us = (clock() - t) / steps * 1e6
+    finally:
+        ArenaPhysics.step = physics_step  # type: ignore[method-assign]
+    out = {"api_us": api_us, "staged_us": total_us}
+    out.update({f"{k}_us": v / steps * 1e6 for k, v in acc.items()})
+    out["rest_us"] = total_us - sum(out[f"{k}_us"] for k in STAGES)
+
+    # the IR and network kernels alone, on the final state, into scratch buffers
+    phys, cfg = env._physics, env.config
+    ir, rays = np.empty_like(env._ir), np.empty_like(env._rays)
+    prev, res = NetworkState.empty(n), NetworkState.empty(n)
+    prev.route[:], prev.length[:] = env._net_prev.route, env._net_prev.length
+    reps = max(200, steps // 5)
+    out["sensors_us"] = _best(lambda: ir_readings(phys.poses, env._geom, out=ir, rays_out=rays), reps)
+    out["comms_us"] = _best(lambda: compute_network(phys.poses, cfg.home_xy, cfg.sink_xy, cfg.comm_range_m,
+                                                    cfg.optimal_range_m, cfg.routing, previous=prev, out=res), reps)
     return out
 
 
@@ -62,13 +113,17 @@ def main() -> None:
     ap.add_argument("--steps", type=int, default=3000)
     ap.add_argument("--robots", type=int, nargs="+", default=[10, 20])
     ap.add_argument("--substeps", type=int, default=4)
+    ap.add_argument("--repeats", type=int, default=3)
     args = ap.parse_args()
-    print(f"| robots | steps/s | us/step | physics | sensors | comms | observations | infos | rest |")
-    print("|---|---|---|---|---|---|---|---|---|")
+    print("| robots | steps/s | us/step | staged | actions | physics | sense (sensors, comms) | observations | infos "
+          "| rest |")
+    print("|---|---|---|---|---|---|---|---|---|---|")
     for n in args.robots:
-        r = bench(n, args.steps, args.substeps)
-        print(f"| {n} | {1e6 / r['api_us']:,.0f} | {r['api_us']:.0f} | {r['physics_us']:.0f} | {r['sensors_us']:.1f} | "
-              f"{r['comms_us']:.1f} | {r['observations_us']:.1f} | {r['infos_us']:.1f} | {r['api_overhead_us']:.0f} |")
+        r = bench(n, args.steps, args.substeps, args.repeats)
+        print(f"| {n} | {1e6 / r['api_us']:,.0f} | {r['api_us']:.1f} | {r['staged_us']:.1f} | {r['actions_us']:.1f} | "
+              f"{r['physics_us']:.1f} | "
+              f"{r['sense_us']:.1f} ({r['sensors_us']:.1f}, {r['comms_us']:.1f}) | {r['observations_us']:.1f} | "
+              f"{r['infos_us']:.1f} | {r['rest_us']:.1f} |")
 
 
 if __name__ == "__main__":

@@ -26,6 +26,9 @@ import numba as nb
 import numpy as np
 import pymunk
 import pymunk.batch as pb
+from llvmlite import ir
+from numba.core import types as nbt
+from numba.extending import intrinsic
 from numpy.typing import NDArray
 
 from .config import RelayConfig
@@ -45,6 +48,8 @@ class _BatchCalls:
         self.space = space
         self.get_buf = get_buf
         self.set_buf = set_buf
+        #: the addresses ``_step_kernel`` calls through (None: pymunk's internals are not as it assumes)
+        self.addresses: NDArray[np.uint64] | None = None
         try:
             ffi, lib = pb.ffi, pb.lib
             self._lib = lib
@@ -64,6 +69,19 @@ class _BatchCalls:
             self.fast = True
         except (AttributeError, TypeError):  # pragma: no cover - other pymunk versions
             self.fast = False
+            return
+        try:
+            # The same calls as raw addresses, for _step_kernel: the space, cpSpaceEachBody, cpSpaceStep, the set
+            # iterator and its data, the set array's ``num``, the get iterator and its data, the get array's ``num``.
+            # The cffi objects above own everything these point to and live as long as this object.
+            addr = [space._space, ffi.addressof(lib, "cpSpaceEachBody"), ffi.addressof(lib, "cpSpaceStep"),
+                    self._set_fn, self._set_data, ffi.addressof(self._set_arr, "num"),
+                    self._get_fn, self._get_data, ffi.addressof(self._get_arr, "num")]
+            if (ffi.typeof(self._set_arr).item.fields[0][1].type is ffi.typeof("int") and ffi.sizeof("int") == 4
+                    and ffi.typeof("cpFloat") is ffi.typeof("double")):
+                self.addresses = np.array([int(ffi.cast("uintptr_t", a)) for a in addr], dtype=np.uint64)
+        except (AttributeError, TypeError, KeyError, IndexError, ffi.error):  # pragma: no cover - other pymunk
+            self.addresses = None
 
     def get(self) -> None:
         if self.fast:
@@ -86,6 +104,55 @@ class _BatchCalls:
             for _ in range(substeps):
                 pb.set_space_bodies(self.space, _SET_FORCE, self.set_buf)
                 self.space.step(h)
+
+
+@intrinsic
+def _c_each_body(typingctx, fn, space, iterator, data):  # pragma: no cover - compiled
+    """``cpSpaceEachBody(space, iterator, data)`` through its address ``fn`` (all arguments uint64 addresses)."""
+    if not all(a == nbt.uint64 for a in (fn, space, iterator, data)):
+        return None
+
+    def codegen(context, builder, signature, args):
+        vp = ir.IntType(8).as_pointer()
+        f = builder.inttoptr(args[0], ir.FunctionType(ir.VoidType(), [vp, vp, vp]).as_pointer())
+        builder.call(f, [builder.inttoptr(a, vp) for a in args[1:]])
+        return context.get_dummy_value()
+
+    return nbt.void(nbt.uint64, nbt.uint64, nbt.uint64, nbt.uint64), codegen
+
+
+@intrinsic
+def _c_space_step(typingctx, fn, space, dt):  # pragma: no cover - compiled
+    """``cpSpaceStep(space, dt)`` through its address ``fn``."""
+    if not (fn == nbt.uint64 and space == nbt.uint64 and dt == nbt.float64):
+        return None
+
+    def codegen(context, builder, signature, args):
+        vp = ir.IntType(8).as_pointer()
+        f = builder.inttoptr(args[0], ir.FunctionType(ir.VoidType(), [vp, ir.DoubleType()]).as_pointer())
+        builder.call(f, [builder.inttoptr(args[1], vp), args[2]])
+        return context.get_dummy_value()
+
+    return nbt.void(nbt.uint64, nbt.uint64, nbt.float64), codegen
+
+
+@intrinsic
+def _c_store_int(typingctx, address, value):  # pragma: no cover - compiled
+    """``*(int *)address = value`` (a C int, 32 bits)."""
+    if not (address == nbt.uint64 and isinstance(value, nbt.Integer)):
+        return None
+
+    def codegen(context, builder, signature, args):
+        i32 = ir.IntType(32)
+        v = args[1]
+        if value.bitwidth > 32:
+            v = builder.trunc(v, i32)
+        elif value.bitwidth < 32:
+            v = builder.sext(v, i32) if value.signed else builder.zext(v, i32)
+        builder.store(v, builder.inttoptr(args[0], i32.as_pointer()))
+        return context.get_dummy_value()
+
+    return nbt.void(address, value), codegen
 
 
 _WALL_T = 0.5  # wall half-thickness [m]; thick walls cannot be tunnelled through
@@ -140,6 +207,132 @@ def _motor_kernel(rec, fparams, iparams, wheels, out):  # pragma: no cover
         out[i, fx] = mass * v * math.cos(a) / h
         out[i, fx + 1] = mass * v * math.sin(a) / h
         out[i, tq] = moment * w / h
+
+
+#: numpy adds up to this many float64 values as one block (its pairwise summation's PW_BLOCKSIZE)
+_SUM_BLOCK = 128
+
+
+@nb.njit(cache=True)
+def numpy_block_sum(a, n):  # pragma: no cover
+    """``a[:n].sum()`` for n <= 128, bit for bit as numpy adds a block (8 interleaved partial sums, combined
+    pairwise, then the remainder in order). tests/env/test_speed_refactor_equivalence.py checks it against the
+    installed numpy. (Longer arrays numpy halves recursively; callers use numpy for those.)
+    """
+    if n < 8:
+        res = 0.0
+        for i in range(n):
+            res += a[i]
+        return res
+    r0, r1, r2, r3, r4, r5, r6, r7 = a[0], a[1], a[2], a[3], a[4], a[5], a[6], a[7]
+    i = 8
+    end8 = n - (n % 8)
+    while i < end8:
+        r0 += a[i]
+        r1 += a[i + 1]
+        r2 += a[i + 2]
+        r3 += a[i + 3]
+        r4 += a[i + 4]
+        r5 += a[i + 5]
+        r6 += a[i + 6]
+        r7 += a[i + 7]
+        i += 8
+    res = ((r0 + r1) + (r2 + r3)) + ((r4 + r5) + (r6 + r7))
+    while i < n:
+        res += a[i]
+        i += 1
+    return res
+
+
+@nb.njit(cache=True)
+def _pre_step(rec, fparams, iparams, wheels, out, poses, start):  # pragma: no cover
+    """The motor forces of this control step (``_motor_kernel``) and a copy of the poses it starts from."""
+    _motor_kernel(rec, fparams, iparams, wheels, out)
+    for i in range(poses.shape[0]):
+        start[i, 0] = poses[i, 0]
+        start[i, 1] = poses[i, 1]
+        start[i, 2] = poses[i, 2]
+
+
+@nb.njit(cache=True)
+def _post_step(rec, iparams, poses, start, reference, radius, half_w, half_h, lims, contacts,
+               distance):  # pragma: no cover
+    """Everything after the substeps, in the order ArenaPhysics.step documents.
+
+    Reads the poses from the batch records, sets the contact flags, undoes wall-contact translations
+    (``reference``), measures the wall penetration, clamps, and adds each robot's travelled distance to
+    ``distance``. ``lims`` = (lim_x, lim_y, clamp_x, clamp_y). Returns (penetration, clamped count, poses changed,
+    ``distance.sum()`` (0.0 for more than ``_SUM_BLOCK`` robots: ``finish_step`` asks numpy then)).
+    """
+    n = iparams[0]
+    ang = iparams[1]
+    pos = iparams[2]
+    for i in range(n):
+        poses[i, 0] = rec[i, pos]
+        poses[i, 1] = rec[i, pos + 1]
+        poses[i, 2] = rec[i, ang]
+        contacts[0, i] = False
+        contacts[1, i] = False
+    contact_flags(poses, radius, half_w, half_h, _CONTACT_TOL, contacts[0], contacts[1])
+    fix = False
+    if reference:
+        any_wall = False
+        for i in range(n):
+            if contacts[0, i]:
+                any_wall = True
+        if any_wall:
+            for i in range(n):
+                if contacts[0, i]:
+                    poses[i, 0] = start[i, 0]
+                    poses[i, 1] = start[i, 1]
+            resolve_overlaps(poses, radius, half_w, half_h, 10)
+            fix = True
+    lim_x, lim_y, clamp_x, clamp_y = lims[0], lims[1], lims[2], lims[3]
+    mx = abs(poses[0, 0])
+    my = abs(poses[0, 1])
+    for i in range(1, n):
+        ax = abs(poses[i, 0])
+        ay = abs(poses[i, 1])
+        mx = max(mx, ax)
+        my = max(my, ay)
+    pen = mx - lim_x
+    pen_y = my - lim_y
+    if pen_y > pen:  # noqa: PLR1730 - exactly Python's max(pen, pen_y), also for 0.0 / -0.0
+        pen = pen_y
+    n_out = 0
+    for i in range(n):
+        if abs(poses[i, 0]) > clamp_x or abs(poses[i, 1]) > clamp_y:
+            n_out += 1
+    if n_out > 0:
+        for i in range(n):
+            for k in range(2):
+                lim = lim_x if k == 0 else lim_y
+                v = poses[i, k]
+                if v < -lim:
+                    poses[i, k] = -lim
+                elif v > lim:
+                    poses[i, k] = lim
+        fix = True
+    for i in range(n):
+        distance[i] += math.hypot(poses[i, 0] - start[i, 0], poses[i, 1] - start[i, 1])
+    return pen, n_out, fix, numpy_block_sum(distance, n) if n <= _SUM_BLOCK else 0.0
+
+
+@nb.njit(cache=True)
+def _step_kernel(wheels, addr, n_set, h, substeps, rec, fparams, iparams, set_rec, poses, start, reference,
+                 radius, half_w, half_h, lims, contacts, distance):  # pragma: no cover
+    """A whole control step in one compiled call: ``_pre_step``, the same pymunk C calls as
+    ``_BatchCalls.set_and_step`` and ``_BatchCalls.get`` (through the addresses ``addr``), ``_post_step``."""
+    _pre_step(rec, fparams, iparams, wheels, set_rec, poses, start)
+    space, each_body, space_step = addr[0], addr[1], addr[2]
+    for _ in range(substeps):
+        _c_store_int(addr[5], 0)  # the set iterator walks the array from its start
+        _c_each_body(each_body, space, addr[3], addr[4])
+        _c_store_int(addr[5], n_set)
+        _c_space_step(space_step, space, h)  # Chipmunk clears forces after every step: set them again
+    _c_store_int(addr[8], 0)
+    _c_each_body(each_body, space, addr[6], addr[7])
+    return _post_step(rec, iparams, poses, start, reference, radius, half_w, half_h, lims, contacts, distance)
 
 
 @nb.njit(cache=True)
@@ -248,6 +441,27 @@ class ArenaPhysics:
         self.contacts = np.zeros((2, n), dtype=np.bool_)  # [wall, robot] contact during the last step
         self.wall_contact = self.contacts[0]
         self.robot_contact = self.contacts[1]
+        #: distance travelled by each robot since this physics was created [m]
+        self.distance = np.zeros(n, dtype=np.float64)
+        #: ``float(distance.sum())`` after the last step
+        self.distance_sum = 0.0
+        self._start = np.zeros((n, 3), dtype=np.float64)
+        self._substeps = cfg.physics_substeps
+        calls = self._calls
+        self._n_set = int(self._set_buf._float_arr.num) if calls.addresses is not None else 0
+        self._reference = cfg.wall_contact == "reference"
+        lim_x = self.half_w - self.radius
+        lim_y = self.half_h - self.radius
+        # pymunk leaves contacts overlapping by about collision_slop; only clearly deeper penetration is clamped
+        self._lims = np.array([lim_x, lim_y, lim_x + _CLAMP_TOL, lim_y + _CLAMP_TOL], dtype=np.float64)
+        #: the arguments of ``_step_kernel`` after the wheel speeds (None: pymunk internals differ, no kernel)
+        self.kernel_args: tuple | None = None
+        if calls.addresses is not None:
+            self.kernel_args = (
+                calls.addresses, self._n_set, self.h, self._substeps, self._rec, self._fparams,
+                self._iparams, self._set_rec, self.poses, self._start, self._reference, self.radius, self.half_w,
+                self.half_h, self._lims, self.contacts, self.distance,
+            )
         self._read()
     def _check_order(self) -> int:
         buf = pb.Buffer()
@@ -284,33 +498,33 @@ class ArenaPhysics:
             self.space.reindex_shapes_for_body(b)
 
     def step(self, wheel_mps: NDArray[np.float64]) -> None:
-        """Advance one control step with wheel speeds (N, 2) in m/s (left, right), already limited."""
-        start = self.poses.copy()
-        self.contacts[:] = False
+        """Advance one control step with wheel speeds (N, 2) in m/s (left, right), already limited.
+
+        In order: motor forces from the headings at the start of the step; ``physics_substeps`` pymunk steps;
+        poses read back; contact flags; with ``wall_contact='reference'`` the translation of robots touching a
+        wall undone and overlaps pushed apart; wall penetration recorded; centres clamped into the arena;
+        travelled distance added to ``distance`` (per robot, since creation). All of it is one compiled call,
+        ``_step_kernel``, which makes pymunk's C calls itself (``_pre_step``, substeps, ``_post_step`` from Python
+        if pymunk's internals are not as expected).
+        """
         wheels = np.ascontiguousarray(wheel_mps, dtype=np.float64)
-        _motor_kernel(self._rec, self._fparams, self._iparams, wheels, self._set_rec)
-        self._calls.set_and_step(self.h, self.cfg.physics_substeps)
-        self._read()
-        contact_flags(self.poses, self.radius, self.half_w, self.half_h, _CONTACT_TOL,
-                      self.wall_contact, self.robot_contact)
-        fix = False
-        if self.cfg.wall_contact == "reference" and self.wall_contact.any():
-            idx = self.wall_contact
-            self.poses[idx, 0] = start[idx, 0]
-            self.poses[idx, 1] = start[idx, 1]
-            # as the reference: robots that now overlap are pushed apart by half the overlap each
-            resolve_overlaps(self.poses, self.radius, self.half_w, self.half_h, 10)
-            fix = True
-        lim_x = self.half_w - self.radius
-        lim_y = self.half_h - self.radius
-        pen = max(float(np.abs(self.poses[:, 0]).max()) - lim_x, float(np.abs(self.poses[:, 1]).max()) - lim_y)
+        if self.kernel_args is not None:
+            self.finish_step(*_step_kernel(wheels, *self.kernel_args))
+        else:  # pymunk internals other than _step_kernel expects (and the equivalence test)
+            calls = self._calls
+            _pre_step(self._rec, self._fparams, self._iparams, wheels, self._set_rec, self.poses, self._start)
+            calls.set_and_step(self.h, self._substeps)
+            calls.get()
+            self.finish_step(*_post_step(self._rec, self._iparams, self.poses, self._start, self._reference,
+                                         self.radius, self.half_w, self.half_h, self._lims, self.contacts,
+                                         self.distance))
+
+    def finish_step(self, pen: float, n_out: int, fix: bool, distance_sum: float) -> None:
+        """Book-keeping after ``_step_kernel`` / ``_post_step``: penetration and clamp counters, the summed
+        distance, and the corrected poses pushed back into pymunk when the kernel changed them."""
+        self.distance_sum = distance_sum if self.n <= _SUM_BLOCK else float(self.distance.sum())
         self.max_wall_penetration = max(self.max_wall_penetration, pen)
-        # pymunk leaves contacts overlapping by about collision_slop; only clamp clearly deeper penetration
-        out = (np.abs(self.poses[:, 0]) > lim_x + _CLAMP_TOL) | (np.abs(self.poses[:, 1]) > lim_y + _CLAMP_TOL)
-        if out.any():
-            self.clamped_total += int(out.sum())
-            np.clip(self.poses[:, 0], -lim_x, lim_x, out=self.poses[:, 0])
-            np.clip(self.poses[:, 1], -lim_y, lim_y, out=self.poses[:, 1])
-            fix = True
+        if n_out:
+            self.clamped_total += n_out
         if fix:
             self._write_poses(self.poses)

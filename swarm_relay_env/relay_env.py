@@ -13,16 +13,19 @@ from gymnasium import spaces
 from numpy.typing import NDArray
 from pettingzoo import ParallelEnv
 
-from .comms import HOME, SINK, NetworkState, compute_network, connectivity_progress, neighbour_lists
+from .comms import HOME, ROUTING_CODES, SINK, NetworkState, connectivity_progress
 from .config import RelayConfig, make_config
-from .observations import ObsLayout, fill_comm_features, layout_for
+from .fused import int_buffer_size, prepare_actions, sense_route_observe, step_kernel
+from .observations import ObsLayout, layout_for
 from .physics import ArenaPhysics, resolve_overlaps
-from .rewards import step_rewards
+from .rewards import team_reward
 from .sensors import SensorGeometry, ir_readings
 
 __all__ = ["SwarmRelayEnv", "HOME", "SINK"]
 
 AgentID = str
+_F32 = np.dtype(np.float32)
+_F64 = np.dtype(np.float64)
 
 
 class SwarmRelayEnv(ParallelEnv):
@@ -34,6 +37,9 @@ class SwarmRelayEnv(ParallelEnv):
         "render_fps": 10,
         "is_parallelizable": True,
     }
+    #: run a noise-free step as one compiled call (``fused.step_kernel``); False: one call per stage (the same
+    #: results; benchmarks/bench_env.py uses it for its per-stage breakdown)
+    _fuse_step = True
 
     def __init__(
         self, config: RelayConfig | None = None, *, render_mode: str | None = None, arena: str | None = None,
@@ -74,6 +80,20 @@ class SwarmRelayEnv(ParallelEnv):
         self._outbox: list[tuple[int, Any]] = []
         self._obs = np.zeros((n, self.layout.size), dtype=np.float32)
         self._step = 0
+        # Per-step constants and buffers of the fused kernels (see swarm_relay_env.fused).
+        self._station = np.array([cfg.home_xy, cfg.sink_xy], dtype=np.float64)
+        self._routing_code = ROUTING_CODES[cfg.routing]
+        self._flags = np.zeros((6, n), dtype=np.bool_)
+        self._ibuf = np.zeros(int_buffer_size(n), dtype=np.int64)
+        self._dbuf = np.zeros(max(n * (n - 1), 1), dtype=np.float64)
+        self._wheels = np.zeros((n, 2), dtype=np.float64)
+        self._max_speed = float(cfg.max_wheel_speed_mps)
+        self._home_sink_m = cfg.home_sink_distance_m
+        self._sense_args: dict[int, tuple] = {}
+        self._fused_args: dict[int, tuple] | None = None
+        self._n_collided = 0
+        self._n_nb = 0
+        self._n_ints = 0
 
     # ------------------------------------------------------------------ spaces
     def observation_space(self, agent: AgentID) -> spaces.Box:
@@ -154,12 +174,13 @@ class SwarmRelayEnv(ParallelEnv):
         self._metrics: dict[str, Any] = {
             "step": 0, "connected": False, "first_connection_step": None, "distance_m": 0.0, "collisions": 0,
         }
-        self._distance = np.zeros(n)
-        self._sense_and_route()
+        self._distance = self._physics.distance  # per robot, zero at reset (the physics is new)
+        self._bind_kernel_args()
+        self._sense_and_route(use_contacts=False)
         self._phi = connectivity_progress(self._net.closest_to_sink_m, cfg.home_sink_distance_m, cfg.comm_range_m)
         self._metrics["connected"] = self._net.connected
         obs = self._observations()
-        infos = self._infos(np.zeros(n, dtype=np.bool_), [[] for _ in range(n)])
+        infos = self._infos([[] for _ in range(n)])
         if self.render_mode == "human":
             self.render()
         return obs, infos
@@ -203,44 +224,66 @@ class SwarmRelayEnv(ParallelEnv):
 
     # ------------------------------------------------------------------ step
     def step(self, actions: dict[AgentID, Any]):  # type: ignore[override]
-        phys = self._require_physics()
-        if not self.agents:
+        phys = self._physics
+        if phys is None:
+            self._require_physics()
+        agents = self.agents
+        if not agents:
             raise RuntimeError("the episode is over (all agents terminated or truncated): call env.reset()")
         cfg = self.config
-        n = cfg.n_robots
-        act = self._parse_actions(actions)
-        wheels = act * cfg.max_wheel_speed_mps
-        if cfg.motor_noise_sd > 0.0:
-            wheels *= 1.0 + cfg.motor_noise_sd * self._rng_motor.standard_normal((n, 2))
-            np.clip(wheels, -cfg.max_wheel_speed_mps, cfg.max_wheel_speed_mps, out=wheels)
-        before = phys.poses[:, :2].copy()
-        phys.step(wheels)
-        self._step += 1
-        step_dist = np.hypot(phys.poses[:, 0] - before[:, 0], phys.poses[:, 1] - before[:, 1])
-        self._distance += step_dist
-        was_connected = self._metrics["first_connection_step"] is not None
-        self._net_prev, self._net = self._net, self._net_prev
-        self._sense_and_route()
-        net = self._net
-        collided = phys.wall_contact | phys.robot_contact
-        first = net.connected and not was_connected
         m = self._metrics
-        m["step"] = self._step
-        m["connected"] = net.connected
+        was_connected = m["first_connection_step"] is not None
+        fused = self._fused_args
+        arr = self._action_array(actions) if fused is not None else None
+        ok = False
+        if arr is not None:
+            # noise-free: actions, physics, sensors, network, observations in one compiled call (the same
+            # functions as below, in the same order); the network buffers swap only once it succeeded
+            obs = np.empty(self._obs.shape, dtype=np.float32)
+            ok, pen, n_out, fix, dist_sum, connected, closest, n_coll, n_nb, n_ints = step_kernel(
+                arr, self._max_speed, self._wheels, *fused[id(self._net_prev)], obs)
+            if ok:
+                phys.finish_step(pen, n_out, fix, dist_sum)
+                self._net_prev, self._net = self._net, self._net_prev
+                self._store_sensed(obs, connected, closest, n_coll, n_nb, n_ints)
+        if not ok:
+            wheels = self._parse_actions(actions)  # limited and scaled to m/s; raises on invalid actions
+            if cfg.motor_noise_sd > 0.0:
+                wheels *= 1.0 + cfg.motor_noise_sd * self._rng_motor.standard_normal((cfg.n_robots, 2))
+                np.clip(wheels, -cfg.max_wheel_speed_mps, cfg.max_wheel_speed_mps, out=wheels)
+            phys.step(wheels)  # also adds this step's travel to self._distance (phys.distance)
+            self._net_prev, self._net = self._net, self._net_prev
+            self._sense_and_route()
+        self._step = step = self._step + 1
+        net = self._net
+        connected = net.connected
+        first = connected and not was_connected
+        m["step"] = step
+        m["connected"] = connected
         if first:
-            m["first_connection_step"] = self._step
-        m["distance_m"] = float(self._distance.sum())
-        m["collisions"] += int(collided.sum())
-        phi = connectivity_progress(net.closest_to_sink_m, cfg.home_sink_distance_m, cfg.comm_range_m)
-        rew = step_rewards(cfg, self._phi, phi, first, collided)
+            m["first_connection_step"] = step
+        m["distance_m"] = phys.distance_sum  # float(self._distance.sum()), summed as numpy sums
+        m["collisions"] += self._n_collided
+        phi = connectivity_progress(net.closest_to_sink_m, self._home_sink_m, cfg.comm_range_m)
+        # as rewards.step_rewards: team - reward_collision * float(collided), per robot
+        team = team_reward(cfg, self._phi, phi, first)
+        r_free = float(team - cfg.reward_collision * 0.0)
+        r_hit = float(team - cfg.reward_collision * 1.0)
         self._phi = phi
-        obs = self._observations()
-        inboxes = self._deliver()
-        infos = self._infos(collided, inboxes)
-        agents = self.agents
-        rewards = dict(zip(agents, rew.tolist()))
-        term = cfg.terminate_on_connection and net.connected
-        trunc = (not term) and self._step >= cfg.max_cycles
+        all_live = agents == self.possible_agents  # always, unless a caller edited env.agents
+        obs = self._observations(all_live)
+        infos = self._infos(self._deliver(), all_live)
+        if self._n_collided == 0:
+            rewards = dict.fromkeys(agents, r_free)
+        else:
+            collided = self._flag_lists[5]
+            if all_live:
+                rewards = {a: r_hit if c else r_free for a, c in zip(agents, collided)}
+            else:
+                index = self._index
+                rewards = {a: r_hit if collided[index[a]] else r_free for a in agents}
+        term = cfg.terminate_on_connection and connected
+        trunc = (not term) and step >= cfg.max_cycles
         terminations = dict.fromkeys(agents, bool(term))
         truncations = dict.fromkeys(agents, bool(trunc))
         if term or trunc:
@@ -249,7 +292,37 @@ class SwarmRelayEnv(ParallelEnv):
             self.render()
         return obs, rewards, terminations, truncations, infos
 
+    def _action_array(self, actions: dict[AgentID, Any]) -> NDArray[np.float32] | NDArray[np.float64] | None:
+        """The actions as an (N, 2) float32 or float64 array in agent order, if they are a plain dict of exactly
+        the live agents holding real arrays of shape (2,); None otherwise (NaN/inf are not checked here)."""
+        agents = self.agents
+        if type(actions) is not dict or len(actions) != len(agents):
+            return None
+        try:
+            arr = np.array(list(map(actions.__getitem__, agents)))
+        except (KeyError, ValueError, TypeError):
+            return None
+        if arr.shape != self._wheels.shape:
+            return None
+        dt = arr.dtype
+        if dt is _F32 or dt is _F64:
+            return arr
+        if dt.kind in "iu":
+            return arr.astype(np.float64)
+        return None
+
     def _parse_actions(self, actions: dict[AgentID, Any]) -> NDArray[np.float64]:
+        """Validated wheel speeds (N, 2) in m/s: actions clipped into [-1, 1] times ``max_wheel_speed_mps``.
+
+        A fast path handles the common case (:meth:`_action_array`, then ``fused.prepare_actions``); everything
+        else, and every error, goes through :meth:`_check_actions`, which raises the messages.
+        """
+        arr = self._action_array(actions)
+        if arr is not None and prepare_actions(arr, self._max_speed, self._wheels):
+            return self._wheels
+        return self._check_actions(actions) * self.config.max_wheel_speed_mps
+
+    def _check_actions(self, actions: dict[AgentID, Any]) -> NDArray[np.float64]:
         if not isinstance(actions, dict):
             raise TypeError(f"actions must be a dict {{agent_id: array of shape (2,)}}, got {type(actions).__name__}")
         agents = self.agents
@@ -284,31 +357,78 @@ class SwarmRelayEnv(ParallelEnv):
         return arr
 
     # ------------------------------------------------------------------ sensing, network, observations
-    def _sense_and_route(self) -> None:
+    def _bind_kernel_args(self) -> None:
+        """The argument tuples of the compiled kernels for this episode (they hold the same arrays all episode).
+
+        ``_sense_args``: those of ``sense_route_observe`` but the observation array, one per order of the two
+        network buffers (``_net`` and ``_net_prev`` swap every step), keyed by ``id`` of the buffer it writes.
+        ``_fused_args``: likewise for ``step_kernel`` after the actions (physics then sense arguments); None when
+        the step must run stage by stage (motor or IR noise draws in between, ``_fuse_step`` False, or pymunk
+        internals that ``physics._step_kernel`` does not know).
+        """
         cfg = self.config
         phys = self._physics
         assert phys is not None
-        ir_readings(phys.poses, self._geom, out=self._ir, rays_out=self._rays)
+        g = self._geom
+        head = (phys.poses, g.mount_cs, g.ray_cs, g.radius, g.range, g.top_k, g.half_w, g.half_h, g.detect_robots,
+                not cfg.ir_noise_sd > 0.0, self._ir, self._rays, self._station, float(cfg.comm_range_m),
+                float(cfg.optimal_range_m), self._routing_code)
+        self._sense_args = {}
+        for prev, res in ((self._net_prev, self._net), (self._net, self._net_prev)):
+            self._sense_args[id(res)] = head + (
+                prev.route, prev.length, res.route, res.length, res.adj, res.dist, res.in_range, res.on_longest,
+                res.in_optimal_range, res.home_component, phys.contacts, True, self._flags, self._ibuf, self._dbuf,
+            )
+        fuse = (self._fuse_step and phys.kernel_args is not None and cfg.motor_noise_sd == 0.0
+                and cfg.ir_noise_sd == 0.0)
+        self._fused_args = ({k: phys.kernel_args + v for k, v in self._sense_args.items()} if fuse else None)
+
+    def _sense_and_route(self, use_contacts: bool = True) -> None:
+        """IR readings, network, a new observation array and the infos' arrays, in one compiled call.
+
+        Same results as ``ir_readings`` (then the IR noise), ``compute_network``, ``fill_comm_features`` and
+        ``neighbour_lists`` one after the other (see :mod:`swarm_relay_env.fused`). ``use_contacts``: whether the
+        physics' contact flags of the last step count as collisions (False at reset).
+        """
+        cfg = self.config
+        res = self._net
         if cfg.ir_noise_sd > 0.0:
+            ir_readings(self._physics.poses, self._geom, out=self._ir, rays_out=self._rays)
             self._ir *= 1.0 + cfg.ir_noise_sd * self._rng_ir.standard_normal(self._ir.shape)
             np.clip(self._ir, 0.0, 1.0, out=self._ir)
-        compute_network(phys.poses, self._home, self._sink, cfg.comm_range_m, cfg.optimal_range_m, cfg.routing,
-                        previous=self._net_prev, out=self._net)
+        args = self._sense_args[id(res)]
+        if not use_contacts:
+            args = args[:-4] + (False,) + args[-3:]
+        obs = np.empty(self._obs.shape, dtype=np.float32)
+        self._store_sensed(obs, *sense_route_observe(*args, obs))
 
-    def _observations(self) -> dict[AgentID, NDArray[np.float32]]:
-        obs = np.empty((self.config.n_robots, self.layout.size), dtype=np.float32)
-        obs[:, :7] = self._ir
-        if self.layout.size > 7:
-            net = self._net
-            fill_comm_features(obs, 7, net.in_range, net.length, net.adj, net.on_longest, net.in_optimal_range)
+    def _store_sensed(self, obs: NDArray[np.float32], connected: bool, closest: float, n_collided: int, n_nb: int,
+                      n_ints: int) -> None:
+        """Keep what ``sense_route_observe`` returned (``self._net`` is the network it wrote)."""
+        res = self._net
+        res.connected = bool(connected)
+        res.closest_to_sink_m = float(closest)
         self._obs = obs
-        return {a: obs[self._index[a]] for a in self.agents}
+        self._n_collided, self._n_nb, self._n_ints = n_collided, n_nb, n_ints
+        self._flag_lists = self._flags.tolist()
 
-    def _deliver(self) -> list[list[tuple[int, Any]]]:
+    def _observations(self, all_live: bool | None = None) -> dict[AgentID, NDArray[np.float32]]:
+        """The observation dict: one row view of the array the last :meth:`_sense_and_route` filled per agent.
+
+        ``all_live``: ``self.agents == self.possible_agents`` when the caller knows it.
+        """
+        obs = self._obs
+        agents = self.agents
+        if all_live if all_live is not None else agents == self.possible_agents:
+            return dict(zip(agents, obs))
+        return {a: obs[self._index[a]] for a in agents}
+
+    def _deliver(self) -> list[list[tuple[int, Any]]] | None:
+        """Robot i's inbox at index i, or None when nothing was broadcast (no channel draws either)."""
+        if not self._outbox:
+            return None
         n = self.config.n_robots
         inboxes: list[list[tuple[int, Any]]] = [[] for _ in range(n)]
-        if not self._outbox:
-            return inboxes
         cfg = self.config
         pos = self._require_physics().poses
         rng_range = cfg.broadcast_range_m
@@ -326,28 +446,59 @@ class SwarmRelayEnv(ParallelEnv):
         self._outbox = []
         return inboxes
 
-    def _infos(self, collided: NDArray[np.bool_], inboxes: list[list[tuple[int, Any]]]) -> dict[AgentID, dict]:
-        net = self._net
-        ptr, idx, d = neighbour_lists(net.adj, net.dist)
-        ptr_l, idx_l, d_l = ptr.tolist(), idx.tolist(), d.tolist()
-        in_home, in_sink = net.in_range.tolist()
-        len_h, len_s = net.length.tolist()
-        on_h, on_s = net.on_longest.tolist()
-        in_opt = net.in_optimal_range.tolist()
-        coll = collided.tolist()
-        route_h, route_s = net.route[0], net.route[1]
+    def _infos(self, inboxes: list[list[tuple[int, Any]]] | None, all_live: bool | None = None
+               ) -> dict[AgentID, dict]:
+        """Per-agent infos from the arrays the last :meth:`_sense_and_route` filled (see ``fused``).
+
+        ``inboxes``: robot i's inbox list at index i; None when no message was sent (every inbox a new empty list).
+        ``all_live``: ``self.agents == self.possible_agents`` when the caller knows it.
+        """
+        n = self.config.n_robots
+        n_nb, n_ints = self._n_nb, self._n_ints
+        # slices of a tuple are tuples: neighbours and routes without a tuple() call each
+        tup = tuple(self._ibuf[:n_ints].tolist())
+        dists = tuple(self._dbuf[:n_nb].tolist())
+        nb_ptr = tup[n_ints - 3 * n - 2:n_ints - 2 * n - 1]
+        r_ptr = tup[n_ints - 2 * n - 1:]
+        in_home, in_sink, on_h, on_s, in_opt, coll = self._flag_lists
         metrics = self._metrics
+        agents = self.agents
+        if inboxes is None:
+            inboxes = iter(list, None)  # endless new empty lists (zip stops at the agents)
+        if all_live if all_live is not None else agents == self.possible_agents:
+            return {
+                a: {
+                    "neighbours": tup[p0:p1],
+                    "neighbour_distances": dists[p0:p1],
+                    "home_route": tup[r0:r1],
+                    "sink_route": tup[r1:r2],
+                    "in_home_range": ih,
+                    "in_sink_range": is_,
+                    "on_longest_home_route": oh,
+                    "on_longest_sink_route": os_,
+                    "in_optimal_range": io,
+                    "collided": c,
+                    "inbox": box,
+                    "metrics": metrics,
+                }
+                for a, p0, p1, r0, r1, r2, ih, is_, oh, os_, io, c, box in zip(
+                    agents, nb_ptr, nb_ptr[1:], r_ptr[0::2], r_ptr[1::2], r_ptr[2::2], in_home, in_sink, on_h,
+                    on_s, in_opt, coll, inboxes,
+                )
+            }
+        if not isinstance(inboxes, list):
+            inboxes = [[] for _ in range(n)]
         infos: dict[AgentID, dict] = {}
         index = self._index
-        for a in self.agents:
+        for a in agents:
             i = index[a]
-            p0, p1 = ptr_l[i], ptr_l[i + 1]
-            lh, ls = len_h[i], len_s[i]
+            p0, p1 = nb_ptr[i], nb_ptr[i + 1]
+            r0, r1, r2 = r_ptr[2 * i], r_ptr[2 * i + 1], r_ptr[2 * i + 2]
             infos[a] = {
-                "neighbours": tuple(idx_l[p0:p1]),
-                "neighbour_distances": tuple(d_l[p0:p1]),
-                "home_route": (HOME, *route_h[i, :lh].tolist()) if lh >= 0 else (),
-                "sink_route": (SINK, *route_s[i, :ls].tolist()) if ls >= 0 else (),
+                "neighbours": tup[p0:p1],
+                "neighbour_distances": dists[p0:p1],
+                "home_route": tup[r0:r1],
+                "sink_route": tup[r1:r2],
                 "in_home_range": in_home[i],
                 "in_sink_range": in_sink[i],
                 "on_longest_home_route": on_h[i],

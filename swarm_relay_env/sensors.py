@@ -101,6 +101,7 @@ def _ir_kernel(poses, mount_cs, ray_cs, radius, rng_m, top_k, half_w, half_h, de
     nr = ray_cs.shape[1]
     vals = np.empty(nr)
     reach = radius + rng_m + 1e-9
+    far = rng_m + 1e-9
     for i in range(n):
         x = poses[i, 0]
         y = poses[i, 1]
@@ -118,6 +119,13 @@ def _ir_kernel(poses, mount_cs, ray_cs, radius, rng_m, top_k, half_w, half_h, de
             ms = mount_cs[s, 1] * ch + mount_cs[s, 0] * sh
             ox = x + radius * mc
             oy = y + radius * ms
+            if not detect_robots and (half_w - abs(ox)) > far and (half_h - abs(oy)) > far:
+                # every wall is farther than the range from this mount point: every ray misses, exactly as
+                # _ray_hit would find (a wall's t is its distance over |direction| <= 1, so t > range)
+                out[i, s] = 0.0
+                for k in range(nr):
+                    rays[i, s, k] = rng_m
+                continue
             for k in range(nr):
                 dx = ray_cs[s, k, 0] * ch - ray_cs[s, k, 1] * sh
                 dy = ray_cs[s, k, 1] * ch + ray_cs[s, k, 0] * sh

@@ -1,0 +1,187 @@
+"""The per-step kernels of :class:`~swarm_relay_env.relay_env.SwarmRelayEnv`, fused into few compiled calls.
+
+Each numba call from Python costs about a microsecond of dispatch (plus ~60 ns per array argument), and a step
+used to make a dozen of them plus many small numpy operations. These kernels run the same compiled functions as
+the public, tested building blocks (:func:`~swarm_relay_env.sensors.ir_readings`,
+:func:`~swarm_relay_env.comms.compute_network`, :func:`~swarm_relay_env.observations.fill_comm_features`,
+:func:`~swarm_relay_env.comms.neighbour_lists`, ``ArenaPhysics.step``) in the same order on the same values, so
+the results are bit-identical to calling those one by one; they only write everything a step needs into
+preallocated buffers in one go. ``step_kernel`` is a whole noise-free step (actions, physics, sensing); with
+motor or IR noise the env calls ``ArenaPhysics.step`` and ``sense_route_observe`` separately, drawing the noise
+in between as before.
+"""
+from __future__ import annotations
+
+import hashlib
+from pathlib import Path
+
+import numba as nb
+
+from . import comms as _comms
+from . import observations as _observations
+from . import physics as _physics
+from . import sensors as _sensors
+from .comms import HOME, SINK, _network_kernel
+from .observations import fill_comm_features
+from .physics import _step_kernel
+from .sensors import _ir_kernel
+
+__all__ = ["int_buffer_size", "prepare_actions", "sense_route_observe", "step_kernel"]
+
+
+@nb.njit(cache=True)
+def prepare_actions(arr, max_speed, wheels):  # pragma: no cover
+    """``wheels = clip(float64(arr), -1, 1) * max_speed``; False (and ``wheels`` undefined) if any value is NaN/inf.
+
+    Same operations as ``np.clip(arr.astype(np.float64), -1, 1) * max_speed`` (no value can tie with a bound and
+    differ in sign, so the comparison order of the clip does not matter).
+    """
+    n = arr.shape[0]
+    for i in range(n):
+        for k in range(2):
+            v = float(arr[i, k])
+            if v - v != 0.0:  # NaN or +-inf
+                return False
+            if v < -1.0:
+                v = -1.0
+            elif v > 1.0:
+                v = 1.0
+            wheels[i, k] = v * max_speed
+    return True
+
+
+def int_buffer_size(n: int) -> int:
+    """Length of the int buffer :func:`sense_route_observe` fills for ``n`` robots (its worst case)."""
+    # neighbour ids (<= n (n - 1)), routes with their station marker (<= 2 n n), pointers (n + 1 + 2 n + 1)
+    return n * max(n - 1, 0) + 2 * n * n + 3 * n + 2
+
+
+@nb.njit(cache=True)
+def sense_route_observe(
+    poses, mount_cs, ray_cs, radius, ir_range, top_k, half_w, half_h, detect_robots, do_ir, ir, rays,
+    station, comm_range, opt_range, mode, prev_route, prev_len, route, length, adj, dist, in_range, on_longest,
+    in_optimal, home_comp, contacts, use_contacts, flags, ibuf, dbuf, obs,
+):  # pragma: no cover
+    """IR readings (if ``do_ir``), the network, the observations and the arrays the infos are built from.
+
+    Returns ``(connected, closest_to_sink_m, n_collided, n_neighbour_entries, n_ints)``. ``flags`` (6, N) receives
+    in_home_range, in_sink_range, on_longest_home, on_longest_sink, in_optimal_range, collided (``contacts`` wall |
+    robot when ``use_contacts``). ``ibuf[:n_ints]`` holds the neighbour ids (CSR, ``dbuf`` the distances), then
+    every robot's home route and sink route as tuples would hold them (station marker first; nothing when there is
+    no route), then the N + 1 neighbour pointers, then the 2 N + 1 route pointers (robot i: home route
+    ``[rp[2i], rp[2i+1])``, sink route ``[rp[2i+1], rp[2i+2])``); all pointers index ``ibuf`` itself.
+    """
+    n = poses.shape[0]
+    if do_ir:
+        _ir_kernel(poses, mount_cs, ray_cs, radius, ir_range, top_k, half_w, half_h, detect_robots, ir, rays)
+    connected, closest = _network_kernel(
+        poses, station, comm_range, opt_range, mode, prev_route, prev_len, route, length, adj, dist, in_range,
+        on_longest, in_optimal, home_comp,
+    )
+    ns = ir.shape[1]
+    for i in range(n):
+        for s in range(ns):
+            obs[i, s] = ir[i, s]
+    if obs.shape[1] > ns:
+        fill_comm_features(obs, ns, in_range, length, adj, on_longest, in_optimal)
+    n_coll = 0
+    for i in range(n):
+        flags[0, i] = in_range[0, i]
+        flags[1, i] = in_range[1, i]
+        flags[2, i] = on_longest[0, i]
+        flags[3, i] = on_longest[1, i]
+        flags[4, i] = in_optimal[i]
+        c = use_contacts and (contacts[0, i] or contacts[1, i])
+        flags[5, i] = c
+        if c:
+            n_coll += 1
+    # neighbour lists (as comms.neighbour_lists), written at the start of ibuf
+    q = 0
+    for i in range(n):
+        for j in range(n):
+            if adj[i, j]:
+                ibuf[q] = j
+                dbuf[q] = dist[i, j]
+                q += 1
+    n_nb = q
+    # routes as (station, r_a, ..., r_k), per robot home then sink
+    rstart = q
+    for i in range(n):
+        for s in range(2):
+            ls = length[s, i]
+            if ls >= 0:
+                ibuf[q] = HOME if s == 0 else SINK
+                q += 1
+                for k in range(ls):
+                    ibuf[q] = route[s, i, k]
+                    q += 1
+    # pointers
+    base = q
+    c = 0
+    ibuf[base] = 0
+    for i in range(n):
+        for j in range(n):
+            if adj[i, j]:
+                c += 1
+        ibuf[base + 1 + i] = c
+    rbase = base + n + 1
+    rp = rstart
+    ibuf[rbase] = rp
+    for i in range(n):
+        for s in range(2):
+            ls = length[s, i]
+            if ls >= 0:
+                rp += ls + 1
+            ibuf[rbase + 1 + 2 * i + s] = rp
+    return connected, closest, n_coll, n_nb, rbase + 2 * n + 1
+
+
+@nb.njit(cache=True)
+def step_kernel(
+    arr, max_speed, wheels,
+    addr, n_set, h, substeps, rec, fparams, iparams, set_rec, phys_poses, start, reference, phys_radius,
+    phys_half_w, phys_half_h, lims, phys_contacts, distance,
+    poses, mount_cs, ray_cs, radius, ir_range, top_k, half_w, half_h, detect_robots, do_ir, ir, rays,
+    station, comm_range, opt_range, mode, prev_route, prev_len, route, length, adj, dist, in_range, on_longest,
+    in_optimal, home_comp, contacts, use_contacts, flags, ibuf, dbuf, obs,
+):  # pragma: no cover
+    """A whole step without noise in one call: :func:`prepare_actions`, ``physics._step_kernel`` (arguments as
+    ``ArenaPhysics.kernel_args``), :func:`sense_route_observe`.
+
+    Returns ``(ok, penetration, n_clamped, poses_changed, distance_sum, connected, closest_to_sink_m, n_collided,
+    n_nb, n_ints)``; ``ok`` False (nothing else done, nothing changed) when an action is NaN or inf.
+    """
+    if not prepare_actions(arr, max_speed, wheels):
+        return False, 0.0, 0, False, 0.0, False, 0.0, 0, 0, 0
+    pen, n_out, fix, dist_sum = _step_kernel(wheels, addr, n_set, h, substeps, rec, fparams, iparams, set_rec, phys_poses,
+                                   start, reference, phys_radius, phys_half_w, phys_half_h, lims, phys_contacts,
+                                   distance)
+    connected, closest, n_coll, n_nb, n_ints = sense_route_observe(
+        poses, mount_cs, ray_cs, radius, ir_range, top_k, half_w, half_h, detect_robots, do_ir, ir, rays,
+        station, comm_range, opt_range, mode, prev_route, prev_len, route, length, adj, dist, in_range, on_longest,
+        in_optimal, home_comp, contacts, use_contacts, flags, ibuf, dbuf, obs,
+    )
+    return True, pen, n_out, fix, dist_sum, connected, closest, n_coll, n_nb, n_ints
+
+
+def _cache_also_depends_on(dispatchers, modules) -> None:
+    """Make numba's on-disk cache of ``dispatchers`` stale whenever one of ``modules`` changes.
+
+    numba keys a cached function on its own source file only, but these kernels compile in the kernels they call
+    from comms, observations, sensors and physics: without this, editing one of those files would leave the old
+    code running here. The content hash of those files is added to the stamp numba checks (numba internals; if
+    they differ, caching stays as numba does it).
+    """
+    digest = hashlib.sha256()
+    for mod in modules:
+        digest.update(Path(mod.__file__).read_bytes())
+    extra = digest.hexdigest()
+    for fn in dispatchers:
+        try:
+            cache_file = fn._cache._cache_file
+            cache_file._source_stamp = (cache_file._source_stamp, extra)
+        except AttributeError:  # pragma: no cover - other numba versions
+            pass
+
+
+_cache_also_depends_on((sense_route_observe, step_kernel), (_comms, _observations, _physics, _sensors))
