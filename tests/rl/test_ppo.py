@@ -1,0 +1,279 @@
+"""baselines.ppo: training runs, is seeded, resumes, and rejects bad checkpoints with clear errors."""
+
+from __future__ import annotations
+
+import csv
+import shutil
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+torch = pytest.importorskip("torch", reason="the rl extra (torch) is not installed")
+
+from baselines import ppo
+from baselines.evaluate import run_episode
+from swarm_relay_env import RelayConfig, paper_preset
+from swarm_relay_env.observations import layout_for
+
+
+def _curve(result):
+    return [{k: v for k, v in row.items() if k not in ppo.TIMING_FIELDS} for row in result.curve]
+
+
+def _rows(path):
+    with open(path, newline="") as f:
+        return list(csv.DictReader(f))
+
+
+def _same(a, b):
+    """Rows equal, NaN == NaN."""
+    assert len(a) == len(b)
+    for ra, rb in zip(a, b):
+        assert ra.keys() == rb.keys()
+        for k in ra:
+            va, vb = ra[k], rb[k]
+            assert va == vb or (isinstance(va, float) and np.isnan(va) and np.isnan(vb)), (k, va, vb)
+
+
+# ------------------------------------------------------------------------------------------------ config
+@pytest.mark.parametrize(("field", "value", "match"), [
+    ("scenarios", ("3x3:5",), "arena:robots"),
+    ("scenarios", ("4x4",), "arena:robots"),
+    ("num_workers", 3, "exceeds num_envs"),
+    ("gamma", 1.5, "gamma"),
+    ("actor_hidden", (), "actor_hidden"),
+    ("total_steps", 0, "total_steps"),
+    ("observation_mode", "pixels", "observation_mode"),
+])
+def test_config_rejects_bad_values(tiny_config, field, value, match):
+    with pytest.raises(ValueError, match=match):
+        tiny_config(**{field: value})
+
+
+def test_config_round_trips_through_dict(tiny_config):
+    cfg = tiny_config()
+    assert ppo.PPOConfig.from_dict(cfg.to_dict()) == cfg
+    with pytest.raises(ValueError, match="unknown PPOConfig field"):
+        ppo.PPOConfig.from_dict({"learning_rat": 1e-3})
+
+
+# ------------------------------------------------------------------------------------------------ training
+def test_train_writes_logs_and_checkpoints(tiny_config, tmp_path):
+    cfg = tiny_config()
+    rows, evals = [], []
+    result = ppo.train(cfg, on_update=rows.append, on_eval=evals.append)
+    assert result.stopped_by == "steps" and result.updates == cfg.num_updates == 4
+    assert result.global_step == 4 * 16 * 2
+    assert rows == result.curve and len(rows) == 4
+    assert result.curve[-1]["robot_steps"] == 4 * 16 * 7
+    assert {r["update"] for r in result.evaluations} == {2, 4} and len(evals) == 2
+    assert result.evaluations[0]["median_time"] <= 30
+    out = tmp_path / "run"
+    assert [int(r["update"]) for r in _rows(out / "progress.csv")] == [1, 2, 3, 4]
+    assert len(_rows(out / "eval.csv")) == 2
+    ck = ppo.load_checkpoint(result.checkpoint, require_training_state=True)
+    # 64 steps per copy with 40-step episodes: each copy is in its second episode.
+    assert ck["global_step"] == 128 and ck["update"] == 4 and ck["env_episodes"] == [2, 2]
+    assert ck["obs_layout"]["names"] == list(layout_for("ir+comm").names)
+    assert (out / "checkpoint.pt").is_file()
+    # The trained file drives the env through the one evaluation path.
+    r = run_episode(ppo.PPOController(result.checkpoint), RelayConfig(arena_width_m=2.0, arena_height_m=5.0,
+                                                                       n_robots=4, max_cycles=20), seed=2)
+    assert r.controller == "ppo" and r.steps == 20
+
+
+def test_one_seed_reproduces_the_curve(tiny_config, tmp_path):
+    a = ppo.train(tiny_config(out_dir=str(tmp_path / "a")))
+    b = ppo.train(tiny_config(out_dir=str(tmp_path / "b")))
+    _same(_curve(a), _curve(b))
+    wa = ppo.load_checkpoint(a.checkpoint)["actor"]
+    wb = ppo.load_checkpoint(b.checkpoint)["actor"]
+    assert all(torch.equal(wa[k], wb[k]) for k in wa)
+    c = ppo.train(tiny_config(seed=4, out_dir=str(tmp_path / "c")))
+    assert _curve(c) != _curve(a)
+
+
+def test_subprocess_workers_match_in_process(tiny_config, tmp_path):
+    """Two spawn workers step the copies; the curve equals stepping them here (bit for bit)."""
+    local = ppo.train(tiny_config(total_steps=64, out_dir=str(tmp_path / "local"), eval_interval=0))
+    workers = ppo.train(tiny_config(total_steps=64, num_workers=2, out_dir=str(tmp_path / "w"), eval_interval=0))
+    _same(_curve(local), _curve(workers))
+
+
+def test_no_global_rng_is_touched(tiny_config):
+    torch_state = torch.random.get_rng_state()
+    np_state = np.random.get_state()[1].copy()
+    result = ppo.train(tiny_config(total_steps=32, eval_interval=0))
+    ctrl = ppo.PPOController(result.checkpoint, deterministic=False)
+    run_episode(ctrl, RelayConfig(n_robots=3, max_cycles=10), seed=5)
+    assert torch.equal(torch.random.get_rng_state(), torch_state)
+    assert np.array_equal(np.random.get_state()[1], np_state)
+
+
+def test_time_budget_stops_and_checkpoints(tiny_config):
+    result = ppo.train(tiny_config(total_steps=10_000, time_budget_s=1e-6, eval_interval=0))
+    assert result.stopped_by == "time" and result.updates == 0
+    assert ppo.load_checkpoint(result.checkpoint)["update"] == 0
+
+
+# ------------------------------------------------------------------------------------------------ resume
+def test_interrupted_run_resumes_without_losing_progress(tiny_config, tmp_path):
+    """Ctrl-C after update 3 writes that update's checkpoint; resuming runs updates 4..6 and keeps the log."""
+    cfg = tiny_config(total_steps=192, eval_interval=0, checkpoint_interval=100)
+
+    def interrupt(row):
+        if row["update"] == 3:
+            raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        ppo.train(cfg, on_update=interrupt)
+    ck_path = tmp_path / "update3.pt"
+    shutil.copy(tmp_path / "run" / "checkpoint.pt", ck_path)  # the resumed run overwrites run/checkpoint.pt
+    ck = ppo.load_checkpoint(ck_path, require_training_state=True)
+    assert ck["update"] == 3 and ck["global_step"] == 96
+
+    resumed = ppo.train(tiny_config(total_steps=192, eval_interval=0, checkpoint_interval=100,
+                                    resume=str(ck_path)))
+    assert [r["update"] for r in resumed.curve] == [4, 5, 6] and resumed.global_step == 192
+    assert [int(r["update"]) for r in _rows(tmp_path / "run" / "progress.csv")] == [1, 2, 3, 4, 5, 6]
+    # Resuming is itself reproducible: the same checkpoint continues the same way.
+    again = ppo.train(tiny_config(total_steps=192, eval_interval=0, out_dir=str(tmp_path / "again"),
+                                  resume=str(ck_path)))
+    _same(_curve(resumed), _curve(again))
+    # Optimiser state came back: Adam's step count continued from the checkpoint's.
+    final = ppo.load_checkpoint(resumed.checkpoint, require_training_state=True)
+    steps = [s["step"] for s in final["optimizer"]["state"].values()]
+    assert all(float(s) == 6 * cfg.update_epochs * cfg.num_minibatches for s in steps)
+
+
+def test_resume_with_a_different_architecture_is_rejected(tiny_config, tmp_path):
+    first = ppo.train(tiny_config(total_steps=32, eval_interval=0))
+    with pytest.raises(ppo.CheckpointError, match="different architecture.*actor_hidden"):
+        ppo.train(tiny_config(total_steps=64, actor_hidden=(8,), resume=str(first.checkpoint),
+                              out_dir=str(tmp_path / "b")))
+
+
+def test_policy_export_cannot_be_resumed_but_can_act(tiny_config, tmp_path):
+    first = ppo.train(tiny_config(total_steps=32, eval_interval=0))
+    exported = ppo.export_policy(first.checkpoint, tmp_path / "policy.pt", note="test")
+    assert exported.stat().st_size < first.checkpoint.stat().st_size
+    with pytest.raises(ppo.CheckpointError, match="cannot be resumed"):
+        ppo.train(tiny_config(total_steps=64, resume=str(exported), out_dir=str(tmp_path / "b")))
+    ppo.PPOController(exported).reset(["thymio_0"], 0, RelayConfig(n_robots=1))
+
+
+# ------------------------------------------------------------------------------------------------ bad files
+@pytest.fixture(scope="module")
+def good_checkpoint(tmp_path_factory):
+    cfg = ppo.PPOConfig(seed=0, total_steps=32, num_envs=1, num_workers=0, scenarios=("2x5:2",), max_cycles=20,
+                        num_steps=16, action_repeat=2, actor_hidden=(8,), critic_hidden=(8,), eval_interval=0,
+                        out_dir=str(tmp_path_factory.mktemp("good")))
+    return ppo.train(cfg).checkpoint
+
+
+def test_truncated_checkpoint(good_checkpoint, tmp_path):
+    data = good_checkpoint.read_bytes()
+    bad = tmp_path / "truncated.pt"
+    bad.write_bytes(data[: len(data) // 2])
+    with pytest.raises(ppo.CheckpointError, match="not a readable PPO checkpoint.*truncated or corrupt"):
+        ppo.PPOController(bad)
+    garbage = tmp_path / "garbage.pt"
+    garbage.write_bytes(b"\x00not a checkpoint" * 10)
+    with pytest.raises(ValueError, match="truncated or corrupt"):
+        ppo.load_checkpoint(garbage)
+
+
+def test_missing_checkpoint(tmp_path):
+    with pytest.raises(FileNotFoundError, match="does not exist"):
+        ppo.PPOController(tmp_path / "nope.pt")
+
+
+def test_wrong_format_and_version(good_checkpoint, tmp_path):
+    other = tmp_path / "other.pt"
+    torch.save({"model": torch.zeros(3)}, other)
+    with pytest.raises(ppo.CheckpointError, match="not a swarm-relay PPO checkpoint"):
+        ppo.load_checkpoint(other)
+    ck = torch.load(good_checkpoint, weights_only=True)
+    ck["version"] = ppo.FORMAT_VERSION + 1
+    newer = tmp_path / "newer.pt"
+    torch.save(ck, newer)
+    with pytest.raises(ppo.CheckpointError, match="checkpoint version"):
+        ppo.load_checkpoint(newer)
+
+
+def test_wrong_architecture(good_checkpoint, tmp_path):
+    ck = torch.load(good_checkpoint, weights_only=True)
+    ck["arch"]["actor_hidden"] = [16]  # says 16 hidden units, the weights have 8
+    bad = tmp_path / "arch.pt"
+    torch.save(ck, bad)
+    with pytest.raises(ppo.CheckpointError, match="wrong architecture"):
+        ppo.PPOController(bad)
+    ck = torch.load(good_checkpoint, weights_only=True)
+    del ck["actor"]["mean.0.weight"]
+    torch.save(ck, bad)
+    with pytest.raises(ppo.CheckpointError, match="do not match the architecture.*missing"):
+        ppo.PPOController(bad)
+
+
+def test_wrong_observation_layout(good_checkpoint, tmp_path):
+    ctrl = ppo.PPOController(good_checkpoint)
+    ir_only = RelayConfig(n_robots=2, observation_mode="ir")
+    with pytest.raises(ppo.CheckpointError, match="different observation layout.*observation_mode"):
+        run_episode(ctrl, ir_only, seed=0)
+    ck = torch.load(good_checkpoint, weights_only=True)
+    ck["obs_layout"]["names"][3] = "compass"
+    bad = tmp_path / "layout.pt"
+    torch.save(ck, bad)
+    with pytest.raises(ppo.CheckpointError, match="column 3: trained 'compass'"):
+        ppo.PPOController(bad).reset(["thymio_0"], 0, RelayConfig(n_robots=1))
+    with pytest.raises(ppo.CheckpointError, match="observation layout"):
+        ppo.load_checkpoint(bad, expect_obs_names=layout_for("ir+comm").names)
+
+
+# ------------------------------------------------------------------------------------------------ controller
+def test_shipped_policy_runs_by_name():
+    from baselines.base import make_controller
+
+    assert ppo.DEFAULT_POLICY.is_file(), "baselines/data/ppo_policy.pt must ship with the package"
+    assert ppo.DEFAULT_POLICY.stat().st_size < 1_000_000
+    ctrl = make_controller("ppo")
+    cfg = paper_preset("2x5", 10)
+    small = RelayConfig(arena_width_m=cfg.arena_width_m, arena_height_m=cfg.arena_height_m, n_robots=10,
+                        max_cycles=60)
+    a = run_episode(ctrl, small, seed=2)
+    b = run_episode(make_controller("ppo", checkpoint=str(ppo.DEFAULT_POLICY)), small, seed=2)
+    assert a.steps == b.steps == 60 and a.distance_m == b.distance_m > 0
+    assert a.extra["deterministic"] is True
+
+
+def test_stochastic_controller_is_seeded_by_the_episode():
+    small = RelayConfig(n_robots=5, max_cycles=40)
+    runs = [run_episode(ppo.PPOController(deterministic=False), small, seed=s) for s in (7, 7, 8)]
+    assert runs[0].distance_m == runs[1].distance_m != runs[2].distance_m
+
+
+def test_env_and_other_controllers_never_import_torch():
+    code = ("import sys; import swarm_relay_env, baselines.base, baselines.evaluate, baselines.controllers; "
+            "from baselines.base import make_controller, controller_names; controller_names(); "
+            "make_controller('random-walk'); assert 'torch' not in sys.modules, 'torch imported'")
+    subprocess.run([sys.executable, "-c", code], check=True, timeout=120)
+
+
+def test_missing_torch_names_the_extra():
+    code = ("import sys; sys.modules['torch'] = None\n"
+            "try:\n    import baselines.ppo\nexcept ImportError as e:\n    print(e)\n")
+    out = subprocess.run([sys.executable, "-c", code], check=True, capture_output=True, text=True, timeout=120)
+    assert 'pip install "swarm-relay[rl]"' in out.stdout
+
+
+def test_shaping_discount_reaches_the_env_config():
+    from baselines.ppo import PPOConfig, _env_config
+
+    assert _env_config("2x5:4", PPOConfig()).reward_shaping_gamma == PPOConfig().gamma  # invariant shaping
+    assert _env_config("2x5:4", PPOConfig(reward_shaping_gamma=1.0)).reward_shaping_gamma == 1.0
+    assert _env_config("2x5:4", PPOConfig(reward_shaping_gamma=None, gamma=0.99)).reward_shaping_gamma == 0.99
+    assert _env_config("4x4:3", PPOConfig(reward_shaping_gamma=0.5)).reward_shaping_gamma == 0.5
+    with pytest.raises(ValueError, match="reward_shaping_gamma"):
+        PPOConfig(reward_shaping_gamma=1.5)
