@@ -456,7 +456,8 @@ def _box_plots(records: Sequence[Mapping[str, Any]], out_dir: Path) -> list[Path
                 if ref_handle is not None:
                     handles.append((ref_handle, "reference median [Q1, Q3]"))
                 if handles:
-                    ax.legend([h for h, _ in handles], [lbl for _, lbl in handles], fontsize=8, loc="upper right")
+                    ax.legend([h for h, _ in handles], [lbl for _, lbl in handles], fontsize=8, loc="upper left",
+                              bbox_to_anchor=(1.01, 1.0), borderaxespad=0.0)  # beside the axes, never over a box
                 fig.tight_layout()
                 for ext in ("png", "svg"):
                     path = out_dir / f"{metric}_{arena}{suffix}.{ext}"
