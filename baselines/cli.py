@@ -72,28 +72,24 @@ def _csv(kind: type, name: str):
     return parse
 
 
-def _positive_int(name: str):
+def _int_at_least(name: str, lowest: int):
     def parse(text: str) -> int:
         try:
             v = int(text)
         except ValueError:
             raise argparse.ArgumentTypeError(f"{name} must be an integer, got {text!r}") from None
-        if v < 1:
-            raise argparse.ArgumentTypeError(f"{name} must be >= 1, got {v}")
+        if v < lowest:
+            raise argparse.ArgumentTypeError(f"{name} must be >= {lowest}, got {v}")
         return v
     return parse
+
+
+def _positive_int(name: str):
+    return _int_at_least(name, 1)
 
 
 def _nonneg_int(name: str):
-    def parse(text: str) -> int:
-        try:
-            v = int(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"{name} must be an integer, got {text!r}") from None
-        if v < 0:
-            raise argparse.ArgumentTypeError(f"{name} must be >= 0, got {v}")
-        return v
-    return parse
+    return _int_at_least(name, 0)
 
 
 class _Parser(argparse.ArgumentParser):

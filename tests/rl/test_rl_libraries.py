@@ -7,33 +7,23 @@ gymnasium) and its test is skipped unless ``ray[rllib]`` is importable.
 from __future__ import annotations
 
 import importlib.util
-from pathlib import Path
 
 import pytest
 
-EXAMPLES = Path(__file__).resolve().parents[2] / "examples"
 
-
-def load(name):
-    spec = importlib.util.spec_from_file_location(f"example_{name}", EXAMPLES / f"{name}.py")
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
-
-
-def test_sb3_ppo_learns_through_supersuit():
+def test_sb3_ppo_learns_through_supersuit(load_example):
     pytest.importorskip("stable_baselines3", reason="stable-baselines3 is not installed")
     pytest.importorskip("supersuit", reason="supersuit is not installed")
-    out = load("sb3_supersuit").main(["--steps", "2048", "--robots", "4", "--copies", "2", "--n-steps", "64",
+    out = load_example("sb3_supersuit").main(["--steps", "2048", "--robots", "4", "--copies", "2", "--n-steps", "64",
                                       "--max-cycles", "100"])
     assert out["timesteps"] >= 2048  # a few thousand robot-transitions, several PPO updates, no error
     assert out["num_envs"] == 8 and out["observation_shape"] == (17,)
 
 
-def test_sb3_vec_env_matches_the_spaces():
+def test_sb3_vec_env_matches_the_spaces(load_example):
     pytest.importorskip("stable_baselines3", reason="stable-baselines3 is not installed")
     pytest.importorskip("supersuit", reason="supersuit is not installed")
-    vec = load("sb3_supersuit").make_vec_env("4x4", 3, 20, 1, seed=0)
+    vec = load_example("sb3_supersuit").make_vec_env("4x4", 3, 20, 1, seed=0)
     obs = vec.reset()
     assert obs.shape == (3, 17) and obs.dtype.name == "float32"
     assert vec.action_space.shape == (2,) and float(vec.action_space.low[0]) == -1.0
@@ -42,9 +32,9 @@ def test_sb3_vec_env_matches_the_spaces():
 
 
 @pytest.mark.filterwarnings("ignore:PettingZoo in TorchRL is tested:UserWarning")
-def test_torchrl_rollout_has_the_expected_specs():
+def test_torchrl_rollout_has_the_expected_specs(load_example):
     pytest.importorskip("torchrl", reason="torchrl is not installed")
-    ex = load("torchrl_rollout")
+    ex = load_example("torchrl_rollout")
     out = ex.main(["--steps", "12", "--robots", "4", "--max-cycles", "30"])
     assert out["group_map"] == {"thymio": [f"thymio_{i}" for i in range(4)]}
     assert out["batch_size"] == (12,)
@@ -61,9 +51,9 @@ def test_torchrl_rollout_has_the_expected_specs():
     env.close()
 
 
-def test_rllib_recipe():
+def test_rllib_recipe(load_example):
     pytest.importorskip("ray.rllib", reason="ray[rllib] is not installed (it pins gymnasium 1.2.2: see docs/rl.md)")
-    out = load("rllib_recipe").main(["--iterations", "1", "--robots", "3", "--max-cycles", "40"])
+    out = load_example("rllib_recipe").main(["--iterations", "1", "--robots", "3", "--max-cycles", "40"])
     assert out["iterations"] == 1 and out["env_steps"] > 0 and out["shared_module"] != "NoneType"
 
 
