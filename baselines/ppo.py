@@ -140,6 +140,10 @@ class PPOConfig:
     reward_shaping_gamma: float | None = None
     """Env reward: the shaping's discount; None = PPO's ``gamma`` (policy-invariant shaping, the shipped policy's
     recipe); 1 (the env default) pays the plain progress difference phi' - phi."""
+    reward_individual: float = 0.0
+    """Training-only per-robot shaping (ours, not the env's reward): each robot also gets this weight times the change
+    of its own potential, phi_i = [i is connected to Home] * clip(1 - (d(i, Sink) - R) / (D - R), 0, 1), computed
+    from the env's network and poses like the critic's state (the actor still sees only its observation)."""
     reward_collision: float = 0.002
     """Env reward: per-robot penalty for each step ending in contact (env default 0.01, which teaches spinning in
     place: no contact, no progress)."""
@@ -322,6 +326,16 @@ class _EnvCopy:
         self.index = index
         self.episodes = episodes_started
         self.ep_return = 0.0
+        self.w_ind = cfg.reward_individual
+        self.phi = np.zeros(self.n)
+
+    def _potential(self) -> NDArray[np.float64]:
+        """phi_i of ``PPOConfig.reward_individual``: how far robot i, if connected to Home, reaches toward Sink."""
+        c = self.env.config
+        sink = np.asarray(c.sink_xy)
+        span = float(np.hypot(*(sink - np.asarray(c.home_xy)))) - c.comm_range_m
+        d = np.hypot(*(self.env.poses[:, :2] - sink).T)
+        return self.env.network.home_component * np.clip(1.0 - (d - c.comm_range_m) / span, 0.0, 1.0)
 
     def _episode_seed(self) -> int:
         return int(np.random.SeedSequence([self.seed, self.index, self.episodes]).generate_state(1)[0])
@@ -330,6 +344,8 @@ class _EnvCopy:
         obs, _ = self.env.reset(seed=self._episode_seed())
         self.episodes += 1
         self.ep_return = 0.0
+        if self.w_ind:
+            self.phi = self._potential()
         return self._obs(obs), self._cfeat()
 
     def _obs(self, obs: Mapping[str, NDArray[np.float32]]) -> NDArray[np.float32]:
@@ -347,6 +363,10 @@ class _EnvCopy:
         for i in range(self.repeat):
             obs, rew, term, trunc, _ = self.env.step(act)
             ri = np.array([rew[a] for a in self.agents])
+            if self.w_ind:
+                phi = self._potential()
+                ri = ri + self.w_ind * (phi - self.phi)
+                self.phi = phi
             r += self.gamma**i * ri
             self.ep_return += float(ri.mean())
             ended = bool(term[a0] or trunc[a0])

@@ -277,3 +277,32 @@ def test_shaping_discount_reaches_the_env_config():
     assert _env_config("4x4:3", PPOConfig(reward_shaping_gamma=0.5)).reward_shaping_gamma == 0.5
     with pytest.raises(ValueError, match="reward_shaping_gamma"):
         PPOConfig(reward_shaping_gamma=1.5)
+
+
+def test_individual_reward_adds_each_robots_own_progress(tiny_config):
+    """reward_individual: robot i's reward gains w * (phi_i' - phi_i), phi_i = its reach toward Sink while it is
+    connected to Home (0 otherwise); checked against a recomputation from poses and the network."""
+    import numpy as np
+
+    from baselines.ppo import _EnvCopy
+
+    cfg = tiny_config(reward_individual=5.0, action_repeat=1)
+    plain = _EnvCopy("2x5:4", {**cfg.to_dict(), "reward_individual": 0.0}, 0, 0)
+    shaped = _EnvCopy("2x5:4", cfg.to_dict(), 0, 0)
+    plain.reset(), shaped.reset()
+    c = shaped.env.config
+    sink, span = np.asarray(c.sink_xy), np.hypot(*(np.asarray(c.sink_xy) - c.home_xy)) - c.comm_range_m
+
+    def phi(env):
+        d = np.hypot(*(env.poses[:, :2] - sink).T)
+        return env.network.home_component * np.clip(1 - (d - c.comm_range_m) / span, 0, 1)
+
+    act = np.tile(np.array([1.0, 0.8], dtype=np.float32), (4, 1))
+    changed = 0
+    for _ in range(35):  # within one episode (max_cycles 40: the copy resets itself at the end)
+        before = phi(shaped.env)
+        a, b = plain.step(act), shaped.step(act)
+        after = phi(shaped.env)
+        np.testing.assert_allclose(b["reward"], a["reward"] + np.float32(5.0) * (after - before), rtol=1e-5, atol=1e-6)
+        changed += int(np.abs(after - before).max() > 1e-6)
+    assert changed > 10  # the term really moved
