@@ -326,6 +326,20 @@ def connectivity_progress(closest_to_sink_m: float, home_sink_m: float, comm_ran
 
 
 @nb.njit(cache=True)
+def fill_neighbours(adj, dist, idx, d):  # pragma: no cover
+    """Write robot 0's neighbour ids and distances, then robot 1's, ... into ``idx`` and ``d``; return how many."""
+    n = adj.shape[0]
+    q = 0
+    for i in range(n):
+        for j in range(n):
+            if adj[i, j]:
+                idx[q] = j
+                d[q] = dist[i, j]
+                q += 1
+    return q
+
+
+@nb.njit(cache=True)
 def neighbour_lists(adj, dist):  # pragma: no cover
     """Neighbour lists in CSR form: ``idx[ptr[i]:ptr[i+1]]`` are robot i's neighbours, ``d`` their distances."""
     n = adj.shape[0]
@@ -338,11 +352,5 @@ def neighbour_lists(adj, dist):  # pragma: no cover
         ptr[i + 1] = cnt
     idx = np.empty(cnt, dtype=np.int64)
     d = np.empty(cnt, dtype=np.float64)
-    q = 0
-    for i in range(n):
-        for j in range(n):
-            if adj[i, j]:
-                idx[q] = j
-                d[q] = dist[i, j]
-                q += 1
+    fill_neighbours(adj, dist, idx, d)
     return ptr, idx, d

@@ -21,7 +21,7 @@ from . import comms as _comms
 from . import observations as _observations
 from . import physics as _physics
 from . import sensors as _sensors
-from .comms import HOME, SINK, _network_kernel
+from .comms import HOME, SINK, _network_kernel, fill_neighbours
 from .observations import fill_comm_features
 from .physics import _step_kernel
 from .sensors import _ir_kernel
@@ -96,14 +96,7 @@ def sense_route_observe(
         if c:
             n_coll += 1
     # neighbour lists (as comms.neighbour_lists), written at the start of ibuf
-    q = 0
-    for i in range(n):
-        for j in range(n):
-            if adj[i, j]:
-                ibuf[q] = j
-                dbuf[q] = dist[i, j]
-                q += 1
-    n_nb = q
+    n_nb = q = fill_neighbours(adj, dist, ibuf, dbuf)
     # routes as (station, r_a, ..., r_k), per robot home then sink
     rstart = q
     for i in range(n):

@@ -18,7 +18,7 @@ from .config import RelayConfig, make_config
 from .fused import int_buffer_size, prepare_actions, sense_route_observe, step_kernel
 from .observations import ObsLayout, layout_for
 from .physics import ArenaPhysics, resolve_overlaps
-from .rewards import team_reward
+from .rewards import reward_pair
 from .sensors import SensorGeometry, ir_readings
 
 __all__ = ["SwarmRelayEnv", "HOME", "SINK"]
@@ -265,10 +265,7 @@ class SwarmRelayEnv(ParallelEnv):
         m["distance_m"] = phys.distance_sum  # float(self._distance.sum()), summed as numpy sums
         m["collisions"] += self._n_collided
         phi = connectivity_progress(net.closest_to_sink_m, self._home_sink_m, cfg.comm_range_m)
-        # as rewards.step_rewards: team - reward_collision * float(collided), per robot
-        team = team_reward(cfg, self._phi, phi, first)
-        r_free = float(team - cfg.reward_collision * 0.0)
-        r_hit = float(team - cfg.reward_collision * 1.0)
+        r_free, r_hit = reward_pair(cfg, self._phi, phi, first)
         self._phi = phi
         all_live = agents == self.possible_agents  # always, unless a caller edited env.agents
         obs = self._observations(all_live)

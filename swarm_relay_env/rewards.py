@@ -24,7 +24,7 @@ from numpy.typing import NDArray
 
 from .config import RelayConfig
 
-__all__ = ["team_reward", "step_rewards"]
+__all__ = ["team_reward", "reward_pair", "step_rewards"]
 
 
 def team_reward(cfg: RelayConfig, phi_prev: float, phi: float, first_connection: bool) -> float:
@@ -35,8 +35,15 @@ def team_reward(cfg: RelayConfig, phi_prev: float, phi: float, first_connection:
     return float(r - cfg.reward_time)
 
 
+def reward_pair(cfg: RelayConfig, phi_prev: float, phi: float, first_connection: bool) -> tuple[float, float]:
+    """The two values a robot's reward can take this step: (not in contact, in contact)."""
+    team = team_reward(cfg, phi_prev, phi, first_connection)
+    return team, float(team - cfg.reward_collision)
+
+
 def step_rewards(
     cfg: RelayConfig, phi_prev: float, phi: float, first_connection: bool, collided: NDArray[np.bool_]
 ) -> NDArray[np.float64]:
     """Per-robot rewards (N,) for one step."""
-    return team_reward(cfg, phi_prev, phi, first_connection) - cfg.reward_collision * collided.astype(np.float64)
+    free, hit = reward_pair(cfg, phi_prev, phi, first_connection)
+    return np.where(collided, hit, free)
