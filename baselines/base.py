@@ -41,6 +41,9 @@ class SwarmController(abc.ABC):
     name: str = "controller"
     #: True if the controller reads ``infos[agent]['inbox']`` / emits messages (the env channel).
     uses_channel: bool = False
+    #: True if the controller implements :meth:`act_arrays`; :func:`baselines.evaluate.run_episode` then drives
+    #: the env through ``env.step_arrays`` (no per-agent dicts; the same episode, bit for bit).
+    supports_arrays: bool = False
 
     @abc.abstractmethod
     def reset(self, agents: Sequence[str], seed: int | None, env_config: Any) -> None:
@@ -49,6 +52,18 @@ class SwarmController(abc.ABC):
     @abc.abstractmethod
     def act(self, observations: Mapping[str, NDArray[np.float32]], infos: Mapping[str, dict]) -> dict[str, Action]:
         """Actions for every agent in ``observations`` (wheel fractions in [-1, 1])."""
+
+    def act_arrays(
+        self, observations: NDArray[np.float32], flags: NDArray[np.bool_], inboxes: list[list[tuple[int, Any]]] | None
+    ) -> NDArray[np.floating]:
+        """Optional batched form of :meth:`act` for every robot at once (set :attr:`supports_arrays`).
+
+        ``observations`` ``(N, obs_dim)``, ``flags`` ``(6, N)`` (rows ``swarm_relay_env.FLAG_NAMES``) and
+        ``inboxes`` (robot i's inbox at index i, or None) are what ``env.step_arrays`` returns; the result is an
+        ``(N, 2)`` array of wheel fractions. Row i may depend only on row / column / entry i (decentralised), and
+        must equal what :meth:`act` returns for robot i from the same inputs.
+        """
+        raise NotImplementedError(f"{type(self).__name__} has no act_arrays: use act(observations, infos)")
 
     def outgoing(self) -> dict[str, Any]:
         """Messages to broadcast after the last ``act``: {agent: payload}. Default: none."""

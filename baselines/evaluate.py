@@ -49,22 +49,42 @@ def run_episode(
     """Run ``controller`` for one episode of ``config`` with ``seed`` (the env and the controller both use it).
 
     The controller sees only ``observations`` and ``infos``; its ``outgoing()`` messages go through the env's
-    broadcast channel. ``on_step(env)`` is called after reset and after every step (rendering, video capture).
+    broadcast channel. A controller with ``supports_arrays`` is driven through ``env.step_arrays`` and
+    ``act_arrays`` instead (the same episode without per-agent dicts). ``on_step(env)`` is called after reset
+    and after every step (rendering, video capture).
     """
     if env is None:
         env = SwarmRelayEnv(config, render_mode=render_mode)
     t0 = time.perf_counter()
-    obs, infos = env.reset(seed=seed)
+    inputs: tuple[Any, ...]
+    if controller.supports_arrays:
+        # the same episode without per-agent dicts: env.step_arrays + controller.act_arrays (bit-identical)
+        start = env.reset_arrays(seed=seed)
+        inputs = (start.observations, start.flags, start.inboxes)
+        act: Callable[..., Any] = controller.act_arrays
+        step_arrays = env.step_arrays
+
+        def advance(actions: Any) -> tuple[Any, ...]:
+            o, _rew, _term, _trunc, flags, inboxes = step_arrays(actions)
+            return o, flags, inboxes
+    else:
+        inputs = env.reset(seed=seed)
+        act = controller.act
+        step = env.step
+
+        def advance(actions: Any) -> tuple[Any, ...]:
+            obs, _rew, _term, _trunc, infos = step(actions)
+            return obs, infos
     controller.reset(list(env.agents), seed, env.config)
     if on_step is not None:
         on_step(env)
     steps = 0
     while env.agents:
-        actions = controller.act(obs, infos)
+        actions = act(*inputs)
         if controller.uses_channel:
             for agent, payload in controller.outgoing().items():
                 env.broadcast(agent, payload)
-        obs, _rew, _term, _trunc, infos = env.step(actions)
+        inputs = advance(actions)
         steps += 1
         if on_step is not None:
             on_step(env)

@@ -44,6 +44,7 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
+import numba
 import numpy as np
 from numpy.typing import NDArray
 
@@ -83,6 +84,41 @@ STAND_STILL_ENERGY = 1.0
 COLLISION_ENERGY = 0.0
 #: Energy lost per step otherwise (SPEC.md 4).
 ENERGY_DECAY = 0.001
+
+@numba.njit(cache=True)
+def _energy_rule(held, collided, energy, is_delta):  # pragma: no cover - compiled
+    """SPEC.md 4 per robot: held (on the longest home route and in optimal range) -> set 1; else collided -> set
+    0; else add -0.001 (``is_delta``)."""
+    for i in range(held.shape[0]):
+        if held[i]:
+            energy[i] = STAND_STILL_ENERGY
+            is_delta[i] = False
+        elif collided[i]:
+            energy[i] = COLLISION_ENERGY
+            is_delta[i] = False
+        else:
+            energy[i] = -ENERGY_DECAY
+            is_delta[i] = True
+
+
+@numba.njit(cache=True)
+def _wheel_fractions(out, gain, offset, clip, held, acts):  # pragma: no cover - compiled
+    """``acts = float32(out * gain + offset)`` (clipped to [-1, 1] if ``clip``), rows of ``held`` robots 0 (the
+    stand-still override); returns the number of held robots. The same arithmetic as numpy's, element by element."""
+    n_held = 0
+    for i in range(out.shape[0]):
+        if held[i]:
+            n_held += 1
+            for k in range(out.shape[1]):
+                acts[i, k] = 0.0
+            continue
+        for k in range(out.shape[1]):
+            w = out[i, k] * gain + offset
+            if clip:
+                w = min(max(w, -1.0), 1.0)
+            acts[i, k] = w
+    return n_held
+
 
 _CONFIG_FIELDS = tuple(f.name for f in dataclasses.fields(OdneatConfig))
 
@@ -186,66 +222,95 @@ class OdneatController(SwarmController):
     def act(self, observations: Mapping[str, NDArray[np.float32]], infos: Mapping[str, dict]) -> dict[str, Action]:
         if self.swarm is None:  # used as a bare policy without reset(): start a fresh, unseeded episode
             self.reset(list(observations), None)
-        swarm = self.swarm
-        assert swarm is not None
         agents = self._agents
         n = len(agents)
         if len(observations) != n:
             self._check_agents(observations)
-        energy: list[float] = []  # SPEC.md 4, per robot: the new energy, or a delta where is_delta
-        is_delta: list[bool] = []
-        held: list[int] = []  # robots whose motors the stand-still rule overrides this step
+        flags = np.zeros((3, n), dtype=np.bool_)  # on the longest home route, in optimal range, collided
         rows: list[NDArray[np.float32]] = []
-        boxes: list[list[GenomeMessage]] | None = None
+        boxes: list[list[tuple[int, Any]]] | None = None
         try:
             for i, a in enumerate(agents):
                 info = infos[a]
                 rows.append(observations[a])
-                if info["on_longest_home_route"] and info["in_optimal_range"]:
-                    held.append(i)
-                    energy.append(STAND_STILL_ENERGY)
-                    is_delta.append(False)
-                elif info["collided"]:
-                    energy.append(COLLISION_ENERGY)
-                    is_delta.append(False)
-                else:
-                    energy.append(-ENERGY_DECAY)
-                    is_delta.append(True)
+                flags[0, i] = info["on_longest_home_route"]
+                flags[1, i] = info["in_optimal_range"]
+                flags[2, i] = info["collided"]
                 inbox = info["inbox"]
                 if inbox:
                     if boxes is None:
                         boxes = [[] for _ in range(n)]
-                    box = boxes[i]
-                    for _sender, payload in inbox:
-                        if type(payload) is GenomeMessage:
-                            box.append(payload)
-                        else:  # another protocol's packet on the shared channel: not ours to read
-                            self._foreign += 1
+                    boxes[i] = inbox
         except KeyError:
             self._check_agents(observations)
             raise
+        acts = self._cycle(np.array(rows, dtype=np.float64)[:, :N_INPUTS], flags[0] & flags[1], flags[2], boxes)
+        return dict(zip(agents, acts))
+
+    #: :meth:`act_arrays` is :meth:`act` on the arrays of ``env.step_arrays`` (the same results, bit for bit)
+    supports_arrays = True
+
+    def act_arrays(
+        self, observations: NDArray[np.float32], flags: NDArray[np.bool_], inboxes: list[list[tuple[int, Any]]] | None
+    ) -> NDArray[np.float32]:
+        """:meth:`act` for the arrays of ``env.step_arrays`` (row i: robot i); returns ``(N, 2)`` float32."""
+        if self.swarm is None:
+            raise RuntimeError("OdneatController.act_arrays needs reset(agents, seed, env_config) first")
+        n = len(self._agents)
+        if np.shape(observations)[0] != n or np.shape(flags) != (6, n):
+            raise ValueError(
+                f"act_arrays needs observations of shape ({n}, obs_dim) and flags of shape (6, {n}) (the arrays "
+                f"of env.step_arrays), got {np.shape(observations)} and {np.shape(flags)}"
+            )
+        if inboxes is not None and len(inboxes) != n:
+            raise ValueError(f"inboxes must have one entry per robot ({n}), got {len(inboxes)}")
+        # rows of swarm_relay_env.FLAG_NAMES: 2 on the longest home route, 4 in optimal range, 5 collided
+        held = flags[2] & flags[4]
+        inputs = observations[:, :N_INPUTS].astype(np.float64)
+        return self._cycle(inputs, held, flags[5], inboxes)
+
+    def _cycle(
+        self, inputs: NDArray[np.float64], held: NDArray[np.bool_], collided: NDArray[np.bool_],
+        inboxes: list[list[tuple[int, Any]]] | None,
+    ) -> NDArray[np.float32]:
+        """One control step of every robot (the module docstring's 1 and 2); ``held``: on the longest home route
+        and in optimal range; returns the wheel fractions ``(N, 2)``."""
+        swarm = self.swarm
+        assert swarm is not None
+        n = held.shape[0]
+        energy = np.empty(n, dtype=np.float64)
+        is_delta = np.empty(n, dtype=np.bool_)
+        _energy_rule(held, collided, energy, is_delta)
+        boxes: list[list[GenomeMessage]] | None = None
+        if inboxes is not None:
+            boxes = []
+            for inbox in inboxes:
+                box = []
+                for _sender, payload in inbox:
+                    if type(payload) is GenomeMessage:
+                        box.append(payload)
+                    else:  # another protocol's packet on the shared channel: not ours to read
+                        self._foreign += 1
+                boxes.append(box)
         # 1. finish the last cycle: its energy, received genomes, replacement, broadcast
         outbox: dict[str, GenomeMessage] = {}
         if self._started:
-            sent = swarm.end_step_all(np.array(energy), boxes, is_delta=np.array(is_delta, dtype=np.bool_))
+            sent = swarm.end_step_all(energy, boxes, is_delta=is_delta)
+            agents = self._agents
             for i, msg in enumerate(sent):
                 if msg is not None:
                     outbox[agents[i]] = msg
         self._outbox = outbox
         self._started = True
         # 2. act: every network steps once on its IR readings; the stand-still rule overrides the motors
-        out = swarm.act_all(np.array(rows, dtype=np.float64)[:, :N_INPUTS])
+        out = swarm.act_all(inputs)
+        acts = np.empty(out.shape, dtype=np.float32)
         if self.config.reference_output_mapping:
             wheels = outputs_to_wheel_speeds(out, self.config) * self._speed_scale
+            self._hold_steps += _wheel_fractions(wheels, 1.0, 0.0, self._clip, held, acts)
         else:
-            wheels = out * self._gain + self._offset
-        if self._clip:
-            np.clip(wheels, -1.0, 1.0, out=wheels)
-        acts = wheels.astype(np.float32)
-        if held:
-            acts[held] = 0.0
-            self._hold_steps += len(held)
-        return dict(zip(agents, acts))
+            self._hold_steps += _wheel_fractions(out, self._gain, self._offset, self._clip, held, acts)
+        return acts
 
     def _check_agents(self, observations: Mapping[str, Any]) -> None:
         agents = self._agents

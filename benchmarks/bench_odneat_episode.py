@@ -3,11 +3,13 @@
     python benchmarks/bench_odneat_episode.py                      # 2x5, 20 robots, 3 repeats
     python benchmarks/bench_odneat_episode.py --arena 4x4 --robots 10 --repeats 5 --steps 10000
 
-The loop is :func:`baselines.evaluate.run_episode`'s (act, broadcast ``outgoing()``, ``env.step``) with
+The loop is :func:`baselines.evaluate.run_episode`'s (``act_arrays``, broadcast ``outgoing()``,
+``env.step_arrays``; ``--dicts``: ``act`` and ``env.step`` with the per-agent dicts, the same episode) with
 ``terminate_on_connection=False``, so every episode runs the full length, as the reference's timing (SPEC.md 7:
-odNEAT with 20 robots 9.7 s, 1,030 steps/s; 10 robots 5.1 s). "env" is ``env.step`` (physics, IR, routes,
-observations, infos, message delivery); "controller" is ``act`` + ``outgoing`` + ``env.broadcast`` (odNEAT, the
-energy rule, the override, building actions). A warm-up episode first loads the numba caches.
+odNEAT with 20 robots 9.7 s, 1,030 steps/s; 10 robots 5.1 s). "env" is the env step (physics, IR, routes,
+observations, message delivery, and with ``--dicts`` the infos); "controller" is the act call + ``outgoing`` +
+``env.broadcast`` (odNEAT, the energy rule, the override, building actions). A warm-up episode first loads the
+numba caches.
 
 Each repeat prints wall time and CPU time (``time.process_time``: what this process itself used, so less
 sensitive to other processes on a shared machine). The summary takes the median over repeats; the controller
@@ -23,7 +25,7 @@ import statistics
 import time
 
 
-def episode(arena: str, n_robots: int, steps: int, seed: int) -> dict[str, float]:
+def episode(arena: str, n_robots: int, steps: int, seed: int, dicts: bool = False) -> dict[str, float]:
     """One full-length episode; returns the wall/CPU split (seconds) and step counts."""
     from baselines.odneat_controller import OdneatController
     from swarm_relay_env import SwarmRelayEnv, make_config
@@ -33,18 +35,32 @@ def episode(arena: str, n_robots: int, steps: int, seed: int) -> dict[str, float
     ctrl = OdneatController()
     clock = time.perf_counter
     wall0, cpu0 = clock(), time.process_time()
-    obs, infos = env.reset(seed=seed)
+    if dicts:
+        inputs = env.reset(seed=seed)
+        act = ctrl.act
+
+        def advance(actions):  # noqa: ANN001, ANN202
+            obs, _r, _te, _tr, infos = env.step(actions)
+            return obs, infos
+    else:
+        start = env.reset_arrays(seed=seed)
+        inputs = (start.observations, start.flags, start.inboxes)
+        act = ctrl.act_arrays
+
+        def advance(actions):  # noqa: ANN001, ANN202
+            obs, _r, _te, _tr, flags, inboxes = env.step_arrays(actions)
+            return obs, flags, inboxes
     ctrl.reset(list(env.agents), seed, env.config)
     t_ctrl = t_env = 0.0
     cpu_ctrl = 0.0
     n = 0
     while env.agents:
         t0, c0 = clock(), time.process_time()
-        actions = ctrl.act(obs, infos)
+        actions = act(*inputs)
         for agent, payload in ctrl.outgoing().items():
             env.broadcast(agent, payload)
         t1, c1 = clock(), time.process_time()
-        obs, _r, _te, _tr, infos = env.step(actions)
+        inputs = advance(actions)
         t2 = clock()
         t_ctrl += t1 - t0
         cpu_ctrl += c1 - c0
@@ -68,6 +84,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--steps", type=int, default=10_000)
     p.add_argument("--repeats", type=int, default=3)
     p.add_argument("--seed", type=int, default=2)
+    p.add_argument("--dicts", action="store_true", help="drive act/env.step with the per-agent dicts instead")
     p.add_argument("--json", action="store_true", help="also print the summary as one JSON line")
     args = p.parse_args(argv)
 
@@ -76,7 +93,7 @@ def main(argv: list[str] | None = None) -> int:
     print(f"warm-up (imports, numba cache load): {time.perf_counter() - t0:.2f} s")
     rows = []
     for r in range(args.repeats):
-        row = episode(args.arena, args.robots, args.steps, args.seed + r)
+        row = episode(args.arena, args.robots, args.steps, args.seed + r, args.dicts)
         rows.append(row)
         print(f"repeat {r}: {row['steps']} steps, wall {row['wall_s']:.3f} s (cpu {row['cpu_s']:.3f} s), "
               f"env {row['env_s']:.3f} s, controller {row['controller_s']:.3f} s "
@@ -88,6 +105,7 @@ def main(argv: list[str] | None = None) -> int:
 
     summary = {
         "arena": args.arena, "n_robots": args.robots, "steps": args.steps, "repeats": args.repeats,
+        "loop": "dicts" if args.dicts else "arrays",
         "wall_s": round(med("wall_s"), 3), "cpu_s": round(med("cpu_s"), 3), "env_s": round(med("env_s"), 3),
         "controller_s": round(med("controller_s"), 3), "controller_share": round(med("controller_share"), 3),
         "env_us_per_step": round(med("env_s") / args.steps * 1e6, 1),

@@ -6,7 +6,7 @@ See :mod:`swarm_relay_env.swarm_relay_v0` for the environment's specification pa
 from __future__ import annotations
 
 import math
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 from gymnasium import spaces
@@ -21,11 +21,35 @@ from .physics import ArenaPhysics, resolve_overlaps
 from .rewards import reward_pair
 from .sensors import SensorGeometry, ir_readings
 
-__all__ = ["SwarmRelayEnv", "HOME", "SINK"]
+__all__ = ["FLAG_NAMES", "ArrayStep", "SwarmRelayEnv", "HOME", "SINK"]
 
 AgentID = str
 _F32 = np.dtype(np.float32)
 _F64 = np.dtype(np.float64)
+
+#: Rows of :attr:`ArrayStep.flags`: the per-robot booleans of the ``infos`` entries, in this order.
+FLAG_NAMES = (
+    "in_home_range", "in_sink_range", "on_longest_home_route", "on_longest_sink_route", "in_optimal_range",
+    "collided",
+)
+
+
+class ArrayStep(NamedTuple):
+    """What :meth:`SwarmRelayEnv.step_arrays` returns: the step as arrays, row / column i for robot ``thymio_i``."""
+
+    observations: NDArray[np.float32]
+    """``(n_robots, obs_dim)``: row i is ``observations["thymio_i"]`` of :meth:`SwarmRelayEnv.step`."""
+    rewards: NDArray[np.float64]
+    """``(n_robots,)``: the rewards."""
+    terminated: bool
+    """The episode ended by full connectivity (every agent's termination flag)."""
+    truncated: bool
+    """The episode hit ``max_cycles`` (every agent's truncation flag)."""
+    flags: NDArray[np.bool_]
+    """``(6, n_robots)``: the infos' booleans, rows in :data:`FLAG_NAMES` order (a copy)."""
+    inboxes: list[list[tuple[int, Any]]] | None
+    """Robot i's inbox at index i (``(sender_index, payload)`` pairs, as ``infos[agent]["inbox"]``); None when
+    nothing was broadcast."""
 
 
 class SwarmRelayEnv(ParallelEnv):
@@ -224,19 +248,97 @@ class SwarmRelayEnv(ParallelEnv):
 
     # ------------------------------------------------------------------ step
     def step(self, actions: dict[AgentID, Any]):  # type: ignore[override]
-        phys = self._physics
-        if phys is None:
-            self._require_physics()
         agents = self.agents
+        if self._physics is None:
+            self._require_physics()
         if not agents:
             raise RuntimeError("the episode is over (all agents terminated or truncated): call env.reset()")
+        fused = self._fused_args
+        arr = self._action_array(actions) if fused is not None else None
+        r_free, r_hit, term, trunc = self._advance(arr, actions)
+        all_live = agents == self.possible_agents  # always, unless a caller edited env.agents
+        obs = self._observations(all_live)
+        infos = self._infos(self._deliver(), all_live)
+        if self._n_collided == 0:
+            rewards = dict.fromkeys(agents, r_free)
+        else:
+            collided = self._flag_lists[5]
+            if all_live:
+                rewards = {a: r_hit if c else r_free for a, c in zip(agents, collided)}
+            else:
+                index = self._index
+                rewards = {a: r_hit if collided[index[a]] else r_free for a in agents}
+        terminations = dict.fromkeys(agents, term)
+        truncations = dict.fromkeys(agents, trunc)
+        if term or trunc:
+            self.agents = []
+        if self.render_mode == "human":
+            self.render()
+        return obs, rewards, terminations, truncations, infos
+
+    def step_arrays(self, actions: NDArray[np.floating] | NDArray[np.integer]) -> ArrayStep:
+        """:meth:`step` without the dicts, for controllers that act for the whole swarm at once.
+
+        ``actions`` is an ``(n_robots, 2)`` array, row i for robot i (``thymio_i``); everything else is as in
+        :meth:`step` (the same checks and messages, the same physics, the same random draws), so an episode
+        driven through ``step_arrays`` is bit-identical to one driven through ``step``. Returns an
+        :class:`ArrayStep`: the observations as one ``(n_robots, obs_dim)`` array, the rewards, the two episode
+        flags, robot i's flags (:data:`FLAG_NAMES`) and inbox. The per-agent ``infos`` (neighbour lists, routes)
+        are not built; ``env.metrics`` has the episode metrics. All agents must be live (they always are unless a
+        caller edited ``env.agents``).
+        """
+        agents = self.agents
+        if self._physics is None:
+            self._require_physics()
+        if not agents:
+            raise RuntimeError("the episode is over (all agents terminated or truncated): call env.reset()")
+        if agents != self.possible_agents:
+            raise RuntimeError("step_arrays needs every agent live (env.agents was edited): use env.step")
+        n = self.config.n_robots
+        arr = actions if type(actions) is np.ndarray else None
+        if arr is not None and arr.shape == (n, 2) and (arr.dtype is _F32 or arr.dtype is _F64):
+            fast = arr if self._fused_args is not None else None
+        else:
+            try:
+                arr = np.asarray(actions)
+            except (TypeError, ValueError) as exc:
+                raise TypeError(f"step_arrays needs an array of shape ({n}, 2), got {type(actions).__name__}") from exc
+            if arr.shape != (n, 2):
+                raise ValueError(f"actions must have shape ({n}, 2) (row i: left, right wheel of thymio_i), "
+                                 f"got {arr.shape}")
+            if arr.dtype.kind not in "fiu":
+                raise TypeError(f"actions must be real numbers (float or int arrays), got dtype {arr.dtype}")
+            if arr.dtype.kind in "iu":
+                arr = arr.astype(np.float64)
+            fast = arr if self._fused_args is not None else None
+        r_free, r_hit, term, trunc = self._advance(fast, None if fast is not None else dict(zip(agents, arr)))
+        flags = self._flags.copy()
+        rewards = np.where(flags[5], r_hit, r_free) if self._n_collided else np.full(n, r_free)
+        inboxes = self._deliver()
+        if term or trunc:
+            self.agents = []
+        if self.render_mode == "human":
+            self.render()
+        return ArrayStep(self._obs, rewards, term, trunc, flags, inboxes)
+
+    def reset_arrays(self, seed: int | None = None, options: dict[str, Any] | None = None) -> ArrayStep:
+        """:meth:`reset`, returning what :meth:`step_arrays` returns (rewards 0, no inbox, episode not over)."""
+        self.reset(seed=seed, options=options)
+        n = self.config.n_robots
+        return ArrayStep(self._obs, np.zeros(n), False, False, self._flags.copy(), None)
+
+    def _advance(self, arr: NDArray[np.float32] | NDArray[np.float64] | None, actions: Any
+                 ) -> tuple[float, float, bool, bool]:
+        """One step of the world (physics, sensing, network, metrics) from ``arr`` (the fused path, when not
+        None) or else ``actions`` (validated); returns (reward without collision, with collision, terminated,
+        truncated)."""
+        phys = self._physics
         cfg = self.config
         m = self._metrics
         was_connected = m["first_connection_step"] is not None
-        fused = self._fused_args
-        arr = self._action_array(actions) if fused is not None else None
         ok = False
         if arr is not None:
+            fused = self._fused_args
             # noise-free: actions, physics, sensors, network, observations in one compiled call (the same
             # functions as below, in the same order); the network buffers swap only once it succeeded
             obs = np.empty(self._obs.shape, dtype=np.float32)
@@ -247,6 +349,8 @@ class SwarmRelayEnv(ParallelEnv):
                 self._net_prev, self._net = self._net, self._net_prev
                 self._store_sensed(obs, connected, closest, n_coll, n_nb, n_ints)
         if not ok:
+            if actions is None:  # the array path's NaN/inf: the dict checks word the error
+                actions = dict(zip(self.agents, arr))
             wheels = self._parse_actions(actions)  # limited and scaled to m/s; raises on invalid actions
             if cfg.motor_noise_sd > 0.0:
                 wheels *= 1.0 + cfg.motor_noise_sd * self._rng_motor.standard_normal((cfg.n_robots, 2))
@@ -267,27 +371,9 @@ class SwarmRelayEnv(ParallelEnv):
         phi = connectivity_progress(net.closest_to_sink_m, self._home_sink_m, cfg.comm_range_m)
         r_free, r_hit = reward_pair(cfg, self._phi, phi, first)
         self._phi = phi
-        all_live = agents == self.possible_agents  # always, unless a caller edited env.agents
-        obs = self._observations(all_live)
-        infos = self._infos(self._deliver(), all_live)
-        if self._n_collided == 0:
-            rewards = dict.fromkeys(agents, r_free)
-        else:
-            collided = self._flag_lists[5]
-            if all_live:
-                rewards = {a: r_hit if c else r_free for a, c in zip(agents, collided)}
-            else:
-                index = self._index
-                rewards = {a: r_hit if collided[index[a]] else r_free for a in agents}
-        term = cfg.terminate_on_connection and connected
+        term = bool(cfg.terminate_on_connection and connected)
         trunc = (not term) and step >= cfg.max_cycles
-        terminations = dict.fromkeys(agents, bool(term))
-        truncations = dict.fromkeys(agents, bool(trunc))
-        if term or trunc:
-            self.agents = []
-        if self.render_mode == "human":
-            self.render()
-        return obs, rewards, terminations, truncations, infos
+        return r_free, r_hit, term, trunc
 
     def _action_array(self, actions: dict[AgentID, Any]) -> NDArray[np.float32] | NDArray[np.float64] | None:
         """The actions as an (N, 2) float32 or float64 array in agent order, if they are a plain dict of exactly
@@ -407,7 +493,6 @@ class SwarmRelayEnv(ParallelEnv):
         res.closest_to_sink_m = float(closest)
         self._obs = obs
         self._n_collided, self._n_nb, self._n_ints = n_collided, n_nb, n_ints
-        self._flag_lists = self._flags.tolist()
 
     def _observations(self, all_live: bool | None = None) -> dict[AgentID, NDArray[np.float32]]:
         """The observation dict: one row view of the array the last :meth:`_sense_and_route` filled per agent.
@@ -457,6 +542,7 @@ class SwarmRelayEnv(ParallelEnv):
         dists = tuple(self._dbuf[:n_nb].tolist())
         nb_ptr = tup[n_ints - 3 * n - 2:n_ints - 2 * n - 1]
         r_ptr = tup[n_ints - 2 * n - 1:]
+        self._flag_lists = self._flags.tolist()
         in_home, in_sink, on_h, on_s, in_opt, coll = self._flag_lists
         metrics = self._metrics
         agents = self.agents

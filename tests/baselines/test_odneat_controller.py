@@ -226,3 +226,41 @@ def test_median_time_beats_random_walk_in_2x5_with_20_robots():
     od = [run_episode(make_controller("odneat"), cfg, s).time_to_connectivity for s in seeds]
     rw = [run_episode(make_controller("random-walk"), cfg, s).time_to_connectivity for s in seeds]
     assert statistics.median(od) < statistics.median(rw), (od, rw)
+
+
+@pytest.mark.parametrize(
+    ("env_kw", "ctrl_kw"),
+    [
+        (dict(arena="2x5", n_robots=20, max_cycles=1200, terminate_on_connection=False), {}),
+        (dict(arena="4x4", n_robots=10, max_cycles=800, broadcast_loss=0.2, broadcast_range_m=1.5),
+         {"config": "reference"}),
+        (dict(arena="2x5", n_robots=10, max_cycles=600, motor_noise_sd=0.05), {"p_crossover": 0.5}),
+    ],
+)
+def test_array_loop_gives_the_same_episode_as_the_dict_loop(env_kw, ctrl_kw):
+    """run_episode drives odNEAT through env.step_arrays + act_arrays; the per-agent dict loop is the same run."""
+    cfg = make_config(**env_kw)
+    fast = OdneatController(**ctrl_kw)
+    assert fast.supports_arrays
+    slow = OdneatController(**ctrl_kw)
+    slow.supports_arrays = False  # the instance attribute sends run_episode down the dict loop
+    a = run_episode(fast, cfg, 3).to_dict()
+    b = run_episode(slow, cfg, 3).to_dict()
+    a.pop("wall_time_s")
+    b.pop("wall_time_s")
+    assert a == b
+    assert a["extra"]["genomes_received"] > 0
+    np.testing.assert_array_equal(fast.swarm.energies, slow.swarm.energies)
+
+
+def test_act_arrays_checks_its_inputs():
+    c = OdneatController()
+    with pytest.raises(RuntimeError, match="reset"):
+        c.act_arrays(np.zeros((4, 17), np.float32), np.zeros((6, 4), bool), None)
+    c = _controller()
+    with pytest.raises(ValueError, match=r"flags of shape \(6, 4\)"):
+        c.act_arrays(np.zeros((4, 17), np.float32), np.zeros((5, 4), bool), None)
+    with pytest.raises(ValueError, match="one entry per robot"):
+        c.act_arrays(np.zeros((4, 17), np.float32), np.zeros((6, 4), bool), [[]])
+    out = c.act_arrays(np.zeros((4, 17), np.float32), np.zeros((6, 4), bool), None)
+    assert out.shape == (4, 2) and out.dtype == np.float32
