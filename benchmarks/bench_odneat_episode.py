@@ -85,6 +85,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--repeats", type=int, default=3)
     p.add_argument("--seed", type=int, default=2)
     p.add_argument("--dicts", action="store_true", help="drive act/env.step with the per-agent dicts instead")
+    p.add_argument("--compare-dicts", action="store_true",
+                   help="run every repeat both ways, alternating, and print the dict/array time ratio")
     p.add_argument("--json", action="store_true", help="also print the summary as one JSON line")
     args = p.parse_args(argv)
 
@@ -92,9 +94,16 @@ def main(argv: list[str] | None = None) -> int:
     episode(args.arena, args.robots, 50, args.seed)  # warm-up: numba caches, imports
     print(f"warm-up (imports, numba cache load): {time.perf_counter() - t0:.2f} s")
     rows = []
+    ratios = []
     for r in range(args.repeats):
         row = episode(args.arena, args.robots, args.steps, args.seed + r, args.dicts)
         rows.append(row)
+        if args.compare_dicts:
+            other = episode(args.arena, args.robots, args.steps, args.seed + r, not args.dicts)
+            arrays, dicts = (other, row) if args.dicts else (row, other)
+            ratios.append(dicts["cpu_s"] / arrays["cpu_s"])
+            print(f"repeat {r}: dict loop {dicts['cpu_s']:.3f} s cpu, array loop {arrays['cpu_s']:.3f} s cpu: "
+                  f"ratio {ratios[-1]:.2f}")
         print(f"repeat {r}: {row['steps']} steps, wall {row['wall_s']:.3f} s (cpu {row['cpu_s']:.3f} s), "
               f"env {row['env_s']:.3f} s, controller {row['controller_s']:.3f} s "
               f"({100 * row['controller_share']:.1f} %), {row['steps'] / row['wall_s']:.0f} steps/s, "
@@ -117,6 +126,9 @@ def main(argv: list[str] | None = None) -> int:
           f"{summary['steps_per_s']} steps/s; env {summary['env_us_per_step']} us/step, controller "
           f"{summary['controller_us_per_step']} us/step ({100 * summary['controller_share']:.1f} % of the loop); "
           f"load average {summary['load_average_1min']}")
+    if ratios:
+        summary["dict_over_array_cpu_ratio"] = round(statistics.median(ratios), 3)
+        print(f"dict loop / array loop (CPU time, median over repeats): {summary['dict_over_array_cpu_ratio']}")
     print("reference (SPEC.md 7): odNEAT 20 robots 9.7 s (1,030 steps/s), 10 robots 5.1 s")
     if args.json:
         print(json.dumps(summary, sort_keys=True))

@@ -324,6 +324,10 @@ class OdneatLearner:
         active_id = self._active.genome.genome_id
         topological = cfg.topological_equality
         use_tabu = cfg.tabu
+        tabu = self.tabu
+        # the tabu clock: the cycle being completed, or (last_k_received) the genomes received so far
+        by_received = cfg.tabu_expiry_policy == "last_k_received"
+        clock = int(self._cycle[0]) + 1
         seen: set[str] = set()
         seen_topologies: set[Any] = set()
         for msg in received:
@@ -354,7 +358,9 @@ class OdneatLearner:
             if topological and pop.contains_topology(genome):
                 self._dropped_duplicate += 1
                 continue
-            if use_tabu and self.tabu.check(genome, self._tabu_clock(in_receive=True)):
+            if by_received:
+                clock = self._received  # == self._tabu_clock(in_receive=True)
+            if use_tabu and tabu.check(genome, clock):
                 self._rejected_tabu += 1
                 continue
             new = Individual(genome, float(msg.fitness), int(msg.updates_count), float(msg.energy))
@@ -362,16 +368,17 @@ class OdneatLearner:
             if evicted is not new:
                 self._accepted += 1
             if evicted is not None and use_tabu:
-                self.tabu.add(evicted.genome, self._tabu_clock(in_receive=True))
+                tabu.add(evicted.genome, clock)
         self._push()
 
     def _after_tick(self, flags: int) -> GenomeMessage | None:
         self._pull()
         if flags & FLAG_REPLACE:
             self._replace()
-        out = self._maybe_broadcast() if flags & FLAG_BROADCAST else None
-        self._push()
-        return out
+            out = self._maybe_broadcast() if flags & FLAG_BROADCAST else None
+            self._push()
+            return out
+        return self._maybe_broadcast()  # a broadcast cycle only: the hot state is unchanged, nothing to push
 
     def _replace(self) -> None:
         cfg = self.config

@@ -61,20 +61,19 @@ class TabuList:
 
     def find_similar(self, genome: Genome, now: int) -> TabuEntry | None:
         """The first live entry closer than ``tabu_threshold`` to ``genome``, or ``None``."""
+        entries = self.entries
+        if not entries:
+            return None
         cfg = self.config
         a = genome.link_matrix()
-        for entry in self.entries:
-            if not self._alive(entry, now):
+        oldest = now - cfg.tabu_expiry  # alive: now - stamp <= tabu_expiry (as _alive)
+        ce, cd, cw, nan_mode, threshold = (
+            cfg.c_excess, cfg.c_disjoint, cfg.c_weight, cfg.reference_nan_distance, cfg.tabu_threshold
+        )
+        for entry in entries:
+            if entry.stamp < oldest:
                 continue
-            d = _distance(
-                a,
-                entry.genome.link_matrix(),
-                cfg.c_excess,
-                cfg.c_disjoint,
-                cfg.c_weight,
-                cfg.reference_nan_distance,
-            )
-            if d < cfg.tabu_threshold:
+            if _distance(a, entry.genome.link_matrix(), ce, cd, cw, nan_mode) < threshold:
                 return entry
         return None
 
