@@ -59,6 +59,7 @@ from odneat import (
     save_genome,
     to_dot,
 )
+from odneat.compiled import CompiledSwarm, compiled_supports, make_swarm
 from odneat.network import REFERENCE_WHEEL_LIMIT_MPS
 from swarm_relay_env.observations import IR_NAMES
 
@@ -120,6 +121,9 @@ def _wheel_fractions(out, gain, offset, clip, held, acts):  # pragma: no cover -
     return n_held
 
 
+#: The swarm implementations ``backend=`` picks from.
+BACKENDS = ("auto", "compiled", "python")
+
 _CONFIG_FIELDS = tuple(f.name for f in dataclasses.fields(OdneatConfig))
 
 
@@ -142,7 +146,7 @@ def _build_config(config: OdneatConfig | str | None, overrides: Mapping[str, Any
             hints.append(repr(u) + (f" (did you mean {' or '.join(map(repr, close))}?)" if close else ""))
         raise TypeError(
             f"OdneatController got unknown option(s) {', '.join(hints)}: allowed are config, save_networks, "
-            f"render_networks and the OdneatConfig fields {', '.join(_CONFIG_FIELDS)}"
+            f"render_networks, backend and the OdneatConfig fields {', '.join(_CONFIG_FIELDS)}"
         )
     base = config if config is not None else OdneatConfig()
     return dataclasses.replace(base, **overrides) if overrides else base
@@ -156,6 +160,10 @@ class OdneatController(SwarmController):
             name in :data:`PRESETS` ("reference": :data:`odneat.REFERENCE`, the reference code's quirks).
         save_networks: a directory; every robot's network is written there at the start and end of each episode.
         render_networks: with ``save_networks``, also draw PNG pictures (default True).
+        backend: ``"compiled"`` (:class:`odneat.CompiledSwarm`: populations in arrays, compiled reception),
+            ``"python"`` (:class:`odneat.OdneatSwarm`, the object-based reference implementation) or ``"auto"``
+            (default: compiled unless the config needs the Python one, i.e. ``topological_equality``). Both give
+            the same episode, bit for bit.
         **overrides: :class:`odneat.OdneatConfig` fields replacing those of ``config`` (e.g. ``p_crossover=0.25``).
     """
 
@@ -168,6 +176,7 @@ class OdneatController(SwarmController):
         save_networks: str | os.PathLike[str] | None = None,
         *,
         render_networks: bool = True,
+        backend: str = "auto",
         **overrides: Any,
     ) -> None:
         self.config = _build_config(config, overrides)
@@ -177,7 +186,13 @@ class OdneatController(SwarmController):
         if not isinstance(render_networks, bool):
             raise TypeError(f"render_networks must be True or False, got {render_networks!r}")
         self.render_networks = render_networks
-        self.swarm: OdneatSwarm | None = None
+        if backend not in BACKENDS:
+            raise ValueError(f"backend={backend!r} is unknown: allowed are {', '.join(map(repr, BACKENDS))}")
+        if backend == "compiled" and not compiled_supports(self.config):
+            raise ValueError("backend='compiled' does not implement topological_equality=True (config "
+                             "'reference' uses it): use backend='auto' or 'python'")
+        self.backend = backend
+        self.swarm: OdneatSwarm | CompiledSwarm | None = None
         self._agents: list[str] = []
         self._outbox: dict[str, GenomeMessage] = {}
         self._started = False
@@ -198,7 +213,7 @@ class OdneatController(SwarmController):
             raise ValueError("OdneatController.reset needs at least one agent")
         # The same streams as baselines.base.robot_seed_sequences(seed, N): independent of the env's own.
         root = np.random.SeedSequence(seed, spawn_key=(CONTROLLER_SPAWN_KEY,))
-        self.swarm = OdneatSwarm(len(agents), N_INPUTS, N_OUTPUTS, self.config, root)
+        self.swarm = make_swarm(len(agents), N_INPUTS, N_OUTPUTS, self.config, root, backend=self.backend)
         self._agents = agents
         self._outbox = {}
         self._started = False
@@ -375,9 +390,9 @@ class OdneatController(SwarmController):
         d.mkdir(parents=True, exist_ok=True)
         width = max(2, len(str(len(self._agents) - 1)))
         rows = []
-        for i, learner in enumerate(swarm.learners):
-            ind = learner.active_individual
-            g = ind.genome
+        fitness, energy, stats = swarm.fitnesses, swarm.energies, swarm.stats()
+        for i in range(len(self._agents)):
+            g = swarm.active_genome(i)
             stem = f"robot_{i:0{width}d}_{moment}"
             title = f"robot {i} ({self._agents[i]}), {moment}: genome {g.genome_id}"
             (d / f"{stem}.dot").write_text(to_dot(g, title=title), encoding="utf-8")
@@ -392,8 +407,8 @@ class OdneatController(SwarmController):
                     warnings.warn(f"network pictures skipped: {exc}", stacklevel=3)
             rows.append({
                 "robot": i, "agent": self._agents[i], "genome_id": g.genome_id, "hidden_nodes": g.n_hidden,
-                "links": g.n_enabled_links, "fitness": float(ind.fitness), "energy": float(ind.energy),
-                "controllers_generated": int(learner.stats["controllers_generated"]), "files": files,
+                "links": g.n_enabled_links, "fitness": float(fitness[i]), "energy": float(energy[i]),
+                "controllers_generated": int(stats[i]["controllers_generated"]), "files": files,
             })
         self._saved[moment] = rows
         (d / "networks.json").write_text(json.dumps(self._saved, indent=1) + "\n", encoding="utf-8")

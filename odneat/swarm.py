@@ -19,6 +19,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from odneat.channel import GenomeMessage
 from odneat.config import OdneatConfig
+from odneat.genome import Genome
 from odneat.learner import OdneatLearner, _apply_energy, _tick
 from odneat.network import NetworkBank, as_inputs
 
@@ -64,6 +65,7 @@ class OdneatSwarm:
             raise ValueError(f"robot_ids must be {n_robots} distinct ints, got {robot_ids!r}")
         rngs = spawn_generators(n_robots, seed)
         self.config = config
+        self.robot_ids = ids
         self.n_robots = n_robots
         self.n_inputs = n_inputs
         self.n_outputs = n_outputs
@@ -161,6 +163,14 @@ class OdneatSwarm:
     def fitnesses(self) -> NDArray[np.float64]:
         """Every robot's active-genome fitness (a copy)."""
         return self._fit.copy()
+
+    def active_genome(self, robot: int) -> Genome:
+        """The genome now driving robot ``robot`` (row index)."""
+        return self.learners[robot].active_genome
+
+    def population_genomes(self, robot: int) -> list[Genome]:
+        """Robot ``robot``'s population: the genomes of its species (creation order), members in insertion order."""
+        return [ind.genome for ind in self.learners[robot].population]
 
     def stats(self) -> list[dict[str, Any]]:
         """:attr:`OdneatLearner.stats` of every robot."""

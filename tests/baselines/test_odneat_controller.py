@@ -210,13 +210,14 @@ def test_genomes_travel_and_networks_complexify_within_10000_steps():
     s = res.extra
     assert s["genomes_received"] > 1000 and s["genomes_accepted"] > 100
     assert s["controllers_generated"] > 2 * 20  # controllers are replaced and bred
-    learners = ctrl.swarm.learners
+    swarm = ctrl.swarm
+    pops = [swarm.population_genomes(i) for i in range(20)]
     # genomes bred by other robots live in (and drive) this robot: genome ids name their breeder
-    foreign = [sum(ind.genome_id.split(".")[0] != str(lr.robot_id) for ind in lr.population) for lr in learners]
+    foreign = [sum(g.genome_id.split(".")[0] != str(i) for g in pop) for i, pop in enumerate(pops)]
     assert min(foreign) > 0
     # complexification: hidden nodes in active networks and in the populations
     assert s["hidden_nodes_max_end"] >= 1 and s["robots_with_hidden_nodes_end"] >= 1
-    assert sum(ind.genome.n_hidden > 0 for lr in learners for ind in lr.population) >= 20
+    assert sum(g.n_hidden > 0 for pop in pops for g in pop) >= 20
 
 
 def test_median_time_beats_random_walk_in_2x5_with_20_robots():
@@ -264,3 +265,22 @@ def test_act_arrays_checks_its_inputs():
         c.act_arrays(np.zeros((4, 17), np.float32), np.zeros((6, 4), bool), [[]])
     out = c.act_arrays(np.zeros((4, 17), np.float32), np.zeros((6, 4), bool), None)
     assert out.shape == (4, 2) and out.dtype == np.float32
+
+
+def test_python_and_compiled_backends_give_the_same_episode(tmp_path):
+    cfg = make_config(arena="2x5", n_robots=20, max_cycles=1500, terminate_on_connection=False)
+    runs = {}
+    for backend in ("python", "compiled"):
+        ctrl = OdneatController(backend=backend, save_networks=tmp_path / backend, render_networks=False)
+        res = run_episode(ctrl, cfg, 4).to_dict()
+        res.pop("wall_time_s")
+        res["extra"].pop("networks_dir")
+        runs[backend] = (res, json.loads((tmp_path / backend / "networks.json").read_text()))
+    assert runs["python"] == runs["compiled"]
+    assert runs["python"][0]["extra"]["genomes_accepted"] > 0
+    auto, ref = _controller(), _controller(config="reference")
+    assert type(auto.swarm).__name__ == "CompiledSwarm" and type(ref.swarm).__name__ == "OdneatSwarm"
+    with pytest.raises(ValueError, match="backend='numba' is unknown"):
+        OdneatController(backend="numba")
+    with pytest.raises(ValueError, match="topological_equality"):
+        OdneatController(config="reference", backend="compiled")

@@ -1,0 +1,121 @@
+"""CompiledSwarm: the same runs as OdneatSwarm, bit for bit, under every configuration it supports."""
+
+from __future__ import annotations
+
+import copy
+import dataclasses
+import pickle
+from typing import Any
+
+import numpy as np
+import pytest
+
+from odneat import CompiledSwarm, GenomeMessage, OdneatConfig, OdneatSwarm, compiled_supports, make_swarm
+
+N, I, O = 8, 7, 2
+BASE = OdneatConfig(maturation_cycles=40, pop_max=8, tabu_capacity=4, tabu_expiry=15, p_add_node=0.2,
+                    p_add_link=0.3, compat_threshold=1.0)
+
+CONFIGS = {
+    "default": OdneatConfig(),
+    "small": BASE,
+    "crossover+last_k+failed_active": dataclasses.replace(
+        BASE, p_crossover=0.5, tabu_expiry_policy="last_k_received", tabu_add_failed_active=True
+    ),
+    "jbot+mean_norm+nan": dataclasses.replace(
+        BASE, jbot_eviction_order=True, reference_mean_normalisation=True, reference_nan_distance=True
+    ),
+    "single_species+inherit": dataclasses.replace(BASE, single_species=True, inherit_parent_fitness=True),
+    "no_tabu+no_maturation": dataclasses.replace(BASE, tabu=False, maturation=False),
+    "no_exchange": dataclasses.replace(BASE, exchange=False),
+    "neat_add_node+big_links": dataclasses.replace(BASE, add_node_style="neat", p_add_link=0.9, p_add_node=0.5),
+}
+
+
+def observable(m: GenomeMessage | None) -> object:
+    return None if m is None else (m.sender_id, m.genome, m.fitness, m.updates_count, m.adjusted_fitness, m.energy,
+                                   m.species_id, m.sent_cycle)
+
+
+def drive(swarm: Any, steps: int, seed: int, start: int = 0, outbox: list | None = None) -> tuple[list, list]:
+    """Random inputs and energies (set, add, collision), every message to every other robot with 20 % loss."""
+    rng = np.random.default_rng(seed)
+    trace = []
+    outbox = outbox if outbox is not None else [None] * N
+    for _ in range(start):  # the same task stream when resuming
+        rng.random((N, 7)), rng.random(N), rng.random(N), rng.random((N, N))
+    for _ in range(steps):
+        out = swarm.act_all(rng.random((N, I)))
+        u = rng.random(N)
+        held = rng.random(N) < 0.2
+        energy = np.where(held, 1.0, np.where(u < 0.25, 0.0, -0.003))
+        is_delta = ~held & (u >= 0.25)
+        keep = rng.random((N, N)) >= 0.2
+        boxes = [[m for i, m in enumerate(outbox) if m is not None and i != j and keep[i, j]] for j in range(N)]
+        outbox = swarm.end_step_all(energy, boxes, is_delta=is_delta)
+        trace.append((out.tobytes(), swarm.energies.tobytes(), swarm.fitnesses.tobytes(), swarm.ages.tobytes(),
+                      [observable(m) for m in outbox]))
+    return trace, outbox
+
+
+@pytest.mark.parametrize("name", list(CONFIGS))
+def test_compiled_swarm_is_bit_identical_to_the_object_swarm(name: str) -> None:
+    cfg = CONFIGS[name]
+    py, cs = OdneatSwarm(N, I, O, cfg, seed=3), CompiledSwarm(N, I, O, cfg, seed=3)
+    a, _ = drive(py, 1500, 11)
+    b, _ = drive(cs, 1500, 11)
+    first = next((t for t, (x, y) in enumerate(zip(a, b)) if x != y), None)
+    assert first is None, f"{name}: runs differ from step {first}"
+    assert py.stats() == cs.stats()
+    for r in range(N):
+        assert cs.population_genomes(r) == py.population_genomes(r)  # species order, member order, genes
+        assert cs.active_genome(r) == py.active_genome(r)
+    s = cs.stats()
+    assert sum(d["replacements"] for d in s) > N  # the runs exercised breeding ...
+    if cfg.exchange:  # ... and reception
+        assert sum(d["genomes_accepted"] for d in s) > 0 and sum(d["genomes_known"] for d in s) > 0
+        if cfg.tabu and cfg.pop_max < 40:  # small populations evict, so the tabu list fills and rejects
+            assert sum(d["genomes_rejected_tabu"] for d in s) > 0
+
+
+def test_link_capacity_grows_with_the_genomes() -> None:
+    cfg = CONFIGS["neat_add_node+big_links"]
+    cs = CompiledSwarm(N, I, O, cfg, seed=1)
+    start = cs.plinks.shape[2]
+    drive(cs, 1500, 2)
+    longest = max(g.link_matrix().shape[0] for r in range(N) for g in cs.population_genomes(r))
+    assert longest > start and cs.plinks.shape[2] >= longest and cs.tb_links.shape[2] == cs.plinks.shape[2]
+
+
+def test_pickled_and_copied_swarms_carry_on_identically() -> None:
+    cs = CompiledSwarm(N, I, O, BASE, seed=4)
+    _, outbox = drive(cs, 300, 5)
+    twins = [pickle.loads(pickle.dumps(cs)), copy.deepcopy(cs)]
+    rest, _ = drive(cs, 300, 5, start=300, outbox=outbox)
+    for twin in twins:
+        assert drive(twin, 300, 5, start=300, outbox=outbox)[0] == rest
+
+
+def test_choice_of_implementation_and_errors() -> None:
+    topo = dataclasses.replace(OdneatConfig(), topological_equality=True)
+    assert not compiled_supports(topo) and compiled_supports(OdneatConfig())
+    assert isinstance(make_swarm(N, I, O, OdneatConfig(), 0), CompiledSwarm)
+    assert isinstance(make_swarm(N, I, O, topo, 0), OdneatSwarm)
+    assert isinstance(make_swarm(N, I, O, OdneatConfig(), 0, backend="python"), OdneatSwarm)
+    with pytest.raises(ValueError, match="topological_equality"):
+        make_swarm(N, I, O, topo, 0, backend="compiled")
+    with pytest.raises(ValueError, match="topological_equality"):
+        CompiledSwarm(N, I, O, topo, 0)
+    with pytest.raises(ValueError, match="allowed are 'auto', 'python', 'compiled'"):
+        make_swarm(N, I, O, OdneatConfig(), 0, backend="numba")
+    cs = CompiledSwarm(N, I, O, OdneatConfig(), 0)
+    with pytest.raises(ValueError, match=r"inputs must have shape \(8, 7\)"):
+        cs.act_all(np.zeros((N, I + 1)))
+    with pytest.raises(ValueError, match="one entry per robot"):
+        cs.end_step_all(None, [[]])
+    with pytest.raises(ValueError, match="NaN"):
+        cs.end_step_all(np.full(N, np.nan))
+    with pytest.raises(TypeError, match="must be GenomeMessage"):
+        cs.end_step_all(None, [["not a genome"]] + [[] for _ in range(N - 1)])
+    with pytest.raises(ValueError, match="robot_ids must be"):
+        CompiledSwarm(2, I, O, OdneatConfig(), 0, robot_ids=[1, 1])
