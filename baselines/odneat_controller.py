@@ -103,6 +103,18 @@ def _energy_rule(held, collided, energy, is_delta):  # pragma: no cover - compil
 
 
 @numba.njit(cache=True)
+def _prepare(observations, flags, inputs, held, energy, is_delta):  # pragma: no cover - compiled
+    """From ``env.step_arrays``' arrays: ``inputs`` (the IR columns as float64), ``held`` (flags rows 2 and 4:
+    on the longest home route and in optimal range) and the energy rule of :func:`_energy_rule` (row 5:
+    collided)."""
+    for i in range(inputs.shape[0]):
+        for k in range(inputs.shape[1]):
+            inputs[i, k] = observations[i, k]
+        held[i] = flags[2, i] and flags[4, i]
+    _energy_rule(held, flags[5], energy, is_delta)
+
+
+@numba.njit(cache=True)
 def _wheel_fractions(out, gain, offset, clip, held, acts):  # pragma: no cover - compiled
     """``acts = float32(out * gain + offset)`` (clipped to [-1, 1] if ``clip``), rows of ``held`` robots 0 (the
     stand-still override); returns the number of held robots. The same arithmetic as numpy's, element by element."""
@@ -215,6 +227,9 @@ class OdneatController(SwarmController):
         root = np.random.SeedSequence(seed, spawn_key=(CONTROLLER_SPAWN_KEY,))
         self.swarm = make_swarm(len(agents), N_INPUTS, N_OUTPUTS, self.config, root, backend=self.backend)
         self._agents = agents
+        n = len(agents)
+        self._buffers = (np.empty((n, N_INPUTS), dtype=np.float64), np.empty(n, dtype=np.bool_),
+                         np.empty(n, dtype=np.float64), np.empty(n, dtype=np.bool_))
         self._outbox = {}
         self._started = False
         self._hold_steps = 0
@@ -259,7 +274,11 @@ class OdneatController(SwarmController):
         except KeyError:
             self._check_agents(observations)
             raise
-        acts = self._cycle(np.array(rows, dtype=np.float64)[:, :N_INPUTS], flags[0] & flags[1], flags[2], boxes)
+        held = flags[0] & flags[1]
+        energy = np.empty(n, dtype=np.float64)
+        is_delta = np.empty(n, dtype=np.bool_)
+        _energy_rule(held, flags[2], energy, is_delta)
+        acts = self._cycle(np.array(rows, dtype=np.float64)[:, :N_INPUTS], held, energy, is_delta, boxes)
         return dict(zip(agents, acts))
 
     #: :meth:`act_arrays` is :meth:`act` on the arrays of ``env.step_arrays`` (the same results, bit for bit)
@@ -279,34 +298,24 @@ class OdneatController(SwarmController):
             )
         if inboxes is not None and len(inboxes) != n:
             raise ValueError(f"inboxes must have one entry per robot ({n}), got {len(inboxes)}")
-        # rows of swarm_relay_env.FLAG_NAMES: 2 on the longest home route, 4 in optimal range, 5 collided
-        held = flags[2] & flags[4]
-        inputs = observations[:, :N_INPUTS].astype(np.float64)
-        return self._cycle(inputs, held, flags[5], inboxes)
+        inputs, held, energy, is_delta = self._buffers
+        _prepare(observations, flags, inputs, held, energy, is_delta)  # FLAG_NAMES rows 2, 4, 5
+        return self._cycle(inputs, held, energy, is_delta, inboxes)
 
     def _cycle(
-        self, inputs: NDArray[np.float64], held: NDArray[np.bool_], collided: NDArray[np.bool_],
-        inboxes: list[list[tuple[int, Any]]] | None,
+        self, inputs: NDArray[np.float64], held: NDArray[np.bool_], energy: NDArray[np.float64],
+        is_delta: NDArray[np.bool_], inboxes: list[list[tuple[int, Any]]] | None,
     ) -> NDArray[np.float32]:
         """One control step of every robot (the module docstring's 1 and 2); ``held``: on the longest home route
-        and in optimal range; returns the wheel fractions ``(N, 2)``."""
+        and in optimal range; ``energy`` / ``is_delta``: the energy rule's values; returns the wheel fractions
+        ``(N, 2)``."""
         swarm = self.swarm
         assert swarm is not None
-        n = held.shape[0]
-        energy = np.empty(n, dtype=np.float64)
-        is_delta = np.empty(n, dtype=np.bool_)
-        _energy_rule(held, collided, energy, is_delta)
         boxes: list[list[GenomeMessage]] | None = None
         if inboxes is not None:
-            boxes = []
-            for inbox in inboxes:
-                box = []
-                for _sender, payload in inbox:
-                    if type(payload) is GenomeMessage:
-                        box.append(payload)
-                    else:  # another protocol's packet on the shared channel: not ours to read
-                        self._foreign += 1
-                boxes.append(box)
+            # another protocol's packets on the shared channel are not ours to read (counted)
+            boxes = [[p for _s, p in inbox if type(p) is GenomeMessage] for inbox in inboxes]
+            self._foreign += sum(map(len, inboxes)) - sum(map(len, boxes))
         # 1. finish the last cycle: its energy, received genomes, replacement, broadcast
         outbox: dict[str, GenomeMessage] = {}
         if self._started:

@@ -2,9 +2,11 @@
 
     python benchmarks/bench_odneat_episode.py                      # 2x5, 20 robots, 3 repeats
     python benchmarks/bench_odneat_episode.py --arena 4x4 --robots 10 --repeats 5 --steps 10000
+    python benchmarks/bench_odneat_episode.py --compare dicts,python   # same-run ratios of the other variants
 
 The loop is :func:`baselines.evaluate.run_episode`'s (``act_arrays``, broadcast ``outgoing()``,
-``env.step_arrays``; ``--dicts``: ``act`` and ``env.step`` with the per-agent dicts, the same episode) with
+``env.step_arrays``; ``--dicts``: ``act`` and ``env.step`` with the per-agent dicts, the same episode; odNEAT in
+:class:`odneat.CompiledSwarm`, ``--backend python``: the object-based :class:`odneat.OdneatSwarm`) with
 ``terminate_on_connection=False``, so every episode runs the full length, as the reference's timing (SPEC.md 7:
 odNEAT with 20 robots 9.7 s, 1,030 steps/s; 10 robots 5.1 s). "env" is the env step (physics, IR, routes,
 observations, message delivery, and with ``--dicts`` the infos); "controller" is the act call + ``outgoing`` +
@@ -25,14 +27,19 @@ import statistics
 import time
 
 
-def episode(arena: str, n_robots: int, steps: int, seed: int, dicts: bool = False) -> dict[str, float]:
+#: ``--compare`` variants: (per-agent dict loop, odNEAT backend)
+VARIANTS = {"arrays": (False, "auto"), "dicts": (True, "auto"), "python": (False, "python")}
+
+
+def episode(arena: str, n_robots: int, steps: int, seed: int, dicts: bool = False, backend: str = "auto"
+            ) -> dict[str, float]:
     """One full-length episode; returns the wall/CPU split (seconds) and step counts."""
     from baselines.odneat_controller import OdneatController
     from swarm_relay_env import SwarmRelayEnv, make_config
 
     cfg = make_config(arena=arena, n_robots=n_robots, max_cycles=steps, terminate_on_connection=False)
     env = SwarmRelayEnv(cfg)
-    ctrl = OdneatController()
+    ctrl = OdneatController(backend=backend)
     clock = time.perf_counter
     wall0, cpu0 = clock(), time.process_time()
     if dicts:
@@ -85,25 +92,34 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--repeats", type=int, default=3)
     p.add_argument("--seed", type=int, default=2)
     p.add_argument("--dicts", action="store_true", help="drive act/env.step with the per-agent dicts instead")
-    p.add_argument("--compare-dicts", action="store_true",
-                   help="run every repeat both ways, alternating, and print the dict/array time ratio")
+    p.add_argument("--backend", default="auto", choices=["auto", "compiled", "python"],
+                   help="odNEAT implementation (OdneatController backend=; auto: compiled)")
+    p.add_argument("--compare", default="",
+                   help="comma-separated variants also run in every repeat, alternating with the main one, for "
+                        "same-run CPU-time ratios: dicts (the per-agent dict loop), python (backend='python')")
     p.add_argument("--json", action="store_true", help="also print the summary as one JSON line")
     args = p.parse_args(argv)
 
+    compare = [v for v in args.compare.split(",") if v]
+    for v in compare:
+        if v not in VARIANTS or v == "arrays":
+            p.error(f"--compare: unknown variant {v!r} (allowed: dicts, python)")
     t0 = time.perf_counter()
-    episode(args.arena, args.robots, 50, args.seed)  # warm-up: numba caches, imports
+    # warm-up: imports and numba caches, past the first replacements (maturation: 500 cycles) and receptions
+    for dicts, backend in [(args.dicts, args.backend)] + [VARIANTS[v] for v in compare]:
+        episode(args.arena, args.robots, min(args.steps, 1200), args.seed, dicts, backend)
     print(f"warm-up (imports, numba cache load): {time.perf_counter() - t0:.2f} s")
     rows = []
-    ratios = []
+    ratios: dict[str, list[float]] = {v: [] for v in compare}
     for r in range(args.repeats):
-        row = episode(args.arena, args.robots, args.steps, args.seed + r, args.dicts)
+        row = episode(args.arena, args.robots, args.steps, args.seed + r, args.dicts, args.backend)
         rows.append(row)
-        if args.compare_dicts:
-            other = episode(args.arena, args.robots, args.steps, args.seed + r, not args.dicts)
-            arrays, dicts = (other, row) if args.dicts else (row, other)
-            ratios.append(dicts["cpu_s"] / arrays["cpu_s"])
-            print(f"repeat {r}: dict loop {dicts['cpu_s']:.3f} s cpu, array loop {arrays['cpu_s']:.3f} s cpu: "
-                  f"ratio {ratios[-1]:.2f}")
+        for v in compare:
+            dicts, backend = VARIANTS[v]
+            other = episode(args.arena, args.robots, args.steps, args.seed + r, dicts, backend)
+            ratios[v].append(other["cpu_s"] / row["cpu_s"])
+            print(f"repeat {r}: variant {v}: cpu {other['cpu_s']:.3f} s, env {other['env_s']:.3f} s, controller "
+                  f"{other['controller_s']:.3f} s: {ratios[v][-1]:.2f} x the main run")
         print(f"repeat {r}: {row['steps']} steps, wall {row['wall_s']:.3f} s (cpu {row['cpu_s']:.3f} s), "
               f"env {row['env_s']:.3f} s, controller {row['controller_s']:.3f} s "
               f"({100 * row['controller_share']:.1f} %), {row['steps'] / row['wall_s']:.0f} steps/s, "
@@ -114,7 +130,7 @@ def main(argv: list[str] | None = None) -> int:
 
     summary = {
         "arena": args.arena, "n_robots": args.robots, "steps": args.steps, "repeats": args.repeats,
-        "loop": "dicts" if args.dicts else "arrays",
+        "loop": "dicts" if args.dicts else "arrays", "backend": args.backend,
         "wall_s": round(med("wall_s"), 3), "cpu_s": round(med("cpu_s"), 3), "env_s": round(med("env_s"), 3),
         "controller_s": round(med("controller_s"), 3), "controller_share": round(med("controller_share"), 3),
         "env_us_per_step": round(med("env_s") / args.steps * 1e6, 1),
@@ -126,9 +142,9 @@ def main(argv: list[str] | None = None) -> int:
           f"{summary['steps_per_s']} steps/s; env {summary['env_us_per_step']} us/step, controller "
           f"{summary['controller_us_per_step']} us/step ({100 * summary['controller_share']:.1f} % of the loop); "
           f"load average {summary['load_average_1min']}")
-    if ratios:
-        summary["dict_over_array_cpu_ratio"] = round(statistics.median(ratios), 3)
-        print(f"dict loop / array loop (CPU time, median over repeats): {summary['dict_over_array_cpu_ratio']}")
+    for v, vals in ratios.items():
+        summary[f"{v}_cpu_ratio"] = round(statistics.median(vals), 3)
+        print(f"variant {v} / main run (CPU time, median over repeats): {summary[f'{v}_cpu_ratio']}")
     print("reference (SPEC.md 7): odNEAT 20 robots 9.7 s (1,030 steps/s), 10 robots 5.1 s")
     if args.json:
         print(json.dumps(summary, sort_keys=True))

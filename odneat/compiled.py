@@ -418,6 +418,16 @@ def _tick_all(energy, age, cycle, flags, act, pfit, pcnt, e_min, maturation_cycl
 
 
 @numba.njit(cache=True)
+def _energy_tick(values, is_delta, e_lim, energy, age, cycle, flags, act, pfit, pcnt, e_min, maturation_cycles,
+                 sample_every, broadcast_period):  # pragma: no cover - compiled
+    """``_apply_energy`` then :func:`_tick_all` in one call; -1 (nothing changed) if a value is NaN."""
+    if _apply_energy(energy, values, is_delta, e_lim[0], e_lim[1]) >= 0:
+        return -1
+    return _tick_all(energy, age, cycle, flags, act, pfit, pcnt, e_min, maturation_cycles, sample_every,
+                     broadcast_period)
+
+
+@numba.njit(cache=True)
 def _broadcast_probabilities(rows, out, act, pspid, sp_id, sp_n, sp_mem, n_sp, pfit, mean_norm):  # pragma: no cover
     for k in range(rows.shape[0]):
         r = rows[k]
@@ -490,6 +500,7 @@ class CompiledSwarm:
             config.jbot_eviction_order, config.single_species, config.tabu and config.exchange,
             config.reference_mean_normalisation,
         ], dtype=np.int64)
+        self._e_lim = np.array([config.e_min, config.e_max], dtype=np.float64)
         self._fp = np.array([config.c_excess, config.c_disjoint, config.c_weight, config.compat_threshold,
                              config.tabu_threshold], dtype=np.float64)
         self._tick_args = (
@@ -540,16 +551,29 @@ class CompiledSwarm:
     ) -> list[GenomeMessage | None]:
         """As :meth:`OdneatSwarm.end_step_all`: energies, received genomes, the cycle's end; returns per robot
         the message it broadcasts or ``None``."""
-        if energy_or_deltas is not None:
-            self.update_energies(energy_or_deltas, is_delta=is_delta)
+        receive = False
         if inboxes is not None:
             if len(inboxes) != self.n_robots:
                 raise ValueError(f"inboxes must have one entry per robot ({self.n_robots}), got {len(inboxes)}")
-            if self.config.exchange and any(inboxes):
-                self._receive_all(inboxes)
-        out: list[GenomeMessage | None] = [None] * self.n_robots
+            receive = self.config.exchange and any(inboxes)
         flags = self._flags
-        if _tick_all(self._energy, self._age, self._cycle, flags, self.act, self.pfit, self.pcnt, *self._tick_args):
+        if energy_or_deltas is not None and not receive and type(energy_or_deltas) is np.ndarray \
+                and energy_or_deltas.shape == (self.n_robots,) and energy_or_deltas.dtype == np.float64 \
+                and type(is_delta) is np.ndarray and is_delta.shape == (self.n_robots,) and is_delta.dtype == np.bool_:
+            # the common cycle: energies and the cycle's end in one call (-1: a NaN energy, nothing changed)
+            flagged = _energy_tick(energy_or_deltas, is_delta, self._e_lim, self._energy, self._age, self._cycle,
+                                   flags, self.act, self.pfit, self.pcnt, *self._tick_args)
+            if flagged < 0:
+                self.update_energies(energy_or_deltas, is_delta=is_delta)  # raises the NaN error
+        else:
+            if energy_or_deltas is not None:
+                self.update_energies(energy_or_deltas, is_delta=is_delta)
+            if receive:
+                self._receive_all(inboxes)  # type: ignore[arg-type]
+            flagged = _tick_all(self._energy, self._age, self._cycle, flags, self.act, self.pfit, self.pcnt,
+                                *self._tick_args)
+        out: list[GenomeMessage | None] = [None] * self.n_robots
+        if flagged:
             rows = np.flatnonzero(flags)
             for r in rows[(flags[rows] & FLAG_REPLACE) != 0].tolist():
                 self._replace(r)
