@@ -26,7 +26,6 @@ import os
 import statistics
 import time
 
-
 #: ``--compare`` variants: (per-agent dict loop, odNEAT backend)
 VARIANTS = {"arrays": (False, "auto"), "dicts": (True, "auto"), "python": (False, "python")}
 
@@ -46,7 +45,7 @@ def episode(arena: str, n_robots: int, steps: int, seed: int, dicts: bool = Fals
         inputs = env.reset(seed=seed)
         act = ctrl.act
 
-        def advance(actions):  # noqa: ANN001, ANN202
+        def advance(actions):
             obs, _r, _te, _tr, infos = env.step(actions)
             return obs, infos
     else:
@@ -54,7 +53,7 @@ def episode(arena: str, n_robots: int, steps: int, seed: int, dicts: bool = Fals
         inputs = (start.observations, start.flags, start.inboxes)
         act = ctrl.act_arrays
 
-        def advance(actions):  # noqa: ANN001, ANN202
+        def advance(actions):
             obs, _r, _te, _tr, flags, inboxes = env.step_arrays(actions)
             return obs, flags, inboxes
     ctrl.reset(list(env.agents), seed, env.config)

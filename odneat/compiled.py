@@ -26,7 +26,6 @@ which compares whole gene sets); :func:`make_swarm` picks the class for a config
 
 from __future__ import annotations
 
-import numbers
 from collections.abc import Sequence
 from typing import Any
 
@@ -36,6 +35,7 @@ from numba.typed import List
 from numpy.typing import ArrayLike, NDArray
 
 from odneat import distance as _distance_module
+from odneat import learner as _learner_module
 from odneat._cache import depend_on as _depend_on_modules
 from odneat.channel import GenomeMessage
 from odneat.config import OdneatConfig
@@ -43,10 +43,10 @@ from odneat.crossover import crossover
 from odneat.distance import _distance
 from odneat.genome import Genome, genome_id_for, initial_genome
 from odneat.innovation import InnovationCounter, check_io_sizes
-from odneat.learner import FLAG_BROADCAST, FLAG_REPLACE, _apply_energy
+from odneat.learner import FLAG_BROADCAST, FLAG_REPLACE, _apply_energy, _tick
 from odneat.mutation import mutate
-from odneat.network import NetworkBank, as_inputs, compile_genome
-from odneat.swarm import OdneatSwarm, spawn_generators
+from odneat.network import compile_genome
+from odneat.swarm import OdneatSwarm, SwarmState, check_robot_ids, spawn_generators
 
 __all__ = ["CompiledSwarm", "compiled_supports", "make_swarm"]
 
@@ -392,38 +392,12 @@ def _receive(r, rng, msgs, meta, links, offsets, cycle, act, pid, pfit, pcnt, ps
 
 
 @numba.njit(cache=True)
-def _tick_all(energy, age, cycle, flags, act, pfit, pcnt, e_min, maturation_cycles, sample_every,
-              broadcast_period):  # pragma: no cover - compiled
-    """learner._tick with the active genome's fitness and count read and written in place."""
-    count = 0
-    for r in range(energy.shape[0]):
-        a = age[r] + 1
-        age[r] = a
-        c = cycle[r] + 1
-        cycle[r] = c
-        f = 0
-        if energy[r] <= e_min and a >= maturation_cycles:
-            f = 1
-        elif c % sample_every == 0:
-            s = act[r]
-            m = pcnt[r, s] + 1
-            pcnt[r, s] = m
-            pfit[r, s] += (energy[r] - pfit[r, s]) / m
-        if broadcast_period > 0 and c % broadcast_period == 0:
-            f |= 2
-        flags[r] = f
-        if f != 0:
-            count += 1
-    return count
-
-
-@numba.njit(cache=True)
 def _energy_tick(values, is_delta, e_lim, energy, age, cycle, flags, act, pfit, pcnt, e_min, maturation_cycles,
                  sample_every, broadcast_period):  # pragma: no cover - compiled
-    """``_apply_energy`` then :func:`_tick_all` in one call; -1 (nothing changed) if a value is NaN."""
+    """``learner._apply_energy`` then ``learner._tick`` in one call; -1 (nothing changed) if a value is NaN."""
     if _apply_energy(energy, values, is_delta, e_lim[0], e_lim[1]) >= 0:
         return -1
-    return _tick_all(energy, age, cycle, flags, act, pfit, pcnt, e_min, maturation_cycles, sample_every,
+    return _tick(energy, age, cycle, flags, act, pfit, pcnt, e_min, maturation_cycles, sample_every,
                      broadcast_period)
 
 
@@ -435,7 +409,7 @@ def _broadcast_probabilities(rows, out, act, pspid, sp_id, sp_n, sp_mem, n_sp, p
 
 
 # ------------------------------------------------------------------------------------------------ the swarm
-class CompiledSwarm:
+class CompiledSwarm(SwarmState):
     """One odNEAT learner per robot in arrays, stepped together; the same API and results as
     :class:`~odneat.swarm.OdneatSwarm` (see the module docstring)."""
 
@@ -449,22 +423,14 @@ class CompiledSwarm:
         *,
         robot_ids: Sequence[int] | None = None,
     ) -> None:
-        if isinstance(n_robots, bool) or not isinstance(n_robots, numbers.Integral) or n_robots < 1:
-            raise ValueError(f"n_robots must be an int >= 1, got {n_robots!r}")
+        ids = check_robot_ids(n_robots, robot_ids)
         if not isinstance(config, OdneatConfig):
             raise TypeError(f"config must be an OdneatConfig, got {type(config).__name__}")
         if not compiled_supports(config):
             raise ValueError("CompiledSwarm does not implement topological_equality=True: use OdneatSwarm")
         check_io_sizes(n_inputs, n_outputs)
         n_robots = int(n_robots)
-        ids = list(range(n_robots)) if robot_ids is None else list(robot_ids)
-        if len(ids) != n_robots or len(set(ids)) != n_robots:
-            raise ValueError(f"robot_ids must be {n_robots} distinct ints, got {robot_ids!r}")
-        self.config = config
-        self.n_robots = n_robots
-        self.n_inputs = n_inputs
-        self.n_outputs = n_outputs
-        self.robot_ids = ids
+        self._init_state(n_robots, n_inputs, n_outputs, config, ids)
         self.rngs = spawn_generators(n_robots, seed)
         self._innov = [InnovationCounter(rid) for rid in ids]  # validates the ids
         R, P = n_robots, config.pop_max + 2
@@ -488,10 +454,6 @@ class CompiledSwarm:
         self.tb_stamp = np.zeros((R, T), dtype=np.int64)
         self.n_tb = np.zeros(R, dtype=np.int64)
         self.act = np.zeros(R, dtype=np.int64)
-        self._energy = np.zeros(R, dtype=np.float64)
-        self._age = np.zeros(R, dtype=np.int64)
-        self._cycle = np.zeros(R, dtype=np.int64)
-        self._flags = np.zeros(R, dtype=np.int64)
         self._ctr = np.zeros((R, _N_CTR), dtype=np.int64)
         self._filled = np.full((R, P), -1, dtype=np.int64)
         self._ip = np.array([
@@ -509,10 +471,7 @@ class CompiledSwarm:
         )
         self._keys: dict[str, int] = {}
         self.genomes: list[list[Genome | None]] = [[None] * P for _ in range(R)]
-        self._bank = NetworkBank(R, n_inputs, n_outputs, config.activation_slope)
         self._rng_list = self._rng_typed_list()
-        self._all_delta = np.ones(R, dtype=np.bool_)
-        self._no_delta = np.zeros(R, dtype=np.bool_)
         for r, rid in enumerate(ids):
             self._ctr[r, _K] = 1
             g = initial_genome(n_inputs, n_outputs, self.rngs[r], config, genome_id_for(rid, 1))
@@ -521,27 +480,6 @@ class CompiledSwarm:
             self._install(r, slot)
 
     # --- the OdneatSwarm API --------------------------------------------------------------------------------
-    def act_all(self, inputs: ArrayLike) -> NDArray[np.float64]:
-        """Step every robot's network once; ``inputs`` ``(n_robots, n_inputs)``, result ``(n_robots, n_outputs)``."""
-        return self._bank.forward(as_inputs(inputs, self.n_robots, self.n_inputs), 0)
-
-    def update_energies(self, values: ArrayLike, *, is_delta: bool | ArrayLike = False) -> None:
-        """Set (or, where ``is_delta``, add) every robot's energy, clamped to [e_min, e_max]."""
-        v = np.ascontiguousarray(values, dtype=np.float64)
-        if v.shape != (self.n_robots,):
-            raise ValueError(f"energy values must have shape ({self.n_robots},), got {np.shape(values)}")
-        if isinstance(is_delta, (bool, np.bool_)):
-            mask = self._all_delta if is_delta else self._no_delta
-        else:
-            mask = np.ascontiguousarray(is_delta, dtype=np.bool_)
-            if mask.shape != (self.n_robots,):
-                raise ValueError(
-                    f"is_delta must be a bool or have shape ({self.n_robots},), got {np.shape(is_delta)}"
-                )
-        bad = _apply_energy(self._energy, v, mask, self.config.e_min, self.config.e_max)
-        if bad >= 0:
-            raise ValueError(f"energy value of robot {bad} is NaN")
-
     def end_step_all(
         self,
         energy_or_deltas: ArrayLike | None = None,
@@ -553,8 +491,7 @@ class CompiledSwarm:
         the message it broadcasts or ``None``."""
         receive = False
         if inboxes is not None:
-            if len(inboxes) != self.n_robots:
-                raise ValueError(f"inboxes must have one entry per robot ({self.n_robots}), got {len(inboxes)}")
+            self._check_inboxes(inboxes)
             receive = self.config.exchange and any(inboxes)
         flags = self._flags
         if energy_or_deltas is not None and not receive and type(energy_or_deltas) is np.ndarray \
@@ -570,8 +507,8 @@ class CompiledSwarm:
                 self.update_energies(energy_or_deltas, is_delta=is_delta)
             if receive:
                 self._receive_all(inboxes)  # type: ignore[arg-type]
-            flagged = _tick_all(self._energy, self._age, self._cycle, flags, self.act, self.pfit, self.pcnt,
-                                *self._tick_args)
+            flagged = _tick(self._energy, self._age, self._cycle, flags, self.act, self.pfit, self.pcnt,
+                            *self._tick_args)
         out: list[GenomeMessage | None] = [None] * self.n_robots
         if flagged:
             rows = np.flatnonzero(flags)
@@ -587,16 +524,6 @@ class CompiledSwarm:
                     if rngs[r].random() < pr:
                         out[r] = self._message(r)
         return out
-
-    @property
-    def energies(self) -> NDArray[np.float64]:
-        """Every robot's energy (a copy)."""
-        return self._energy.copy()
-
-    @property
-    def ages(self) -> NDArray[np.int64]:
-        """Every robot's controller age in cycles (a copy)."""
-        return self._age.copy()
 
     @property
     def fitnesses(self) -> NDArray[np.float64]:
@@ -827,7 +754,9 @@ class CompiledSwarm:
 
 
 
-# the kernels compile in odneat.distance._distance: recompile them when that file changes
+# the kernels compile in odneat.distance._distance and odneat.learner's _tick / _apply_energy: recompile them
+# when those files change
 _depend_on_modules(
-    (_speciate, _insert, _insert_r, _tabu_check, _receive, _receive_all), (_distance_module,)
+    (_speciate, _insert, _insert_r, _tabu_check, _receive, _receive_all, _energy_tick),
+    (_distance_module, _learner_module),
 )

@@ -69,16 +69,21 @@ FLAG_BROADCAST = 2
 def _tick(
     energy: np.ndarray,
     age: np.ndarray,
-    fit: np.ndarray,
-    n: np.ndarray,
     cycle: np.ndarray,
     flags: np.ndarray,
+    act: np.ndarray,
+    fit: np.ndarray,
+    n: np.ndarray,
     e_min: float,
     maturation_cycles: int,
     sample_every: int,
     broadcast_period: int,
 ) -> int:  # pragma: no cover - compiled
-    """Age, replacement test, fitness sample and broadcast-cycle test for every row; returns #flagged rows."""
+    """Age, replacement test, fitness sample and broadcast-cycle test for every row; returns #flagged rows.
+
+    Row ``r``'s active genome has its fitness and sample count at ``fit[r, act[r]]`` and ``n[r, act[r]]``
+    (a learner's hot state: ``(R, 1)`` views with ``act`` 0; :class:`~odneat.compiled.CompiledSwarm`: its
+    population slots)."""
     count = 0
     for i in range(energy.shape[0]):
         a = age[i] + 1
@@ -89,15 +94,29 @@ def _tick(
         if energy[i] <= e_min and a >= maturation_cycles:
             f = 1
         elif c % sample_every == 0:
-            m = n[i] + 1
-            n[i] = m
-            fit[i] += (energy[i] - fit[i]) / m
+            s = act[i]
+            m = n[i, s] + 1
+            n[i, s] = m
+            fit[i, s] += (energy[i] - fit[i, s]) / m
         if broadcast_period > 0 and c % broadcast_period == 0:
             f |= 2
         flags[i] = f
         if f != 0:
             count += 1
     return count
+
+
+_ACT0 = np.zeros(1, dtype=np.int64)
+
+
+def tick_rows(
+    energy: np.ndarray, age: np.ndarray, cycle: np.ndarray, flags: np.ndarray, fit: np.ndarray, n: np.ndarray,
+    args: tuple[float, int, int, int],
+) -> int:
+    """:func:`_tick` on per-row hot state (``fit`` and ``n`` of shape ``(R,)``, the active genome's)."""
+    rows = energy.shape[0]
+    act = _ACT0 if rows == 1 else np.zeros(rows, dtype=np.int64)
+    return _tick(energy, age, cycle, flags, act, fit.reshape(rows, 1), n.reshape(rows, 1), *args)
 
 
 @numba.njit(cache=True)
@@ -197,7 +216,7 @@ class OdneatLearner:
         """Finish the control cycle (see the module doc); returns the message to broadcast, or ``None``."""
         if received:
             self._receive(received)
-        if _tick(self._energy, self._age, self._fit, self._n, self._cycle, self._flags, *self._tick_args):
+        if tick_rows(self._energy, self._age, self._cycle, self._flags, self._fit, self._n, self._tick_args):
             return self._after_tick(int(self._flags[0]))
         return None
 

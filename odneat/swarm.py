@@ -20,10 +20,10 @@ from numpy.typing import ArrayLike, NDArray
 from odneat.channel import GenomeMessage
 from odneat.config import OdneatConfig
 from odneat.genome import Genome
-from odneat.learner import OdneatLearner, _apply_energy, _tick
+from odneat.learner import OdneatLearner, _apply_energy, tick_rows
 from odneat.network import NetworkBank, as_inputs
 
-__all__ = ["OdneatSwarm", "spawn_generators"]
+__all__ = ["OdneatSwarm", "SwarmState", "check_robot_ids", "spawn_generators"]
 
 
 def spawn_generators(n: int, seed: int | np.random.SeedSequence) -> list[np.random.Generator]:
@@ -37,61 +37,34 @@ def spawn_generators(n: int, seed: int | np.random.SeedSequence) -> list[np.rand
     return [np.random.default_rng(child) for child in ss.spawn(n)]
 
 
-class OdneatSwarm:
-    """One odNEAT learner per robot, stepped together.
+def check_robot_ids(n_robots: int, robot_ids: Sequence[int] | None) -> list[int]:
+    """``robot_ids`` (default ``0 .. n_robots - 1``) as a list, after checking ``n_robots`` and that they are distinct."""
+    if isinstance(n_robots, bool) or not isinstance(n_robots, numbers.Integral) or n_robots < 1:
+        raise ValueError(f"n_robots must be an int >= 1, got {n_robots!r}")
+    ids = list(range(n_robots)) if robot_ids is None else list(robot_ids)
+    if len(ids) != n_robots or len(set(ids)) != n_robots:
+        raise ValueError(f"robot_ids must be {n_robots} distinct ints, got {robot_ids!r}")
+    return ids
 
-    Args:
-        n_robots: number of robots; robot ``i`` has robot id ``robot_ids[i]`` (default ``i``).
-        n_inputs, n_outputs: network sizes (the same for every robot).
-        config: the parameters (shared).
-        seed: an int or a SeedSequence; robot ``i`` uses ``SeedSequence(seed).spawn(n_robots)[i]``.
-        robot_ids: optional distinct robot ids.
-    """
 
-    def __init__(
-        self,
-        n_robots: int,
-        n_inputs: int,
-        n_outputs: int,
-        config: OdneatConfig,
-        seed: int | np.random.SeedSequence,
-        *,
-        robot_ids: Sequence[int] | None = None,
-    ) -> None:
-        if isinstance(n_robots, bool) or not isinstance(n_robots, int) or n_robots < 1:
-            raise ValueError(f"n_robots must be an int >= 1, got {n_robots!r}")
-        ids = list(range(n_robots)) if robot_ids is None else list(robot_ids)
-        if len(ids) != n_robots or len(set(ids)) != n_robots:
-            raise ValueError(f"robot_ids must be {n_robots} distinct ints, got {robot_ids!r}")
-        rngs = spawn_generators(n_robots, seed)
+class SwarmState:
+    """What :class:`OdneatSwarm` and :class:`~odneat.compiled.CompiledSwarm` share: the robots' energies, ages and
+    cycles as arrays, one network bank, and the API on them."""
+
+    def _init_state(self, n_robots: int, n_inputs: int, n_outputs: int, config: OdneatConfig,
+                    robot_ids: list[int]) -> None:
         self.config = config
-        self.robot_ids = ids
+        self.robot_ids = robot_ids
         self.n_robots = n_robots
         self.n_inputs = n_inputs
         self.n_outputs = n_outputs
-        self.learners: tuple[OdneatLearner, ...] = tuple(
-            OdneatLearner(rid, n_inputs, n_outputs, config, rng) for rid, rng in zip(ids, rngs)
-        )
         self._energy = np.zeros(n_robots, dtype=np.float64)
         self._age = np.zeros(n_robots, dtype=np.int64)
-        self._fit = np.zeros(n_robots, dtype=np.float64)
-        self._n = np.zeros(n_robots, dtype=np.int64)
         self._cycle = np.zeros(n_robots, dtype=np.int64)
         self._flags = np.zeros(n_robots, dtype=np.int64)
         self._bank = NetworkBank(n_robots, n_inputs, n_outputs, config.activation_slope)
-        for row, learner in enumerate(self.learners):
-            learner._bind(self, row)
-        self._tick_args = self.learners[0]._tick_args
         self._all_delta = np.ones(n_robots, dtype=np.bool_)
         self._no_delta = np.zeros(n_robots, dtype=np.bool_)
-
-    def __setstate__(self, state: dict[str, Any]) -> None:
-        # pickling copies numpy views apart: re-point every learner's hot state at the swarm's rows
-        self.__dict__.update(state)
-        for row, learner in enumerate(self.learners):
-            for name in ("_energy", "_age", "_fit", "_n", "_cycle", "_flags"):
-                setattr(learner, name, getattr(self, name)[row : row + 1])
-            learner._bank, learner._row, learner._swarm = self._bank, row, self
 
     def act_all(self, inputs: ArrayLike) -> NDArray[np.float64]:
         """Step every robot's network once; ``inputs`` has shape ``(n_robots, n_inputs)``, the result
@@ -115,6 +88,62 @@ class OdneatSwarm:
         if bad >= 0:
             raise ValueError(f"energy value of robot {bad} is NaN")
 
+    def _check_inboxes(self, inboxes: Sequence[Any]) -> None:
+        if len(inboxes) != self.n_robots:
+            raise ValueError(f"inboxes must have one entry per robot ({self.n_robots}), got {len(inboxes)}")
+
+    @property
+    def energies(self) -> NDArray[np.float64]:
+        """Every robot's energy (a copy)."""
+        return self._energy.copy()
+
+    @property
+    def ages(self) -> NDArray[np.int64]:
+        """Every robot's controller age in cycles (a copy)."""
+        return self._age.copy()
+
+
+class OdneatSwarm(SwarmState):
+    """One odNEAT learner per robot, stepped together.
+
+    Args:
+        n_robots: number of robots; robot ``i`` has robot id ``robot_ids[i]`` (default ``i``).
+        n_inputs, n_outputs: network sizes (the same for every robot).
+        config: the parameters (shared).
+        seed: an int or a SeedSequence; robot ``i`` uses ``SeedSequence(seed).spawn(n_robots)[i]``.
+        robot_ids: optional distinct robot ids.
+    """
+
+    def __init__(
+        self,
+        n_robots: int,
+        n_inputs: int,
+        n_outputs: int,
+        config: OdneatConfig,
+        seed: int | np.random.SeedSequence,
+        *,
+        robot_ids: Sequence[int] | None = None,
+    ) -> None:
+        ids = check_robot_ids(n_robots, robot_ids)
+        rngs = spawn_generators(n_robots, seed)
+        self.learners: tuple[OdneatLearner, ...] = tuple(
+            OdneatLearner(rid, n_inputs, n_outputs, config, rng) for rid, rng in zip(ids, rngs)
+        )
+        self._init_state(n_robots, n_inputs, n_outputs, config, ids)
+        self._fit = np.zeros(n_robots, dtype=np.float64)
+        self._n = np.zeros(n_robots, dtype=np.int64)
+        for row, learner in enumerate(self.learners):
+            learner._bind(self, row)
+        self._tick_args = self.learners[0]._tick_args
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        # pickling copies numpy views apart: re-point every learner's hot state at the swarm's rows
+        self.__dict__.update(state)
+        for row, learner in enumerate(self.learners):
+            for name in ("_energy", "_age", "_fit", "_n", "_cycle", "_flags"):
+                setattr(learner, name, getattr(self, name)[row : row + 1])
+            learner._bank, learner._row, learner._swarm = self._bank, row, self
+
     def end_step_all(
         self,
         energy_or_deltas: ArrayLike | None = None,
@@ -135,29 +164,16 @@ class OdneatSwarm:
             self.update_energies(energy_or_deltas, is_delta=is_delta)
         learners = self.learners
         if inboxes is not None:
-            if len(inboxes) != self.n_robots:
-                raise ValueError(
-                    f"inboxes must have one entry per robot ({self.n_robots}), got {len(inboxes)}"
-                )
+            self._check_inboxes(inboxes)
             for learner, box in zip(learners, inboxes):
                 if box:
                     learner._receive(box)
         out: list[GenomeMessage | None] = [None] * self.n_robots
-        if _tick(self._energy, self._age, self._fit, self._n, self._cycle, self._flags, *self._tick_args):
+        if tick_rows(self._energy, self._age, self._cycle, self._flags, self._fit, self._n, self._tick_args):
             flags = self._flags
             for i in np.flatnonzero(flags).tolist():
                 out[i] = learners[i]._after_tick(int(flags[i]))
         return out
-
-    @property
-    def energies(self) -> NDArray[np.float64]:
-        """Every robot's energy (a copy)."""
-        return self._energy.copy()
-
-    @property
-    def ages(self) -> NDArray[np.int64]:
-        """Every robot's controller age in cycles (a copy)."""
-        return self._age.copy()
 
     @property
     def fitnesses(self) -> NDArray[np.float64]:

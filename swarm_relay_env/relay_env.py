@@ -21,7 +21,7 @@ from .physics import ArenaPhysics, resolve_overlaps
 from .rewards import reward_pair
 from .sensors import SensorGeometry, ir_readings
 
-__all__ = ["FLAG_NAMES", "ArrayStep", "SwarmRelayEnv", "HOME", "SINK"]
+__all__ = ["FLAG_NAMES", "HOME", "SINK", "ArrayStep", "SwarmRelayEnv"]
 
 AgentID = str
 _F32 = np.dtype(np.float32)

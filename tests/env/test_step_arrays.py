@@ -16,9 +16,9 @@ def _pair(**kw):
 @pytest.mark.parametrize(
     "kw",
     [
-        dict(arena="2x5", n_robots=20, max_cycles=300, terminate_on_connection=False),
-        dict(arena="4x4", n_robots=10, max_cycles=200, motor_noise_sd=0.05, broadcast_loss=0.3),  # staged path
-        dict(arena="2x5", n_robots=15, max_cycles=200, ir_noise_sd=0.05, broadcast_range_m=0.8),
+        {"arena": "2x5", "n_robots": 20, "max_cycles": 300, "terminate_on_connection": False},
+        {"arena": "4x4", "n_robots": 10, "max_cycles": 200, "motor_noise_sd": 0.05, "broadcast_loss": 0.3},  # staged
+        {"arena": "2x5", "n_robots": 15, "max_cycles": 200, "ir_noise_sd": 0.05, "broadcast_range_m": 0.8},
     ],
 )
 def test_step_arrays_equals_step(kw):
