@@ -28,6 +28,10 @@ def genome_id_for(robot_id: int, k: int) -> str:
     return f"{robot_id}.{k}"
 
 
+#: ``Genome._cache`` entries that depend on the genes' structure only (not on weights)
+_STRUCTURE_CACHE = frozenset({"ids1", "ids2", "ids3", "n_enabled", "topology"})
+
+
 @dataclass(frozen=True)
 class Genome:
     """NEAT genome: ``genome_id``, ``nodes`` (sorted by id) and ``links`` (sorted by innovation).
@@ -57,7 +61,7 @@ class Genome:
                     f"genome {self.genome_id}: node ids must be unique and sorted, got {n.id} after {last}"
                 )
             last = n.id
-            kinds[n.id] = NodeType(n.type)
+            kinds[n.id] = n.type if type(n.type) is NodeType else NodeType(n.type)
         if NodeType.INPUT not in kinds.values() or NodeType.OUTPUT not in kinds.values():
             raise ValueError(f"genome {self.genome_id}: needs at least one input and one output node")
         last = -1
@@ -90,7 +94,21 @@ class Genome:
 
     def with_id(self, genome_id: str) -> Genome:
         """The same genes under another genome id."""
-        return Genome(genome_id, self.nodes, self.links)
+        if not isinstance(genome_id, str) or not genome_id:
+            raise ValueError(f"genome_id must be a non-empty str, got {genome_id!r}")
+        return self._same_structure(genome_id, self.links)
+
+    def _same_structure(self, genome_id: str, links: tuple[LinkGene, ...]) -> Genome:
+        """A genome with this one's nodes and ``links``, which must differ from this genome's links in weights
+        at most (same innovations, end-points and enabled flags, in the same order): the checks of
+        ``__post_init__`` cannot fail then, so they are skipped."""
+        g = object.__new__(Genome)
+        object.__setattr__(g, "genome_id", genome_id)
+        object.__setattr__(g, "nodes", self.nodes)
+        object.__setattr__(g, "links", links)
+        # what depends on the structure only carries over; the weights' caches (links matrix, network) do not
+        object.__setattr__(g, "_cache", {k: v for k, v in self._cache.items() if k in _STRUCTURE_CACHE})
+        return g
 
     def _ids(self, kind: NodeType) -> tuple[int, ...]:
         key = f"ids{int(kind)}"

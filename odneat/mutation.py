@@ -95,6 +95,7 @@ def mutate_weights(genome: Genome, rng: np.random.Generator, config: OdneatConfi
     p_change = config.p_weight_mutate
     p_replace = config.p_weight_replace
     inverted = config.reference_weight_replace_inverted
+    wp = config.weight_perturb
     changed = False
     links = list(genome.links)
     for k, lk in enumerate(links):
@@ -103,16 +104,17 @@ def mutate_weights(genome: Genome, rng: np.random.Generator, config: OdneatConfi
         u = rng.random()
         # the reference tests `if (pWeightReplaced < rand)`: replace when u > p_replace
         replace = (u > p_replace) if inverted else (u < p_replace)
+        # low + (high - low) * random() is how numpy's Generator.uniform draws a scalar: the same value and stream
         if replace:
-            w = float(rng.uniform(-wr, wr))
+            w = -wr + (wr - -wr) * rng.random()
         else:
-            w = lk.weight + float(rng.uniform(-config.weight_perturb, config.weight_perturb))
+            w = lk.weight + (-wp + (wp - -wp) * rng.random())
             w = min(max(w, -wr), wr)
         links[k] = LinkGene(lk.innovation, lk.from_id, lk.to_id, w, lk.enabled)
         changed = True
     if not changed:
         return genome
-    return Genome(genome.genome_id, genome.nodes, tuple(links))
+    return genome._same_structure(genome.genome_id, tuple(links))  # only weights changed
 
 
 def mutate(
