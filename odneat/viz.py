@@ -159,6 +159,7 @@ def _render_matplotlib(genome: Genome, out: Path, fmt: str, *, show_weights: boo
     ax.set_xlim(-0.15, 1.15)
     ax.set_ylim(-0.05, 1.05)
     ax.set_title(title or f"genome {genome.genome_id}", fontsize=10)
+    target_rank = {nid: k for k, nid in enumerate(sorted({lk.to_id for lk in genome.links}))}
     for lk in genome.links:
         (x0, y0), (x1, y1) = pos[lk.from_id], pos[lk.to_id]
         color = "gray" if not lk.enabled else ("darkgreen" if lk.weight >= 0 else "red")
@@ -191,14 +192,19 @@ def _render_matplotlib(genome: Genome, out: Path, fmt: str, *, show_weights: boo
             )
         ax.add_patch(arrow)
         if show_weights:
+            # not at the midpoints, where the links of a fully connected layer cross: a quarter of the way from
+            # the source for every other target node, 45 % for the others
+            t = 0.5 if lk.from_id == lk.to_id else 0.25 + 0.2 * (target_rank[lk.to_id] % 2)
             ax.text(
-                (x0 + x1) / 2,
-                (y0 + y1) / 2 + (0.04 if lk.from_id == lk.to_id else 0.0),
+                x0 + t * (x1 - x0),
+                y0 + t * (y1 - y0) + (0.04 if lk.from_id == lk.to_id else 0.0),
                 f"{lk.weight:.2f}",
                 fontsize=6,
                 color=color,
                 ha="center",
                 va="center",
+                zorder=3,
+                bbox={"facecolor": "white", "edgecolor": "none", "pad": 0.3, "alpha": 0.8},
             )
     marker = {NodeType.INPUT: "s", NodeType.HIDDEN: "o", NodeType.OUTPUT: "D"}
     face = {NodeType.INPUT: "#cfe2f3", NodeType.HIDDEN: "#fff2cc", NodeType.OUTPUT: "#d9ead3"}
@@ -213,7 +219,8 @@ def _render_matplotlib(genome: Genome, out: Path, fmt: str, *, show_weights: boo
             markerfacecolor=face[kind],
             markeredgecolor="black",
             linestyle="none",
+            zorder=4,
         )
         label = _node_label(genome, n.id, kind).replace("\\n", "\n")
-        ax.text(x, y, label, fontsize=5, ha="center", va="center")
+        ax.text(x, y, label, fontsize=5, ha="center", va="center", zorder=5)
     fig.savefig(out, format=fmt, dpi=120)
