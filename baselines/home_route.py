@@ -25,7 +25,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .base import Action
-from .random_walk import PICK_INTERVAL_STEPS, RandomWalk, RandomWalkRobot
+from .random_walk import _ON_HOME, _ON_SINK, _OPTIMAL, PICK_INTERVAL_STEPS, RandomWalk, RandomWalkRobot
 
 __all__ = ["HomeRoute", "HomeRouteRobot", "holds_position"]
 
@@ -65,6 +65,12 @@ class HomeRoute(RandomWalk):
             hold.append(h or (stop and bool(i["home_route"]) and bool(i["sink_route"])))
         self._holding_steps += holding
         return self._finish(agents, hold)
+
+    def _hold_rows(self, flags: NDArray[np.bool_]) -> NDArray[np.bool_]:
+        """Rules 1 and 2 from the flags rows, then the walk's stop rule (as :meth:`act`)."""
+        h = flags[_ON_HOME] & (flags[_ON_SINK] | flags[_OPTIMAL])
+        self._holding_steps += int(np.count_nonzero(h))
+        return h | super()._hold_rows(flags)
 
     def summary(self) -> dict[str, Any]:
         return {**super().summary(), "holding_robot_steps": int(self._holding_steps)}

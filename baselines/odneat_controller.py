@@ -61,6 +61,7 @@ from odneat import (
 )
 from odneat.compiled import CompiledSwarm, compiled_supports, make_swarm
 from odneat.network import REFERENCE_WHEEL_LIMIT_MPS
+from swarm_relay_env import FLAG_NAMES
 from swarm_relay_env.observations import IR_NAMES
 
 from .base import CONTROLLER_SPAWN_KEY, Action, SwarmController
@@ -291,10 +292,10 @@ class OdneatController(SwarmController):
         if self.swarm is None:
             raise RuntimeError("OdneatController.act_arrays needs reset(agents, seed, env_config) first")
         n = len(self._agents)
-        if np.shape(observations)[0] != n or np.shape(flags) != (6, n):
+        if np.shape(observations)[0] != n or np.shape(flags) != (len(FLAG_NAMES), n):
             raise ValueError(
-                f"act_arrays needs observations of shape ({n}, obs_dim) and flags of shape (6, {n}) (the arrays "
-                f"of env.step_arrays), got {np.shape(observations)} and {np.shape(flags)}"
+                f"act_arrays needs observations of shape ({n}, obs_dim) and flags of shape ({len(FLAG_NAMES)}, {n}) "
+                f"(the arrays of env.step_arrays), got {np.shape(observations)} and {np.shape(flags)}"
             )
         if inboxes is not None and len(inboxes) != n:
             raise ValueError(f"inboxes must have one entry per robot ({n}), got {len(inboxes)}")

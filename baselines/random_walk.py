@@ -41,6 +41,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from swarm_relay_env import FLAG_NAMES
+
 from .base import Action, RobotController, SwarmController, robot_seed_sequences
 
 __all__ = ["DIRECTIONS", "DIRECTION_NAMES", "PICK_INTERVAL_STEPS", "RandomWalk", "RandomWalkRobot",
@@ -51,6 +53,10 @@ DIRECTIONS: NDArray[np.float32] = np.array([[1.0, 1.0], [-1.0, -1.0], [0.5, 1.0]
 DIRECTION_NAMES: tuple[str, ...] = ("forward", "backward", "left", "right")
 #: Steps between two direction picks (10 s at dt = 0.1 s). SPEC.md 4.
 PICK_INTERVAL_STEPS = 100
+# rows of env.step_arrays' flags (swarm_relay_env.FLAG_NAMES)
+_ON_HOME, _ON_SINK, _OPTIMAL = (FLAG_NAMES.index(f) for f in (
+    "on_longest_home_route", "on_longest_sink_route", "in_optimal_range"))
+_HAS_HOME, _HAS_SINK = FLAG_NAMES.index("has_home_route"), FLAG_NAMES.index("has_sink_route")
 
 
 def has_full_connection(info: Mapping[str, Any]) -> bool:
@@ -102,6 +108,27 @@ class RandomWalk(SwarmController):
         hold = [stop and bool(i["home_route"]) and bool(i["sink_route"]) for i in map(infos.__getitem__, agents)]
         return self._finish(agents, hold)
 
+    #: :meth:`act_arrays` drives every robot from ``env.step_arrays``' flags (the same actions as :meth:`act`)
+    supports_arrays = True
+
+    def act_arrays(
+        self, observations: NDArray[np.float32], flags: NDArray[np.bool_], inboxes: list[list[tuple[int, Any]]] | None
+    ) -> NDArray[np.float32]:
+        """:meth:`act` for every robot from the arrays of ``env.step_arrays``; returns ``(N, 2)`` float32."""
+        n = len(self._agents)
+        if not self._index:
+            raise RuntimeError(f"{type(self).__name__}.act_arrays needs reset(agents, seed, env_config) first")
+        if np.shape(flags) != (len(FLAG_NAMES), n):
+            raise ValueError(f"flags must have shape ({len(FLAG_NAMES)}, {n}) (env.step_arrays' flags), "
+                             f"got {np.shape(flags)}")
+        return self._walk(self._hold_rows(flags))
+
+    def _hold_rows(self, flags: NDArray[np.bool_]) -> NDArray[np.bool_]:
+        """Robots that stand still this step: those relaying Home to Sink (both routes), if ``stop_on_connection``."""
+        if not self.stop_on_connection:
+            return np.zeros(flags.shape[1], dtype=np.bool_)
+        return flags[_HAS_HOME] & flags[_HAS_SINK]
+
     def summary(self) -> dict[str, Any]:
         return {"stopped_robot_steps": int(self._stopped_steps)}
 
@@ -114,27 +141,37 @@ class RandomWalk(SwarmController):
 
     def _finish(self, agents: list[str], hold: list[bool]) -> dict[str, Action]:
         """Advance the walkers of ``agents`` one step; robots flagged in ``hold`` stand still this step."""
+        if agents == self._agents:  # the usual case: every robot, in reset() order
+            return dict(zip(agents, self._walk(np.array(hold, dtype=np.bool_))))
         k = self.pick_interval_steps
         steps, direction, rngs = self._steps, self._direction, self._rngs
-        if agents == self._agents:  # the usual case: every robot, in reset() order
-            for i in np.flatnonzero(steps % k == 0).tolist():
-                direction[i] = rngs[i].integers(len(DIRECTIONS))
-            steps += 1
-            acts = DIRECTIONS[direction]  # a fresh array: callers may keep the returned rows
-        else:
-            try:
-                idx = np.fromiter((self._index[a] for a in agents), dtype=np.int64, count=len(agents))
-            except KeyError as exc:
-                raise KeyError(f"agent {exc.args[0]!r} was not in the agents given to reset()") from None
-            for i in idx[steps[idx] % k == 0].tolist():
-                direction[i] = rngs[i].integers(len(DIRECTIONS))
-            steps[idx] += 1
-            acts = DIRECTIONS[direction[idx]]
+        try:
+            idx = np.fromiter((self._index[a] for a in agents), dtype=np.int64, count=len(agents))
+        except KeyError as exc:
+            raise KeyError(f"agent {exc.args[0]!r} was not in the agents given to reset()") from None
+        for i in idx[steps[idx] % k == 0].tolist():
+            direction[i] = rngs[i].integers(len(DIRECTIONS))
+        steps[idx] += 1
+        acts = DIRECTIONS[direction[idx]]
         if any(hold):
             mask = np.array(hold, dtype=np.bool_)
             acts[mask] = 0.0
             self._stopped_steps += int(mask.sum())
         return dict(zip(agents, acts))
+
+    def _walk(self, hold: NDArray[np.bool_]) -> NDArray[np.float32]:
+        """Advance every robot's walker one step (reset() order); robots flagged in ``hold`` stand still."""
+        k = self.pick_interval_steps
+        steps, direction, rngs = self._steps, self._direction, self._rngs
+        for i in np.flatnonzero(steps % k == 0).tolist():
+            direction[i] = rngs[i].integers(len(DIRECTIONS))
+        steps += 1
+        acts = DIRECTIONS[direction]  # a fresh array: callers may keep the returned rows
+        n_hold = int(np.count_nonzero(hold))
+        if n_hold:
+            acts[hold] = 0.0
+            self._stopped_steps += n_hold
+        return acts
 
 
 class RandomWalkRobot(RobotController):

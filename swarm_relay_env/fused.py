@@ -64,9 +64,10 @@ def sense_route_observe(
 ):  # pragma: no cover
     """IR readings (if ``do_ir``), the network, the observations and the arrays the infos are built from.
 
-    Returns ``(connected, closest_to_sink_m, n_collided, n_neighbour_entries, n_ints)``. ``flags`` (6, N) receives
-    in_home_range, in_sink_range, on_longest_home, on_longest_sink, in_optimal_range, collided (``contacts`` wall |
-    robot when ``use_contacts``). ``ibuf[:n_ints]`` holds the neighbour ids (CSR, ``dbuf`` the distances), then
+    Returns ``(connected, closest_to_sink_m, n_collided, n_neighbour_entries, n_ints)``. ``flags`` (6 or 8, N)
+    receives in_home_range, in_sink_range, on_longest_home, on_longest_sink, in_optimal_range, collided
+    (``contacts`` wall | robot when ``use_contacts``) and, with 8 rows, whether the robot has a home route and a
+    sink route. ``ibuf[:n_ints]`` holds the neighbour ids (CSR, ``dbuf`` the distances), then
     every robot's home route and sink route as tuples would hold them (station marker first; nothing when there is
     no route), then the N + 1 neighbour pointers, then the 2 N + 1 route pointers (robot i: home route
     ``[rp[2i], rp[2i+1])``, sink route ``[rp[2i+1], rp[2i+2])``); all pointers index ``ibuf`` itself.
@@ -95,6 +96,9 @@ def sense_route_observe(
         flags[5, i] = c
         if c:
             n_coll += 1
+        if flags.shape[0] > 6:  # has a home route, has a sink route
+            flags[6, i] = length[0, i] >= 0
+            flags[7, i] = length[1, i] >= 0
     # neighbour lists (as comms.neighbour_lists), written at the start of ibuf
     n_nb = q = fill_neighbours(adj, dist, ibuf, dbuf)
     # routes as (station, r_a, ..., r_k), per robot home then sink

@@ -27,10 +27,11 @@ AgentID = str
 _F32 = np.dtype(np.float32)
 _F64 = np.dtype(np.float64)
 
-#: Rows of :attr:`ArrayStep.flags`: the per-robot booleans of the ``infos`` entries, in this order.
+#: Rows of :attr:`ArrayStep.flags`: the per-robot booleans of the ``infos`` entries, in this order, then whether
+#: the robot has a home route and a sink route (``bool(infos[agent]["home_route"])``, ``... ["sink_route"]``).
 FLAG_NAMES = (
     "in_home_range", "in_sink_range", "on_longest_home_route", "on_longest_sink_route", "in_optimal_range",
-    "collided",
+    "collided", "has_home_route", "has_sink_route",
 )
 
 
@@ -46,7 +47,8 @@ class ArrayStep(NamedTuple):
     truncated: bool
     """The episode hit ``max_cycles`` (every agent's truncation flag)."""
     flags: NDArray[np.bool_]
-    """``(6, n_robots)``: the infos' booleans, rows in :data:`FLAG_NAMES` order (a copy)."""
+    """``(8, n_robots)``: the infos' booleans and whether each robot has each route, rows in :data:`FLAG_NAMES`
+    order (a copy)."""
     inboxes: list[list[tuple[int, Any]]] | None
     """Robot i's inbox at index i (``(sender_index, payload)`` pairs, as ``infos[agent]["inbox"]``); None when
     nothing was broadcast."""
@@ -107,7 +109,7 @@ class SwarmRelayEnv(ParallelEnv):
         # Per-step constants and buffers of the fused kernels (see swarm_relay_env.fused).
         self._station = np.array([cfg.home_xy, cfg.sink_xy], dtype=np.float64)
         self._routing_code = ROUTING_CODES[cfg.routing]
-        self._flags = np.zeros((6, n), dtype=np.bool_)
+        self._flags = np.zeros((len(FLAG_NAMES), n), dtype=np.bool_)
         self._ibuf = np.zeros(int_buffer_size(n), dtype=np.int64)
         self._dbuf = np.zeros(max(n * (n - 1), 1), dtype=np.float64)
         self._wheels = np.zeros((n, 2), dtype=np.float64)
@@ -542,7 +544,7 @@ class SwarmRelayEnv(ParallelEnv):
         dists = tuple(self._dbuf[:n_nb].tolist())
         nb_ptr = tup[n_ints - 3 * n - 2:n_ints - 2 * n - 1]
         r_ptr = tup[n_ints - 2 * n - 1:]
-        self._flag_lists = self._flags.tolist()
+        self._flag_lists = self._flags[:6].tolist()
         in_home, in_sink, on_h, on_s, in_opt, coll = self._flag_lists
         metrics = self._metrics
         agents = self.agents

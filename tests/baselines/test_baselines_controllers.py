@@ -12,6 +12,7 @@ from baselines.base import PerRobot, make_controller
 from baselines.evaluate import run_episode
 from baselines.home_route import HomeRoute, HomeRouteRobot, holds_position
 from baselines.random_walk import DIRECTIONS, PICK_INTERVAL_STEPS, RandomWalk, RandomWalkRobot
+from baselines.sweep import FIDELITY_MODES
 from swarm_relay_env import SwarmRelayEnv, make_config
 
 #: What a robot may read from its own ``infos`` entry (its radio knowledge); 'metrics' is the evaluator's.
@@ -240,3 +241,41 @@ def test_random_walk_with_10_robots_almost_never_connects_4x4() -> None:
     cfg = make_config(arena="4x4", n_robots=10)
     results = [run_episode(make_controller("random-walk"), cfg, seed) for seed in (2, 3, 4)]
     assert sum(r.connected for r in results) <= 1, [r.time_to_connectivity for r in results]
+
+
+@pytest.mark.parametrize("name", ["random-walk", "home-route"])
+@pytest.mark.parametrize(
+    "env_kw",
+    [
+        {"arena": "2x5", "n_robots": 20, "max_cycles": 2500, "terminate_on_connection": False},
+        {"arena": "4x4", "n_robots": 10, "max_cycles": 800, "motor_noise_sd": 0.05, "fidelity": "reference"},
+    ],
+)
+def test_heuristics_array_loop_equals_dict_loop(name, env_kw):
+    """run_episode drives the heuristics through env.step_arrays + act_arrays; the dict loop gives the same run."""
+    kw = dict(env_kw)
+    fidelity = kw.pop("fidelity", None)
+    cfg = make_config(**kw, **(FIDELITY_MODES[fidelity] if fidelity else {}))
+    fast = make_controller(name)
+    slow = make_controller(name)
+    slow.supports_arrays = False
+    a = run_episode(fast, cfg, 5).to_dict()
+    b = run_episode(slow, cfg, 5).to_dict()
+    a.pop("wall_time_s")
+    b.pop("wall_time_s")
+    assert a == b
+    if not kw.get("terminate_on_connection", True):  # past the connection: robots held (stop rule, rules 1-2)
+        assert a["connected"] and sum(v for k, v in a["extra"].items() if k.endswith("_steps")) > 0
+
+
+def test_heuristic_act_arrays_checks_inputs():
+    c = make_controller("home-route")
+    with pytest.raises(RuntimeError, match="reset"):
+        c.act_arrays(np.zeros((3, 17), np.float32), np.zeros((8, 3), bool), None)
+    c.reset(["thymio_0", "thymio_1", "thymio_2"], 0, make_config(n_robots=3))
+    with pytest.raises(ValueError, match=r"flags must have shape \(8, 3\)"):
+        c.act_arrays(np.zeros((3, 17), np.float32), np.zeros((6, 3), bool), None)
+    flags = np.zeros((8, 3), bool)
+    flags[2, 0] = flags[4, 0] = True  # robot 0: on the longest home route, in optimal range -> holds
+    out = c.act_arrays(np.zeros((3, 17), np.float32), flags, None)
+    assert out.shape == (3, 2) and out[0].tolist() == [0.0, 0.0] and c.summary()["holding_robot_steps"] == 1

@@ -257,13 +257,13 @@ def test_array_loop_gives_the_same_episode_as_the_dict_loop(env_kw, ctrl_kw):
 def test_act_arrays_checks_its_inputs():
     c = OdneatController()
     with pytest.raises(RuntimeError, match="reset"):
-        c.act_arrays(np.zeros((4, 17), np.float32), np.zeros((6, 4), bool), None)
+        c.act_arrays(np.zeros((4, 17), np.float32), np.zeros((8, 4), bool), None)
     c = _controller()
-    with pytest.raises(ValueError, match=r"flags of shape \(6, 4\)"):
-        c.act_arrays(np.zeros((4, 17), np.float32), np.zeros((5, 4), bool), None)
+    with pytest.raises(ValueError, match=r"flags of shape \(8, 4\)"):
+        c.act_arrays(np.zeros((4, 17), np.float32), np.zeros((6, 4), bool), None)
     with pytest.raises(ValueError, match="one entry per robot"):
-        c.act_arrays(np.zeros((4, 17), np.float32), np.zeros((6, 4), bool), [[]])
-    out = c.act_arrays(np.zeros((4, 17), np.float32), np.zeros((6, 4), bool), None)
+        c.act_arrays(np.zeros((4, 17), np.float32), np.zeros((8, 4), bool), [[]])
+    out = c.act_arrays(np.zeros((4, 17), np.float32), np.zeros((8, 4), bool), None)
     assert out.shape == (4, 2) and out.dtype == np.float32
 
 

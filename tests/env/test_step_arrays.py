@@ -8,6 +8,10 @@ import pytest
 from swarm_relay_env import FLAG_NAMES, SwarmRelayEnv, make_config
 
 
+def _info_flag(info: dict, name: str) -> bool:
+    return bool(info[name[4:]]) if name.startswith("has_") else info[name]  # has_home_route: a home route
+
+
 def _pair(**kw):
     cfg = make_config(**kw)
     return SwarmRelayEnv(cfg), SwarmRelayEnv(cfg)
@@ -28,10 +32,11 @@ def test_step_arrays_equals_step(kw):
     agents = a.possible_agents
     np.testing.assert_array_equal(start.observations, np.stack([obs[x] for x in agents]))
     for k, name in enumerate(FLAG_NAMES):
-        assert start.flags[k].tolist() == [infos[x][name] for x in agents]
+        assert start.flags[k].tolist() == [_info_flag(infos[x], name) for x in agents]
     rng = np.random.default_rng(0)
     steps = 0
     delivered = 0
+    seen_home_route = np.zeros(len(agents), dtype=bool)
     while a.agents:
         act = rng.uniform(-1.2, 1.2, (len(agents), 2)).astype(np.float32)  # some clipped
         if steps % 7 == 0:  # a few broadcasts, delivered in the next step
@@ -45,13 +50,15 @@ def test_step_arrays_equals_step(kw):
         assert s.rewards.tolist() == [rew[x] for x in agents]
         assert s.terminated == term[agents[0]] and s.truncated == trunc[agents[0]]
         for k, name in enumerate(FLAG_NAMES):
-            assert s.flags[k].tolist() == [infos[x][name] for x in agents]
+            assert s.flags[k].tolist() == [_info_flag(infos[x], name) for x in agents]
+        seen_home_route |= s.flags[6]
         boxes = s.inboxes if s.inboxes is not None else [[] for _ in agents]
         assert boxes == [infos[x]["inbox"] for x in agents]
         delivered += sum(map(len, boxes))
         assert a.metrics == b.metrics
     assert not b.agents and steps == kw["max_cycles"]
     assert delivered > 0
+    assert seen_home_route.any()  # the route rows are not trivially False
     np.testing.assert_array_equal(a.poses, b.poses)
 
 
