@@ -1013,6 +1013,7 @@ class PPOController(SwarmController):
         self.action_repeat = int(repeat)
         self._gen = torch.Generator()
         self._held: dict[str, Any] = {}
+        self._held_rows: NDArray[np.float32] | None = None
         self._t = 0
 
     def reset(self, agents: Sequence[str], seed: int | None, env_config: Any) -> None:
@@ -1024,6 +1025,7 @@ class PPOController(SwarmController):
         ss = robot_seed_sequences(seed, 1)[0]  # the controllers' streams, independent of the env's for this seed
         self._gen.manual_seed(int(ss.generate_state(1, dtype=np.uint64)[0] >> np.uint64(1)))
         self._held, self._t = {}, 0
+        self._held_rows: NDArray[np.float32] | None = None
 
     def act(self, observations: Mapping[str, NDArray[np.float32]], infos: Mapping[str, dict]) -> dict[str, Any]:
         agents = list(observations)
@@ -1032,19 +1034,36 @@ class PPOController(SwarmController):
         t, self._t = self._t, self._t + 1
         if t % self.action_repeat and all(a in self._held for a in agents):
             return {a: self._held[a] for a in agents}
-        obs = np.stack([observations[a] for a in agents]).astype(np.float32, copy=False)
-        if obs.shape[1] != len(self.obs_names):
+        a = self._policy(np.stack([observations[a] for a in agents]))
+        self._held = dict(zip(agents, a))
+        return dict(self._held)
+
+    #: :meth:`act_arrays` is :meth:`act` on ``env.step_arrays``' observation array (the same actions)
+    supports_arrays = True
+
+    def act_arrays(
+        self, observations: NDArray[np.float32], flags: NDArray[np.bool_], inboxes: list[list[tuple[int, Any]]] | None
+    ) -> NDArray[np.float32]:
+        """:meth:`act` for every robot from ``env.step_arrays``' ``(N, obs_dim)`` observations."""
+        t, self._t = self._t, self._t + 1
+        if t % self.action_repeat and self._held_rows is not None:
+            return self._held_rows.copy()
+        self._held_rows = self._policy(np.asarray(observations))
+        return self._held_rows.copy()
+
+    def _policy(self, obs: NDArray[np.float32]) -> NDArray[np.float32]:
+        """The actor's actions (clamped to [-1, 1]) for the ``(N, obs_dim)`` observations."""
+        obs = obs.astype(np.float32, copy=False)
+        if obs.ndim != 2 or obs.shape[1] != len(self.obs_names):
             raise CheckpointError(f"{self.source!r} expects observations of {len(self.obs_names)} columns "
-                                  f"{list(self.obs_names)}, got {obs.shape[1]}")
+                                  f"{list(self.obs_names)}, got shape {obs.shape}")
         with torch.inference_mode():
             x = torch.from_numpy(obs)
             if self.deterministic:
                 a = self.actor(x)
             else:
                 a, _ = self.actor.sample(x, self._gen)
-            a = a.clamp(-1.0, 1.0).numpy()
-        self._held = dict(zip(agents, a))
-        return dict(self._held)
+            return a.clamp(-1.0, 1.0).numpy()
 
     def summary(self) -> dict[str, Any]:
         return {"checkpoint": self.source, "deterministic": self.deterministic, "action_repeat": self.action_repeat}

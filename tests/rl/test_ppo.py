@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import csv
+import dataclasses
 import shutil
 import subprocess
 import sys
@@ -306,3 +307,17 @@ def test_individual_reward_adds_each_robots_own_progress(tiny_config):
         np.testing.assert_allclose(b["reward"], a["reward"] + np.float32(5.0) * (after - before), rtol=1e-5, atol=1e-6)
         changed += int(np.abs(after - before).max() > 1e-6)
     assert changed > 10  # the term really moved
+
+
+@pytest.mark.parametrize("deterministic", [True, False])
+def test_array_loop_equals_dict_loop(deterministic):
+    """run_episode drives PPO through env.step_arrays + act_arrays; the dict loop gives the same episode."""
+    cfg = dataclasses.replace(paper_preset("2x5", 15), max_cycles=400)
+    fast = ppo.PPOController(deterministic=deterministic)
+    slow = ppo.PPOController(deterministic=deterministic)
+    slow.supports_arrays = False
+    a = run_episode(fast, cfg, 3).to_dict()
+    b = run_episode(slow, cfg, 3).to_dict()
+    a.pop("wall_time_s")
+    b.pop("wall_time_s")
+    assert a == b and a["distance_m"] > 0
