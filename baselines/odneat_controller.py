@@ -1,7 +1,7 @@
 """odNEAT for the connectivity task, the paper's third arm (SPEC.md 4, ODNEAT.md top table).
 
-Every robot runs its own odNEAT learner (:class:`odneat.OdneatSwarm` holds them all, one compiled call per step for
-the whole group). A robot's network sees the robot's **7 IR readings** (observation columns
+Every robot runs its own odNEAT learner (:class:`odneat.CompiledSwarm` holds them all in arrays, compiled calls
+for the whole group; ``backend="python"``: the object-based :class:`odneat.OdneatSwarm`, the same run). A robot's network sees the robot's **7 IR readings** (observation columns
 ``swarm_relay_env.observations.IR_NAMES``, in [0, 1]) and drives its **2 wheels**: an output o in [0, 1] becomes the
 wheel fraction ``2 o - 1`` (ours; with ``reference_output_mapping=True``, the reference's ``0.8 o - 0.6`` m/s clamped
 to +-0.2 m/s, divided by the robot's top speed). Genomes travel over the env's broadcast channel (``env.broadcast``,
