@@ -59,7 +59,7 @@ from odneat import (
     save_genome,
     to_dot,
 )
-from odneat.compiled import CompiledSwarm, compiled_supports, make_swarm
+from odneat.compiled import BACKENDS, CompiledSwarm, make_swarm
 from odneat.network import REFERENCE_WHEEL_LIMIT_MPS
 from swarm_relay_env import FLAG_NAMES
 from swarm_relay_env.observations import IR_NAMES
@@ -134,9 +134,6 @@ def _wheel_fractions(out, gain, offset, clip, held, acts):  # pragma: no cover -
     return n_held
 
 
-#: The swarm implementations ``backend=`` picks from.
-BACKENDS = ("auto", "compiled", "python")
-
 _CONFIG_FIELDS = tuple(f.name for f in dataclasses.fields(OdneatConfig))
 
 
@@ -173,10 +170,9 @@ class OdneatController(SwarmController):
             name in :data:`PRESETS` ("reference": :data:`odneat.REFERENCE`, the reference code's quirks).
         save_networks: a directory; every robot's network is written there at the start and end of each episode.
         render_networks: with ``save_networks``, also draw PNG pictures (default True).
-        backend: ``"compiled"`` (:class:`odneat.CompiledSwarm`: populations in arrays, compiled reception),
-            ``"python"`` (:class:`odneat.OdneatSwarm`, the object-based reference implementation) or ``"auto"``
-            (default: compiled unless the config needs the Python one, i.e. ``topological_equality``). Both give
-            the same episode, bit for bit.
+        backend: ``"compiled"`` or ``"auto"`` (default; :class:`odneat.CompiledSwarm`: populations in arrays,
+            compiled reception) or ``"python"`` (:class:`odneat.OdneatSwarm`, the object-based reference
+            implementation). Both give the same episode, bit for bit.
         **overrides: :class:`odneat.OdneatConfig` fields replacing those of ``config`` (e.g. ``p_crossover=0.25``).
     """
 
@@ -201,9 +197,6 @@ class OdneatController(SwarmController):
         self.render_networks = render_networks
         if backend not in BACKENDS:
             raise ValueError(f"backend={backend!r} is unknown: allowed are {', '.join(map(repr, BACKENDS))}")
-        if backend == "compiled" and not compiled_supports(self.config):
-            raise ValueError("backend='compiled' does not implement topological_equality=True (config "
-                             "'reference' uses it): use backend='auto' or 'python'")
         self.backend = backend
         self.swarm: OdneatSwarm | CompiledSwarm | None = None
         self._agents: list[str] = []

@@ -29,8 +29,8 @@ tournaments, optional crossover, then add-link, add-node and weight mutation. In
 counters with the robot id packed in (no central database, no wall clock), so a run is reproducible from one
 seed. :class:`OdneatSwarm` runs all robots of a group with one compiled call per cycle; :mod:`odneat.learner`
 documents the exact order of one cycle. :class:`CompiledSwarm` is the same algorithm with every population,
-species and tabu list in arrays and reception, speciation and eviction compiled (bit-identical runs, several
-times faster; not for ``topological_equality``); :func:`make_swarm` picks one.
+species and tabu list in arrays and reception, speciation and eviction compiled (bit-identical runs, faster);
+:func:`make_swarm` builds either.
 
 Deviation switches
 ------------------
@@ -59,7 +59,7 @@ The preset :data:`REFERENCE` switches the reference behaviour back on.
 from __future__ import annotations
 
 from odneat.channel import GenomeMessage
-from odneat.compiled import CompiledSwarm, compiled_supports, make_swarm
+from odneat.compiled import CompiledSwarm, make_swarm
 from odneat.config import REFERENCE, OdneatConfig
 from odneat.crossover import crossover
 from odneat.distance import compatibility_distance, compatibility_terms
@@ -101,7 +101,6 @@ __all__ = [
     "compatibility_distance",
     "compatibility_terms",
     "compile_genome",
-    "compiled_supports",
     "crossover",
     "genome_from_json",
     "genome_id_for",

@@ -20,8 +20,9 @@ Layout, per robot ``r`` (row ``r`` of every array):
 * the tabu list in insertion order ``t < n_tb``: links and stamp;
 * the active slot ``act``; energy, age and cycle; the counters of :meth:`OdneatLearner.stats`.
 
-Not supported (use :class:`~odneat.swarm.OdneatSwarm`): ``topological_equality`` (the reference's equality,
-which compares whole gene sets); :func:`make_swarm` picks the class for a config.
+Every switch of :class:`~odneat.config.OdneatConfig` is implemented, ``topological_equality`` too (genomes carry an
+id of their :attr:`~odneat.genome.Genome.topology_key`, equal exactly for equal gene sets). :func:`make_swarm`
+builds either class by name.
 """
 
 from __future__ import annotations
@@ -48,21 +49,20 @@ from odneat.mutation import mutate
 from odneat.network import compile_genome
 from odneat.swarm import OdneatSwarm, SwarmState, check_robot_ids, spawn_generators
 
-__all__ = ["CompiledSwarm", "compiled_supports", "make_swarm"]
+__all__ = ["BACKENDS", "CompiledSwarm", "make_swarm"]
+
+#: The names :func:`make_swarm` takes ("auto" is "compiled").
+BACKENDS = ("auto", "compiled", "python")
 
 # counters, columns of CompiledSwarm._ctr
-_RECEIVED, _ACCEPTED, _REJECTED, _KNOWN, _BROADCASTS, _REPLACEMENTS, _K = range(7)
-_N_CTR = 7
+_RECEIVED, _ACCEPTED, _REJECTED, _KNOWN, _BROADCASTS, _REPLACEMENTS, _K, _DROPPED = range(8)
+_N_CTR = 8
 
 # integer parameters, entries of CompiledSwarm._ip
-_IP_POP_MAX, _IP_EXPIRY, _IP_CAPACITY, _IP_BY_RECEIVED, _IP_NAN, _IP_JBOT, _IP_SINGLE, _IP_TABU, _IP_MEAN = range(9)
+(_IP_POP_MAX, _IP_EXPIRY, _IP_CAPACITY, _IP_BY_RECEIVED, _IP_NAN, _IP_JBOT, _IP_SINGLE, _IP_TABU, _IP_MEAN,
+ _IP_TOPO) = range(10)
 # float parameters, entries of CompiledSwarm._fp
 _FP_CE, _FP_CD, _FP_CW, _FP_COMPAT, _FP_TABU = range(5)
-
-
-def compiled_supports(config: OdneatConfig) -> bool:
-    """Whether :class:`CompiledSwarm` implements ``config`` (everything but ``topological_equality``)."""
-    return not config.topological_equality
 
 
 def make_swarm(
@@ -75,14 +75,12 @@ def make_swarm(
     robot_ids: Sequence[int] | None = None,
     backend: str = "auto",
 ) -> OdneatSwarm | CompiledSwarm:
-    """An :class:`~odneat.swarm.OdneatSwarm` (``backend="python"``) or a :class:`CompiledSwarm`
-    (``"compiled"``); ``"auto"`` (default) takes the compiled one whenever it supports ``config``. Both give the
-    same run for the same arguments."""
-    if backend not in ("auto", "python", "compiled"):
-        raise ValueError(f"backend={backend!r} is unknown: allowed are 'auto', 'python', 'compiled'")
-    if backend == "compiled" and not compiled_supports(config):
-        raise ValueError("backend='compiled' does not implement topological_equality=True: use 'python' or 'auto'")
-    if backend == "python" or (backend == "auto" and not compiled_supports(config)):
+    """An :class:`~odneat.swarm.OdneatSwarm` (``backend="python"``: the object-based reference implementation) or a
+    :class:`CompiledSwarm` (``"compiled"``, and ``"auto"``, the default). Both give the same run for the same
+    arguments."""
+    if backend not in BACKENDS:
+        raise ValueError(f"backend={backend!r} is unknown: allowed are {', '.join(map(repr, BACKENDS))}")
+    if backend == "python":
         return OdneatSwarm(n_robots, n_inputs, n_outputs, config, seed, robot_ids=robot_ids)
     return CompiledSwarm(n_robots, n_inputs, n_outputs, config, seed, robot_ids=robot_ids)
 
@@ -291,16 +289,16 @@ def _tabu_check(r, a, now, tb_links, tb_nl, tb_stamp, n_tb, ip, fp):  # pragma: 
 
 
 @numba.njit(cache=True)
-def _receive_all(rngs, ptr, idx, meta, links, offsets, cycle, act, pid, pfit, pcnt, pspid, plinks, pnl, sp_id, sp_n,
-                 sp_mem, n_sp, next_sp, n_pop, tb_links, tb_nl, tb_stamp, n_tb, ctr, filled, ip,
+def _receive_all(rngs, ptr, idx, meta, links, offsets, cycle, act, pid, pfit, pcnt, pspid, ptopo, plinks, pnl, sp_id,
+                 sp_n, sp_mem, n_sp, next_sp, n_pop, tb_links, tb_nl, tb_stamp, n_tb, ctr, filled, ip,
                  fp):  # pragma: no cover - compiled
     """:func:`_receive` for every robot ``r`` with messages ``idx[ptr[r]:ptr[r + 1]]``; returns how many slots
     ``filled`` reports."""
     for r in range(ptr.shape[0] - 1):
         if ptr[r + 1] > ptr[r]:
             _receive(r, rngs[r], idx[ptr[r]:ptr[r + 1]], meta, links, offsets, cycle, act, pid, pfit, pcnt, pspid,
-                     plinks, pnl, sp_id, sp_n, sp_mem, n_sp, next_sp, n_pop, tb_links, tb_nl, tb_stamp, n_tb, ctr,
-                     filled, ip, fp)
+                     ptopo, plinks, pnl, sp_id, sp_n, sp_mem, n_sp, next_sp, n_pop, tb_links, tb_nl, tb_stamp, n_tb,
+                     ctr, filled, ip, fp)
     n = 0
     for r in range(filled.shape[0]):
         for s in range(filled.shape[1]):
@@ -329,14 +327,17 @@ def _insert_r(r, slot, protect, rngs, pid, pfit, pspid, plinks, pnl, sp_id, sp_n
 
 
 @numba.njit(cache=True)
-def _receive(r, rng, msgs, meta, links, offsets, cycle, act, pid, pfit, pcnt, pspid, plinks, pnl, sp_id, sp_n, sp_mem,
-             n_sp, next_sp, n_pop, tb_links, tb_nl, tb_stamp, n_tb, ctr, filled, ip, fp):  # pragma: no cover
+def _receive(r, rng, msgs, meta, links, offsets, cycle, act, pid, pfit, pcnt, pspid, ptopo, plinks, pnl, sp_id, sp_n,
+             sp_mem, n_sp, next_sp, n_pop, tb_links, tb_nl, tb_stamp, n_tb, ctr, filled, ip, fp):  # pragma: no cover
     """OdneatLearner._receive for robot ``r`` and the messages ``msgs`` (rows of ``meta``: key, fitness, sample
-    count, energy; links ``links[offsets[m]:offsets[m + 1]]``), in arrival order. A message inserted into a slot
-    that it still holds at the end is reported in ``filled[r, slot]`` (its row)."""
+    count, energy, topology id; links ``links[offsets[m]:offsets[m + 1]]``), in arrival order. A message inserted
+    into a slot that it still holds at the end is reported in ``filled[r, slot]`` (its row)."""
     cap_slots = pid.shape[1]
+    topological = ip[_IP_TOPO] != 0
     seen = np.empty(msgs.shape[0], dtype=np.int64)
+    seen_topo = np.empty(msgs.shape[0], dtype=np.int64)
     n_seen = 0
+    n_topo = 0
     clock = cycle[r] + 1
     protect = act[r]
     for j in range(msgs.shape[0]):
@@ -349,6 +350,16 @@ def _receive(r, rng, msgs, meta, links, offsets, cycle, act, pid, pfit, pcnt, ps
                 break
         if dup:
             continue
+        topo = int(meta[mi, 4])
+        if topological:  # a genome with the genes of one received before in this call: skipped
+            for k in range(n_topo):
+                if seen_topo[k] == topo:
+                    dup = True
+                    break
+            if dup:
+                continue
+            seen_topo[n_topo] = topo
+            n_topo += 1
         seen[n_seen] = key
         n_seen += 1
         ctr[r, _RECEIVED] += 1
@@ -363,6 +374,14 @@ def _receive(r, rng, msgs, meta, links, offsets, cycle, act, pid, pfit, pcnt, ps
             pfit[r, known] += (meta[mi, 3] - pfit[r, known]) / n
             ctr[r, _KNOWN] += 1
             continue
+        if topological:  # Population.contains_topology: a member with the same genes, weights ignored
+            for s in range(cap_slots):
+                if pid[r, s] >= 0 and ptopo[r, s] == topo:
+                    dup = True
+                    break
+            if dup:
+                ctr[r, _DROPPED] += 1
+                continue
         if ip[_IP_BY_RECEIVED]:
             clock = ctr[r, _RECEIVED]
         a = links[offsets[mi]:offsets[mi + 1]]
@@ -375,6 +394,7 @@ def _receive(r, rng, msgs, meta, links, offsets, cycle, act, pid, pfit, pcnt, ps
         pid[r, slot] = key
         pfit[r, slot] = meta[mi, 1]
         pcnt[r, slot] = int(meta[mi, 2])
+        ptopo[r, slot] = topo
         nl = offsets[mi + 1] - offsets[mi]
         for i in range(nl):
             for c in range(4):
@@ -426,8 +446,6 @@ class CompiledSwarm(SwarmState):
         ids = check_robot_ids(n_robots, robot_ids)
         if not isinstance(config, OdneatConfig):
             raise TypeError(f"config must be an OdneatConfig, got {type(config).__name__}")
-        if not compiled_supports(config):
-            raise ValueError("CompiledSwarm does not implement topological_equality=True: use OdneatSwarm")
         check_io_sizes(n_inputs, n_outputs)
         n_robots = int(n_robots)
         self._init_state(n_robots, n_inputs, n_outputs, config, ids)
@@ -441,6 +459,7 @@ class CompiledSwarm(SwarmState):
         self.pfit = np.zeros((R, P), dtype=np.float64)
         self.pcnt = np.zeros((R, P), dtype=np.int64)
         self.pspid = np.zeros((R, P), dtype=np.int64)
+        self.ptopo = np.zeros((R, P), dtype=np.int64)
         self.plinks = np.zeros((R, P, L, 4), dtype=np.float64)
         self.pnl = np.zeros((R, P), dtype=np.int64)
         self.sp_id = np.zeros((R, P), dtype=np.int64)
@@ -460,7 +479,7 @@ class CompiledSwarm(SwarmState):
             config.pop_max, config.tabu_expiry, config.tabu_capacity,
             config.tabu_expiry_policy == "last_k_received", config.reference_nan_distance,
             config.jbot_eviction_order, config.single_species, config.tabu and config.exchange,
-            config.reference_mean_normalisation,
+            config.reference_mean_normalisation, config.topological_equality,
         ], dtype=np.int64)
         self._e_lim = np.array([config.e_min, config.e_max], dtype=np.float64)
         self._fp = np.array([config.c_excess, config.c_disjoint, config.c_weight, config.compat_threshold,
@@ -470,6 +489,7 @@ class CompiledSwarm(SwarmState):
             int(config.broadcast_period) if config.exchange else 0,
         )
         self._keys: dict[str, int] = {}
+        self._topologies: dict[Any, int] = {}
         self.genomes: list[list[Genome | None]] = [[None] * P for _ in range(R)]
         self._rng_list = self._rng_typed_list()
         for r, rid in enumerate(ids):
@@ -559,7 +579,7 @@ class CompiledSwarm(SwarmState):
                 "genomes_accepted": int(c[_ACCEPTED]),
                 "genomes_rejected_tabu": int(c[_REJECTED]),
                 "genomes_known": int(c[_KNOWN]),
-                "genomes_dropped_duplicate": 0,
+                "genomes_dropped_duplicate": int(c[_DROPPED]),
                 "broadcasts": int(c[_BROADCASTS]),
                 "species_count": int(self.n_sp[r]),
                 "population_size": int(self.n_pop[r]),
@@ -600,6 +620,16 @@ class CompiledSwarm(SwarmState):
             key = self._keys[genome_id] = len(self._keys)
         return key
 
+    def _topology(self, genome: Genome) -> int:
+        """An id for ``genome.topology_key`` (equal ids exactly for equal keys); 0 without topological_equality."""
+        if not self._ip[_IP_TOPO]:
+            return 0
+        k = genome.topology_key
+        t = self._topologies.get(k)
+        if t is None:
+            t = self._topologies[k] = len(self._topologies) + 1
+        return t
+
     def _fit_links(self, n: int) -> None:
         """Grow the link capacity to hold ``n`` enabled links."""
         if n <= self._L:
@@ -618,6 +648,7 @@ class CompiledSwarm(SwarmState):
         self._fit_links(links.shape[0])
         slot = int(np.flatnonzero(self.pid[r] < 0)[0])
         self.pid[r, slot] = self._key(genome.genome_id)
+        self.ptopo[r, slot] = self._topology(genome)
         self.pfit[r, slot] = fitness
         self.pcnt[r, slot] = count
         self.plinks[r, slot, : links.shape[0]] = links
@@ -668,10 +699,10 @@ class CompiledSwarm(SwarmState):
         mats = [msg.genome.link_matrix() for msg in msgs]
         nls = [a.shape[0] for a in mats]
         self._fit_links(max(nls))
-        key = self._key
-        # per message: key, fitness, sample count, energy (all exact in float64), then its links' offset
-        meta = np.array([(key(m.genome.genome_id), m.fitness, m.updates_count, m.energy) for m in msgs],
-                        dtype=np.float64)
+        key, topo = self._key, self._topology
+        # per message: key, fitness, sample count, energy, topology id (all exact in float64); then its links
+        meta = np.array([(key(m.genome.genome_id), m.fitness, m.updates_count, m.energy, topo(m.genome))
+                         for m in msgs], dtype=np.float64)
         offsets = np.zeros(len(msgs) + 1, dtype=np.int64)
         offsets[1:] = np.cumsum(nls)
         links = np.concatenate(mats) if offsets[-1] else np.zeros((0, 4), dtype=np.float64)
@@ -680,7 +711,7 @@ class CompiledSwarm(SwarmState):
         filled = self._filled
         n_filled = _receive_all(
             self._rng_list, ptr, np.array(flat, dtype=np.int64), meta, links, offsets, self._cycle, self.act,
-            self.pid, self.pfit, self.pcnt, self.pspid, self.plinks, self.pnl, self.sp_id, self.sp_n, self.sp_mem,
+            self.pid, self.pfit, self.pcnt, self.pspid, self.ptopo, self.plinks, self.pnl, self.sp_id, self.sp_n, self.sp_mem,
             self.n_sp, self.next_sp, self.n_pop, self.tb_links, self.tb_nl, self.tb_stamp, self.n_tb, self._ctr,
             filled, self._ip, self._fp,
         )

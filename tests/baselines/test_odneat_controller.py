@@ -267,20 +267,19 @@ def test_act_arrays_checks_its_inputs():
     assert out.shape == (4, 2) and out.dtype == np.float32
 
 
-def test_python_and_compiled_backends_give_the_same_episode(tmp_path):
+@pytest.mark.parametrize("preset", ["default", "reference"])
+def test_python_and_compiled_backends_give_the_same_episode(tmp_path, preset):
     cfg = make_config(arena="2x5", n_robots=20, max_cycles=1500, terminate_on_connection=False)
     runs = {}
     for backend in ("python", "compiled"):
-        ctrl = OdneatController(backend=backend, save_networks=tmp_path / backend, render_networks=False)
+        ctrl = OdneatController(preset, backend=backend, save_networks=tmp_path / backend, render_networks=False)
         res = run_episode(ctrl, cfg, 4).to_dict()
         res.pop("wall_time_s")
         res["extra"].pop("networks_dir")
         runs[backend] = (res, json.loads((tmp_path / backend / "networks.json").read_text()))
     assert runs["python"] == runs["compiled"]
     assert runs["python"][0]["extra"]["genomes_accepted"] > 0
-    auto, ref = _controller(), _controller(config="reference")
+    auto, ref = _controller(), _controller(config="reference", backend="python")
     assert type(auto.swarm).__name__ == "CompiledSwarm" and type(ref.swarm).__name__ == "OdneatSwarm"
     with pytest.raises(ValueError, match="backend='numba' is unknown"):
         OdneatController(backend="numba")
-    with pytest.raises(ValueError, match="topological_equality"):
-        OdneatController(config="reference", backend="compiled")

@@ -10,7 +10,7 @@ from typing import Any
 import numpy as np
 import pytest
 
-from odneat import CompiledSwarm, GenomeMessage, OdneatConfig, OdneatSwarm, compiled_supports, make_swarm
+from odneat import REFERENCE, CompiledSwarm, GenomeMessage, OdneatConfig, OdneatSwarm, make_swarm
 
 N, I, O = 8, 7, 2
 BASE = OdneatConfig(maturation_cycles=40, pop_max=8, tabu_capacity=4, tabu_expiry=15, p_add_node=0.2,
@@ -29,6 +29,9 @@ CONFIGS = {
     "no_tabu+no_maturation": dataclasses.replace(BASE, tabu=False, maturation=False),
     "no_exchange": dataclasses.replace(BASE, exchange=False),
     "neat_add_node+big_links": dataclasses.replace(BASE, add_node_style="neat", p_add_link=0.9, p_add_node=0.5),
+    # the reference's quirks: topological equality, no tabu list, inverted weight replacement, fitness inheritance
+    "reference": dataclasses.replace(REFERENCE, maturation_cycles=40, pop_max=8, compat_threshold=1.0),
+    "topological+tabu": dataclasses.replace(BASE, topological_equality=True, p_weight_mutate=0.2),
 }
 
 
@@ -76,6 +79,8 @@ def test_compiled_swarm_is_bit_identical_to_the_object_swarm(name: str) -> None:
         assert sum(d["genomes_accepted"] for d in s) > 0 and sum(d["genomes_known"] for d in s) > 0
         if cfg.tabu and cfg.pop_max < 40:  # small populations evict, so the tabu list fills and rejects
             assert sum(d["genomes_rejected_tabu"] for d in s) > 0
+        if cfg.topological_equality:  # weight-only variants were dropped
+            assert sum(d["genomes_dropped_duplicate"] for d in s) > 0
 
 
 def test_link_capacity_grows_with_the_genomes() -> None:
@@ -97,17 +102,13 @@ def test_pickled_and_copied_swarms_carry_on_identically() -> None:
 
 
 def test_choice_of_implementation_and_errors() -> None:
-    topo = dataclasses.replace(OdneatConfig(), topological_equality=True)
-    assert not compiled_supports(topo) and compiled_supports(OdneatConfig())
     assert isinstance(make_swarm(N, I, O, OdneatConfig(), 0), CompiledSwarm)
-    assert isinstance(make_swarm(N, I, O, topo, 0), OdneatSwarm)
+    assert isinstance(make_swarm(N, I, O, REFERENCE, 0, backend="compiled"), CompiledSwarm)
     assert isinstance(make_swarm(N, I, O, OdneatConfig(), 0, backend="python"), OdneatSwarm)
-    with pytest.raises(ValueError, match="topological_equality"):
-        make_swarm(N, I, O, topo, 0, backend="compiled")
-    with pytest.raises(ValueError, match="topological_equality"):
-        CompiledSwarm(N, I, O, topo, 0)
-    with pytest.raises(ValueError, match="allowed are 'auto', 'python', 'compiled'"):
+    with pytest.raises(ValueError, match="allowed are 'auto', 'compiled', 'python'"):
         make_swarm(N, I, O, OdneatConfig(), 0, backend="numba")
+    with pytest.raises(TypeError, match="config must be an OdneatConfig"):
+        CompiledSwarm(N, I, O, {"pop_max": 3}, 0)  # type: ignore[arg-type]
     cs = CompiledSwarm(N, I, O, OdneatConfig(), 0)
     with pytest.raises(ValueError, match=r"inputs must have shape \(8, 7\)"):
         cs.act_all(np.zeros((N, I + 1)))
