@@ -3,7 +3,8 @@
 A controller acts for the whole swarm but must be *decentralised*: robot i's action may depend only on robot i's
 own observation, its own ``infos`` entry (neighbours, routes, inbox: what its radio told it) and its own internal
 state. Controllers never read ``env.poses``, ``env.network`` or ``env.state()``; the evaluation loop hands them
-only ``observations`` and ``infos``.
+only ``observations`` and ``infos`` (or, to a controller with ``supports_arrays``, the same per-robot facts as the
+arrays of ``env.step_arrays``: observations, flags, inboxes).
 
 * :class:`SwarmController`: the protocol (``reset``, ``act``, ``outgoing``, ``on_episode_end``, ``summary``);
   calling it is ``policy(observations, infos) -> actions``, so RL users can evaluate against it directly.
