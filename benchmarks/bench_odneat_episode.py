@@ -3,6 +3,7 @@
     python benchmarks/bench_odneat_episode.py                      # 2x5, 20 robots, 3 repeats
     python benchmarks/bench_odneat_episode.py --arena 4x4 --robots 10 --repeats 5 --steps 10000
     python benchmarks/bench_odneat_episode.py --compare dicts,python   # same-run ratios of the other variants
+    python benchmarks/bench_odneat_episode.py --set physics_substeps=2  # an env override for every episode
 
 The loop is :func:`baselines.evaluate.run_episode`'s (``act_arrays``, broadcast ``outgoing()``,
 ``env.step_arrays``; ``--dicts``: ``act`` and ``env.step`` with the per-agent dicts, the same episode; odNEAT in
@@ -30,13 +31,14 @@ import time
 VARIANTS = {"arrays": (False, "auto"), "dicts": (True, "auto"), "python": (False, "python")}
 
 
-def episode(arena: str, n_robots: int, steps: int, seed: int, dicts: bool = False, backend: str = "auto"
-            ) -> dict[str, float]:
+def episode(arena: str, n_robots: int, steps: int, seed: int, dicts: bool = False, backend: str = "auto",
+            overrides: dict | None = None) -> dict[str, float]:
     """One full-length episode; returns the wall/CPU split (seconds) and step counts."""
     from baselines.odneat_controller import OdneatController
     from swarm_relay_env import SwarmRelayEnv, make_config
 
-    cfg = make_config(arena=arena, n_robots=n_robots, max_cycles=steps, terminate_on_connection=False)
+    cfg = make_config(arena=arena, n_robots=n_robots, max_cycles=steps, terminate_on_connection=False,
+                      **(overrides or {}))
     env = SwarmRelayEnv(cfg)
     ctrl = OdneatController(backend=backend)
     clock = time.perf_counter
@@ -96,9 +98,17 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--compare", default="",
                    help="comma-separated variants also run in every repeat, alternating with the main one, for "
                         "same-run CPU-time ratios: dicts (the per-agent dict loop), python (backend='python')")
+    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                   help="a RelayConfig override for every episode, e.g. --set physics_substeps=2 (repeatable)")
     p.add_argument("--json", action="store_true", help="also print the summary as one JSON line")
     args = p.parse_args(argv)
 
+    overrides = {}
+    for item in args.set:
+        key, sep, value = item.partition("=")
+        if not sep:
+            p.error(f"--set needs KEY=VALUE, got {item!r}")
+        overrides[key] = json.loads(value) if value[:1] in "0123456789-[{tf\"n" else value
     compare = [v for v in args.compare.split(",") if v]
     for v in compare:
         if v not in VARIANTS or v == "arrays":
@@ -106,16 +116,16 @@ def main(argv: list[str] | None = None) -> int:
     t0 = time.perf_counter()
     # warm-up: imports and numba caches, past the first replacements (maturation: 500 cycles) and receptions
     for dicts, backend in [(args.dicts, args.backend)] + [VARIANTS[v] for v in compare]:
-        episode(args.arena, args.robots, min(args.steps, 1200), args.seed, dicts, backend)
+        episode(args.arena, args.robots, min(args.steps, 1200), args.seed, dicts, backend, overrides)
     print(f"warm-up (imports, numba cache load): {time.perf_counter() - t0:.2f} s")
     rows = []
     ratios: dict[str, list[float]] = {v: [] for v in compare}
     for r in range(args.repeats):
-        row = episode(args.arena, args.robots, args.steps, args.seed + r, args.dicts, args.backend)
+        row = episode(args.arena, args.robots, args.steps, args.seed + r, args.dicts, args.backend, overrides)
         rows.append(row)
         for v in compare:
             dicts, backend = VARIANTS[v]
-            other = episode(args.arena, args.robots, args.steps, args.seed + r, dicts, backend)
+            other = episode(args.arena, args.robots, args.steps, args.seed + r, dicts, backend, overrides)
             ratios[v].append(other["cpu_s"] / row["cpu_s"])
             print(f"repeat {r}: variant {v}: cpu {other['cpu_s']:.3f} s, env {other['env_s']:.3f} s, controller "
                   f"{other['controller_s']:.3f} s: {ratios[v][-1]:.2f} x the main run")
@@ -129,7 +139,7 @@ def main(argv: list[str] | None = None) -> int:
 
     summary = {
         "arena": args.arena, "n_robots": args.robots, "steps": args.steps, "repeats": args.repeats,
-        "loop": "dicts" if args.dicts else "arrays", "backend": args.backend,
+        "loop": "dicts" if args.dicts else "arrays", "backend": args.backend, "overrides": overrides,
         "wall_s": round(med("wall_s"), 3), "cpu_s": round(med("cpu_s"), 3), "env_s": round(med("env_s"), 3),
         "controller_s": round(med("controller_s"), 3), "controller_share": round(med("controller_share"), 3),
         "env_us_per_step": round(med("env_s") / args.steps * 1e6, 1),
