@@ -103,12 +103,12 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--json", action="store_true", help="also print the summary as one JSON line")
     args = p.parse_args(argv)
 
-    overrides = {}
-    for item in args.set:
-        key, sep, value = item.partition("=")
-        if not sep:
-            p.error(f"--set needs KEY=VALUE, got {item!r}")
-        overrides[key] = json.loads(value) if value[:1] in "0123456789-[{tf\"n" else value
+    from baselines.cli import CLIError, parse_set
+
+    try:
+        overrides = parse_set(args.set)  # the CLI's own parser: JSON values, else strings
+    except CLIError as exc:
+        p.error(str(exc))
     compare = [v for v in args.compare.split(",") if v]
     for v in compare:
         if v not in VARIANTS or v == "arrays":

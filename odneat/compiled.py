@@ -552,9 +552,7 @@ class CompiledSwarm(SwarmState):
 
     def active_genome(self, robot: int) -> Genome:
         """The genome now driving robot ``robot`` (row index)."""
-        g = self.genomes[robot][int(self.act[robot])]
-        assert g is not None
-        return g
+        return self._genome(robot, int(self.act[robot]))
 
     def population_genomes(self, robot: int) -> list[Genome]:
         """Robot ``robot``'s population: the genomes of its species (creation order), members in insertion order."""

@@ -106,7 +106,7 @@ def _tick(
     return count
 
 
-_ACT0 = np.zeros(1, dtype=np.int64)
+_ACT0: dict[int, np.ndarray] = {}  # zeros per row count: the active "slot" 0 of per-row state (never written)
 
 
 def tick_rows(
@@ -115,7 +115,9 @@ def tick_rows(
 ) -> int:
     """:func:`_tick` on per-row hot state (``fit`` and ``n`` of shape ``(R,)``, the active genome's)."""
     rows = energy.shape[0]
-    act = _ACT0 if rows == 1 else np.zeros(rows, dtype=np.int64)
+    act = _ACT0.get(rows)
+    if act is None:
+        act = _ACT0[rows] = np.zeros(rows, dtype=np.int64)
     return _tick(energy, age, cycle, flags, act, fit.reshape(rows, 1), n.reshape(rows, 1), *args)
 
 
