@@ -54,11 +54,15 @@ FIDELITY_MODES: dict[str, dict[str, Any]] = {
     "default": {},
     "reference": {"wall_contact": "reference", "routing": "sequential"},
     "reference-walls": {"wall_contact": "reference"},
+    "kinematic": {"physics": "kinematic"},
+    "kinematic-reference": {"physics": "kinematic", "wall_contact": "reference", "routing": "sequential"},
 }
 FIDELITY_NOTES: dict[str, str] = {
     "default": "ours: pymunk contacts (robots slide along walls), routes propagate one hop per step",
     "reference": "the reference's wall contact (translation undone) and its sequential in-place routing pass",
     "reference-walls": "the reference's wall contact only; our one-hop-per-step routing",
+    "kinematic": "compiled kinematics (no pymunk; robots slide along walls), our one-hop-per-step routing",
+    "kinematic-reference": "the reference's model: compiled kinematics, its wall contact and its sequential routing",
 }
 
 #: The controllers of the paper's protocol that exist without training: random walk and pre-programmed.

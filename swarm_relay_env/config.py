@@ -35,6 +35,7 @@ IR_DIRECTION_DEG: tuple[float, ...] = (37.0, 17.0, 0.0, -17.0, -37.0, 180.0, 180
 _ROUTING_MODES = ("propagate", "sequential", "exact")
 _OBS_MODES = ("ir", "ir+comm")
 _WALL_MODES = ("slide", "reference")
+_PHYSICS = ("pymunk", "kinematic")
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -52,8 +53,14 @@ class RelayConfig:
     """Episode length in control steps; the episode is truncated after this many steps."""
     dt_s: float = 0.1
     """Control step."""
+    physics: str = "pymunk"
+    """'pymunk' (default, as the user asked): rigid bodies with motor forces and contacts solved by pymunk 7.
+    'kinematic': the reference's kind of home-made kinematics, compiled (each robot moves along its wheels' arc,
+    overlapping robots are pushed apart by half the overlap each, walls as ``wall_contact`` says); several times
+    cheaper, no momentum, no substeps."""
     physics_substeps: int = 4
-    """pymunk steps per control step (ours; the motor forces are re-applied at every substep)."""
+    """pymunk steps per control step (ours; the motor forces are re-applied at every substep). Unused by
+    ``physics='kinematic'``."""
     wall_contact: str = "slide"
     """'slide' (ours, default): pymunk contact, a robot pushing a wall slides along it. 'reference': a robot that
     ends a step in wall contact has that step's translation undone (rotation kept), as the reference's kinematics."""
@@ -123,6 +130,7 @@ class RelayConfig:
         _check_number(self, "dt_s", lo=1e-4, hi=1.0)
         _check_int(self, "physics_substeps", lo=1, hi=100)
         _check_choice(self, "wall_contact", _WALL_MODES)
+        _check_choice(self, "physics", _PHYSICS)
         _check_number(self, "robot_radius_m", lo=0.005, hi=1.0)
         _check_number(self, "wheel_axle_m", lo=0.001, hi=2.0)
         _check_number(self, "max_wheel_speed_mps", lo=1e-4, hi=10.0)

@@ -23,10 +23,10 @@ from . import physics as _physics
 from . import sensors as _sensors
 from .comms import HOME, SINK, _network_kernel, fill_neighbours
 from .observations import fill_comm_features
-from .physics import _step_kernel
+from .physics import _kinematic_kernel, _step_kernel
 from .sensors import _ir_kernel
 
-__all__ = ["int_buffer_size", "prepare_actions", "sense_route_observe", "step_kernel"]
+__all__ = ["int_buffer_size", "kinematic_step_kernel", "prepare_actions", "sense_route_observe", "step_kernel"]
 
 
 @nb.njit(cache=True)
@@ -161,6 +161,29 @@ def step_kernel(
     return True, pen, n_out, fix, dist_sum, connected, closest, n_coll, n_nb, n_ints
 
 
+@nb.njit(cache=True)
+def kinematic_step_kernel(
+    arr, max_speed, wheels,
+    dt, axle, phys_radius, phys_half_w, phys_half_h, reference, max_passes, phys_poses, start, phys_contacts,
+    distance,
+    poses, mount_cs, ray_cs, radius, ir_range, top_k, half_w, half_h, detect_robots, do_ir, ir, rays,
+    station, comm_range, opt_range, mode, prev_route, prev_len, route, length, adj, dist, in_range, on_longest,
+    in_optimal, home_comp, contacts, use_contacts, flags, ibuf, dbuf, obs,
+):  # pragma: no cover
+    """:func:`step_kernel` for ``physics='kinematic'``: ``physics._kinematic_kernel`` (arguments as
+    ``KinematicPhysics.kernel_args``) in place of the pymunk step; the same returns."""
+    if not prepare_actions(arr, max_speed, wheels):
+        return False, 0.0, 0, False, 0.0, False, 0.0, 0, 0, 0
+    pen, n_out, fix, dist_sum = _kinematic_kernel(wheels, dt, axle, phys_radius, phys_half_w, phys_half_h,
+                                                  reference, max_passes, phys_poses, start, phys_contacts, distance)
+    connected, closest, n_coll, n_nb, n_ints = sense_route_observe(
+        poses, mount_cs, ray_cs, radius, ir_range, top_k, half_w, half_h, detect_robots, do_ir, ir, rays,
+        station, comm_range, opt_range, mode, prev_route, prev_len, route, length, adj, dist, in_range, on_longest,
+        in_optimal, home_comp, contacts, use_contacts, flags, ibuf, dbuf, obs,
+    )
+    return True, pen, n_out, fix, dist_sum, connected, closest, n_coll, n_nb, n_ints
+
+
 def _cache_also_depends_on(dispatchers, modules) -> None:
     """Make numba's on-disk cache of ``dispatchers`` stale whenever one of ``modules`` changes.
 
@@ -181,4 +204,4 @@ def _cache_also_depends_on(dispatchers, modules) -> None:
             pass
 
 
-_cache_also_depends_on((sense_route_observe, step_kernel), (_comms, _observations, _physics, _sensors))
+_cache_also_depends_on((sense_route_observe, step_kernel, kinematic_step_kernel), (_comms, _observations, _physics, _sensors))

@@ -33,7 +33,7 @@ from numpy.typing import NDArray
 
 from .config import RelayConfig
 
-__all__ = ["ArenaPhysics", "resolve_overlaps", "contact_flags"]
+__all__ = ["ArenaPhysics", "KinematicPhysics", "make_physics", "resolve_overlaps", "contact_flags"]
 
 class _BatchCalls:
     """The three pymunk calls of the hot loop, with their cffi arguments built once.
@@ -528,3 +528,114 @@ class ArenaPhysics:
             self.clamped_total += n_out
         if fix:
             self._write_poses(self.poses)
+
+
+#: Push-apart passes per control step of ``physics='kinematic'`` (each pass: every overlapping pair, in id order).
+KINEMATIC_PASSES = 10
+
+
+@nb.njit(cache=True)
+def _kinematic_kernel(wheels, dt, axle, radius, half_w, half_h, reference, max_passes, poses, start, contacts,
+                      distance):  # pragma: no cover
+    """One control step of ``physics='kinematic'``; returns what ``_post_step`` returns.
+
+    In order: every robot moves along the arc its wheel speeds drive for ``dt`` (exact for constant speeds: the
+    chord ``v dt sinc(w dt / 2)`` along the mid-step heading, then the heading turns by ``w dt``); a robot whose
+    new centre lies within ``_CONTACT_TOL`` of a wall (or beyond) is in wall contact: with ``reference`` its
+    translation is undone (rotation kept), otherwise it is clamped onto the boundary (it slides along the wall);
+    overlapping robots are pushed apart by half the overlap each (``resolve_overlaps``: up to ``max_passes``
+    passes in id order, clamped into the arena after each pass); contact flags on the final poses (OR the wall
+    contacts of the move); travelled distance added to ``distance``.
+    """
+    n = poses.shape[0]
+    lim_x = half_w - radius
+    lim_y = half_h - radius
+    band_x = lim_x - _CONTACT_TOL
+    band_y = lim_y - _CONTACT_TOL
+    for i in range(n):
+        x0 = poses[i, 0]
+        y0 = poses[i, 1]
+        th = poses[i, 2]
+        start[i, 0] = x0
+        start[i, 1] = y0
+        start[i, 2] = th
+        contacts[0, i] = False
+        contacts[1, i] = False
+        vl = wheels[i, 0]
+        vr = wheels[i, 1]
+        v = 0.5 * (vl + vr)
+        w = (vr - vl) / axle
+        half = 0.5 * w * dt
+        chord = v * dt
+        if abs(half) > 1e-12:
+            chord *= math.sin(half) / half
+        a = th + half
+        x = x0 + chord * math.cos(a)
+        y = y0 + chord * math.sin(a)
+        poses[i, 2] = th + w * dt
+        if x <= -band_x or x >= band_x or y <= -band_y or y >= band_y:
+            contacts[0, i] = True
+            if reference:
+                x = x0
+                y = y0
+        poses[i, 0] = min(max(x, -lim_x), lim_x)
+        poses[i, 1] = min(max(y, -lim_y), lim_y)
+    resolve_overlaps(poses, radius, half_w, half_h, max_passes)
+    contact_flags(poses, radius, half_w, half_h, _CONTACT_TOL, contacts[0], contacts[1])
+    pen = -math.inf
+    for i in range(n):
+        pen = max(pen, abs(poses[i, 0]) - lim_x, abs(poses[i, 1]) - lim_y)
+        distance[i] += math.hypot(poses[i, 0] - start[i, 0], poses[i, 1] - start[i, 1])
+    return pen, 0, False, numpy_block_sum(distance, n) if n <= _SUM_BLOCK else 0.0
+
+
+class KinematicPhysics:
+    """``physics='kinematic'``: the arena without pymunk, one compiled call per control step (``_kinematic_kernel``).
+
+    The reference's kind of model (SPEC.md 1): robots have no mass or momentum, a robot moves exactly as its
+    wheels drive it unless a wall or another robot is in the way, overlapping robots are pushed apart by half the
+    overlap each, walls per ``wall_contact``. It exposes what the env reads from :class:`ArenaPhysics` (poses,
+    contacts, distance, counters, ``kernel_args``). Centres never leave [-W/2 + r, W/2 - r] x [-H/2 + r, H/2 - r]
+    (the clamp is part of the model, so ``clamped_total`` stays 0); robots can overlap only where more than
+    ``KINEMATIC_PASSES`` passes would be needed to separate a crowd, by a fraction of a millimetre.
+    """
+
+    def __init__(self, cfg: RelayConfig, poses: NDArray[np.float64]) -> None:
+        self.cfg = cfg
+        n = cfg.n_robots
+        self.n = n
+        self.radius = cfg.robot_radius_m
+        self.half_w = cfg.arena_width_m / 2.0
+        self.half_h = cfg.arena_height_m / 2.0
+        self.poses = np.array(poses, dtype=np.float64, copy=True)
+        self.clamped_total = 0
+        self.max_wall_penetration = 0.0
+        self.contacts = np.zeros((2, n), dtype=np.bool_)  # [wall, robot] contact during the last step
+        self.wall_contact = self.contacts[0]
+        self.robot_contact = self.contacts[1]
+        #: distance travelled by each robot since this physics was created [m]
+        self.distance = np.zeros(n, dtype=np.float64)
+        #: ``float(distance.sum())`` after the last step
+        self.distance_sum = 0.0
+        self._start = np.zeros((n, 3), dtype=np.float64)
+        #: the arguments of ``_kinematic_kernel`` after the wheel speeds
+        self.kernel_args = (float(cfg.dt_s), float(cfg.wheel_axle_m), self.radius, self.half_w, self.half_h,
+                            cfg.wall_contact == "reference", KINEMATIC_PASSES, self.poses, self._start,
+                            self.contacts, self.distance)
+
+    def step(self, wheel_mps: NDArray[np.float64]) -> None:
+        """Advance one control step with wheel speeds (N, 2) in m/s (left, right), already limited."""
+        wheels = np.ascontiguousarray(wheel_mps, dtype=np.float64)
+        self.finish_step(*_kinematic_kernel(wheels, *self.kernel_args))
+
+    def finish_step(self, pen: float, n_out: int, fix: bool, distance_sum: float) -> None:
+        """Book-keeping after ``_kinematic_kernel``: the penetration counter and the summed distance."""
+        self.distance_sum = distance_sum if self.n <= _SUM_BLOCK else float(self.distance.sum())
+        self.max_wall_penetration = max(self.max_wall_penetration, pen)
+
+
+def make_physics(cfg: RelayConfig, poses: NDArray[np.float64]) -> ArenaPhysics | KinematicPhysics:
+    """The physics ``cfg.physics`` names, starting from ``poses`` (N, 3)."""
+    if cfg.physics == "kinematic":
+        return KinematicPhysics(cfg, poses)
+    return ArenaPhysics(cfg, poses)

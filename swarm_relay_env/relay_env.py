@@ -15,9 +15,10 @@ from pettingzoo import ParallelEnv
 
 from .comms import HOME, ROUTING_CODES, SINK, NetworkState, connectivity_progress
 from .config import RelayConfig, make_config
-from .fused import int_buffer_size, prepare_actions, sense_route_observe, step_kernel
+from .channel import Inboxes
+from .fused import int_buffer_size, kinematic_step_kernel, prepare_actions, sense_route_observe, step_kernel
 from .observations import ObsLayout, layout_for
-from .physics import ArenaPhysics, resolve_overlaps
+from .physics import ArenaPhysics, KinematicPhysics, make_physics, resolve_overlaps
 from .rewards import reward_pair
 from .sensors import SensorGeometry, ir_readings
 
@@ -49,7 +50,7 @@ class ArrayStep(NamedTuple):
     flags: NDArray[np.bool_]
     """``(8, n_robots)``: the infos' booleans and whether each robot has each route, rows in :data:`FLAG_NAMES`
     order (a copy)."""
-    inboxes: list[list[tuple[int, Any]]] | None
+    inboxes: Inboxes | None
     """Robot i's inbox at index i (``(sender_index, payload)`` pairs, as ``infos[agent]["inbox"]``); None when
     nothing was broadcast."""
 
@@ -97,7 +98,9 @@ class SwarmRelayEnv(ParallelEnv):
         self._sink = cfg.sink_xy
         self._np_random: np.random.Generator | None = None
         self._seed_seq: np.random.SeedSequence | None = None
-        self._physics: ArenaPhysics | None = None
+        self._physics: ArenaPhysics | KinematicPhysics | None = None
+        #: the fused step of this config's physics (``fused.step_kernel`` or ``fused.kinematic_step_kernel``)
+        self._step_fn = kinematic_step_kernel if self.config.physics == "kinematic" else step_kernel
         self._renderer: Any = None
         self._ir = np.zeros((n, 7), dtype=np.float64)
         self._rays = np.zeros((n, 7, cfg.ir_rays_per_sensor), dtype=np.float64)
@@ -168,7 +171,7 @@ class SwarmRelayEnv(ParallelEnv):
         self._require_physics()
         return dict(self._metrics)
 
-    def _require_physics(self) -> ArenaPhysics:
+    def _require_physics(self) -> ArenaPhysics | KinematicPhysics:
         if self._physics is None:
             raise RuntimeError("the environment has not been reset: call env.reset(seed=...) first")
         return self._physics
@@ -191,7 +194,7 @@ class SwarmRelayEnv(ParallelEnv):
         self._rng_chan = np.random.default_rng(chan)
         self._np_random = np.random.default_rng(place)
         poses = self._initial_poses(options)
-        self._physics = ArenaPhysics(cfg, poses)
+        self._physics = make_physics(cfg, poses)
         self.agents = list(self.possible_agents)
         self._step = 0
         self._outbox = []
@@ -344,7 +347,7 @@ class SwarmRelayEnv(ParallelEnv):
             # noise-free: actions, physics, sensors, network, observations in one compiled call (the same
             # functions as below, in the same order); the network buffers swap only once it succeeded
             obs = np.empty(self._obs.shape, dtype=np.float32)
-            ok, pen, n_out, fix, dist_sum, connected, closest, n_coll, n_nb, n_ints = step_kernel(
+            ok, pen, n_out, fix, dist_sum, connected, closest, n_coll, n_nb, n_ints = self._step_fn(
                 arr, self._max_speed, self._wheels, *fused[id(self._net_prev)], obs)
             if ok:
                 phys.finish_step(pen, n_out, fix, dist_sum)
@@ -507,34 +510,35 @@ class SwarmRelayEnv(ParallelEnv):
             return dict(zip(agents, obs))
         return {a: obs[self._index[a]] for a in agents}
 
-    def _deliver(self) -> list[list[tuple[int, Any]]] | None:
-        """Robot i's inbox at index i, or None when nothing was broadcast (no channel draws either)."""
+    def _deliver(self) -> Inboxes | None:
+        """Every robot's inbox (:class:`~swarm_relay_env.channel.Inboxes`), or None when nothing was broadcast
+        (no channel draws either)."""
         if not self._outbox:
             return None
         n = self.config.n_robots
-        inboxes: list[list[tuple[int, Any]]] = [[] for _ in range(n)]
         cfg = self.config
-        pos = self._require_physics().poses
-        rng_range = cfg.broadcast_range_m
-        for sender, payload in self._outbox:
-            if rng_range is None:
-                receivers = np.ones(n, dtype=np.bool_)
-            else:
-                d = np.hypot(pos[:, 0] - pos[sender, 0], pos[:, 1] - pos[sender, 1])
-                receivers = d <= rng_range
-            receivers[sender] = False
-            if cfg.broadcast_loss > 0.0:
-                receivers &= self._rng_chan.random(n) >= cfg.broadcast_loss
-            for j in np.flatnonzero(receivers).tolist():
-                inboxes[j].append((sender, payload))
+        outbox = self._outbox
         self._outbox = []
-        return inboxes
+        m = len(outbox)
+        senders = np.fromiter((s for s, _ in outbox), dtype=np.int64, count=m)
+        rng_range = cfg.broadcast_range_m
+        if rng_range is None:
+            received = np.ones((m, n), dtype=np.bool_)
+        else:
+            pos = self._require_physics().poses
+            d = np.hypot(pos[None, :, 0] - pos[senders, 0][:, None], pos[None, :, 1] - pos[senders, 1][:, None])
+            received = d <= rng_range
+        received[np.arange(m), senders] = False
+        if cfg.broadcast_loss > 0.0:
+            # one draw per (message, robot), message by message, as the channel has always drawn them
+            received &= self._rng_chan.random((m, n)) >= cfg.broadcast_loss
+        return Inboxes(outbox, received)
 
-    def _infos(self, inboxes: list[list[tuple[int, Any]]] | None, all_live: bool | None = None
+    def _infos(self, inboxes: Inboxes | None, all_live: bool | None = None
                ) -> dict[AgentID, dict]:
         """Per-agent infos from the arrays the last :meth:`_sense_and_route` filled (see ``fused``).
 
-        ``inboxes``: robot i's inbox list at index i; None when no message was sent (every inbox a new empty list).
+        ``inboxes``: robot i's inbox list at index i (:meth:`_deliver`); None when no message was sent (every inbox a new empty list).
         ``all_live``: ``self.agents == self.possible_agents`` when the caller knows it.
         """
         n = self.config.n_robots
@@ -571,7 +575,7 @@ class SwarmRelayEnv(ParallelEnv):
                     on_s, in_opt, coll, inboxes,
                 )
             }
-        if not isinstance(inboxes, list):
+        if inboxes is None:
             inboxes = [[] for _ in range(n)]
         infos: dict[AgentID, dict] = {}
         index = self._index
