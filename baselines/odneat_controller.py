@@ -224,6 +224,9 @@ class OdneatController(SwarmController):
         n = len(agents)
         self._buffers = (np.empty((n, N_INPUTS), dtype=np.float64), np.empty(n, dtype=np.bool_),
                          np.empty(n, dtype=np.float64), np.empty(n, dtype=np.bool_))
+        #: the compiled swarm fuses a cycle without received genomes with the networks' step (quiet_step)
+        self._quiet = hasattr(self.swarm, "quiet_step")
+        self._out = np.empty((n, N_OUTPUTS), dtype=np.float64)
         self._outbox = {}
         self._started = False
         self._hold_steps = 0
@@ -294,6 +297,16 @@ class OdneatController(SwarmController):
             raise ValueError(f"inboxes must have one entry per robot ({n}), got {len(inboxes)}")
         inputs, held, energy, is_delta = self._buffers
         _prepare(observations, flags, inputs, held, energy, is_delta)  # FLAG_NAMES rows 2, 4, 5
+        swarm = self.swarm
+        if inboxes is None and self._started and self._quiet:
+            # no genome arrived: the cycle's end and the networks' step in one compiled call (CompiledSwarm)
+            out = self._out
+            if swarm.quiet_step(energy, is_delta, inputs, out):  # type: ignore[union-attr]
+                self._outbox = self._sent_dict(swarm.finish_flagged())  # type: ignore[union-attr]
+                out = swarm.act_all(inputs)
+            else:
+                self._outbox = {}
+            return self._actions(out, held)
         return self._cycle(inputs, held, energy, is_delta, inboxes)
 
     def _cycle(
@@ -306,22 +319,39 @@ class OdneatController(SwarmController):
         swarm = self.swarm
         assert swarm is not None
         boxes: list[list[GenomeMessage]] | None = None
+        packed: tuple[list[GenomeMessage], NDArray[np.bool_]] | None = None
         if inboxes is not None:
             # another protocol's packets on the shared channel are not ours to read (counted)
-            boxes = [[p for _s, p in inbox if type(p) is GenomeMessage] for inbox in inboxes]
-            self._foreign += sum(map(len, inboxes)) - sum(map(len, boxes))
+            received = getattr(inboxes, "received", None)
+            if isinstance(received, np.ndarray):  # the env's Inboxes: every message once, and who got it
+                msgs = inboxes.messages  # type: ignore[union-attr]
+                keep = [k for k, (_s, p) in enumerate(msgs) if type(p) is GenomeMessage]
+                if len(keep) < len(msgs):
+                    self._foreign += int(np.delete(received, keep, axis=0).sum())
+                    received = received[keep]
+                packed = ([msgs[k][1] for k in keep], received)
+            else:
+                boxes = [[p for _s, p in inbox if type(p) is GenomeMessage] for inbox in inboxes]
+                self._foreign += sum(map(len, inboxes)) - sum(map(len, boxes))
         # 1. finish the last cycle: its energy, received genomes, replacement, broadcast
         outbox: dict[str, GenomeMessage] = {}
         if self._started:
-            sent = swarm.end_step_all(energy, boxes, is_delta=is_delta)
-            agents = self._agents
-            for i, msg in enumerate(sent):
-                if msg is not None:
-                    outbox[agents[i]] = msg
+            if packed is not None:
+                sent = swarm.end_step_packed(energy, *packed, is_delta=is_delta)
+            else:
+                sent = swarm.end_step_all(energy, boxes, is_delta=is_delta)
+            outbox = self._sent_dict(sent)
         self._outbox = outbox
         self._started = True
         # 2. act: every network steps once on its IR readings; the stand-still rule overrides the motors
-        out = swarm.act_all(inputs)
+        return self._actions(swarm.act_all(inputs), held)
+
+    def _sent_dict(self, sent: list[GenomeMessage | None]) -> dict[str, GenomeMessage]:
+        agents = self._agents
+        return {agents[i]: msg for i, msg in enumerate(sent) if msg is not None}
+
+    def _actions(self, out: NDArray[np.float64], held: NDArray[np.bool_]) -> NDArray[np.float32]:
+        """The wheel fractions ``(N, 2)`` from the networks' outputs; held robots stand still."""
         acts = np.empty(out.shape, dtype=np.float32)
         if self.config.reference_output_mapping:
             wheels = outputs_to_wheel_speeds(out, self.config) * self._speed_scale

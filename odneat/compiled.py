@@ -27,6 +27,7 @@ builds either class by name.
 
 from __future__ import annotations
 
+import itertools
 from collections.abc import Sequence
 from typing import Any
 
@@ -37,6 +38,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from odneat import distance as _distance_module
 from odneat import learner as _learner_module
+from odneat import network as _network_module
 from odneat._cache import depend_on as _depend_on_modules
 from odneat.channel import GenomeMessage
 from odneat.config import OdneatConfig
@@ -46,7 +48,7 @@ from odneat.genome import Genome, genome_id_for, initial_genome
 from odneat.innovation import InnovationCounter, check_io_sizes
 from odneat.learner import FLAG_BROADCAST, FLAG_REPLACE, _apply_energy, _tick
 from odneat.mutation import mutate
-from odneat.network import compile_genome
+from odneat.network import _forward, compile_genome
 from odneat.swarm import OdneatSwarm, SwarmState, check_robot_ids, spawn_generators
 
 __all__ = ["BACKENDS", "CompiledSwarm", "make_swarm"]
@@ -422,6 +424,18 @@ def _energy_tick(values, is_delta, e_lim, energy, age, cycle, flags, act, pfit, 
 
 
 @numba.njit(cache=True)
+def _quiet_step(values, is_delta, e_lim, energy, age, cycle, flags, act, pfit, pcnt, e_min, maturation_cycles,
+                sample_every, broadcast_period, x, out, bact, order, bias, ptr, src, weight, n_eval,
+                slope):  # pragma: no cover - compiled
+    """``_energy_tick``, then (when it flagged no robot) ``network._forward`` of every row: CompiledSwarm.quiet_step."""
+    flagged = _energy_tick(values, is_delta, e_lim, energy, age, cycle, flags, act, pfit, pcnt, e_min,
+                           maturation_cycles, sample_every, broadcast_period)
+    if flagged == 0:
+        _forward(x, out, bact, order, bias, ptr, src, weight, n_eval, 0, slope)
+    return flagged
+
+
+@numba.njit(cache=True)
 def _broadcast_probabilities(rows, out, act, pspid, sp_id, sp_n, sp_mem, n_sp, pfit, mean_norm):  # pragma: no cover
     for k in range(rows.shape[0]):
         r = rows[k]
@@ -429,6 +443,30 @@ def _broadcast_probabilities(rows, out, act, pspid, sp_id, sp_n, sp_mem, n_sp, p
 
 
 # ------------------------------------------------------------------------------------------------ the swarm
+@numba.njit(cache=True)
+def _pack_received(received, rows, n_rows, flat, ptr, order):  # pragma: no cover - compiled
+    """``CompiledSwarm._pack_matrix``'s receptions: robot by robot, message k ascending where ``received[k, i]``,
+    each as its row renumbered in order of first reception (``flat``, ``ptr``; ``order``: old row of each new
+    row). Returns (receptions, rows used)."""
+    m, n = received.shape
+    remap = np.full(n_rows, -1, dtype=np.int64)
+    q = 0
+    c = 0
+    ptr[0] = 0
+    for i in range(n):
+        for k in range(m):
+            if received[k, i]:
+                j = rows[k]
+                if remap[j] < 0:
+                    remap[j] = c
+                    order[c] = j
+                    c += 1
+                flat[q] = remap[j]
+                q += 1
+        ptr[i + 1] = q
+    return q, c
+
+
 class CompiledSwarm(SwarmState):
     """One odNEAT learner per robot in arrays, stepped together; the same API and results as
     :class:`~odneat.swarm.OdneatSwarm` (see the module docstring)."""
@@ -488,6 +526,7 @@ class CompiledSwarm(SwarmState):
             float(config.e_min), int(config.effective_maturation_cycles), int(config.fitness_sample_every),
             int(config.broadcast_period) if config.exchange else 0,
         )
+        self._flagged = 0  # quiet_step's result, for finish_flagged
         self._keys: dict[str, int] = {}
         self._topologies: dict[Any, int] = {}
         self.genomes: list[list[Genome | None]] = [[None] * P for _ in range(R)]
@@ -509,10 +548,30 @@ class CompiledSwarm(SwarmState):
     ) -> list[GenomeMessage | None]:
         """As :meth:`OdneatSwarm.end_step_all`: energies, received genomes, the cycle's end; returns per robot
         the message it broadcasts or ``None``."""
-        receive = False
+        packed = None
         if inboxes is not None:
             self._check_inboxes(inboxes)
-            receive = self.config.exchange and any(inboxes)
+            if self.config.exchange and any(inboxes):
+                packed = self._pack_lists(inboxes)
+        return self._end_step(energy_or_deltas, packed, is_delta)
+
+    def end_step_packed(
+        self,
+        energy_or_deltas: ArrayLike | None,
+        messages: Sequence[GenomeMessage],
+        received: ArrayLike,
+        *,
+        is_delta: bool | ArrayLike = False,
+    ) -> list[GenomeMessage | None]:
+        """:meth:`SwarmState.end_step_packed`, without building the per-robot lists."""
+        rec = self._check_received(messages, received)
+        packed = self._pack_matrix(messages, rec) if self.config.exchange and rec.any() else None
+        return self._end_step(energy_or_deltas, packed, is_delta)
+
+    def _end_step(self, energy_or_deltas: ArrayLike | None, packed: tuple | None,
+                  is_delta: bool | ArrayLike) -> list[GenomeMessage | None]:
+        """The body of :meth:`end_step_all`; ``packed``: the received messages (``_pack_lists``) or None."""
+        receive = packed is not None
         flags = self._flags
         if energy_or_deltas is not None and not receive and type(energy_or_deltas) is np.ndarray \
                 and energy_or_deltas.shape == (self.n_robots,) and energy_or_deltas.dtype == np.float64 \
@@ -525,10 +584,40 @@ class CompiledSwarm(SwarmState):
         else:
             if energy_or_deltas is not None:
                 self.update_energies(energy_or_deltas, is_delta=is_delta)
-            if receive:
-                self._receive_all(inboxes)  # type: ignore[arg-type]
+            if packed is not None:
+                self._receive_packed(*packed)
             flagged = _tick(self._energy, self._age, self._cycle, flags, self.act, self.pfit, self.pcnt,
                             *self._tick_args)
+        return self._after_tick(flagged)
+
+    def quiet_step(self, energy_or_deltas: NDArray[np.float64], is_delta: NDArray[np.bool_],
+                   inputs: NDArray[np.float64], out: NDArray[np.float64]) -> int:
+        """A cycle without received genomes, fused: :meth:`end_step_all` ``(energy_or_deltas, None, is_delta=
+        is_delta)`` and, when that flags no robot (no replacement, no broadcast: the common cycle), every
+        network's step on ``inputs`` into ``out`` (what :meth:`act_all` returns), in one compiled call.
+
+        Returns 0 when both are done. Otherwise (some robot was flagged) the cycle's end is done but no network
+        stepped: :meth:`finish_flagged` returns what :meth:`end_step_all` would have, and then :meth:`act_all`.
+        The arrays must be C-contiguous float64 ``(n_robots,)``, bool ``(n_robots,)``, float64
+        ``(n_robots, n_inputs)`` and ``(n_robots, n_outputs)``; a NaN energy raises, with nothing changed.
+        """
+        bank = self._bank
+        flagged = _quiet_step(energy_or_deltas, is_delta, self._e_lim, self._energy, self._age, self._cycle,
+                              self._flags, self.act, self.pfit, self.pcnt, *self._tick_args, inputs, out, bank.act,
+                              bank.order, bank.bias, bank.ptr, bank.src, bank.weight, bank.n_eval, bank.slope)
+        if flagged < 0:
+            self.update_energies(energy_or_deltas, is_delta=is_delta)  # raises the NaN error
+        self._flagged = flagged
+        return flagged
+
+    def finish_flagged(self) -> list[GenomeMessage | None]:
+        """After :meth:`quiet_step` returned non-zero: the flagged robots' replacements and broadcasts."""
+        flagged, self._flagged = self._flagged, 0
+        return self._after_tick(flagged)
+
+    def _after_tick(self, flagged: int) -> list[GenomeMessage | None]:
+        """Replacements and broadcasts of the robots the cycle's end flagged; per robot its message or None."""
+        flags = self._flags
         out: list[GenomeMessage | None] = [None] * self.n_robots
         if flagged:
             rows = np.flatnonzero(flags)
@@ -674,7 +763,10 @@ class CompiledSwarm(SwarmState):
         self.pcnt[r, slot] = n
         self.pfit[r, slot] += (cfg.e_default - self.pfit[r, slot]) / n
 
-    def _receive_all(self, inboxes: Sequence[Sequence[GenomeMessage] | None]) -> None:
+    def _pack_lists(self, inboxes: Sequence[Sequence[GenomeMessage] | None]
+                    ) -> tuple[list[GenomeMessage], NDArray[np.int64], NDArray[np.int64]]:
+        """Every received message once (by identity), the row of each reception in inbox order, and per robot
+        the range of its receptions: ``(messages, flat, ptr)``."""
         index: dict[int, int] = {}  # id(message) -> its row (every message is alive in ``inboxes`` meanwhile)
         msgs: list[GenomeMessage] = []
         flat: list[int] = []
@@ -694,6 +786,33 @@ class CompiledSwarm(SwarmState):
                     msgs.append(msg)
                 flat.append(k)
             counts.append(len(box))
+        ptr = np.zeros(self.n_robots + 1, dtype=np.int64)
+        ptr[1:] = np.cumsum(counts)
+        return msgs, np.array(flat, dtype=np.int64), ptr
+
+    def _pack_matrix(self, messages: Sequence[GenomeMessage], received: NDArray[np.bool_]
+                     ) -> tuple[list[GenomeMessage], NDArray[np.int64], NDArray[np.int64]]:
+        """:meth:`_pack_lists` for robot i's inbox = the ``messages[k]`` with ``received[k, i]``, k ascending."""
+        index: dict[int, int] = {}
+        msgs: list[GenomeMessage] = []
+        rows = np.empty(len(messages), dtype=np.int64)
+        for k, msg in enumerate(messages):
+            j = index.get(id(msg))
+            if j is None:
+                j = index[id(msg)] = len(msgs)
+                msgs.append(msg)
+            rows[k] = j
+        flat = np.empty(received.size, dtype=np.int64)
+        ptr = np.empty(self.n_robots + 1, dtype=np.int64)
+        order = np.empty(len(msgs), dtype=np.int64)
+        q, c = _pack_received(received, rows, len(msgs), flat, ptr, order)
+        # rows in order of first reception, as _pack_lists numbers them (only received messages are packed)
+        msgs = [msgs[j] for j in order[:c].tolist()]
+        flat = flat[:q]
+        return msgs, flat, ptr
+
+    def _receive_packed(self, msgs: list[GenomeMessage], flat: NDArray[np.int64], ptr: NDArray[np.int64]) -> None:
+        """Every robot receives its messages (``_pack_lists``' form), in the compiled reception kernel."""
         mats = [msg.genome.link_matrix() for msg in msgs]
         nls = [a.shape[0] for a in mats]
         self._fit_links(max(nls))
@@ -701,14 +820,11 @@ class CompiledSwarm(SwarmState):
         # per message: key, fitness, sample count, energy, topology id (all exact in float64); then its links
         meta = np.array([(key(m.genome.genome_id), m.fitness, m.updates_count, m.energy, topo(m.genome))
                          for m in msgs], dtype=np.float64)
-        offsets = np.zeros(len(msgs) + 1, dtype=np.int64)
-        offsets[1:] = np.cumsum(nls)
+        offsets = np.array([0, *itertools.accumulate(nls)], dtype=np.int64)
         links = np.concatenate(mats) if offsets[-1] else np.zeros((0, 4), dtype=np.float64)
-        ptr = np.zeros(self.n_robots + 1, dtype=np.int64)
-        ptr[1:] = np.cumsum(counts)
         filled = self._filled
         n_filled = _receive_all(
-            self._rng_list, ptr, np.array(flat, dtype=np.int64), meta, links, offsets, self._cycle, self.act,
+            self._rng_list, ptr, flat, meta, links, offsets, self._cycle, self.act,
             self.pid, self.pfit, self.pcnt, self.pspid, self.ptopo, self.plinks, self.pnl, self.sp_id, self.sp_n, self.sp_mem,
             self.n_sp, self.next_sp, self.n_pop, self.tb_links, self.tb_nl, self.tb_stamp, self.n_tb, self._ctr,
             filled, self._ip, self._fp,
@@ -786,6 +902,6 @@ class CompiledSwarm(SwarmState):
 # the kernels compile in odneat.distance._distance and odneat.learner's _tick / _apply_energy: recompile them
 # when those files change
 _depend_on_modules(
-    (_speciate, _insert, _insert_r, _tabu_check, _receive, _receive_all, _energy_tick),
-    (_distance_module, _learner_module),
+    (_speciate, _insert, _insert_r, _tabu_check, _receive, _receive_all, _energy_tick, _quiet_step),
+    (_distance_module, _learner_module, _network_module),
 )

@@ -92,6 +92,31 @@ class SwarmState:
         if len(inboxes) != self.n_robots:
             raise ValueError(f"inboxes must have one entry per robot ({self.n_robots}), got {len(inboxes)}")
 
+    def _check_received(self, messages: Sequence[Any], received: Any) -> NDArray[np.bool_]:
+        rec = np.asarray(received)
+        if rec.dtype != np.bool_ or rec.shape != (len(messages), self.n_robots):
+            raise ValueError(f"received must be a bool array of shape ({len(messages)}, {self.n_robots}) "
+                             f"(messages x robots), got {rec.dtype} {rec.shape}")
+        for msg in messages:
+            if not isinstance(msg, GenomeMessage):
+                raise TypeError(f"messages must be GenomeMessage, got {type(msg).__name__}")
+        return rec
+
+    def end_step_packed(
+        self,
+        energy_or_deltas: ArrayLike | None,
+        messages: Sequence[GenomeMessage],
+        received: ArrayLike,
+        *,
+        is_delta: bool | ArrayLike = False,
+    ) -> list[GenomeMessage | None]:
+        """:meth:`end_step_all` with the swarm's inboxes given once: robot i's inbox is every ``messages[k]``
+        with ``received[k, i]`` (a ``(len(messages), n_robots)`` bool array), in order of k. The same results
+        as passing those lists; a broadcast channel that delivers one message to many robots is cheaper so."""
+        rec = self._check_received(messages, received)
+        boxes = [[messages[k] for k in np.flatnonzero(rec[:, i]).tolist()] for i in range(self.n_robots)]
+        return self.end_step_all(energy_or_deltas, boxes, is_delta=is_delta)
+
     @property
     def energies(self) -> NDArray[np.float64]:
         """Every robot's energy (a copy)."""
