@@ -283,3 +283,30 @@ def test_python_and_compiled_backends_give_the_same_episode(tmp_path, preset):
     assert type(auto.swarm).__name__ == "CompiledSwarm" and type(ref.swarm).__name__ == "OdneatSwarm"
     with pytest.raises(ValueError, match="backend='numba' is unknown"):
         OdneatController(backend="numba")
+
+
+def test_act_arrays_reads_the_envs_inboxes_like_lists_and_skips_foreign_packets():
+    """The env's Inboxes (messages once + who received them) and the same inboxes as plain lists: one run."""
+    from swarm_relay_env.channel import Inboxes
+
+    a, b = _controller(maturation_cycles=5), _controller(maturation_cycles=5)
+    rng = np.random.default_rng(3)
+    n = len(AGENTS)
+    pending: dict = {}
+    received_total = 0
+    for _ in range(80):
+        obs = rng.random((n, 17)).astype(np.float32)
+        flags = rng.random((8, n)) < 0.3
+        msgs = [(AGENTS.index(s), m) for s, m in pending.items()] + [(2, "not a genome")]
+        rec = rng.random((len(msgs), n)) < 0.8
+        for k, (sender, _m) in enumerate(msgs):
+            rec[k, sender] = False
+        inboxes = Inboxes(msgs, rec)
+        lists = [list(box) for box in inboxes]
+        received_total += int(rec[:-1].sum())
+        np.testing.assert_array_equal(a.act_arrays(obs, flags, inboxes), b.act_arrays(obs, flags, lists))
+        pending = a.outgoing()
+        assert pending.keys() == b.outgoing().keys()
+    sa, sb = a.summary(), b.summary()
+    assert sa == sb
+    assert sa["foreign_messages_ignored"] > 0 and sa["genomes_received"] > 0 and received_total > 0

@@ -120,3 +120,56 @@ def test_choice_of_implementation_and_errors() -> None:
         cs.end_step_all(None, [["not a genome"]] + [[] for _ in range(N - 1)])
     with pytest.raises(ValueError, match="robot_ids must be"):
         CompiledSwarm(2, I, O, OdneatConfig(), 0, robot_ids=[1, 1])
+
+
+def drive_packed(swarm: Any, steps: int, seed: int) -> list:
+    """A ``drive``-like task stream through ``end_step_packed`` (plus a duplicated row and an unreceived message) and,
+    on steps without messages, ``quiet_step`` where the swarm has it."""
+    rng = np.random.default_rng(seed)
+    trace = []
+    outbox: list = [None] * N
+    for _ in range(steps):
+        x = rng.random((N, I))
+        u = rng.random(N)
+        held = rng.random(N) < 0.2
+        energy = np.where(held, 1.0, np.where(u < 0.25, 0.0, -0.003))
+        is_delta = ~held & (u >= 0.25)
+        keep = rng.random((N, N)) >= 0.2
+        senders = [i for i, m in enumerate(outbox) if m is not None]
+        if not senders and hasattr(swarm, "quiet_step"):
+            out = np.empty((N, O))
+            if swarm.quiet_step(energy, is_delta, x, out):
+                outbox = swarm.finish_flagged()
+                out = swarm.act_all(x)
+            else:
+                outbox = [None] * N
+            trace.append((out.tobytes(), swarm.energies.tobytes(), [observable(m) for m in outbox]))
+            continue
+        msgs = [outbox[i] for i in senders]
+        rec = np.array([[keep[i, j] and i != j for j in range(N)] for i in senders], dtype=bool).reshape(-1, N)
+        if msgs:  # the first message once more, received by nobody new; a last one received by nobody
+            msgs += [msgs[0], msgs[-1]]
+            rec = np.vstack([rec, np.zeros((2, N), dtype=bool)])
+            rec[-2, 0] = True
+        outbox = swarm.end_step_packed(energy, msgs, rec, is_delta=is_delta)
+        out = swarm.act_all(x)  # as the controller: the cycle's end, then the networks' step
+        trace.append((out.tobytes(), swarm.energies.tobytes(), [observable(m) for m in outbox]))
+    return trace
+
+
+@pytest.mark.parametrize("name", ["small", "topological+tabu", "reference"])
+def test_packed_inboxes_and_quiet_steps_match_the_lists(name: str) -> None:
+    cfg = CONFIGS[name]
+    a = drive_packed(make_swarm(N, I, O, cfg, np.random.SeedSequence(11), backend="compiled"), 400, 5)
+    # the object swarm: per-robot lists (SwarmState.end_step_packed) and act_all on every step
+    b = drive_packed(make_swarm(N, I, O, cfg, np.random.SeedSequence(11), backend="python"), 400, 5)
+    assert a == b
+    assert sum(m is not None for row in a for m in row[2]) > 20  # genomes really went round
+
+
+def test_packed_inboxes_are_checked() -> None:
+    swarm = make_swarm(N, I, O, BASE, np.random.SeedSequence(1), backend="compiled")
+    with pytest.raises(ValueError, match=r"received must be a bool array of shape \(0, 8\)"):
+        swarm.end_step_packed(None, [], np.zeros((1, N), dtype=bool))
+    with pytest.raises(TypeError, match="messages must be GenomeMessage, got str"):
+        swarm.end_step_packed(None, ["x"], np.zeros((1, N), dtype=bool))
