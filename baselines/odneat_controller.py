@@ -59,7 +59,11 @@ from odneat import (
     save_genome,
     to_dot,
 )
-from odneat.compiled import BACKENDS, CompiledSwarm, make_swarm
+from odneat import compiled as _odneat_compiled
+from odneat import learner as _odneat_learner
+from odneat import network as _odneat_network
+from odneat._cache import depend_on as _depend_on
+from odneat.compiled import BACKENDS, CompiledSwarm, _quiet_step, make_swarm
 from odneat.network import REFERENCE_WHEEL_LIMIT_MPS
 from swarm_relay_env import FLAG_NAMES
 from swarm_relay_env.observations import IR_NAMES
@@ -133,6 +137,25 @@ def _wheel_fractions(out, gain, offset, clip, held, acts):  # pragma: no cover -
             acts[i, k] = w
     return n_held
 
+
+@numba.njit(cache=True)
+def _quiet_act(observations, flags, inputs, held, energy, is_delta, gain, offset, clip, acts, e_lim, energies,
+               age, cycle, tick_flags, act, pfit, pcnt, e_min, maturation_cycles, sample_every, broadcast_period,
+               out, bact, order, bias, ptr, src, weight, n_eval, slope):  # pragma: no cover - compiled
+    """A whole control step without received genomes in one call: :func:`_prepare`, the swarm's fused cycle end
+    and networks' step (``odneat.compiled._quiet_step``, arguments ``CompiledSwarm.quiet_args``) and, when that
+    flagged no robot, :func:`_wheel_fractions`. Returns (flagged, held robots); flagged != 0: no network stepped."""
+    _prepare(observations, flags, inputs, held, energy, is_delta)
+    flagged = _quiet_step(energy, is_delta, e_lim, energies, age, cycle, tick_flags, act, pfit, pcnt, e_min,
+                          maturation_cycles, sample_every, broadcast_period, inputs, out, bact, order, bias, ptr,
+                          src, weight, n_eval, slope)
+    if flagged != 0:
+        return flagged, 0
+    return 0, _wheel_fractions(out, gain, offset, clip, held, acts)
+
+
+# _quiet_act compiles in odneat's kernels: its disk cache goes stale when they change
+_depend_on((_quiet_act,), (_odneat_compiled, _odneat_learner, _odneat_network))
 
 _CONFIG_FIELDS = tuple(f.name for f in dataclasses.fields(OdneatConfig))
 
@@ -225,7 +248,7 @@ class OdneatController(SwarmController):
         self._buffers = (np.empty((n, N_INPUTS), dtype=np.float64), np.empty(n, dtype=np.bool_),
                          np.empty(n, dtype=np.float64), np.empty(n, dtype=np.bool_))
         #: the compiled swarm fuses a cycle without received genomes with the networks' step (quiet_step)
-        self._quiet = hasattr(self.swarm, "quiet_step")
+        self._quiet = hasattr(self.swarm, "quiet_args") and not self.config.reference_output_mapping
         self._out = np.empty((n, N_OUTPUTS), dtype=np.float64)
         self._outbox = {}
         self._started = False
@@ -296,17 +319,23 @@ class OdneatController(SwarmController):
         if inboxes is not None and len(inboxes) != n:
             raise ValueError(f"inboxes must have one entry per robot ({n}), got {len(inboxes)}")
         inputs, held, energy, is_delta = self._buffers
-        _prepare(observations, flags, inputs, held, energy, is_delta)  # FLAG_NAMES rows 2, 4, 5
         swarm = self.swarm
         if inboxes is None and self._started and self._quiet:
-            # no genome arrived: the cycle's end and the networks' step in one compiled call (CompiledSwarm)
-            out = self._out
-            if swarm.quiet_step(energy, is_delta, inputs, out):  # type: ignore[union-attr]
-                self._outbox = self._sent_dict(swarm.finish_flagged())  # type: ignore[union-attr]
-                out = swarm.act_all(inputs)
-            else:
+            # no genome arrived: the whole step in one compiled call (CompiledSwarm's quiet cycle)
+            acts = np.empty((n, N_OUTPUTS), dtype=np.float32)
+            a = swarm.quiet_args()  # type: ignore[union-attr]
+            flagged, n_held = _quiet_act(observations, flags, inputs, held, energy, is_delta, self._gain,
+                                         self._offset, self._clip, acts, *a[:12], self._out, *a[12:])
+            if flagged == 0:
                 self._outbox = {}
-            return self._actions(out, held)
+                self._hold_steps += n_held
+                return acts
+            if flagged < 0:  # a NaN energy (cannot come from the energy rule): the swarm words the error
+                swarm.update_energies(energy, is_delta=is_delta)
+            swarm.quiet_flagged(flagged)  # type: ignore[union-attr]
+            self._outbox = self._sent_dict(swarm.finish_flagged())  # type: ignore[union-attr]
+            return self._actions(swarm.act_all(inputs), held)
+        _prepare(observations, flags, inputs, held, energy, is_delta)  # FLAG_NAMES rows 2, 4, 5
         return self._cycle(inputs, held, energy, is_delta, inboxes)
 
     def _cycle(

@@ -527,6 +527,7 @@ class CompiledSwarm(SwarmState):
             int(config.broadcast_period) if config.exchange else 0,
         )
         self._flagged = 0  # quiet_step's result, for finish_flagged
+        self._quiet_cache: tuple | None = None
         self._keys: dict[str, int] = {}
         self._topologies: dict[Any, int] = {}
         self.genomes: list[list[Genome | None]] = [[None] * P for _ in range(R)]
@@ -601,14 +602,28 @@ class CompiledSwarm(SwarmState):
         The arrays must be C-contiguous float64 ``(n_robots,)``, bool ``(n_robots,)``, float64
         ``(n_robots, n_inputs)`` and ``(n_robots, n_outputs)``; a NaN energy raises, with nothing changed.
         """
-        bank = self._bank
-        flagged = _quiet_step(energy_or_deltas, is_delta, self._e_lim, self._energy, self._age, self._cycle,
-                              self._flags, self.act, self.pfit, self.pcnt, *self._tick_args, inputs, out, bank.act,
-                              bank.order, bank.bias, bank.ptr, bank.src, bank.weight, bank.n_eval, bank.slope)
+        a = self.quiet_args()
+        flagged = _quiet_step(energy_or_deltas, is_delta, *a[:12], inputs, out, *a[12:])
         if flagged < 0:
             self.update_energies(energy_or_deltas, is_delta=is_delta)  # raises the NaN error
         self._flagged = flagged
         return flagged
+
+    def quiet_args(self) -> tuple:
+        """The arguments of the compiled ``_quiet_step`` but the first two (energies, mask) and the inputs and
+        outputs in the middle, as one tuple: ``args[:12]`` come before the inputs, ``args[12:]`` after the
+        outputs (cached; rebuilt when the network bank reallocates). For callers that fuse more into one call."""
+        bank = self._bank
+        if self._quiet_cache is None or self._quiet_cache[0] != bank.generation:
+            self._quiet_cache = (bank.generation, (
+                self._e_lim, self._energy, self._age, self._cycle, self._flags, self.act, self.pfit, self.pcnt,
+                *self._tick_args, bank.act, bank.order, bank.bias, bank.ptr, bank.src, bank.weight, bank.n_eval,
+                bank.slope))
+        return self._quiet_cache[1]
+
+    def quiet_flagged(self, flagged: int) -> None:
+        """Record a fused caller's ``_quiet_step`` result (as :meth:`quiet_step` does), for :meth:`finish_flagged`."""
+        self._flagged = flagged
 
     def finish_flagged(self) -> list[GenomeMessage | None]:
         """After :meth:`quiet_step` returned non-zero: the flagged robots' replacements and broadcasts."""
@@ -681,6 +696,7 @@ class CompiledSwarm(SwarmState):
     def __getstate__(self) -> dict[str, Any]:
         state = self.__dict__.copy()
         del state["_rng_list"]  # compiled views of self.rngs: rebuilt on unpickling
+        state["_quiet_cache"] = None
         return state
 
     def __setstate__(self, state: dict[str, Any]) -> None:

@@ -194,6 +194,8 @@ class NetworkBank:
 
     def _allocate(self, slots: int, evals: int, links: int) -> None:
         n = self.n_rows
+        #: counts the allocations: a cached tuple of these arrays is stale once it changes
+        self.generation = getattr(self, "generation", -1) + 1
         self.act = np.zeros((n, slots), dtype=np.float64)
         self.order = np.zeros((n, evals), dtype=np.int64)
         self.bias = np.zeros((n, evals), dtype=np.float64)

@@ -118,6 +118,9 @@ class SwarmRelayEnv(ParallelEnv):
         self._wheels = np.zeros((n, 2), dtype=np.float64)
         self._max_speed = float(cfg.max_wheel_speed_mps)
         self._home_sink_m = cfg.home_sink_distance_m
+        #: what connectivity_progress and reward_pair read from the config, for _advance
+        self._reward_consts = (cfg.home_sink_distance_m - cfg.comm_range_m, cfg.comm_range_m, cfg.reward_shaping,
+                               cfg.reward_shaping_gamma, cfg.reward_success, cfg.reward_time, cfg.reward_collision)
         self._sense_args: dict[int, tuple] = {}
         self._fused_args: dict[int, tuple] | None = None
         self._n_collided = 0
@@ -347,12 +350,17 @@ class SwarmRelayEnv(ParallelEnv):
             # noise-free: actions, physics, sensors, network, observations in one compiled call (the same
             # functions as below, in the same order); the network buffers swap only once it succeeded
             obs = np.empty(self._obs.shape, dtype=np.float32)
+            res = self._net_prev
             ok, pen, n_out, fix, dist_sum, connected, closest, n_coll, n_nb, n_ints = self._step_fn(
-                arr, self._max_speed, self._wheels, *fused[id(self._net_prev)], obs)
+                arr, self._max_speed, self._wheels, *fused[id(res)], obs)
             if ok:
                 phys.finish_step(pen, n_out, fix, dist_sum)
-                self._net_prev, self._net = self._net, self._net_prev
-                self._store_sensed(obs, connected, closest, n_coll, n_nb, n_ints)
+                self._net_prev, self._net = self._net, res
+                # _store_sensed, inline
+                res.connected = bool(connected)
+                res.closest_to_sink_m = float(closest)
+                self._obs = obs
+                self._n_collided, self._n_nb, self._n_ints = n_coll, n_nb, n_ints
         if not ok:
             if actions is None:  # the array path's NaN/inf: the dict checks word the error
                 actions = dict(zip(self.agents, arr))
@@ -373,8 +381,17 @@ class SwarmRelayEnv(ParallelEnv):
             m["first_connection_step"] = step
         m["distance_m"] = phys.distance_sum  # float(self._distance.sum()), summed as numpy sums
         m["collisions"] += self._n_collided
-        phi = connectivity_progress(net.closest_to_sink_m, self._home_sink_m, cfg.comm_range_m)
-        r_free, r_hit = reward_pair(cfg, self._phi, phi, first)
+        # connectivity_progress and reward_pair, inline (the same operations; tests/env/test_rewards_channel_render)
+        span, comm_range, shaping, gamma, success, time_cost, collision = self._reward_consts
+        if span <= 0.0:
+            phi = 1.0
+        else:
+            phi = float(min(1.0, max(0.0, 1.0 - (net.closest_to_sink_m - comm_range) / span)))
+        team = shaping * (gamma * phi - self._phi)
+        if first:
+            team += success
+        r_free = float(team - time_cost)
+        r_hit = float(r_free - collision)
         self._phi = phi
         term = bool(cfg.terminate_on_connection and connected)
         trunc = (not term) and step >= cfg.max_cycles

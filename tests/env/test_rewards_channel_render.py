@@ -86,3 +86,34 @@ def test_import_opens_no_window():
     code = "import sys, swarm_relay_env; from swarm_relay_env import swarm_relay_v0; print('pygame' in sys.modules)"
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "False"
+
+
+def test_env_rewards_are_step_rewards_bit_for_bit():
+    """The env computes phi and the rewards inline; they equal the public functions exactly, every step."""
+    from swarm_relay_env import make_config
+    from swarm_relay_env.comms import connectivity_progress
+
+    cfg = make_config(arena="2x5", n_robots=20, reward_time=0.003, reward_shaping_gamma=0.97, reward_success=5.0,
+                      terminate_on_connection=False, max_cycles=3000)
+    env = swarm_relay_v0.SwarmRelayEnv(cfg)
+    env.reset(seed=5)
+    rng = np.random.default_rng(0)
+
+    def phi_now():
+        return connectivity_progress(env.network.closest_to_sink_m, cfg.home_sink_distance_m, cfg.comm_range_m)
+
+    phi_prev = phi_now()
+    values = set()
+    for step in range(1, 3001):
+        if step % 100 == 1:  # a random walk: new wheel speeds every 10 s
+            acts = {a: rng.choice([-1.0, 0.5, 1.0], 2).astype(np.float32) for a in env.agents}
+        _, rew, _, _, infos = env.step(acts)
+        phi = phi_now()
+        first = env.metrics["first_connection_step"] == step
+        collided = np.array([infos[a]["collided"] for a in env.possible_agents])
+        expected = step_rewards(cfg, phi_prev, phi, first, collided)
+        got = np.array([rew[a] for a in env.possible_agents])
+        assert np.array_equal(got, expected), step
+        values.update(got.tolist())
+        phi_prev = phi
+    assert len(values) > 50 and env.metrics["first_connection_step"] is not None  # shaping, contacts, success
