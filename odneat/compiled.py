@@ -436,10 +436,17 @@ def _quiet_step(values, is_delta, e_lim, energy, age, cycle, flags, act, pfit, p
 
 
 @numba.njit(cache=True)
-def _broadcast_probabilities(rows, out, act, pspid, sp_id, sp_n, sp_mem, n_sp, pfit, mean_norm):  # pragma: no cover
+def _broadcast_draws(rows, rngs, sent, act, pspid, sp_id, sp_n, sp_mem, n_sp, pfit, mean_norm):  # pragma: no cover
+    """Each robot of ``rows`` broadcasts with its broadcast probability (one draw from its own generator, as
+    OdneatLearner draws it); writes the robots that do into ``sent`` and returns how many."""
+    c = 0
     for k in range(rows.shape[0]):
         r = rows[k]
-        out[k] = _broadcast_p(r, act[r], pspid, sp_id, sp_n, sp_mem, n_sp, pfit, mean_norm)
+        p = _broadcast_p(r, act[r], pspid, sp_id, sp_n, sp_mem, n_sp, pfit, mean_norm)
+        if rngs[r].random() < p:
+            sent[c] = r
+            c += 1
+    return c
 
 
 # ------------------------------------------------------------------------------------------------ the swarm
@@ -640,13 +647,11 @@ class CompiledSwarm(SwarmState):
                 self._replace(r)
             bc = rows[(flags[rows] & FLAG_BROADCAST) != 0]
             if bc.shape[0]:
-                p = np.empty(bc.shape[0], dtype=np.float64)
-                _broadcast_probabilities(bc, p, self.act, self.pspid, self.sp_id, self.sp_n, self.sp_mem, self.n_sp,
-                                         self.pfit, bool(self._ip[_IP_MEAN]))
-                rngs = self.rngs
-                for r, pr in zip(bc.tolist(), p.tolist()):
-                    if rngs[r].random() < pr:
-                        out[r] = self._message(r)
+                sent = np.empty(bc.shape[0], dtype=np.int64)
+                k = _broadcast_draws(bc, self._rng_list, sent, self.act, self.pspid, self.sp_id, self.sp_n,
+                                     self.sp_mem, self.n_sp, self.pfit, bool(self._ip[_IP_MEAN]))
+                for r in sent[:k].tolist():
+                    out[r] = self._message(r)
         return out
 
     @property

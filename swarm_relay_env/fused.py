@@ -70,7 +70,8 @@ def sense_route_observe(
     sink route. ``ibuf[:n_ints]`` holds the neighbour ids (CSR, ``dbuf`` the distances), then
     every robot's home route and sink route as tuples would hold them (station marker first; nothing when there is
     no route), then the N + 1 neighbour pointers, then the 2 N + 1 route pointers (robot i: home route
-    ``[rp[2i], rp[2i+1])``, sink route ``[rp[2i+1], rp[2i+2])``); all pointers index ``ibuf`` itself.
+    ``[rp[2i], rp[2i+1])``, sink route ``[rp[2i+1], rp[2i+2])``); all pointers index ``ibuf`` itself. An empty
+    ``ibuf`` skips all of that (``n_nb`` and ``n_ints`` 0): ``env.step_arrays`` builds no infos.
     """
     n = poses.shape[0]
     if do_ir:
@@ -99,6 +100,8 @@ def sense_route_observe(
         if flags.shape[0] > 6:  # has a home route, has a sink route
             flags[6, i] = length[0, i] >= 0
             flags[7, i] = length[1, i] >= 0
+    if ibuf.shape[0] == 0:  # env.step_arrays builds no infos: no lists to write
+        return connected, closest, n_coll, 0, 0
     # neighbour lists (as comms.neighbour_lists), written at the start of ibuf
     n_nb = q = fill_neighbours(adj, dist, ibuf, dbuf)
     # routes as (station, r_a, ..., r_k), per robot home then sink

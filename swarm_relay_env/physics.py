@@ -344,13 +344,19 @@ def resolve_overlaps(pos, radius, half_w, half_h, max_iter=1000):  # pragma: no 
     n = pos.shape[0]
     lo_x = -half_w + radius
     lo_y = -half_h + radius
+    # pairs clearly apart (squared distance above (2r)^2 by a relative margin far above rounding) are skipped
+    # without the square root; every other pair is tested exactly as written below
+    far2 = 4.0 * radius * radius * (1.0 + 1e-6)
     for it in range(max_iter):
         moved = False
         for i in range(n):
             for j in range(i + 1, n):
                 dx = pos[j, 0] - pos[i, 0]
                 dy = pos[j, 1] - pos[i, 1]
-                d = math.sqrt(dx * dx + dy * dy)
+                d2 = dx * dx + dy * dy
+                if d2 > far2:
+                    continue
+                d = math.sqrt(d2)
                 overlap = 2.0 * radius - d
                 if overlap > 1e-9:
                     if d < 1e-12:  # coincident centres: separate along x (deterministic)

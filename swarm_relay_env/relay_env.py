@@ -123,6 +123,7 @@ class SwarmRelayEnv(ParallelEnv):
                                cfg.reward_shaping_gamma, cfg.reward_success, cfg.reward_time, cfg.reward_collision)
         self._sense_args: dict[int, tuple] = {}
         self._fused_args: dict[int, tuple] | None = None
+        self._fused_args_arrays: dict[int, tuple] | None = None
         self._n_collided = 0
         self._n_nb = 0
         self._n_ints = 0
@@ -319,7 +320,8 @@ class SwarmRelayEnv(ParallelEnv):
             if arr.dtype.kind in "iu":
                 arr = arr.astype(np.float64)
             fast = arr if self._fused_args is not None else None
-        r_free, r_hit, term, trunc = self._advance(fast, None if fast is not None else dict(zip(agents, arr)))
+        r_free, r_hit, term, trunc = self._advance(fast, None if fast is not None else dict(zip(agents, arr)),
+                                                   self._fused_args_arrays)
         flags = self._flags.copy()
         rewards = np.where(flags[5], r_hit, r_free) if self._n_collided else np.full(n, r_free)
         inboxes = self._deliver()
@@ -335,18 +337,20 @@ class SwarmRelayEnv(ParallelEnv):
         n = self.config.n_robots
         return ArrayStep(self._obs, np.zeros(n), False, False, self._flags.copy(), None)
 
-    def _advance(self, arr: NDArray[np.float32] | NDArray[np.float64] | None, actions: Any
-                 ) -> tuple[float, float, bool, bool]:
+    def _advance(self, arr: NDArray[np.float32] | NDArray[np.float64] | None, actions: Any,
+                 fused: dict[int, tuple] | None = None) -> tuple[float, float, bool, bool]:
         """One step of the world (physics, sensing, network, metrics) from ``arr`` (the fused path, when not
         None) or else ``actions`` (validated); returns (reward without collision, with collision, terminated,
-        truncated)."""
+        truncated). ``fused``: the fused kernel's arguments (default ``_fused_args``, which also fill the
+        arrays the infos are built from)."""
         phys = self._physics
         cfg = self.config
         m = self._metrics
         was_connected = m["first_connection_step"] is not None
         ok = False
         if arr is not None:
-            fused = self._fused_args
+            if fused is None:
+                fused = self._fused_args
             # noise-free: actions, physics, sensors, network, observations in one compiled call (the same
             # functions as below, in the same order); the network buffers swap only once it succeeded
             obs = np.empty(self._obs.shape, dtype=np.float32)
@@ -487,6 +491,10 @@ class SwarmRelayEnv(ParallelEnv):
         fuse = (self._fuse_step and phys.kernel_args is not None and cfg.motor_noise_sd == 0.0
                 and cfg.ir_noise_sd == 0.0)
         self._fused_args = ({k: phys.kernel_args + v for k, v in self._sense_args.items()} if fuse else None)
+        # step_arrays builds no infos: the same arguments with empty info buffers (nothing written to them)
+        no_ibuf, no_dbuf = np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.float64)
+        self._fused_args_arrays = (
+            {k: v[:-2] + (no_ibuf, no_dbuf) for k, v in self._fused_args.items()} if fuse else None)
 
     def _sense_and_route(self, use_contacts: bool = True) -> None:
         """IR readings, network, a new observation array and the infos' arrays, in one compiled call.
