@@ -21,12 +21,17 @@ from . import comms as _comms
 from . import observations as _observations
 from . import physics as _physics
 from . import sensors as _sensors
+from . import _table
 from .comms import HOME, SINK, _network_kernel, fill_neighbours
 from .observations import fill_comm_features
+from ._table import b_1, b_2, f8_1, f8_2, f8_3, i8_1, i8_2, i8_3, u8_1
 from .physics import _kinematic_kernel, _step_kernel
 from .sensors import _ir_kernel
 
-__all__ = ["int_buffer_size", "kinematic_step_kernel", "prepare_actions", "sense_route_observe", "step_kernel"]
+__all__ = [
+    "KINEMATIC_TABLE_KINDS", "PYMUNK_TABLE_KINDS", "int_buffer_size", "kinematic_step_kernel", "kinematic_step_table",
+    "prepare_actions", "sense_route_observe", "step_kernel", "step_table",
+]
 
 
 @nb.njit(cache=True)
@@ -187,6 +192,62 @@ def kinematic_step_kernel(
     return True, pen, n_out, fix, dist_sum, connected, closest, n_coll, n_nb, n_ints
 
 
+#: what ``sense_route_observe`` takes before ``obs`` (``_table.KINDS``; f/i/b: float/int/bool scalars)
+SENSE_KINDS = ("f8_2", "f8_2", "f8_3", "f", "f", "i", "f", "f", "b", "b", "f8_2", "f8_3", "f8_2", "f", "f", "i",
+               "i8_3", "i8_2", "i8_3", "i8_2", "b_2", "f8_2", "b_2", "b_2", "b_1", "b_1", "b_2", "b", "b_2", "i8_1",
+               "f8_1")
+#: what ``kinematic_step_kernel`` takes between ``arr`` and ``obs``: max_speed, wheels, the kinematic physics'
+#: kernel_args, then SENSE_KINDS
+KINEMATIC_TABLE_KINDS = ("f", "f8_2", "f", "f", "f", "f", "f", "b", "i", "f8_2", "f8_2", "b_2", "f8_1") + SENSE_KINDS
+#: likewise for ``step_kernel`` (pymunk: ArenaPhysics.kernel_args)
+PYMUNK_TABLE_KINDS = ("f", "f8_2", "u8_1", "i", "f", "i", "f8_2", "f8_1", "i8_1", "f8_2", "f8_2", "f8_2", "b", "f",
+                      "f", "f", "f8_1", "b_2", "f8_1") + SENSE_KINDS
+
+
+@nb.njit(cache=True)
+def _sense_from_table(addr, shp, iv, fv, a, i, f, obs):  # pragma: no cover
+    """``sense_route_observe`` on the SENSE_KINDS part of a table: its arrays from index ``a``, ints from ``i``,
+    floats from ``f``."""
+    return sense_route_observe(
+        f8_2(addr, shp, a), f8_2(addr, shp, a + 1), f8_3(addr, shp, a + 2), fv[f], fv[f + 1], iv[i], fv[f + 2],
+        fv[f + 3], iv[i + 1] != 0, iv[i + 2] != 0, f8_2(addr, shp, a + 3), f8_3(addr, shp, a + 4),
+        f8_2(addr, shp, a + 5), fv[f + 4], fv[f + 5], iv[i + 3], i8_3(addr, shp, a + 6), i8_2(addr, shp, a + 7),
+        i8_3(addr, shp, a + 8), i8_2(addr, shp, a + 9), b_2(addr, shp, a + 10), f8_2(addr, shp, a + 11),
+        b_2(addr, shp, a + 12), b_2(addr, shp, a + 13), b_1(addr, shp, a + 14), b_1(addr, shp, a + 15),
+        b_2(addr, shp, a + 16), iv[i + 4] != 0, b_2(addr, shp, a + 17), i8_1(addr, shp, a + 18),
+        f8_1(addr, shp, a + 19), obs,
+    )
+
+
+@nb.njit(cache=True)
+def kinematic_step_table(arr, obs, addr, shp, iv, fv):  # pragma: no cover
+    """:func:`kinematic_step_kernel` with its arguments between ``arr`` and ``obs`` in an ``_table.ArgTable``
+    (``KINEMATIC_TABLE_KINDS``): the same computation, four arguments instead of forty-five."""
+    wheels = f8_2(addr, shp, 0)
+    if not prepare_actions(arr, fv[0], wheels):
+        return False, 0.0, 0, False, 0.0, False, 0.0, 0, 0, 0
+    pen, n_out, fix, dist_sum = _kinematic_kernel(
+        wheels, fv[1], fv[2], fv[3], fv[4], fv[5], iv[0] != 0, iv[1], f8_2(addr, shp, 1), f8_2(addr, shp, 2),
+        b_2(addr, shp, 3), f8_1(addr, shp, 4))
+    connected, closest, n_coll, n_nb, n_ints = _sense_from_table(addr, shp, iv, fv, 5, 2, 6, obs)
+    return True, pen, n_out, fix, dist_sum, connected, closest, n_coll, n_nb, n_ints
+
+
+@nb.njit(cache=True)
+def step_table(arr, obs, addr, shp, iv, fv):  # pragma: no cover
+    """:func:`step_kernel` (pymunk) with its arguments between ``arr`` and ``obs`` in an ``_table.ArgTable``
+    (``PYMUNK_TABLE_KINDS``)."""
+    wheels = f8_2(addr, shp, 0)
+    if not prepare_actions(arr, fv[0], wheels):
+        return False, 0.0, 0, False, 0.0, False, 0.0, 0, 0, 0
+    pen, n_out, fix, dist_sum = _step_kernel(
+        wheels, u8_1(addr, shp, 1), iv[0], fv[1], iv[1], f8_2(addr, shp, 2), f8_1(addr, shp, 3),
+        i8_1(addr, shp, 4), f8_2(addr, shp, 5), f8_2(addr, shp, 6), f8_2(addr, shp, 7), iv[2] != 0, fv[2], fv[3],
+        fv[4], f8_1(addr, shp, 8), b_2(addr, shp, 9), f8_1(addr, shp, 10))
+    connected, closest, n_coll, n_nb, n_ints = _sense_from_table(addr, shp, iv, fv, 11, 3, 5, obs)
+    return True, pen, n_out, fix, dist_sum, connected, closest, n_coll, n_nb, n_ints
+
+
 def _cache_also_depends_on(dispatchers, modules) -> None:
     """Make numba's on-disk cache of ``dispatchers`` stale whenever one of ``modules`` changes.
 
@@ -207,4 +268,7 @@ def _cache_also_depends_on(dispatchers, modules) -> None:
             pass
 
 
-_cache_also_depends_on((sense_route_observe, step_kernel, kinematic_step_kernel), (_comms, _observations, _physics, _sensors))
+_cache_also_depends_on(
+    (sense_route_observe, step_kernel, kinematic_step_kernel, _sense_from_table, kinematic_step_table, step_table),
+    (_comms, _observations, _physics, _sensors, _table),
+)

@@ -16,7 +16,16 @@ from pettingzoo import ParallelEnv
 from .comms import HOME, ROUTING_CODES, SINK, NetworkState, connectivity_progress
 from .config import RelayConfig, make_config
 from .channel import Inboxes
-from .fused import int_buffer_size, kinematic_step_kernel, prepare_actions, sense_route_observe, step_kernel
+from ._table import ArgTable
+from .fused import (
+    KINEMATIC_TABLE_KINDS,
+    PYMUNK_TABLE_KINDS,
+    int_buffer_size,
+    kinematic_step_table,
+    prepare_actions,
+    sense_route_observe,
+    step_table,
+)
 from .observations import ObsLayout, layout_for
 from .physics import ArenaPhysics, KinematicPhysics, make_physics, resolve_overlaps
 from .rewards import reward_pair
@@ -99,8 +108,8 @@ class SwarmRelayEnv(ParallelEnv):
         self._np_random: np.random.Generator | None = None
         self._seed_seq: np.random.SeedSequence | None = None
         self._physics: ArenaPhysics | KinematicPhysics | None = None
-        #: the fused step of this config's physics (``fused.step_kernel`` or ``fused.kinematic_step_kernel``)
-        self._step_fn = kinematic_step_kernel if self.config.physics == "kinematic" else step_kernel
+        #: the fused step of this config's physics (``fused.step_table`` or ``fused.kinematic_step_table``)
+        self._step_fn = kinematic_step_table if self.config.physics == "kinematic" else step_table
         self._renderer: Any = None
         self._ir = np.zeros((n, 7), dtype=np.float64)
         self._rays = np.zeros((n, 7, cfg.ir_rays_per_sensor), dtype=np.float64)
@@ -124,6 +133,8 @@ class SwarmRelayEnv(ParallelEnv):
         self._sense_args: dict[int, tuple] = {}
         self._fused_args: dict[int, tuple] | None = None
         self._fused_args_arrays: dict[int, tuple] | None = None
+        self._fused_tables: dict[int, tuple] | None = None
+        self._fused_tables_arrays: dict[int, tuple] | None = None
         self._n_collided = 0
         self._n_nb = 0
         self._n_ints = 0
@@ -321,7 +332,7 @@ class SwarmRelayEnv(ParallelEnv):
                 arr = arr.astype(np.float64)
             fast = arr if self._fused_args is not None else None
         r_free, r_hit, term, trunc = self._advance(fast, None if fast is not None else dict(zip(agents, arr)),
-                                                   self._fused_args_arrays)
+                                                   self._fused_tables_arrays)
         flags = self._flags.copy()
         rewards = np.where(flags[5], r_hit, r_free) if self._n_collided else np.full(n, r_free)
         inboxes = self._deliver()
@@ -341,7 +352,7 @@ class SwarmRelayEnv(ParallelEnv):
                  fused: dict[int, tuple] | None = None) -> tuple[float, float, bool, bool]:
         """One step of the world (physics, sensing, network, metrics) from ``arr`` (the fused path, when not
         None) or else ``actions`` (validated); returns (reward without collision, with collision, terminated,
-        truncated). ``fused``: the fused kernel's arguments (default ``_fused_args``, which also fill the
+        truncated). ``fused``: the fused kernel's argument tables (default ``_fused_tables``, which also fill the
         arrays the infos are built from)."""
         phys = self._physics
         cfg = self.config
@@ -350,13 +361,13 @@ class SwarmRelayEnv(ParallelEnv):
         ok = False
         if arr is not None:
             if fused is None:
-                fused = self._fused_args
+                fused = self._fused_tables
             # noise-free: actions, physics, sensors, network, observations in one compiled call (the same
             # functions as below, in the same order); the network buffers swap only once it succeeded
             obs = np.empty(self._obs.shape, dtype=np.float32)
             res = self._net_prev
             ok, pen, n_out, fix, dist_sum, connected, closest, n_coll, n_nb, n_ints = self._step_fn(
-                arr, self._max_speed, self._wheels, *fused[id(res)], obs)
+                arr, obs, *fused[id(res)])
             if ok:
                 phys.finish_step(pen, n_out, fix, dist_sum)
                 self._net_prev, self._net = self._net, res
@@ -495,6 +506,17 @@ class SwarmRelayEnv(ParallelEnv):
         no_ibuf, no_dbuf = np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.float64)
         self._fused_args_arrays = (
             {k: v[:-2] + (no_ibuf, no_dbuf) for k, v in self._fused_args.items()} if fuse else None)
+        # ... and as argument tables (fused._table): the kernels' fixed arguments in four arrays
+        self._fused_tables = self._fused_tables_arrays = None
+        if fuse:
+            kinds = KINEMATIC_TABLE_KINDS if cfg.physics == "kinematic" else PYMUNK_TABLE_KINDS
+            head = (self._max_speed, self._wheels)
+            tables = {(k, full): ArgTable(head + v, kinds) for full, args in ((True, self._fused_args),
+                                                                                (False, self._fused_args_arrays))
+                      for k, v in args.items()}
+            self._arg_tables = tables  # each holds the arrays its addresses point to
+            self._fused_tables = {k: t.args for (k, full), t in tables.items() if full}
+            self._fused_tables_arrays = {k: t.args for (k, full), t in tables.items() if not full}
 
     def _sense_and_route(self, use_contacts: bool = True) -> None:
         """IR readings, network, a new observation array and the infos' arrays, in one compiled call.
