@@ -683,6 +683,26 @@ class SwarmRelayEnv(ParallelEnv):
             self._renderer = Renderer(self.config, human=self.render_mode == "human")
         return self._renderer.draw(self, show_ir=self.render_ir)
 
+    # ------------------------------------------------------------------ copies
+    _KERNEL_ARGS = ("_sense_args", "_fused_args", "_fused_args_arrays", "_fused_tables", "_fused_tables_arrays",
+                    "_arg_tables")
+
+    def __getstate__(self) -> dict[str, Any]:
+        """Copies and pickles leave out the kernels' argument tuples and tables (they are keyed by buffer ids and
+        hold raw addresses); :meth:`__setstate__` binds them to the copy's own buffers. (The pymunk physics
+        cannot be copied: pymunk's batch buffers are C data. ``physics='kinematic'`` envs can.)"""
+        state = self.__dict__.copy()
+        for name in self._KERNEL_ARGS:
+            state[name] = None
+        state["_renderer"] = None
+        return state
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        self.__dict__.update(state)
+        self._sense_args = {}
+        if self._physics is not None:
+            self._bind_kernel_args()
+
     def close(self) -> None:
         if self._renderer is not None:
             self._renderer.close()

@@ -156,3 +156,25 @@ def test_same_seed_same_episode_and_noise_path():
 def test_config_rejects_unknown_physics():
     with pytest.raises(ValueError, match="physics='box2d'.*'pymunk', 'kinematic'"):
         make_config(physics="box2d")
+
+
+def test_a_copied_kinematic_env_carries_on_identically_and_alone():
+    import copy
+    import pickle
+
+    env = swarm_relay_v0.parallel_env(n_robots=10, arena="2x5", **KIN)
+    env.reset(seed=3)
+    rng = np.random.default_rng(0)
+    acts = [rng.uniform(-1, 1, (10, 2)).astype(np.float32) for _ in range(200)]
+    for a in acts[:100]:
+        env.step_arrays(a)
+    twins = [copy.deepcopy(env), pickle.loads(pickle.dumps(env))]
+    before = env.poses
+    for a in acts[100:]:
+        for e in twins:
+            e.step_arrays(a)
+    assert np.array_equal(env.poses, before)  # the copies never write into the original's buffers
+    for a in acts[100:]:
+        env.step_arrays(a)
+    for e in twins:
+        assert np.array_equal(e.poses, env.poses) and e.metrics == env.metrics
