@@ -3,7 +3,8 @@
     python benchmarks/bench_odneat_episode.py                      # 2x5, 20 robots, 3 repeats
     python benchmarks/bench_odneat_episode.py --arena 4x4 --robots 10 --repeats 5 --steps 10000
     python benchmarks/bench_odneat_episode.py --compare dicts,python   # same-run ratios of the other variants
-    python benchmarks/bench_odneat_episode.py --set physics_substeps=2  # an env override for every episode
+    python benchmarks/bench_odneat_episode.py --set physics=kinematic  # an env override for every episode
+    python benchmarks/bench_odneat_episode.py --compare kinematic      # pymunk and kinematic physics, alternating
 
 The loop is :func:`baselines.evaluate.run_episode`'s (``act_arrays``, broadcast ``outgoing()``,
 ``env.step_arrays``; ``--dicts``: ``act`` and ``env.step`` with the per-agent dicts, the same episode; odNEAT in
@@ -16,7 +17,10 @@ numba caches.
 
 Each repeat prints wall time and CPU time (``time.process_time``: what this process itself used, so less
 sensitive to other processes on a shared machine). The summary takes the median over repeats; the controller
-share is a ratio within each run, so it survives a busy machine better than absolute times.
+share is a ratio within each run, so it survives a busy machine better than absolute times. The split needs five
+clock reads per step (about 1 us); every repeat therefore also runs the same episode once through
+:func:`baselines.evaluate.run_episode` itself, untimed inside, and ``plain`` is that episode's wall time: the
+number to compare with the target (<= 0.5 s for 20 robots).
 """
 
 from __future__ import annotations
@@ -27,8 +31,19 @@ import os
 import statistics
 import time
 
-#: ``--compare`` variants: (per-agent dict loop, odNEAT backend)
-VARIANTS = {"arrays": (False, "auto"), "dicts": (True, "auto"), "python": (False, "python")}
+#: ``--compare`` variants: (per-agent dict loop, odNEAT backend, env overrides on top of --set)
+VARIANTS = {"arrays": (False, "auto", {}), "dicts": (True, "auto", {}), "python": (False, "python", {}),
+            "kinematic": (False, "auto", {"physics": "kinematic"}), "pymunk": (False, "auto", {"physics": "pymunk"})}
+
+
+def plain_episode(arena: str, n_robots: int, steps: int, seed: int, backend: str, overrides: dict) -> float:
+    """Wall time of the same episode through run_episode (no per-step clocks)."""
+    from baselines.evaluate import run_episode
+    from baselines.odneat_controller import OdneatController
+    from swarm_relay_env import make_config
+
+    cfg = make_config(arena=arena, n_robots=n_robots, max_cycles=steps, terminate_on_connection=False, **overrides)
+    return run_episode(OdneatController(backend=backend), cfg, seed).wall_time_s
 
 
 def episode(arena: str, n_robots: int, steps: int, seed: int, dicts: bool = False, backend: str = "auto",
@@ -97,7 +112,8 @@ def main(argv: list[str] | None = None) -> int:
                    help="odNEAT implementation (OdneatController backend=; auto: compiled)")
     p.add_argument("--compare", default="",
                    help="comma-separated variants also run in every repeat, alternating with the main one, for "
-                        "same-run CPU-time ratios: dicts (the per-agent dict loop), python (backend='python')")
+                        "same-run CPU-time ratios: dicts (the per-agent dict loop), python (backend='python'), "
+                        "kinematic / pymunk (that physics)")
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                    help="a RelayConfig override for every episode, e.g. --set physics_substeps=2 (repeatable)")
     p.add_argument("--json", action="store_true", help="also print the summary as one JSON line")
@@ -112,24 +128,28 @@ def main(argv: list[str] | None = None) -> int:
     compare = [v for v in args.compare.split(",") if v]
     for v in compare:
         if v not in VARIANTS or v == "arrays":
-            p.error(f"--compare: unknown variant {v!r} (allowed: dicts, python)")
+            p.error(f"--compare: unknown variant {v!r} (allowed: {', '.join(k for k in VARIANTS if k != 'arrays')})")
     t0 = time.perf_counter()
     # warm-up: imports and numba caches, past the first replacements (maturation: 500 cycles) and receptions
-    for dicts, backend in [(args.dicts, args.backend)] + [VARIANTS[v] for v in compare]:
-        episode(args.arena, args.robots, min(args.steps, 1200), args.seed, dicts, backend, overrides)
+    for dicts, backend, extra in [(args.dicts, args.backend, {})] + [VARIANTS[v] for v in compare]:
+        episode(args.arena, args.robots, min(args.steps, 1200), args.seed, dicts, backend, {**overrides, **extra})
     print(f"warm-up (imports, numba cache load): {time.perf_counter() - t0:.2f} s")
     rows = []
     ratios: dict[str, list[float]] = {v: [] for v in compare}
     for r in range(args.repeats):
         row = episode(args.arena, args.robots, args.steps, args.seed + r, args.dicts, args.backend, overrides)
+        if not args.dicts:
+            row["plain_s"] = plain_episode(args.arena, args.robots, args.steps, args.seed + r, args.backend, overrides)
         rows.append(row)
         for v in compare:
-            dicts, backend = VARIANTS[v]
-            other = episode(args.arena, args.robots, args.steps, args.seed + r, dicts, backend, overrides)
+            dicts, backend, extra = VARIANTS[v]
+            other = episode(args.arena, args.robots, args.steps, args.seed + r, dicts, backend,
+                            {**overrides, **extra})
             ratios[v].append(other["cpu_s"] / row["cpu_s"])
             print(f"repeat {r}: variant {v}: cpu {other['cpu_s']:.3f} s, env {other['env_s']:.3f} s, controller "
                   f"{other['controller_s']:.3f} s: {ratios[v][-1]:.2f} x the main run")
-        print(f"repeat {r}: {row['steps']} steps, wall {row['wall_s']:.3f} s (cpu {row['cpu_s']:.3f} s), "
+        plain = f"plain {row['plain_s']:.3f} s, " if "plain_s" in row else ""
+        print(f"repeat {r}: {row['steps']} steps, {plain}wall {row['wall_s']:.3f} s (cpu {row['cpu_s']:.3f} s), "
               f"env {row['env_s']:.3f} s, controller {row['controller_s']:.3f} s "
               f"({100 * row['controller_share']:.1f} %), {row['steps'] / row['wall_s']:.0f} steps/s, "
               f"{row['controllers_generated']} controllers, {row['genomes_received']} genomes received")
@@ -145,8 +165,13 @@ def main(argv: list[str] | None = None) -> int:
         "env_us_per_step": round(med("env_s") / args.steps * 1e6, 1),
         "controller_us_per_step": round(med("controller_s") / args.steps * 1e6, 1),
         "steps_per_s": round(args.steps / med("wall_s")),
+        "plain_s": round(med("plain_s"), 3) if not args.dicts else None,
+        "plain_s_min": round(min(row["plain_s"] for row in rows), 3) if not args.dicts else None,
         "load_average_1min": round(os.getloadavg()[0], 2),
     }
+    if summary["plain_s"] is not None:
+        print(f"median of {args.repeats}: plain episode (run_episode) {summary['plain_s']} s "
+              f"(fastest {summary['plain_s_min']} s)")
     print(f"median of {args.repeats}: wall {summary['wall_s']} s (cpu {summary['cpu_s']} s), "
           f"{summary['steps_per_s']} steps/s; env {summary['env_us_per_step']} us/step, controller "
           f"{summary['controller_us_per_step']} us/step ({100 * summary['controller_share']:.1f} % of the loop); "
