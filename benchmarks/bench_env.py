@@ -6,10 +6,11 @@ Random actions (float32 arrays, a new draw every 100 steps, as a random walk), d
 terminate_on_connection=False. ``us/step`` is the best of ``--repeats`` timed runs of ``--steps`` env.step() calls
 after 200 warm-up steps (numba kernels are compiled once and cached on disk). ``step_arrays us/step``: the same
 episode through ``env.step_arrays`` (actions as one array; no obs, rewards or infos dicts), timed alternately with
-``env.step``.
+``env.step``. ``kinematic``: both again with ``physics='kinematic'`` (compiled kinematics instead of pymunk), in
+the same alternation.
 
 A noise-free step runs actions, physics, sensors, network and observation arrays as one compiled call
-(``swarm_relay_env.fused.step_kernel``). For the breakdown the same episode runs once more with that fusion off
+(``swarm_relay_env.fused.step_table``). For the breakdown the same episode runs once more with that fusion off
 (``SwarmRelayEnv._fuse_step = False``: the same functions, one compiled call per stage, bit-identical results)
 and a timer around each stage: ``actions`` (validating and converting the action dict), ``physics``
 (ArenaPhysics.step: motor forces, pymunk substeps, contacts), ``sense`` (IR sensors, radio network and routes,
@@ -73,10 +74,14 @@ def bench(n: int, steps: int, substeps: int, repeats: int = 3) -> dict[str, floa
     rng = np.random.default_rng(0)
     pool = [{a: rng.uniform(-1, 1, 2).astype(np.float32) for a in env.agents} for _ in range(64)]
     pool_arrays = [np.stack([d[a] for a in env.possible_agents]) for d in pool]
-    api_us = arrays_us = float("inf")
-    for _ in range(repeats):  # alternating, so that both see the same machine load
+    kin = swarm_relay_v0.parallel_env(n_robots=n, terminate_on_connection=False, physics="kinematic",
+                                      max_cycles=steps + 1000)
+    api_us = arrays_us = kin_api_us = kin_arrays_us = float("inf")
+    for _ in range(repeats):  # alternating, so that all see the same machine load
         api_us = min(api_us, _run(env, pool, steps))
         arrays_us = min(arrays_us, _run_arrays(env, pool_arrays, steps))
+        kin_api_us = min(kin_api_us, _run(kin, pool, steps))
+        kin_arrays_us = min(kin_arrays_us, _run_arrays(kin, pool_arrays, steps))
 
     # the same episode again, one compiled call per stage, with a timer around each stage
     env._fuse_step = False
@@ -109,7 +114,8 @@ def bench(n: int, steps: int, substeps: int, repeats: int = 3) -> dict[str, floa
         total_us = (clock() - t) / steps * 1e6
     finally:
         ArenaPhysics.step = physics_step  # type: ignore[method-assign]
-    out = {"api_us": api_us, "arrays_us": arrays_us, "staged_us": total_us}
+    out = {"api_us": api_us, "arrays_us": arrays_us, "staged_us": total_us, "kin_api_us": kin_api_us,
+           "kin_arrays_us": kin_arrays_us}
     out.update({f"{k}_us": v / steps * 1e6 for k, v in acc.items()})
     out["rest_us"] = total_us - sum(out[f"{k}_us"] for k in STAGES)
 
@@ -132,12 +138,13 @@ def main() -> None:
     ap.add_argument("--substeps", type=int, default=4)
     ap.add_argument("--repeats", type=int, default=3)
     args = ap.parse_args()
-    print("| robots | steps/s | us/step | step_arrays us/step | staged | actions | physics | sense (sensors, comms) "
-          "| observations | infos | rest |")
-    print("|---|---|---|---|---|---|---|---|---|---|---|")
+    print("| robots | steps/s | us/step | step_arrays us/step | kinematic: us/step | kinematic: step_arrays | staged "
+          "| actions | physics | sense (sensors, comms) | observations | infos | rest |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|---|")
     for n in args.robots:
         r = bench(n, args.steps, args.substeps, args.repeats)
-        print(f"| {n} | {1e6 / r['api_us']:,.0f} | {r['api_us']:.1f} | {r['arrays_us']:.1f} | {r['staged_us']:.1f} | "
+        print(f"| {n} | {1e6 / r['api_us']:,.0f} | {r['api_us']:.1f} | {r['arrays_us']:.1f} | "
+              f"{r['kin_api_us']:.1f} | {r['kin_arrays_us']:.1f} | {r['staged_us']:.1f} | "
               f"{r['actions_us']:.1f} | "
               f"{r['physics_us']:.1f} | "
               f"{r['sense_us']:.1f} ({r['sensors_us']:.1f}, {r['comms_us']:.1f}) | {r['observations_us']:.1f} | "

@@ -65,6 +65,8 @@ class ArgTable:
                                     f"{ndim} dimensions, got {type(v).__name__} "
                                     f"{getattr(v, 'dtype', '')} {getattr(v, 'shape', '')}")
                 arrays.append(v)
+        self._values = tuple(values)
+        self._kinds = tuple(kinds)
         #: the arrays themselves: the table keeps them alive
         self.arrays = arrays
         addr = np.array([a.ctypes.data for a in arrays], dtype=np.uint64)
@@ -72,6 +74,10 @@ class ArgTable:
         for k, a in enumerate(arrays):
             shapes[k, : a.ndim] = a.shape
         self.args = (addr, shapes, np.array(ints, dtype=np.int64), np.array(floats, dtype=np.float64))
+
+    def __reduce__(self) -> tuple[Any, tuple[Any, ...]]:
+        """Copies and pickles are rebuilt from the (copied) values, so their addresses are the copies' own."""
+        return ArgTable, (self._values, self._kinds)
 
 
 def _pointer_cast(dtype: Any) -> Any:

@@ -42,3 +42,15 @@ def test_table_refuses_values_of_another_kind(value, kind, message):
         ArgTable((value,), (kind,))
     with pytest.raises(ValueError, match="2 values for 1 kinds"):
         ArgTable((1.0, 2.0), ("f",))
+
+
+def test_copies_of_a_table_point_at_the_copied_arrays():
+    import copy
+    import pickle
+
+    a = np.zeros((2, 2))
+    holder = {"a": a, "table": ArgTable((a,), ("f8_2",))}
+    for twin in (copy.deepcopy(holder), pickle.loads(pickle.dumps(holder))):
+        addr, shp, _, _ = twin["table"].args
+        f8_2(addr, shp, 0)[0, 0] = 5.0
+        assert twin["a"][0, 0] == 5.0 and a[0, 0] == 0.0
