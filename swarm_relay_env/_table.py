@@ -22,7 +22,7 @@ from numba.core import types as nbt
 from numba.extending import intrinsic
 from numpy.typing import NDArray
 
-__all__ = ["ArgTable", "KINDS"]
+__all__ = ["KINDS", "ArgTable"]
 
 #: kind -> (dtype, ndim) for arrays; "f", "i", "b" are float, int and bool scalars
 KINDS: dict[str, tuple[Any, int]] = {

@@ -25,7 +25,7 @@ class Inboxes(Sequence[list[tuple[int, Any]]]):
     robot's list is built on first access and then kept, so ``inboxes[i] is inboxes[i]``.
     """
 
-    __slots__ = ("messages", "received", "_lists")
+    __slots__ = ("_lists", "messages", "received")
 
     def __init__(self, messages: list[tuple[int, Any]], received: NDArray[np.bool_]) -> None:
         if received.ndim != 2 or received.shape[0] != len(messages):

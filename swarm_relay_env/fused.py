@@ -17,14 +17,14 @@ from pathlib import Path
 
 import numba as nb
 
+from . import _table
 from . import comms as _comms
 from . import observations as _observations
 from . import physics as _physics
 from . import sensors as _sensors
-from . import _table
+from ._table import b_1, b_2, f8_1, f8_2, f8_3, i8_1, i8_2, i8_3, u8_1
 from .comms import HOME, SINK, _network_kernel, fill_neighbours
 from .observations import fill_comm_features
-from ._table import b_1, b_2, f8_1, f8_2, f8_3, i8_1, i8_2, i8_3, u8_1
 from .physics import _kinematic_kernel, _step_kernel
 from .sensors import _ir_kernel
 

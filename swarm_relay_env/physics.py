@@ -33,7 +33,7 @@ from numpy.typing import NDArray
 
 from .config import RelayConfig
 
-__all__ = ["ArenaPhysics", "KinematicPhysics", "make_physics", "resolve_overlaps", "contact_flags"]
+__all__ = ["ArenaPhysics", "KinematicPhysics", "contact_flags", "make_physics", "resolve_overlaps"]
 
 class _BatchCalls:
     """The three pymunk calls of the hot loop, with their cffi arguments built once.

@@ -13,10 +13,10 @@ from gymnasium import spaces
 from numpy.typing import NDArray
 from pettingzoo import ParallelEnv
 
+from ._table import ArgTable
+from .channel import Inboxes
 from .comms import HOME, ROUTING_CODES, SINK, NetworkState, connectivity_progress
 from .config import RelayConfig, make_config
-from .channel import Inboxes
-from ._table import ArgTable
 from .fused import (
     KINEMATIC_TABLE_KINDS,
     PYMUNK_TABLE_KINDS,
@@ -28,7 +28,6 @@ from .fused import (
 )
 from .observations import ObsLayout, layout_for
 from .physics import ArenaPhysics, KinematicPhysics, make_physics, resolve_overlaps
-from .rewards import reward_pair
 from .sensors import SensorGeometry, ir_readings
 
 __all__ = ["FLAG_NAMES", "HOME", "SINK", "ArrayStep", "SwarmRelayEnv"]

@@ -126,7 +126,7 @@ def test_conformance_and_array_path():
     rng = np.random.default_rng(1)
     for _ in range(300):
         acts = rng.uniform(-1, 1, (20, 2)).astype(np.float32)
-        obs, rew, _, _, infos = a.step(dict(zip(a.agents, acts)))
+        obs, rew, _, _, _ = a.step(dict(zip(a.agents, acts)))
         st = b.step_arrays(acts)
         assert np.array_equal(np.array([obs[k] for k in a.possible_agents]), st.observations)
         assert np.array_equal(np.array([rew[k] for k in a.possible_agents]), st.rewards)
