@@ -377,8 +377,8 @@ def resolve_overlaps(pos, radius, half_w, half_h, max_iter=1000):  # pragma: no 
     return max_iter
 
 
-class ArenaPhysics:
-    """A fresh pymunk ``Space`` with walls and N Thymio bodies; poses live in ``self.poses`` (N, 3)."""
+class _ArenaState:
+    """What both physics keep for the env: poses, contact flags, distance travelled, penetration and clamp counters."""
 
     def __init__(self, cfg: RelayConfig, poses: NDArray[np.float64]) -> None:
         self.cfg = cfg
@@ -387,6 +387,25 @@ class ArenaPhysics:
         self.radius = cfg.robot_radius_m
         self.half_w = cfg.arena_width_m / 2.0
         self.half_h = cfg.arena_height_m / 2.0
+        self.poses = np.array(poses, dtype=np.float64, copy=True)
+        self.clamped_total = 0
+        self.max_wall_penetration = 0.0
+        self.contacts = np.zeros((2, n), dtype=np.bool_)  # [wall, robot] contact during the last step
+        self.wall_contact = self.contacts[0]
+        self.robot_contact = self.contacts[1]
+        #: distance travelled by each robot since this physics was created [m]
+        self.distance = np.zeros(n, dtype=np.float64)
+        #: ``float(distance.sum())`` after the last step
+        self.distance_sum = 0.0
+        self._start = np.zeros((n, 3), dtype=np.float64)
+
+
+class ArenaPhysics(_ArenaState):
+    """A fresh pymunk ``Space`` with walls and N Thymio bodies; poses live in ``self.poses`` (N, 3)."""
+
+    def __init__(self, cfg: RelayConfig, poses: NDArray[np.float64]) -> None:
+        super().__init__(cfg, poses)
+        n = self.n
         self.h = cfg.dt_s / cfg.physics_substeps
         space = pymunk.Space()
         space.collision_slop = 1e-5
@@ -428,9 +447,6 @@ class ArenaPhysics:
         self.moment = moment
         pos_layout = pb.get_body_layout(_SET_POS)
         self._pos_layout = pos_layout
-        self.poses = np.array(poses, dtype=np.float64, copy=True)
-        self.clamped_total = 0
-        self.max_wall_penetration = 0.0
         self.n_records = self._check_order()
         # Both batch buffers are bound once to numpy arrays of ours, so no copy or view is made per substep.
         # The read array has one spare record so that pymunk never needs to grow (reallocate) it.
@@ -444,14 +460,6 @@ class ArenaPhysics:
         self._calls = _BatchCalls(space, self._buf, self._set_buf)
         self._iparams = np.array([n, self._ang_off, self._pos_off, self._vel_off, self._angvel_off,
                                   self._force_off, self._torque_off], dtype=np.int64)
-        self.contacts = np.zeros((2, n), dtype=np.bool_)  # [wall, robot] contact during the last step
-        self.wall_contact = self.contacts[0]
-        self.robot_contact = self.contacts[1]
-        #: distance travelled by each robot since this physics was created [m]
-        self.distance = np.zeros(n, dtype=np.float64)
-        #: ``float(distance.sum())`` after the last step
-        self.distance_sum = 0.0
-        self._start = np.zeros((n, 3), dtype=np.float64)
         self._substeps = cfg.physics_substeps
         calls = self._calls
         self._n_set = int(self._set_buf._float_arr.num) if calls.addresses is not None else 0
@@ -595,7 +603,7 @@ def _kinematic_kernel(wheels, dt, axle, radius, half_w, half_h, reference, max_p
     return pen, 0, False, numpy_block_sum(distance, n) if n <= _SUM_BLOCK else 0.0
 
 
-class KinematicPhysics:
+class KinematicPhysics(_ArenaState):
     """``physics='kinematic'``: the arena without pymunk, one compiled call per control step (``_kinematic_kernel``).
 
     The reference's kind of model (SPEC.md 1): robots have no mass or momentum, a robot moves exactly as its
@@ -607,23 +615,7 @@ class KinematicPhysics:
     """
 
     def __init__(self, cfg: RelayConfig, poses: NDArray[np.float64]) -> None:
-        self.cfg = cfg
-        n = cfg.n_robots
-        self.n = n
-        self.radius = cfg.robot_radius_m
-        self.half_w = cfg.arena_width_m / 2.0
-        self.half_h = cfg.arena_height_m / 2.0
-        self.poses = np.array(poses, dtype=np.float64, copy=True)
-        self.clamped_total = 0
-        self.max_wall_penetration = 0.0
-        self.contacts = np.zeros((2, n), dtype=np.bool_)  # [wall, robot] contact during the last step
-        self.wall_contact = self.contacts[0]
-        self.robot_contact = self.contacts[1]
-        #: distance travelled by each robot since this physics was created [m]
-        self.distance = np.zeros(n, dtype=np.float64)
-        #: ``float(distance.sum())`` after the last step
-        self.distance_sum = 0.0
-        self._start = np.zeros((n, 3), dtype=np.float64)
+        super().__init__(cfg, poses)
         #: the arguments of ``_kinematic_kernel`` after the wheel speeds
         self.kernel_args = (float(cfg.dt_s), float(cfg.wheel_axle_m), self.radius, self.half_w, self.half_h,
                             cfg.wall_contact == "reference", KINEMATIC_PASSES, self.poses, self._start,
