@@ -134,6 +134,7 @@ class SwarmRelayEnv(ParallelEnv):
         self._fused_args_arrays: dict[int, tuple] | None = None
         self._fused_tables: dict[int, tuple] | None = None
         self._fused_tables_arrays: dict[int, tuple] | None = None
+        self._arg_tables: dict[tuple[int, bool], ArgTable] | None = None
         self._n_collided = 0
         self._n_nb = 0
         self._n_ints = 0
@@ -506,7 +507,7 @@ class SwarmRelayEnv(ParallelEnv):
         self._fused_args_arrays = (
             {k: v[:-2] + (no_ibuf, no_dbuf) for k, v in self._fused_args.items()} if fuse else None)
         # ... and as argument tables (fused._table): the kernels' fixed arguments in four arrays
-        self._fused_tables = self._fused_tables_arrays = None
+        self._fused_tables = self._fused_tables_arrays = self._arg_tables = None
         if fuse:
             kinds = KINEMATIC_TABLE_KINDS if cfg.physics == "kinematic" else PYMUNK_TABLE_KINDS
             head = (self._max_speed, self._wheels)
@@ -584,7 +585,8 @@ class SwarmRelayEnv(ParallelEnv):
                ) -> dict[AgentID, dict]:
         """Per-agent infos from the arrays the last :meth:`_sense_and_route` filled (see ``fused``).
 
-        ``inboxes``: robot i's inbox list at index i (:meth:`_deliver`); None when no message was sent (every inbox a new empty list).
+        ``inboxes``: robot i's inbox list at index i (:meth:`_deliver`); None when no message was sent (every inbox a
+        new empty list).
         ``all_live``: ``self.agents == self.possible_agents`` when the caller knows it.
         """
         n = self.config.n_robots
