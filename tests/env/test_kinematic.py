@@ -112,7 +112,7 @@ def test_robots_stay_inside_and_apart(arena, wall_contact):
         worst_pair = min(worst_pair, float(d.min()))
     assert worst_wall <= 0.0, worst_wall  # never beyond the boundary, not even by rounding
     # a crowd driven into a wall can need more than KINEMATIC_PASSES passes to separate: robots then overlap by
-    # about a millimetre (measured: 1.1 mm in 4x4, 20 robots), a tenth of what pymunk allows (test_physics)
+    # about a millimetre (measured: 1.1 mm in 4x4, 20 robots; pymunk: 10 mm in the same test, bound 2 cm)
     assert worst_pair > 2 * r - 2e-3, (worst_pair, KINEMATIC_PASSES)
 
 
