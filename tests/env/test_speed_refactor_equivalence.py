@@ -27,6 +27,10 @@ CONFIGS = [
     {"arena": "2x5", "n_robots": 10, "wall_contact": "reference"},
     {"routing": "exact", "observation_mode": "ir"},
     {"routing": "sequential", "ir_detects_robots": True, "n_robots": 12},
+    # the compiled kinematics: the fused table kernel against its staged stages
+    {"physics": "kinematic", "n_robots": 20},
+    {"physics": "kinematic", "arena": "2x5", "n_robots": 7, "wall_contact": "reference", "routing": "exact"},
+    {"physics": "kinematic", "n_robots": 1, "observation_mode": "ir"},
 ]
 
 
@@ -68,8 +72,10 @@ def test_fused_step_equals_staged_step(kwargs):
     assert runs[0] == runs[1]
 
 
-def test_invalid_action_raises_and_changes_nothing():
-    envs = [swarm_relay_v0.parallel_env(n_robots=6, terminate_on_connection=False) for _ in range(2)]
+@pytest.mark.parametrize("physics", ["pymunk", "kinematic"])
+def test_invalid_action_raises_and_changes_nothing(physics):
+    envs = [swarm_relay_v0.parallel_env(n_robots=6, terminate_on_connection=False, physics=physics)
+            for _ in range(2)]
     for env in envs:
         env.reset(seed=2)
     rng = np.random.default_rng(0)
@@ -80,6 +86,8 @@ def test_invalid_action_raises_and_changes_nothing():
             bad["thymio_4"] = np.array([np.nan, 0.0], np.float32)
             with pytest.raises(ValueError, match=r"finite: NaN or inf for \['thymio_4'\]"):
                 envs[0].step(bad)
+            with pytest.raises(ValueError, match=r"finite: NaN or inf for \['thymio_4'\]"):
+                envs[0].step_arrays(np.stack([bad[a] for a in envs[0].agents]))
         a, b = envs[0].step(acts), envs[1].step(acts)
         assert _record(a, envs[0]) == _record(b, envs[1])
 
