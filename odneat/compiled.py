@@ -613,7 +613,7 @@ class CompiledSwarm(SwarmState):
         flagged = _quiet_step(energy_or_deltas, is_delta, *a[:12], inputs, out, *a[12:])
         if flagged < 0:
             self.update_energies(energy_or_deltas, is_delta=is_delta)  # raises the NaN error
-        self._flagged = flagged
+        self.quiet_flagged(flagged)
         return flagged
 
     def quiet_args(self) -> tuple:

@@ -6,9 +6,9 @@ the public, tested building blocks (:func:`~swarm_relay_env.sensors.ir_readings`
 :func:`~swarm_relay_env.comms.compute_network`, :func:`~swarm_relay_env.observations.fill_comm_features`,
 :func:`~swarm_relay_env.comms.neighbour_lists`, ``ArenaPhysics.step``) in the same order on the same values, so
 the results are bit-identical to calling those one by one; they only write everything a step needs into
-preallocated buffers in one go. ``step_kernel`` is a whole noise-free step (actions, physics, sensing); with
-motor or IR noise the env calls ``ArenaPhysics.step`` and ``sense_route_observe`` separately, drawing the noise
-in between as before.
+preallocated buffers in one go. ``step_table`` (pymunk) and ``kinematic_step_table`` are a whole noise-free step
+(actions, physics, sensing), their fixed arguments in one ``_table.ArgTable``; with motor or IR noise the env
+calls the physics' ``step`` and ``sense_route_observe`` separately, drawing the noise in between as before.
 """
 from __future__ import annotations
 
@@ -29,8 +29,8 @@ from .physics import _kinematic_kernel, _step_kernel
 from .sensors import _ir_kernel
 
 __all__ = [
-    "KINEMATIC_TABLE_KINDS", "PYMUNK_TABLE_KINDS", "int_buffer_size", "kinematic_step_kernel", "kinematic_step_table",
-    "prepare_actions", "sense_route_observe", "step_kernel", "step_table",
+    "KINEMATIC_TABLE_KINDS", "PYMUNK_TABLE_KINDS", "int_buffer_size", "kinematic_step_table", "prepare_actions",
+    "sense_route_observe", "step_table",
 ]
 
 
@@ -141,65 +141,14 @@ def sense_route_observe(
     return connected, closest, n_coll, n_nb, rbase + 2 * n + 1
 
 
-@nb.njit(cache=True)
-def step_kernel(
-    arr, max_speed, wheels,
-    addr, n_set, h, substeps, rec, fparams, iparams, set_rec, phys_poses, start, reference, phys_radius,
-    phys_half_w, phys_half_h, lims, phys_contacts, distance,
-    poses, mount_cs, ray_cs, radius, ir_range, top_k, half_w, half_h, detect_robots, do_ir, ir, rays,
-    station, comm_range, opt_range, mode, prev_route, prev_len, route, length, adj, dist, in_range, on_longest,
-    in_optimal, home_comp, contacts, use_contacts, flags, ibuf, dbuf, obs,
-):  # pragma: no cover
-    """A whole step without noise in one call: :func:`prepare_actions`, ``physics._step_kernel`` (arguments as
-    ``ArenaPhysics.kernel_args``), :func:`sense_route_observe`.
-
-    Returns ``(ok, penetration, n_clamped, poses_changed, distance_sum, connected, closest_to_sink_m, n_collided,
-    n_nb, n_ints)``; ``ok`` False (nothing else done, nothing changed) when an action is NaN or inf.
-    """
-    if not prepare_actions(arr, max_speed, wheels):
-        return False, 0.0, 0, False, 0.0, False, 0.0, 0, 0, 0
-    pen, n_out, fix, dist_sum = _step_kernel(wheels, addr, n_set, h, substeps, rec, fparams, iparams, set_rec, phys_poses,
-                                   start, reference, phys_radius, phys_half_w, phys_half_h, lims, phys_contacts,
-                                   distance)
-    connected, closest, n_coll, n_nb, n_ints = sense_route_observe(
-        poses, mount_cs, ray_cs, radius, ir_range, top_k, half_w, half_h, detect_robots, do_ir, ir, rays,
-        station, comm_range, opt_range, mode, prev_route, prev_len, route, length, adj, dist, in_range, on_longest,
-        in_optimal, home_comp, contacts, use_contacts, flags, ibuf, dbuf, obs,
-    )
-    return True, pen, n_out, fix, dist_sum, connected, closest, n_coll, n_nb, n_ints
-
-
-@nb.njit(cache=True)
-def kinematic_step_kernel(
-    arr, max_speed, wheels,
-    dt, axle, phys_radius, phys_half_w, phys_half_h, reference, max_passes, phys_poses, start, phys_contacts,
-    distance,
-    poses, mount_cs, ray_cs, radius, ir_range, top_k, half_w, half_h, detect_robots, do_ir, ir, rays,
-    station, comm_range, opt_range, mode, prev_route, prev_len, route, length, adj, dist, in_range, on_longest,
-    in_optimal, home_comp, contacts, use_contacts, flags, ibuf, dbuf, obs,
-):  # pragma: no cover
-    """:func:`step_kernel` for ``physics='kinematic'``: ``physics._kinematic_kernel`` (arguments as
-    ``KinematicPhysics.kernel_args``) in place of the pymunk step; the same returns."""
-    if not prepare_actions(arr, max_speed, wheels):
-        return False, 0.0, 0, False, 0.0, False, 0.0, 0, 0, 0
-    pen, n_out, fix, dist_sum = _kinematic_kernel(wheels, dt, axle, phys_radius, phys_half_w, phys_half_h,
-                                                  reference, max_passes, phys_poses, start, phys_contacts, distance)
-    connected, closest, n_coll, n_nb, n_ints = sense_route_observe(
-        poses, mount_cs, ray_cs, radius, ir_range, top_k, half_w, half_h, detect_robots, do_ir, ir, rays,
-        station, comm_range, opt_range, mode, prev_route, prev_len, route, length, adj, dist, in_range, on_longest,
-        in_optimal, home_comp, contacts, use_contacts, flags, ibuf, dbuf, obs,
-    )
-    return True, pen, n_out, fix, dist_sum, connected, closest, n_coll, n_nb, n_ints
-
-
 #: what ``sense_route_observe`` takes before ``obs`` (``_table.KINDS``; f/i/b: float/int/bool scalars)
 SENSE_KINDS = ("f8_2", "f8_2", "f8_3", "f", "f", "i", "f", "f", "b", "b", "f8_2", "f8_3", "f8_2", "f", "f", "i",
                "i8_3", "i8_2", "i8_3", "i8_2", "b_2", "f8_2", "b_2", "b_2", "b_1", "b_1", "b_2", "b", "b_2", "i8_1",
                "f8_1")
-#: what ``kinematic_step_kernel`` takes between ``arr`` and ``obs``: max_speed, wheels, the kinematic physics'
-#: kernel_args, then SENSE_KINDS
+#: what ``kinematic_step_table``'s table holds: max_speed, wheels, ``KinematicPhysics.kernel_args``, then
+#: SENSE_KINDS
 KINEMATIC_TABLE_KINDS = ("f", "f8_2", "f", "f", "f", "f", "f", "b", "i", "f8_2", "f8_2", "b_2", "f8_1") + SENSE_KINDS
-#: likewise for ``step_kernel`` (pymunk: ArenaPhysics.kernel_args)
+#: likewise for ``step_table`` (pymunk: ``ArenaPhysics.kernel_args``)
 PYMUNK_TABLE_KINDS = ("f", "f8_2", "u8_1", "i", "f", "i", "f8_2", "f8_1", "i8_1", "f8_2", "f8_2", "f8_2", "b", "f",
                       "f", "f", "f8_1", "b_2", "f8_1") + SENSE_KINDS
 
@@ -221,8 +170,13 @@ def _sense_from_table(addr, shp, iv, fv, a, i, f, obs):  # pragma: no cover
 
 @nb.njit(cache=True)
 def kinematic_step_table(arr, obs, addr, shp, iv, fv):  # pragma: no cover
-    """:func:`kinematic_step_kernel` with its arguments between ``arr`` and ``obs`` in an ``_table.ArgTable``
-    (``KINEMATIC_TABLE_KINDS``): the same computation, four arguments instead of forty-five."""
+    """A whole step without noise, ``physics='kinematic'``: :func:`prepare_actions`, ``physics._kinematic_kernel``,
+    :func:`sense_route_observe`, with every argument but the actions ``arr`` and the new observation array ``obs``
+    in an ``_table.ArgTable`` (``KINEMATIC_TABLE_KINDS``: four arguments instead of forty-five).
+
+    Returns ``(ok, penetration, n_clamped, poses_changed, distance_sum, connected, closest_to_sink_m, n_collided,
+    n_nb, n_ints)``; ``ok`` False (nothing else done, nothing changed) when an action is NaN or inf.
+    """
     wheels = f8_2(addr, shp, 0)
     if not prepare_actions(arr, fv[0], wheels):
         return False, 0.0, 0, False, 0.0, False, 0.0, 0, 0, 0
@@ -235,8 +189,8 @@ def kinematic_step_table(arr, obs, addr, shp, iv, fv):  # pragma: no cover
 
 @nb.njit(cache=True)
 def step_table(arr, obs, addr, shp, iv, fv):  # pragma: no cover
-    """:func:`step_kernel` (pymunk) with its arguments between ``arr`` and ``obs`` in an ``_table.ArgTable``
-    (``PYMUNK_TABLE_KINDS``)."""
+    """:func:`kinematic_step_table` for pymunk: ``physics._step_kernel`` (pymunk's C step called from compiled
+    code) in place of the kinematics, the table as ``PYMUNK_TABLE_KINDS``; the same returns."""
     wheels = f8_2(addr, shp, 0)
     if not prepare_actions(arr, fv[0], wheels):
         return False, 0.0, 0, False, 0.0, False, 0.0, 0, 0, 0
@@ -269,6 +223,6 @@ def _cache_also_depends_on(dispatchers, modules) -> None:
 
 
 _cache_also_depends_on(
-    (sense_route_observe, step_kernel, kinematic_step_kernel, _sense_from_table, kinematic_step_table, step_table),
+    (sense_route_observe, _sense_from_table, kinematic_step_table, step_table),
     (_comms, _observations, _physics, _sensors, _table),
 )

@@ -399,6 +399,14 @@ class _ArenaState:
         self.distance_sum = 0.0
         self._start = np.zeros((n, 3), dtype=np.float64)
 
+    def finish_step(self, pen: float, n_out: int, fix: bool, distance_sum: float) -> None:
+        """Book-keeping after a step kernel: penetration and clamp counters and the summed distance (``fix``: the
+        kernel changed poses after the physics step; see ArenaPhysics)."""
+        self.distance_sum = distance_sum if self.n <= _SUM_BLOCK else float(self.distance.sum())
+        self.max_wall_penetration = max(self.max_wall_penetration, pen)
+        if n_out:
+            self.clamped_total += n_out
+
 
 class ArenaPhysics(_ArenaState):
     """A fresh pymunk ``Space`` with walls and N Thymio bodies; poses live in ``self.poses`` (N, 3)."""
@@ -534,12 +542,9 @@ class ArenaPhysics(_ArenaState):
                                          self.distance))
 
     def finish_step(self, pen: float, n_out: int, fix: bool, distance_sum: float) -> None:
-        """Book-keeping after ``_step_kernel`` / ``_post_step``: penetration and clamp counters, the summed
-        distance, and the corrected poses pushed back into pymunk when the kernel changed them."""
-        self.distance_sum = distance_sum if self.n <= _SUM_BLOCK else float(self.distance.sum())
-        self.max_wall_penetration = max(self.max_wall_penetration, pen)
-        if n_out:
-            self.clamped_total += n_out
+        """The counters (``_ArenaState.finish_step``), and the corrected poses pushed back into pymunk when
+        ``_step_kernel`` / ``_post_step`` changed them."""
+        super().finish_step(pen, n_out, fix, distance_sum)
         if fix:
             self._write_poses(self.poses)
 
@@ -625,11 +630,6 @@ class KinematicPhysics(_ArenaState):
         """Advance one control step with wheel speeds (N, 2) in m/s (left, right), already limited."""
         wheels = np.ascontiguousarray(wheel_mps, dtype=np.float64)
         self.finish_step(*_kinematic_kernel(wheels, *self.kernel_args))
-
-    def finish_step(self, pen: float, n_out: int, fix: bool, distance_sum: float) -> None:
-        """Book-keeping after ``_kinematic_kernel``: the penetration counter and the summed distance."""
-        self.distance_sum = distance_sum if self.n <= _SUM_BLOCK else float(self.distance.sum())
-        self.max_wall_penetration = max(self.max_wall_penetration, pen)
 
 
 def make_physics(cfg: RelayConfig, poses: NDArray[np.float64]) -> ArenaPhysics | KinematicPhysics:

@@ -32,6 +32,9 @@ from .sensors import SensorGeometry, ir_readings
 
 __all__ = ["FLAG_NAMES", "HOME", "SINK", "ArrayStep", "SwarmRelayEnv"]
 
+#: ``RelayConfig.physics`` -> its fused step kernel and the kinds of that kernel's argument table
+_FUSED_STEPS = {"pymunk": (step_table, PYMUNK_TABLE_KINDS), "kinematic": (kinematic_step_table, KINEMATIC_TABLE_KINDS)}
+
 AgentID = str
 _F32 = np.dtype(np.float32)
 _F64 = np.dtype(np.float64)
@@ -72,7 +75,7 @@ class SwarmRelayEnv(ParallelEnv):
         "render_fps": 10,
         "is_parallelizable": True,
     }
-    #: run a noise-free step as one compiled call (``fused.step_kernel``); False: one call per stage (the same
+    #: run a noise-free step as one compiled call (``fused.step_table``); False: one call per stage (the same
     #: results; benchmarks/bench_env.py uses it for its per-stage breakdown)
     _fuse_step = True
 
@@ -108,7 +111,7 @@ class SwarmRelayEnv(ParallelEnv):
         self._seed_seq: np.random.SeedSequence | None = None
         self._physics: ArenaPhysics | KinematicPhysics | None = None
         #: the fused step of this config's physics (``fused.step_table`` or ``fused.kinematic_step_table``)
-        self._step_fn = kinematic_step_table if self.config.physics == "kinematic" else step_table
+        self._step_fn = _FUSED_STEPS[self.config.physics][0]
         self._renderer: Any = None
         self._ir = np.zeros((n, 7), dtype=np.float64)
         self._rays = np.zeros((n, 7, cfg.ir_rays_per_sensor), dtype=np.float64)
@@ -131,10 +134,9 @@ class SwarmRelayEnv(ParallelEnv):
                                cfg.reward_shaping_gamma, cfg.reward_success, cfg.reward_time, cfg.reward_collision)
         self._sense_args: dict[int, tuple] = {}
         self._fused_args: dict[int, tuple] | None = None
-        self._fused_args_arrays: dict[int, tuple] | None = None
         self._fused_tables: dict[int, tuple] | None = None
         self._fused_tables_arrays: dict[int, tuple] | None = None
-        self._arg_tables: dict[tuple[int, bool], ArgTable] | None = None
+        self._arg_tables: list[ArgTable] | None = None
         self._n_collided = 0
         self._n_nb = 0
         self._n_ints = 0
@@ -482,7 +484,7 @@ class SwarmRelayEnv(ParallelEnv):
 
         ``_sense_args``: those of ``sense_route_observe`` but the observation array, one per order of the two
         network buffers (``_net`` and ``_net_prev`` swap every step), keyed by ``id`` of the buffer it writes.
-        ``_fused_args``: likewise for ``step_kernel`` after the actions (physics then sense arguments); None when
+        ``_fused_args``: likewise for the fused step after the actions (physics then sense arguments); None when
         the step must run stage by stage (motor or IR noise draws in between, ``_fuse_step`` False, or pymunk
         internals that ``physics._step_kernel`` does not know).
         """
@@ -502,21 +504,20 @@ class SwarmRelayEnv(ParallelEnv):
         fuse = (self._fuse_step and phys.kernel_args is not None and cfg.motor_noise_sd == 0.0
                 and cfg.ir_noise_sd == 0.0)
         self._fused_args = ({k: phys.kernel_args + v for k, v in self._sense_args.items()} if fuse else None)
-        # step_arrays builds no infos: the same arguments with empty info buffers (nothing written to them)
-        no_ibuf, no_dbuf = np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.float64)
-        self._fused_args_arrays = (
-            {k: v[:-2] + (no_ibuf, no_dbuf) for k, v in self._fused_args.items()} if fuse else None)
-        # ... and as argument tables (fused._table): the kernels' fixed arguments in four arrays
+        # the fused kernel takes them as argument tables (fused._table), one per buffer order; step_arrays builds
+        # no infos, so its tables have empty info buffers (nothing is written to them)
         self._fused_tables = self._fused_tables_arrays = self._arg_tables = None
         if fuse:
-            kinds = KINEMATIC_TABLE_KINDS if cfg.physics == "kinematic" else PYMUNK_TABLE_KINDS
+            kinds = _FUSED_STEPS[cfg.physics][1]
             head = (self._max_speed, self._wheels)
-            tables = {(k, full): ArgTable(head + v, kinds) for full, args in ((True, self._fused_args),
-                                                                                (False, self._fused_args_arrays))
-                      for k, v in args.items()}
-            self._arg_tables = tables  # each holds the arrays its addresses point to
-            self._fused_tables = {k: t.args for (k, full), t in tables.items() if full}
-            self._fused_tables_arrays = {k: t.args for (k, full), t in tables.items() if not full}
+            no_infos = (np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.float64))
+            self._arg_tables = []  # each table holds the arrays its addresses point to
+            self._fused_tables, self._fused_tables_arrays = {}, {}
+            for k, v in self._fused_args.items():
+                for out, args in ((self._fused_tables, v), (self._fused_tables_arrays, v[:-2] + no_infos)):
+                    table = ArgTable(head + args, kinds)
+                    self._arg_tables.append(table)
+                    out[k] = table.args
 
     def _sense_and_route(self, use_contacts: bool = True) -> None:
         """IR readings, network, a new observation array and the infos' arrays, in one compiled call.
@@ -685,8 +686,7 @@ class SwarmRelayEnv(ParallelEnv):
         return self._renderer.draw(self, show_ir=self.render_ir)
 
     # ------------------------------------------------------------------ copies
-    _KERNEL_ARGS = ("_sense_args", "_fused_args", "_fused_args_arrays", "_fused_tables", "_fused_tables_arrays",
-                    "_arg_tables")
+    _KERNEL_ARGS = ("_sense_args", "_fused_args", "_fused_tables", "_fused_tables_arrays", "_arg_tables")
 
     def __getstate__(self) -> dict[str, Any]:
         """Copies and pickles leave out the kernels' argument tuples and tables (they are keyed by buffer ids and
