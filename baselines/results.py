@@ -109,10 +109,18 @@ def config_hash(payload: Mapping[str, Any]) -> str:
     return hashlib.sha256(text.encode()).hexdigest()[:8]
 
 
+#: RelayConfig fields added after results files existed, with the value that behaves as before their time: they
+#: are left out of the version hash at that value, so the records of earlier runs keep their keys (and resume).
+_FIELDS_ADDED_LATER: dict[str, Any] = {"actuation_delay_steps": 0}
+
+
 def _env_payload(env_config: Any, fidelity: str) -> dict[str, Any]:
     cfg = dataclasses.asdict(env_config) if dataclasses.is_dataclass(env_config) else dict(env_config)
     for k in ("arena_width_m", "arena_height_m", "n_robots"):
         cfg.pop(k, None)
+    for k, old in _FIELDS_ADDED_LATER.items():
+        if k in cfg and cfg[k] == old:
+            del cfg[k]
     return {"env": cfg, "fidelity": fidelity}
 
 

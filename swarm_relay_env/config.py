@@ -73,6 +73,11 @@ class RelayConfig:
     motor_noise_sd: float = 0.0
     """Multiplicative Gaussian noise on each wheel speed (ours: one knob for all controllers; reference: 0.05 on
     neural controllers only)."""
+    actuation_delay_steps: int = 0
+    """Control steps between a command and the wheels (0: a step's action moves the robot in that step). With k,
+    the action of step t drives the wheels in step t + k and the wheels stand still for the first k steps. The
+    reference's Thymio acts one step late for network-driven robots (odNEAT); a real Thymio's motor command also
+    lands about one control cycle late. The delayed commands are part of the env's state (copies, pickles)."""
     placement_offset_m: float = 0.6
     """Initial placement square starts this far from the Home corner on both axes."""
     placement_span_m: float = 0.6364
@@ -135,6 +140,7 @@ class RelayConfig:
         _check_number(self, "wheel_axle_m", lo=0.001, hi=2.0)
         _check_number(self, "max_wheel_speed_mps", lo=1e-4, hi=10.0)
         _check_number(self, "motor_noise_sd", lo=0.0, hi=1.0, lo_inclusive=True)
+        _check_int(self, "actuation_delay_steps", lo=0, hi=1000)
         _check_number(self, "placement_offset_m", lo=0.0, hi=100.0, lo_inclusive=True)
         _check_number(self, "placement_span_m", lo=0.0, hi=100.0, lo_inclusive=True)
         _check_number(self, "ir_range_m", lo=1e-3, hi=10.0)

@@ -140,6 +140,8 @@ class SwarmRelayEnv(ParallelEnv):
         self._n_collided = 0
         self._n_nb = 0
         self._n_ints = 0
+        self._delayed: NDArray[np.float64] | None = None
+        self._delay_pos = 0
 
     # ------------------------------------------------------------------ spaces
     def observation_space(self, agent: AgentID) -> spaces.Box:
@@ -221,6 +223,10 @@ class SwarmRelayEnv(ParallelEnv):
             "step": 0, "connected": False, "first_connection_step": None, "distance_m": 0.0, "collisions": 0,
         }
         self._distance = self._physics.distance  # per robot, zero at reset (the physics is new)
+        # actuation_delay_steps: the commands not yet applied, a ring buffer (oldest at _delay_pos)
+        k = cfg.actuation_delay_steps
+        self._delayed = np.zeros((k, n, 2), dtype=np.float64) if k > 0 else None
+        self._delay_pos = 0
         self._bind_kernel_args()
         self._sense_and_route(use_contacts=False)
         self._phi = connectivity_progress(self._net.closest_to_sink_m, cfg.home_sink_distance_m, cfg.comm_range_m)
@@ -360,6 +366,8 @@ class SwarmRelayEnv(ParallelEnv):
         cfg = self.config
         m = self._metrics
         was_connected = m["first_connection_step"] is not None
+        if self._delayed is not None:
+            arr, actions = self._delay_actions(arr, actions)
         ok = False
         if arr is not None:
             if fused is None:
@@ -413,6 +421,25 @@ class SwarmRelayEnv(ParallelEnv):
         term = bool(cfg.terminate_on_connection and connected)
         trunc = (not term) and step >= cfg.max_cycles
         return r_free, r_hit, term, trunc
+
+    def _delay_actions(self, arr: NDArray[np.float32] | NDArray[np.float64] | None, actions: Any
+                       ) -> tuple[NDArray[np.float64] | None, Any]:
+        """``actuation_delay_steps``: check this step's actions now, queue them, and return the ones issued
+        ``actuation_delay_steps`` steps ago (zeros at first) as ``_advance``'s ``(arr, actions)``."""
+        if arr is not None:
+            if not np.isfinite(arr).all():  # the dict checks word the error
+                self._check_actions(dict(zip(self.agents, arr)))
+            now = np.clip(arr.astype(np.float64), -1.0, 1.0)
+        else:
+            now = self._check_actions(actions)
+        queue = self._delayed
+        k = self._delay_pos
+        out = queue[k].copy()
+        queue[k] = now
+        self._delay_pos = (k + 1) % queue.shape[0]
+        if self._fused_args is not None:
+            return out, None
+        return None, dict(zip(self.agents, out))
 
     def _action_array(self, actions: dict[AgentID, Any]) -> NDArray[np.float32] | NDArray[np.float64] | None:
         """The actions as an (N, 2) float32 or float64 array in agent order, if they are a plain dict of exactly
