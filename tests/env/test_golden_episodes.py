@@ -21,6 +21,8 @@ CASES = {
                              "ir_noise_sd": 0.02, "ir_detects_robots": True, "wall_contact": "reference",
                              "reward_time": 0.001}, "step"),
     "kinematic-arrays": ({"physics": "kinematic", "arena": "2x5", "n_robots": 15}, "arrays"),
+    "kinematic-delay": ({'physics': 'kinematic', 'n_robots': 10, 'actuation_delay_steps': 2}, "arrays"),
+    "pymunk-delay-noise": ({'n_robots': 8, 'actuation_delay_steps': 1, 'motor_noise_sd': 0.05}, "step"),
 }
 
 
@@ -61,6 +63,8 @@ GOLDEN: dict[str, str] = {
     "pymunk-arrays-exact": "a75b83b53b50d4f372d5bae74899bc98042fb5fae77b842796453b2df71c99d0",
     "pymunk-default": "8c7422a16941818b13cc59ffa18002da4548863d8f602bfe63b49ac8e27ca0af",
     "pymunk-noise-2x5": "39eb36d400d312d98ad732bcf99b468b1dce5954eff74a3ef2bb331371828b99",
+    "kinematic-delay": "3ad26346870058c70db936021f2d9741c7e0af58f72fb859be6cf6c941939bb3",
+    "pymunk-delay-noise": "468237360d8b5d2636159ac9cd6660e5a99cfaa947ba5c9e4e42843c2c075174",
 }
 
 
