@@ -66,8 +66,6 @@ from odneat._cache import depend_on as _depend_on
 from odneat.compiled import BACKENDS, CompiledSwarm, _quiet_step, make_swarm
 from odneat.network import REFERENCE_WHEEL_LIMIT_MPS
 from swarm_relay_env import FLAG_NAMES
-from swarm_relay_env import _table as _srenv_table
-from swarm_relay_env._table import ArgTable, b_1, f8_1, f8_2, i8_1, i8_2
 from swarm_relay_env.observations import IR_NAMES
 
 from .base import CONTROLLER_SPAWN_KEY, Action, SwarmController
@@ -156,27 +154,8 @@ def _quiet_act(observations, flags, inputs, held, energy, is_delta, gain, offset
     return 0, _wheel_fractions(out, gain, offset, clip, held, acts)
 
 
-#: the ArgTable kinds of _quiet_act's fixed arguments: the controller's buffers (inputs, held, energy, is_delta,
-#: gain, offset, clip, out), then CompiledSwarm.quiet_args()
-_QUIET_KINDS = ("f8_2", "b_1", "f8_1", "b_1", "f", "f", "b", "f8_2",
-                "f8_1", "f8_1", "i8_1", "i8_1", "i8_1", "i8_1", "f8_2", "i8_2", "f", "i", "i", "i",
-                "f8_2", "i8_2", "f8_2", "i8_2", "i8_2", "f8_2", "i8_1", "f")
-
-
-@numba.njit(cache=True)
-def _quiet_act_table(observations, flags, acts, addr, shp, iv, fv):  # pragma: no cover - compiled
-    """:func:`_quiet_act` with its fixed arguments in an ArgTable (``_QUIET_KINDS``): 7 arguments, not 31."""
-    return _quiet_act(
-        observations, flags, f8_2(addr, shp, 0), b_1(addr, shp, 1), f8_1(addr, shp, 2), b_1(addr, shp, 3), fv[0],
-        fv[1], iv[0] != 0, acts, f8_1(addr, shp, 5), f8_1(addr, shp, 6), i8_1(addr, shp, 7), i8_1(addr, shp, 8),
-        i8_1(addr, shp, 9), i8_1(addr, shp, 10), f8_2(addr, shp, 11), i8_2(addr, shp, 12), fv[2], iv[1], iv[2],
-        iv[3], f8_2(addr, shp, 4), f8_2(addr, shp, 13), i8_2(addr, shp, 14), f8_2(addr, shp, 15),
-        i8_2(addr, shp, 16), i8_2(addr, shp, 17), f8_2(addr, shp, 18), i8_1(addr, shp, 19), fv[3],
-    )
-
-
-# the fused kernels compile in odneat's and the table's kernels: their disk cache goes stale when those change
-_depend_on((_quiet_act, _quiet_act_table), (_odneat_compiled, _odneat_learner, _odneat_network, _srenv_table))
+# the fused kernel compiles in odneat's kernels: its disk cache goes stale when those change
+_depend_on((_quiet_act,), (_odneat_compiled, _odneat_learner, _odneat_network))
 
 _CONFIG_FIELDS = tuple(f.name for f in dataclasses.fields(OdneatConfig))
 
@@ -271,8 +250,6 @@ class OdneatController(SwarmController):
         #: the compiled swarm fuses a cycle without received genomes with the networks' step (quiet_step)
         self._quiet = hasattr(self.swarm, "quiet_args") and not self.config.reference_output_mapping
         self._out = np.empty((n, N_OUTPUTS), dtype=np.float64)
-        self._quiet_src: tuple | None = None  # the swarm's quiet_args the table below was built from
-        self._quiet_table: ArgTable | None = None
         self._outbox = {}
         self._started = False
         self._hold_steps = 0
@@ -347,12 +324,8 @@ class OdneatController(SwarmController):
             # no genome arrived: the whole step in one compiled call (CompiledSwarm's quiet cycle)
             acts = np.empty((n, N_OUTPUTS), dtype=np.float32)
             a = swarm.quiet_args()  # type: ignore[union-attr]
-            if a is not self._quiet_src:  # first step, or the network bank reallocated: a new table
-                self._quiet_src = a
-                self._quiet_table = ArgTable(
-                    (inputs, held, energy, is_delta, self._gain, self._offset, self._clip, self._out) + a,
-                    _QUIET_KINDS)
-            flagged, n_held = _quiet_act_table(observations, flags, acts, *self._quiet_table.args)
+            flagged, n_held = _quiet_act(observations, flags, inputs, held, energy, is_delta, self._gain,
+                                         self._offset, self._clip, acts, *a[:12], self._out, *a[12:])
             if flagged == 0:
                 self._outbox = {}
                 self._hold_steps += n_held

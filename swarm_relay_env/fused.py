@@ -1,14 +1,19 @@
-"""The per-step kernels of :class:`~swarm_relay_env.relay_env.SwarmRelayEnv`, fused into few compiled calls.
+"""The step of :class:`~swarm_relay_env.relay_env.SwarmRelayEnv` and of the batched env as one compiled call.
 
-Each numba call from Python costs about a microsecond of dispatch (plus ~60 ns per array argument), and a step
-used to make a dozen of them plus many small numpy operations. These kernels run the same compiled functions as
-the public, tested building blocks (:func:`~swarm_relay_env.sensors.ir_readings`,
-:func:`~swarm_relay_env.comms.compute_network`, :func:`~swarm_relay_env.observations.fill_comm_features`,
-:func:`~swarm_relay_env.comms.neighbour_lists`, ``ArenaPhysics.step``) in the same order on the same values, so
-the results are bit-identical to calling those one by one; they only write everything a step needs into
-preallocated buffers in one go. ``step_table`` (pymunk) and ``kinematic_step_table`` are a whole noise-free step
-(actions, physics, sensing), their fixed arguments in one ``_table.ArgTable``; with motor or IR noise the env
-calls the physics' ``step`` and ``sense_route_observe`` separately, drawing the noise in between as before.
+:func:`batch_step` steps B arenas (B = 1 for the single env): for each, the actions and the actuation delay, the
+motor noise, the physics (the compiled kinematics, or pymunk's C step called from compiled code), the IR sensors
+and their noise, the radio network, the observations, the flags, the arrays the infos are built from, the
+metrics and the rewards. It runs the same compiled functions as the public, tested building blocks
+(:func:`~swarm_relay_env.sensors.ir_readings`, :func:`~swarm_relay_env.comms.compute_network`,
+:func:`~swarm_relay_env.observations.fill_comm_features`, :func:`~swarm_relay_env.comms.neighbour_lists`,
+``ArenaPhysics.step`` / ``KinematicPhysics.step``) in the same order on the same values, so its results are
+bit-identical to calling those one by one (tests/env/test_speed_refactor_equivalence.py runs both). Noise is drawn
+by the caller from the env's seeded generators before the call.
+
+All of an arena's state is in a few buffers passed as arrays (one row per arena; see "the batched step" below):
+the per-call overhead of a numba call grows with its number of arguments, so a handful of buffers keeps the
+single env's step as cheap as the batch's per-arena cost, and every array a kernel indexes is cut from those
+buffers with checked sizes.
 """
 from __future__ import annotations
 
@@ -17,20 +22,18 @@ from pathlib import Path
 
 import numba as nb
 
-from . import _table
 from . import comms as _comms
 from . import observations as _observations
 from . import physics as _physics
 from . import sensors as _sensors
-from ._table import b_1, b_2, f8_1, f8_2, f8_3, i8_1, i8_2, i8_3, u8_1
 from .comms import HOME, SINK, _network_kernel, fill_neighbours
 from .observations import fill_comm_features
 from .physics import _kinematic_kernel, _step_kernel
 from .sensors import _ir_kernel
 
 __all__ = [
-    "KINEMATIC_TABLE_KINDS", "PYMUNK_TABLE_KINDS", "int_buffer_size", "kinematic_step_table", "prepare_actions",
-    "sense_route_observe", "step_table",
+    "MODE_RESET", "MODE_SKIP", "MODE_STEP", "batch_step", "int_buffer_size", "prepare_actions",
+    "sense_route_observe",
 ]
 
 
@@ -141,65 +144,294 @@ def sense_route_observe(
     return connected, closest, n_coll, n_nb, rbase + 2 * n + 1
 
 
-#: what ``sense_route_observe`` takes before ``obs`` (``_table.KINDS``; f/i/b: float/int/bool scalars)
-SENSE_KINDS = ("f8_2", "f8_2", "f8_3", "f", "f", "i", "f", "f", "b", "b", "f8_2", "f8_3", "f8_2", "f", "f", "i",
-               "i8_3", "i8_2", "i8_3", "i8_2", "b_2", "f8_2", "b_2", "b_2", "b_1", "b_1", "b_2", "b", "b_2", "i8_1",
-               "f8_1")
-#: what ``kinematic_step_table``'s table holds: max_speed, wheels, ``KinematicPhysics.kernel_args``, then
-#: SENSE_KINDS
-KINEMATIC_TABLE_KINDS = ("f", "f8_2", "f", "f", "f", "f", "f", "b", "i", "f8_2", "f8_2", "b_2", "f8_1") + SENSE_KINDS
-#: likewise for ``step_table`` (pymunk: ``ArenaPhysics.kernel_args``)
-PYMUNK_TABLE_KINDS = ("f", "f8_2", "u8_1", "i", "f", "i", "f8_2", "f8_1", "i8_1", "f8_2", "f8_2", "f8_2", "b", "f",
-                      "f", "f", "f8_1", "b_2", "f8_1") + SENSE_KINDS
+# ------------------------------------------------------------------------------------------ the batched step
+# The state of B arenas lives in four buffers with one row per arena: ``F`` (float64), ``I`` (int64), ``Bo``
+# (bool) and ``U`` (uint64: the C addresses pymunk is called through, physics='pymunk' only). A field of arena b
+# is a slice of row b at the offset ``CI`` holds for it, reshaped to the field's shape. numba clamps every slice
+# to its row and checks the size of every reshape, and ``batch_step`` checks every other array it is given
+# against the dimensions in ``CI`` before it touches anything, so no value in these buffers can make a kernel
+# read or write outside them (a wrong offset or dimension raises, or is reported, instead).
+
+#: ``CI``: the int constants of the env (then the field offsets)
+(CI_PHYS, CI_N, CI_S, CI_K, CI_TOPK, CI_DETECT, CI_ROUTING, CI_REFERENCE, CI_PASSES, CI_NREC, CI_STRIDE,
+ CI_SSTRIDE, CI_SUBSTEPS, CI_TERMINATE, CI_MAX_CYCLES, CI_DELAY, CI_IBUF, CI_D, CI_MOTOR_NOISE, CI_IR_NOISE) = range(20)
+#: ``F`` fields: poses (N, 3), the poses a step starts from, distance travelled (N,), IR readings (N, S), ray
+#: distances (N, S, K), robot distances (N, N), wheel speeds (N, 2), motor noise draws (N, 2), IR noise draws
+#: (N, S), the infos' neighbour distances, the delayed commands (delay, N, 2), pymunk's read and write records,
+#: the float scalars (``FS_*``)
+(F_POSES, F_START, F_DISTANCE, F_IR, F_RAYS, F_DIST, F_WHEELS, F_MOTOR_Z, F_IR_Z, F_DBUF, F_QUEUE, F_REC,
+ F_SETREC, F_SC) = range(14)
+#: ``I`` fields: routes (parity, station, N, N), route lengths (parity, station, N), the infos' int buffer, the
+#: int scalars (``IS_*``)
+I_ROUTE, I_LENGTH, I_IBUF, I_SC = range(4)
+#: ``Bo`` fields: adjacency (N, N), in station range (2, N), on the longest route (2, N), in optimal range,
+#: Home's component, contacts (wall, robot) (2, N), the flags (8, N) of :data:`relay_env.FLAG_NAMES`
+B_ADJ, B_IN_RANGE, B_ON_LONGEST, B_IN_OPTIMAL, B_HOME_COMP, B_CONTACTS, B_FLAGS = range(7)
+N_F_FIELDS, N_I_FIELDS, N_B_FIELDS = 14, 4, 7
+#: where in ``CI`` the offsets start (each list ends with the row length), and pymunk's record layout
+CI_FOFF = 20
+CI_IOFF = CI_FOFF + N_F_FIELDS + 1
+CI_BOFF = CI_IOFF + N_I_FIELDS + 1
+CI_IPARAMS = CI_BOFF + N_B_FIELDS + 1
+CI_SIZE = CI_IPARAMS + 7
+#: ``C``: the float constants of the env, then mount_cs (S, 2), ray_cs (S, K, 2), the stations (2, 2), pymunk's
+#: fparams (5) and clamp limits (4)
+(C_RADIUS, C_IR_RANGE, C_HALF_W, C_HALF_H, C_COMM, C_OPT, C_DT, C_AXLE, C_MAX_SPEED, C_MOTOR_SD, C_IR_SD, C_SPAN,
+ C_SHAPING, C_GAMMA, C_SUCCESS, C_TIME, C_COLLISION, C_H) = range(18)
+C_ARRAYS = 18
+#: float scalars of an arena: wall penetration so far, summed distance, potential, closest to Sink, the two
+#: rewards of the last step
+FS_MAXPEN, FS_DSUM, FS_PHI, FS_CLOSEST, FS_RFREE, FS_RHIT = range(6)
+N_FS = 6
+#: int scalars of an arena: step, first connected step (-1: none), collisions, clamps, which route buffer is the
+#: current one, the last step's collided robots / neighbour entries / info ints, terminated, truncated, poses
+#: changed after the physics (pymunk must be told), connected, next slot of the delay queue, what the next
+#: ``batch_step`` does with the arena (``MODE_*``), whether it fills the infos' buffers, pymunk's set-array count
+(IS_STEP, IS_FIRST, IS_COLL, IS_CLAMPED, IS_PARITY, IS_NCOLL, IS_NNB, IS_NINTS, IS_TERM, IS_TRUNC, IS_FIX,
+ IS_CONNECTED, IS_QPOS, IS_MODE, IS_INFOS, IS_NSET) = range(16)
+N_IS = 16
+#: what ``batch_step`` does with an arena: leave it as it is, step it, sense it after a reset
+MODE_SKIP, MODE_STEP, MODE_RESET = 0, 1, 2
+#: ``batch_step``'s status codes
+OK, BAD_ARRAYS, BAD_ACTION = 0, 1, 2
 
 
 @nb.njit(cache=True)
-def _sense_from_table(addr, shp, iv, fv, a, i, f, obs):  # pragma: no cover
-    """``sense_route_observe`` on the SENSE_KINDS part of a table: its arrays from index ``a``, ints from ``i``,
-    floats from ``f``."""
-    return sense_route_observe(
-        f8_2(addr, shp, a), f8_2(addr, shp, a + 1), f8_3(addr, shp, a + 2), fv[f], fv[f + 1], iv[i], fv[f + 2],
-        fv[f + 3], iv[i + 1] != 0, iv[i + 2] != 0, f8_2(addr, shp, a + 3), f8_3(addr, shp, a + 4),
-        f8_2(addr, shp, a + 5), fv[f + 4], fv[f + 5], iv[i + 3], i8_3(addr, shp, a + 6), i8_2(addr, shp, a + 7),
-        i8_3(addr, shp, a + 8), i8_2(addr, shp, a + 9), b_2(addr, shp, a + 10), f8_2(addr, shp, a + 11),
-        b_2(addr, shp, a + 12), b_2(addr, shp, a + 13), b_1(addr, shp, a + 14), b_1(addr, shp, a + 15),
-        b_2(addr, shp, a + 16), iv[i + 4] != 0, b_2(addr, shp, a + 17), i8_1(addr, shp, a + 18),
-        f8_1(addr, shp, a + 19), obs,
-    )
+def _v1(buf, b, o, d0):  # pragma: no cover
+    return buf[b, o:o + d0].reshape((d0,))
 
 
 @nb.njit(cache=True)
-def kinematic_step_table(arr, obs, addr, shp, iv, fv):  # pragma: no cover
-    """A whole step without noise, ``physics='kinematic'``: :func:`prepare_actions`, ``physics._kinematic_kernel``,
-    :func:`sense_route_observe`, with every argument but the actions ``arr`` and the new observation array ``obs``
-    in an ``_table.ArgTable`` (``KINEMATIC_TABLE_KINDS``: four arguments instead of forty-five).
+def _v2(buf, b, o, d0, d1):  # pragma: no cover
+    return buf[b, o:o + d0 * d1].reshape((d0, d1))
 
-    Returns ``(ok, penetration, n_clamped, poses_changed, distance_sum, connected, closest_to_sink_m, n_collided,
-    n_nb, n_ints)``; ``ok`` False (nothing else done, nothing changed) when an action is NaN or inf.
+
+@nb.njit(cache=True)
+def _v3(buf, b, o, d0, d1, d2):  # pragma: no cover
+    return buf[b, o:o + d0 * d1 * d2].reshape((d0, d1, d2))
+
+
+@nb.njit(cache=True)
+def _v4(buf, b, o, d0, d1, d2, d3):  # pragma: no cover
+    return buf[b, o:o + d0 * d1 * d2 * d3].reshape((d0, d1, d2, d3))
+
+
+@nb.njit(cache=True)
+def _progress(closest, span, comm_range):  # pragma: no cover
+    """``comms.connectivity_progress`` (Python's min / max, also for signed zeros)."""
+    if span <= 0.0:
+        return 1.0
+    x = 1.0 - (closest - comm_range) / span
+    x = x if x > 0.0 else 0.0  # noqa: FURB136 - Python's min/max, signed zeros included
+    return x if x < 1.0 else 1.0  # noqa: FURB136 - Python's min/max, signed zeros included
+
+
+@nb.njit(cache=True)
+def _arrays_ok(actions, obs, rewards, F, I, Bo, U, C, CI):  # pragma: no cover
+    """Every array ``batch_step`` gets agrees with the dimensions in ``CI`` (the buffers' fields are checked
+    where they are cut out)."""
+    if CI.shape[0] != CI_SIZE:
+        return False
+    nb_ = F.shape[0]
+    n, s, k, d = CI[CI_N], CI[CI_S], CI[CI_K], CI[CI_D]
+    if n < 1 or s < 1 or k < 1 or not (d == s or d == s + 10) or not 1 <= CI[CI_TOPK] <= k:
+        return False
+    if not 0 <= CI[CI_ROUTING] <= 2 or CI[CI_DELAY] < 0 or CI[CI_IBUF] < 0:
+        return False
+    if I.shape[0] != nb_ or Bo.shape[0] != nb_ or actions.shape[0] != nb_ or obs.shape[0] != nb_:
+        return False
+    if actions.shape[1] != n or actions.shape[2] != 2 or obs.shape[1] != n or obs.shape[2] != d:
+        return False
+    if rewards.shape[0] != nb_ or rewards.shape[1] != n:
+        return False
+    if C.shape[0] < C_ARRAYS + 2 * s + 2 * s * k + 4 + 5 + 4:
+        return False
+    if CI[CI_PHYS] == 1:  # pymunk: its records hold n bodies, at the offsets iparams names
+        ip = CI[CI_IPARAMS:CI_IPARAMS + 7]
+        stride, sstride, nrec = CI[CI_STRIDE], CI[CI_SSTRIDE], CI[CI_NREC]
+        if U.shape[0] != nb_ or U.shape[1] != 9 or ip[0] != n or nrec < n:
+            return False
+        if not (0 <= ip[1] < stride and 0 <= ip[2] < stride - 1 and 0 <= ip[5] < sstride - 1
+                and 0 <= ip[6] < sstride):
+            return False
+        for b in range(nb_):  # every arena has its space (a reset wrote its addresses)
+            for q in range(9):
+                if U[b, q] == 0:
+                    return False
+    return True
+
+
+@nb.njit(cache=True)
+def batch_step(actions, obs, rewards, F, I, Bo, U, C, CI):  # pragma: no cover
+    """One step of every arena, each as its ``IS_MODE`` says: ``MODE_STEP`` (the actions ``actions[b]``, the
+    delay queue, motor noise, the physics, the IR sensors and their noise, the network, observations, flags,
+    the infos' buffers if ``IS_INFOS``, metrics, rewards), ``MODE_RESET`` (the sensing of a freshly placed arena:
+    no contacts count, no metrics change but the potential) or ``MODE_SKIP`` (nothing; its rows of ``obs`` and
+    ``rewards`` are left as they are). ``obs`` (B, N, D) and ``rewards`` (B, N) receive the new observations and
+    rewards.
+
+    Noise is drawn by the caller into ``F_MOTOR_Z`` / ``F_IR_Z`` (standard normal) before the call. Returns
+    ``(status, arena)``: ``(OK, -1)``; ``(BAD_ARRAYS, -1)`` when an argument disagrees with the dimensions in
+    ``CI`` (nothing done); ``(BAD_ACTION, b)`` when arena b's actions hold NaN or inf (nothing done, in any arena).
+
+    The same functions as a single env's stages, in the same order, on the same values: every arena's results
+    are bit-identical to those of one env stepped alone.
     """
-    wheels = f8_2(addr, shp, 0)
-    if not prepare_actions(arr, fv[0], wheels):
-        return False, 0.0, 0, False, 0.0, False, 0.0, 0, 0, 0
-    pen, n_out, fix, dist_sum = _kinematic_kernel(
-        wheels, fv[1], fv[2], fv[3], fv[4], fv[5], iv[0] != 0, iv[1], f8_2(addr, shp, 1), f8_2(addr, shp, 2),
-        b_2(addr, shp, 3), f8_1(addr, shp, 4))
-    connected, closest, n_coll, n_nb, n_ints = _sense_from_table(addr, shp, iv, fv, 5, 2, 6, obs)
-    return True, pen, n_out, fix, dist_sum, connected, closest, n_coll, n_nb, n_ints
-
-
-@nb.njit(cache=True)
-def step_table(arr, obs, addr, shp, iv, fv):  # pragma: no cover
-    """:func:`kinematic_step_table` for pymunk: ``physics._step_kernel`` (pymunk's C step called from compiled
-    code) in place of the kinematics, the table as ``PYMUNK_TABLE_KINDS``; the same returns."""
-    wheels = f8_2(addr, shp, 0)
-    if not prepare_actions(arr, fv[0], wheels):
-        return False, 0.0, 0, False, 0.0, False, 0.0, 0, 0, 0
-    pen, n_out, fix, dist_sum = _step_kernel(
-        wheels, u8_1(addr, shp, 1), iv[0], fv[1], iv[1], f8_2(addr, shp, 2), f8_1(addr, shp, 3),
-        i8_1(addr, shp, 4), f8_2(addr, shp, 5), f8_2(addr, shp, 6), f8_2(addr, shp, 7), iv[2] != 0, fv[2], fv[3],
-        fv[4], f8_1(addr, shp, 8), b_2(addr, shp, 9), f8_1(addr, shp, 10))
-    connected, closest, n_coll, n_nb, n_ints = _sense_from_table(addr, shp, iv, fv, 11, 3, 5, obs)
-    return True, pen, n_out, fix, dist_sum, connected, closest, n_coll, n_nb, n_ints
+    if not _arrays_ok(actions, obs, rewards, F, I, Bo, U, C, CI):
+        return BAD_ARRAYS, -1
+    nb_ = F.shape[0]
+    n, s, k = CI[CI_N], CI[CI_S], CI[CI_K]
+    fo = CI[CI_FOFF:CI_FOFF + N_F_FIELDS + 1]
+    io = CI[CI_IOFF:CI_IOFF + N_I_FIELDS + 1]
+    bo = CI[CI_BOFF:CI_BOFF + N_B_FIELDS + 1]
+    # every field's end within its row (a wrong offset is refused here; the reshapes below check the sizes)
+    for q in range(N_F_FIELDS):
+        if not 0 <= fo[q] <= fo[q + 1] <= F.shape[1]:
+            return BAD_ARRAYS, -1
+    for q in range(N_I_FIELDS):
+        if not 0 <= io[q] <= io[q + 1] <= I.shape[1]:
+            return BAD_ARRAYS, -1
+    for q in range(N_B_FIELDS):
+        if not 0 <= bo[q] <= bo[q + 1] <= Bo.shape[1]:
+            return BAD_ARRAYS, -1
+    if io[I_SC + 1] - io[I_SC] != N_IS or fo[F_SC + 1] - fo[F_SC] != N_FS:
+        return BAD_ARRAYS, -1
+    # every stepped arena's actions must be finite before any arena moves
+    for b in range(nb_):
+        if I[b, io[I_SC] + IS_MODE] == MODE_STEP:
+            for i in range(n):
+                for c in range(2):
+                    v = float(actions[b, i, c])
+                    if v - v != 0.0:
+                        return BAD_ACTION, b
+    ca = C_ARRAYS
+    mount_cs = C[ca:ca + 2 * s].reshape((s, 2))
+    ca += 2 * s
+    ray_cs = C[ca:ca + 2 * s * k].reshape((s, k, 2))
+    ca += 2 * s * k
+    station = C[ca:ca + 4].reshape((2, 2))
+    ca += 4
+    fparams = C[ca:ca + 5]
+    lims = C[ca + 5:ca + 9]
+    iparams = CI[CI_IPARAMS:CI_IPARAMS + 7]
+    radius, ir_range, half_w, half_h = C[C_RADIUS], C[C_IR_RANGE], C[C_HALF_W], C[C_HALF_H]
+    max_speed, motor_sd, ir_sd = C[C_MAX_SPEED], C[C_MOTOR_SD], C[C_IR_SD]
+    delay = CI[CI_DELAY]
+    reference = CI[CI_REFERENCE] != 0
+    detect = CI[CI_DETECT] != 0
+    for b in range(nb_):
+        isc = _v1(I, b, io[I_SC], N_IS)
+        mode = isc[IS_MODE]
+        if mode != MODE_STEP and mode != MODE_RESET:
+            continue
+        fsc = _v1(F, b, fo[F_SC], N_FS)
+        poses = _v2(F, b, fo[F_POSES], n, 3)
+        contacts = _v2(Bo, b, bo[B_CONTACTS], 2, n)
+        distance = _v1(F, b, fo[F_DISTANCE], n)
+        if mode == MODE_STEP:
+            wheels = _v2(F, b, fo[F_WHEELS], n, 2)
+            if delay > 0:
+                # the command issued ``delay`` steps ago drives the wheels; this one waits in its slot
+                queue = _v3(F, b, fo[F_QUEUE], delay, n, 2)
+                slot = isc[IS_QPOS]
+                if not 0 <= slot < delay:
+                    return BAD_ARRAYS, -1
+                for i in range(n):
+                    for c in range(2):
+                        v = float(actions[b, i, c])
+                        v = -1.0 if v < -1.0 else (1.0 if v > 1.0 else v)  # noqa: FURB136 - Python's min/max, signed zeros included
+                        wheels[i, c] = queue[slot, i, c]
+                        queue[slot, i, c] = v
+                isc[IS_QPOS] = (slot + 1) % delay
+                prepare_actions(wheels, max_speed, wheels)
+            else:
+                prepare_actions(actions[b], max_speed, wheels)
+            if CI[CI_MOTOR_NOISE] != 0:
+                mz = _v2(F, b, fo[F_MOTOR_Z], n, 2)
+                for i in range(n):
+                    for c in range(2):
+                        w = wheels[i, c] * (1.0 + motor_sd * mz[i, c])
+                        wheels[i, c] = -max_speed if w < -max_speed else (max_speed if w > max_speed else w)  # noqa: FURB136 - Python's min/max, signed zeros included
+            start = _v2(F, b, fo[F_START], n, 3)
+            if CI[CI_PHYS] == 1:
+                rec = _v2(F, b, fo[F_REC], CI[CI_NREC] + 1, CI[CI_STRIDE])
+                set_rec = _v2(F, b, fo[F_SETREC], CI[CI_NREC], CI[CI_SSTRIDE])
+                pen, n_out, fix, dist_sum = _step_kernel(
+                    wheels, U[b], isc[IS_NSET], C[C_H], CI[CI_SUBSTEPS], rec, fparams, iparams, set_rec, poses,
+                    start, reference, radius, half_w, half_h, lims, contacts, distance)
+            else:
+                pen, n_out, fix, dist_sum = _kinematic_kernel(
+                    wheels, C[C_DT], C[C_AXLE], radius, half_w, half_h, reference, CI[CI_PASSES], poses, start,
+                    contacts, distance)
+            # the physics' book-keeping (physics._ArenaState.finish_step; Python's max)
+            fsc[FS_DSUM] = dist_sum
+            if pen > fsc[FS_MAXPEN]:  # noqa: PLR1730 - exactly Python's max
+                fsc[FS_MAXPEN] = pen
+            isc[IS_CLAMPED] += n_out
+            isc[IS_FIX] = 1 if fix else 0
+        ir = _v2(F, b, fo[F_IR], n, s)
+        rays = _v3(F, b, fo[F_RAYS], n, s, k)
+        do_ir = CI[CI_IR_NOISE] == 0
+        if not do_ir:  # the readings, then their noise, before the network (as the staged step)
+            _ir_kernel(poses, mount_cs, ray_cs, radius, ir_range, CI[CI_TOPK], half_w, half_h, detect, ir, rays)
+            iz = _v2(F, b, fo[F_IR_Z], n, s)
+            for i in range(n):
+                for c in range(s):
+                    v = ir[i, c] * (1.0 + ir_sd * iz[i, c])
+                    ir[i, c] = 0.0 if v < 0.0 else (1.0 if v > 1.0 else v)  # noqa: FURB136 - Python's min/max, signed zeros included
+        p = isc[IS_PARITY]
+        if p != 0 and p != 1:
+            return BAD_ARRAYS, -1
+        if mode == MODE_STEP:
+            p = 1 - p  # the new network goes into the other route buffer; the current one is its 'previous'
+        route = _v4(I, b, io[I_ROUTE], 2, 2, n, n)
+        length = _v3(I, b, io[I_LENGTH], 2, 2, n)
+        flags = _v2(Bo, b, bo[B_FLAGS], 8, n)
+        if isc[IS_INFOS] != 0:
+            ibuf = _v1(I, b, io[I_IBUF], CI[CI_IBUF])
+            dbuf = _v1(F, b, fo[F_DBUF], max(n * (n - 1), 1))
+        else:
+            ibuf = _v1(I, b, io[I_IBUF], 0)
+            dbuf = _v1(F, b, fo[F_DBUF], 0)
+        connected, closest, n_coll, n_nb, n_ints = sense_route_observe(
+            poses, mount_cs, ray_cs, radius, ir_range, CI[CI_TOPK], half_w, half_h, detect, do_ir, ir, rays,
+            station, C[C_COMM], C[C_OPT], CI[CI_ROUTING], route[1 - p], length[1 - p], route[p], length[p],
+            _v2(Bo, b, bo[B_ADJ], n, n), _v2(F, b, fo[F_DIST], n, n), _v2(Bo, b, bo[B_IN_RANGE], 2, n),
+            _v2(Bo, b, bo[B_ON_LONGEST], 2, n), _v1(Bo, b, bo[B_IN_OPTIMAL], n), _v1(Bo, b, bo[B_HOME_COMP], n),
+            contacts, mode == MODE_STEP, flags, ibuf, dbuf, obs[b])
+        isc[IS_PARITY] = p
+        isc[IS_NCOLL], isc[IS_NNB], isc[IS_NINTS] = n_coll, n_nb, n_ints
+        isc[IS_CONNECTED] = 1 if connected else 0
+        fsc[FS_CLOSEST] = closest
+        phi = _progress(closest, C[C_SPAN], C[C_COMM])
+        if mode == MODE_RESET:
+            fsc[FS_PHI] = phi
+            for i in range(n):
+                rewards[b, i] = 0.0
+            isc[IS_TERM] = 0
+            isc[IS_TRUNC] = 0
+            continue
+        # metrics, rewards and the episode's end (the single env's _advance did these in Python)
+        step = isc[IS_STEP] + 1
+        isc[IS_STEP] = step
+        first = connected and isc[IS_FIRST] < 0
+        if first:
+            isc[IS_FIRST] = step
+        isc[IS_COLL] += n_coll
+        team = C[C_SHAPING] * (C[C_GAMMA] * phi - fsc[FS_PHI])
+        if first:
+            team += C[C_SUCCESS]
+        r_free = team - C[C_TIME]
+        r_hit = r_free - C[C_COLLISION]
+        fsc[FS_PHI] = phi
+        fsc[FS_RFREE] = r_free
+        fsc[FS_RHIT] = r_hit
+        for i in range(n):
+            rewards[b, i] = r_hit if flags[5, i] else r_free
+        term = CI[CI_TERMINATE] != 0 and connected
+        isc[IS_TERM] = 1 if term else 0
+        isc[IS_TRUNC] = 1 if (not term and step >= CI[CI_MAX_CYCLES]) else 0
+    return OK, -1
 
 
 def _cache_also_depends_on(dispatchers, modules) -> None:
@@ -223,6 +455,6 @@ def _cache_also_depends_on(dispatchers, modules) -> None:
 
 
 _cache_also_depends_on(
-    (sense_route_observe, _sense_from_table, kinematic_step_table, step_table),
-    (_comms, _observations, _physics, _sensors, _table),
+    (sense_route_observe, batch_step, _arrays_ok),
+    (_comms, _observations, _physics, _sensors),
 )

@@ -33,7 +33,8 @@ from numpy.typing import NDArray
 
 from .config import RelayConfig
 
-__all__ = ["ArenaPhysics", "KinematicPhysics", "contact_flags", "make_physics", "resolve_overlaps"]
+__all__ = ["ArenaPhysics", "ArenaViews", "KinematicPhysics", "contact_flags", "make_physics", "pymunk_record_layout",
+           "resolve_overlaps"]
 
 class _BatchCalls:
     """The three pymunk calls of the hot loop, with their cffi arguments built once.
@@ -377,42 +378,95 @@ def resolve_overlaps(pos, radius, half_w, half_h, max_iter=1000):  # pragma: no 
     return max_iter
 
 
-class _ArenaState:
-    """What both physics keep for the env: poses, contact flags, distance travelled, penetration and clamp counters."""
+class ArenaViews:
+    """The arrays a physics keeps its state in; by default its own, in the batched env views into the batch's
+    buffers (``swarm_relay_env.vector``), so that the compiled step and the physics object share them.
 
-    def __init__(self, cfg: RelayConfig, poses: NDArray[np.float64]) -> None:
+    ``poses`` (N, 3), ``start`` (N, 3), ``contacts`` (2, N) bool, ``distance`` (N,), ``fs`` (2,): wall
+    penetration so far and the summed distance, ``clamped`` (1,) int64; pymunk only: ``rec`` (records + 1,
+    stride) and ``set_rec`` (records, set stride) (see :func:`pymunk_record_layout`).
+    """
+
+    def __init__(self, n: int, physics: str = "kinematic") -> None:
+        self.poses = np.zeros((n, 3), dtype=np.float64)
+        self.start = np.zeros((n, 3), dtype=np.float64)
+        self.contacts = np.zeros((2, n), dtype=np.bool_)
+        self.distance = np.zeros(n, dtype=np.float64)
+        self.fs = np.zeros(2, dtype=np.float64)
+        self.clamped = np.zeros(1, dtype=np.int64)
+        if physics == "pymunk":
+            nrec, stride, sstride = pymunk_record_layout(n)
+            self.rec = np.zeros((nrec + 1, stride), dtype=np.float64)
+            self.set_rec = np.zeros((nrec, sstride), dtype=np.float64)
+
+
+def pymunk_record_layout(n: int) -> tuple[int, int, int]:
+    """(records, read stride, set stride) of ``pymunk.batch`` for an arena of ``n`` robots: one record per body
+    (the robots, then the static body) and the floats per record of the fields read and set."""
+    return n + 1, pb.get_body_layout(_GET).float_stride, pb.get_body_layout(_SET_FORCE).float_stride
+
+
+class _ArenaState:
+    """What both physics keep for the env: poses, contacts flags, distance travelled, penetration and clamp
+    counters, in the arrays of ``views`` (an :class:`ArenaViews`; new ones by default)."""
+
+    def __init__(self, cfg: RelayConfig, poses: NDArray[np.float64], views: ArenaViews | None = None) -> None:
         self.cfg = cfg
         n = cfg.n_robots
         self.n = n
         self.radius = cfg.robot_radius_m
         self.half_w = cfg.arena_width_m / 2.0
         self.half_h = cfg.arena_height_m / 2.0
-        self.poses = np.array(poses, dtype=np.float64, copy=True)
-        self.clamped_total = 0
-        self.max_wall_penetration = 0.0
-        self.contacts = np.zeros((2, n), dtype=np.bool_)  # [wall, robot] contact during the last step
+        if views is None:
+            views = ArenaViews(n, "pymunk" if isinstance(self, ArenaPhysics) else "kinematic")
+        self.views = views
+        self.poses = views.poses
+        self.poses[:] = np.asarray(poses, dtype=np.float64)
+        self.contacts = views.contacts  # [wall, robot] contact during the last step
+        self.contacts[:] = False
         self.wall_contact = self.contacts[0]
         self.robot_contact = self.contacts[1]
         #: distance travelled by each robot since this physics was created [m]
-        self.distance = np.zeros(n, dtype=np.float64)
-        #: ``float(distance.sum())`` after the last step
-        self.distance_sum = 0.0
-        self._start = np.zeros((n, 3), dtype=np.float64)
+        self.distance = views.distance
+        self.distance[:] = 0.0
+        self._start = views.start
+        self._start[:] = 0.0
+        self._fs = views.fs
+        self._fs[:] = 0.0
+        self._clamped = views.clamped
+        self._clamped[:] = 0
+
+    @property
+    def clamped_total(self) -> int:
+        """Robot-steps whose centre had to be clamped back into the arena (zero in all tests)."""
+        return int(self._clamped[0])
+
+    @property
+    def max_wall_penetration(self) -> float:
+        """The deepest a centre went beyond its limit [m] (0.0 when never)."""
+        return float(self._fs[0])
+
+    @property
+    def distance_sum(self) -> float:
+        """``float(distance.sum())`` after the last step."""
+        return float(self._fs[1])
 
     def finish_step(self, pen: float, n_out: int, fix: bool, distance_sum: float) -> None:
         """Book-keeping after a step kernel: penetration and clamp counters and the summed distance (``fix``: the
-        kernel changed poses after the physics step; see ArenaPhysics)."""
-        self.distance_sum = distance_sum if self.n <= _SUM_BLOCK else float(self.distance.sum())
-        self.max_wall_penetration = max(self.max_wall_penetration, pen)
+        kernel changed poses after the physics step; see ArenaPhysics). ``fused.batch_step`` does the same in
+        compiled code."""
+        self._fs[1] = distance_sum if self.n <= _SUM_BLOCK else float(self.distance.sum())
+        if pen > self._fs[0]:  # noqa: PLR1730 - exactly Python's max(a, b), signed zeros included
+            self._fs[0] = pen
         if n_out:
-            self.clamped_total += n_out
+            self._clamped[0] += n_out
 
 
 class ArenaPhysics(_ArenaState):
     """A fresh pymunk ``Space`` with walls and N Thymio bodies; poses live in ``self.poses`` (N, 3)."""
 
-    def __init__(self, cfg: RelayConfig, poses: NDArray[np.float64]) -> None:
-        super().__init__(cfg, poses)
+    def __init__(self, cfg: RelayConfig, poses: NDArray[np.float64], views: ArenaViews | None = None) -> None:
+        super().__init__(cfg, poses, views)
         n = self.n
         self.h = cfg.dt_s / cfg.physics_substeps
         space = pymunk.Space()
@@ -458,10 +512,14 @@ class ArenaPhysics(_ArenaState):
         self.n_records = self._check_order()
         # Both batch buffers are bound once to numpy arrays of ours, so no copy or view is made per substep.
         # The read array has one spare record so that pymunk never needs to grow (reallocate) it.
-        self._rec = np.zeros((self.n_records + 1, self._stride), dtype=np.float64)
+        if (self.n_records, self._stride, self._set_stride) != pymunk_record_layout(n):  # pragma: no cover
+            raise RuntimeError("pymunk.batch's record layout differs from pymunk_record_layout")
+        self._rec = self.views.rec
+        self._rec[:] = 0.0
         self._buf = pb.Buffer()
         self._buf.set_float_buf(memoryview(self._rec.reshape(-1)))
-        self._set_rec = np.zeros((self.n_records, self._set_stride), dtype=np.float64)
+        self._set_rec = self.views.set_rec
+        self._set_rec[:] = 0.0
         self._set_buf = pb.Buffer()
         self._set_buf.set_float_buf(memoryview(self._set_rec.reshape(-1)))
         self._fparams = np.array([cfg.wheel_axle_m, mass, moment, self.h, cfg.dt_s], dtype=np.float64)
@@ -619,8 +677,8 @@ class KinematicPhysics(_ArenaState):
     ``KINEMATIC_PASSES`` passes would be needed to separate a crowd, by a fraction of a millimetre.
     """
 
-    def __init__(self, cfg: RelayConfig, poses: NDArray[np.float64]) -> None:
-        super().__init__(cfg, poses)
+    def __init__(self, cfg: RelayConfig, poses: NDArray[np.float64], views: ArenaViews | None = None) -> None:
+        super().__init__(cfg, poses, views)
         #: the arguments of ``_kinematic_kernel`` after the wheel speeds
         self.kernel_args = (float(cfg.dt_s), float(cfg.wheel_axle_m), self.radius, self.half_w, self.half_h,
                             cfg.wall_contact == "reference", KINEMATIC_PASSES, self.poses, self._start,
@@ -632,8 +690,10 @@ class KinematicPhysics(_ArenaState):
         self.finish_step(*_kinematic_kernel(wheels, *self.kernel_args))
 
 
-def make_physics(cfg: RelayConfig, poses: NDArray[np.float64]) -> ArenaPhysics | KinematicPhysics:
-    """The physics ``cfg.physics`` names, starting from ``poses`` (N, 3)."""
+def make_physics(cfg: RelayConfig, poses: NDArray[np.float64], views: ArenaViews | None = None
+                 ) -> ArenaPhysics | KinematicPhysics:
+    """The physics ``cfg.physics`` names, starting from ``poses`` (N, 3), its state in ``views`` (its own
+    arrays by default)."""
     if cfg.physics == "kinematic":
-        return KinematicPhysics(cfg, poses)
-    return ArenaPhysics(cfg, poses)
+        return KinematicPhysics(cfg, poses, views)
+    return ArenaPhysics(cfg, poses, views)

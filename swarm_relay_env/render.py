@@ -139,7 +139,7 @@ class Renderer:
             dx = 28 if centre[0] < self.width / 2 else -28
             dy = -14 if centre[1] > self.height / 2 else 14
             s.blit(label, label.get_rect(center=(centre[0] + dx, centre[1] + dy)))
-        m = env._metrics
+        m = env.metrics
         status = "CONNECTED" if net.connected else "not connected"
         first = m["first_connection_step"]
         line1 = f"{cfg.arena_name}  N={n}  step {m['step']}  {status}"

@@ -1,6 +1,7 @@
 """The fast paths of a step give bit-identical results to the plain building blocks they replace.
 
-* the fused step (one compiled call) against the staged step (one call per stage, ``_fuse_step = False``);
+* the batched step (``fused.batch_step``, one compiled call) against the staged step (the public building
+  blocks one by one, :class:`Staged`, this file's oracle);
 * ``fused.sense_route_observe`` against ``ir_readings`` + ``compute_network`` + ``fill_comm_features`` +
   ``neighbour_lists``; the IR kernel's shortcuts against a ray-by-ray evaluation;
 * ``fused.prepare_actions`` against numpy's astype/clip/multiply, ``physics.numpy_block_sum`` against
@@ -14,11 +15,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from swarm_relay_env import swarm_relay_v0
-from swarm_relay_env.comms import NetworkState, compute_network, neighbour_lists
+from swarm_relay_env import FLAG_NAMES, swarm_relay_v0
+from swarm_relay_env.comms import NetworkState, compute_network, connectivity_progress, neighbour_lists
 from swarm_relay_env.fused import int_buffer_size, prepare_actions, sense_route_observe
 from swarm_relay_env.observations import fill_comm_features
-from swarm_relay_env.physics import ArenaPhysics, numpy_block_sum
+from swarm_relay_env.physics import ArenaPhysics, make_physics, numpy_block_sum
 from swarm_relay_env.rewards import step_rewards
 from swarm_relay_env.sensors import SensorGeometry, _ray_hit, ir_readings
 
@@ -52,24 +53,111 @@ def _record(out, env):
     )
 
 
-@pytest.mark.parametrize("kwargs", CONFIGS)
-def test_fused_step_equals_staged_step(kwargs):
-    runs = []
-    for fuse in (True, False):
-        env = swarm_relay_v0.parallel_env(terminate_on_connection=False, max_cycles=400, **kwargs)
-        env._fuse_step = fuse
-        rng = np.random.default_rng(3)
-        obs, infos = env.reset(seed=5)
-        rec = [repr(infos), [o.tobytes() for o in obs.values()]]
-        assert (env._fused_args is not None) == fuse
-        k = 0
-        while env.agents:
-            if k % 9 == 0:
-                env.broadcast(env.agents[k % len(env.agents)], ("hello", k))
-            rec.append(_record(env.step(_actions(env, rng, k)), env))
-            k += 1
-        runs.append(rec)
-    assert runs[0] == runs[1]
+class Staged:
+    """The test oracle of ``fused.batch_step``: a step stage by stage from the public building blocks (the
+    physics' ``step``, ``ir_readings`` and its noise, ``compute_network``, ``fill_comm_features``,
+    ``neighbour_lists``, ``rewards.step_rewards``), numpy for the actions, the delay queue and the noise.
+
+    Starts from the env's poses right after ``env.reset(seed=seed)``, with the env's generators (spawned alike).
+    """
+
+    def __init__(self, env, seed):
+        cfg = self.cfg = env.config
+        n = self.n = cfg.n_robots
+        _place, motor, irn, chan = np.random.SeedSequence(seed).spawn(4)
+        self.rng_motor, self.rng_ir, self.rng_chan = (np.random.default_rng(s) for s in (motor, irn, chan))
+        self.phys = make_physics(cfg, env.poses)
+        self.geom = SensorGeometry(cfg)
+        self.net = NetworkState.empty(n)
+        self.queue = np.zeros((cfg.actuation_delay_steps, n, 2))
+        self.qpos = 0
+        self.step_no = 0
+        self.first = None
+        self.collisions = 0
+        self._sense(np.zeros((2, n), np.bool_))
+        self.phi = connectivity_progress(self.net.closest_to_sink_m, cfg.home_sink_distance_m, cfg.comm_range_m)
+
+    def _sense(self, contacts):
+        cfg, n = self.cfg, self.n
+        self.rays = np.empty((n, 7, cfg.ir_rays_per_sensor))
+        ir = ir_readings(self.phys.poses, self.geom, rays_out=self.rays)
+        if cfg.ir_noise_sd > 0.0:
+            ir *= 1.0 + cfg.ir_noise_sd * self.rng_ir.standard_normal(ir.shape)
+            np.clip(ir, 0.0, 1.0, out=ir)
+        self.net = compute_network(self.phys.poses, cfg.home_xy, cfg.sink_xy, cfg.comm_range_m, cfg.optimal_range_m,
+                                   cfg.routing, previous=self.net)
+        net = self.net
+        d = 7 if cfg.observation_mode == "ir" else 17
+        self.obs = np.zeros((n, d), np.float32)
+        self.obs[:, :7] = ir
+        if d > 7:
+            fill_comm_features(self.obs, 7, net.in_range, net.length, net.adj, net.on_longest, net.in_optimal_range)
+        self.collided = contacts[0] | contacts[1]
+        self.flags = np.stack([net.in_range[0], net.in_range[1], net.on_longest[0], net.on_longest[1],
+                               net.in_optimal_range, self.collided, net.length[0] >= 0, net.length[1] >= 0])
+
+    def step(self, actions):
+        cfg = self.cfg
+        frac = np.clip(np.array([actions[f"thymio_{i}"] for i in range(self.n)], dtype=np.float64), -1.0, 1.0)
+        if cfg.actuation_delay_steps:
+            frac, self.queue[self.qpos] = self.queue[self.qpos].copy(), frac
+            self.qpos = (self.qpos + 1) % cfg.actuation_delay_steps
+        wheels = frac * cfg.max_wheel_speed_mps
+        if cfg.motor_noise_sd > 0.0:
+            wheels *= 1.0 + cfg.motor_noise_sd * self.rng_motor.standard_normal(wheels.shape)
+            np.clip(wheels, -cfg.max_wheel_speed_mps, cfg.max_wheel_speed_mps, out=wheels)
+        self.phys.step(wheels)
+        self._sense(self.phys.contacts)
+        self.step_no += 1
+        first = self.net.connected and self.first is None
+        if first:
+            self.first = self.step_no
+        self.collisions += int(self.collided.sum())
+        phi = connectivity_progress(self.net.closest_to_sink_m, cfg.home_sink_distance_m, cfg.comm_range_m)
+        rewards = step_rewards(cfg, self.phi, phi, first, self.collided)
+        self.phi = phi
+        term = cfg.terminate_on_connection and self.net.connected
+        trunc = not term and self.step_no >= cfg.max_cycles
+        return rewards, term, trunc
+
+    def metrics(self):
+        return {"step": self.step_no, "connected": self.net.connected, "first_connection_step": self.first,
+                "distance_m": float(self.phys.distance.sum()), "collisions": self.collisions}
+
+    def infos_facts(self):
+        ptr, idx, dist = neighbour_lists(self.net.adj, self.net.dist)
+        return [(tuple(idx[ptr[i]:ptr[i + 1]].tolist()), tuple(dist[ptr[i]:ptr[i + 1]].tolist()),
+                 self.net.home_route(i), self.net.sink_route(i)) for i in range(self.n)]
+
+
+STAGED_CONFIGS = [*CONFIGS, {"motor_noise_sd": 0.05, "ir_noise_sd": 0.05, "n_robots": 9},
+                  {"physics": "kinematic", "actuation_delay_steps": 2, "motor_noise_sd": 0.1, "n_robots": 6},
+                  {"actuation_delay_steps": 1, "routing": "exact", "n_robots": 8}]
+
+
+@pytest.mark.parametrize("kwargs", STAGED_CONFIGS)
+def test_batched_step_equals_staged_step(kwargs):
+    """The env's one compiled step against the stages it fuses, every step of a 300-step episode."""
+    env = swarm_relay_v0.parallel_env(terminate_on_connection=False, max_cycles=300, **kwargs)
+    rng = np.random.default_rng(3)
+    obs, infos = env.reset(seed=5)
+    ref = Staged(env, 5)
+    k = 0
+    while env.agents:
+        assert np.stack(list(obs.values())).tobytes() == ref.obs.tobytes()
+        facts = [(i["neighbours"], i["neighbour_distances"], i["home_route"], i["sink_route"]) for i in infos.values()]
+        assert facts == ref.infos_facts()
+        acts = _actions(env, rng, k)
+        obs, rew, term, trunc, infos = env.step(acts)
+        want_rew, want_term, want_trunc = ref.step(acts)
+        assert np.array(list(rew.values())).tobytes() == want_rew.tobytes()
+        assert set(term.values()) == {want_term} and set(trunc.values()) == {want_trunc}
+        assert env.poses.tobytes() == ref.phys.poses.tobytes()
+        assert env.ray_distances.tobytes() == ref.rays.tobytes()
+        assert env.metrics == ref.metrics()
+        flags = np.array([[i[f] for i in infos.values()] for f in FLAG_NAMES[:6]])
+        assert np.array_equal(flags, ref.flags[:6])
+        k += 1
 
 
 @pytest.mark.parametrize("physics", ["pymunk", "kinematic"])
@@ -265,4 +353,4 @@ def test_distance_metric_is_numpy_sum(n):
     rng = np.random.default_rng(1)
     for _ in range(30):
         env.step({a: rng.uniform(-1, 1, 2).astype(np.float32) for a in env.agents})
-        assert env.metrics["distance_m"] == float(env._distance.sum())
+        assert env.metrics["distance_m"] == float(env._physics.distance.sum())

@@ -1,0 +1,495 @@
+"""B independent arenas of one scenario stepped by one compiled call: the batched env, and the state both it and
+the single :class:`~swarm_relay_env.relay_env.SwarmRelayEnv` (B = 1) run on.
+
+:class:`SwarmRelayVectorEnv` (``swarm_relay_v0.vector_env(num_envs=B, ...)``) is a ``gymnasium.vector.VectorEnv``
+of B arenas. Every array has a leading batch axis:
+
+========================  ===================  ===============================================================
+what                      shape, dtype         meaning
+========================  ===================  ===============================================================
+observations              (B, N, D) float32    row [b, i]: robot i of arena b, as the single env's
+actions                   (B, N, 2) float      wheel fractions in [-1, 1] (float32, float64 or int)
+rewards                   (B, N) float64       as the single env's
+terminated / truncated    (B,) bool            the episode of arena b ended by connectivity / hit max_cycles
+infos["flags"]            (B, 8, N) bool       the single env's ``ArrayStep.flags`` per arena (rows FLAG_NAMES)
+infos["metrics"]          dict of (B,) arrays  step, connected, first_connection_step (-1: none), distance_m,
+                                               collisions, episode (episodes arena b finished so far)
+infos["inboxes"]          list of B            arena b's deliveries (``channel.Inboxes``) or None
+========================  ===================  ===============================================================
+
+Flags are ``(B, 8, N)`` so that ``flags[b]`` is exactly what the single env's ``step_arrays`` returns.
+
+**Autoreset**: Gymnasium 1.x's ``AutoresetMode.NEXT_STEP`` (its default). The step at which arena b's episode ends
+returns that episode's final observation, rewards, flags and metrics (nothing is lost); the next ``step`` ignores
+arena b's actions, resets it (its next episode, drawn from its own seed sequence, as the single env's
+``reset()`` without a seed) and returns its first observation with zero rewards and both flags False.
+``autoreset_mode="disabled"`` leaves a finished arena as it is (its rows repeat its final observation, zero
+rewards) until ``reset(seed=..., options={"reset_mask": mask})`` resets it.
+
+**Seeding**: ``reset(seed=s)`` seeds arena b with ``s + b``; ``reset(seed=[s_0, ..., s_{B-1}])`` with ``s_b``.
+Arena b seeded with ``s_b`` runs exactly the episodes a single env reset with ``seed=s_b`` runs (and, after an
+autoreset, those of its later ``reset()`` calls without a seed), bit for bit, both physics; tested.
+
+**Channel**: ``broadcast(b, agent, payload)`` queues a message in arena b, delivered at the next step into arena b's
+inboxes only (each arena has its own channel generator), so B swarms of channel-using controllers run side by side.
+
+Copies and pickles (``physics='kinematic'``) carry everything (buffers, generators, queued messages and delayed
+commands); a pymunk arena's space is C state and cannot be copied: those raise a clear error.
+"""
+
+from __future__ import annotations
+
+import math
+import threading
+from collections.abc import Sequence
+from typing import Any, NamedTuple
+
+import numpy as np
+from numpy.typing import NDArray
+
+from . import fused as _f
+from .channel import Inboxes
+from .comms import ROUTING_CODES, NetworkState
+from .config import RelayConfig
+from .observations import layout_for
+from .physics import (
+    KINEMATIC_PASSES,
+    ArenaPhysics,
+    ArenaViews,
+    KinematicPhysics,
+    make_physics,
+    pymunk_record_layout,
+    resolve_overlaps,
+)
+from .sensors import SensorGeometry
+
+__all__ = ["Core", "InUseError", "VectorStep"]
+
+_F32 = np.dtype(np.float32)
+_F64 = np.dtype(np.float64)
+#: the longest array numba's and numpy's sums agree on without numpy (physics._SUM_BLOCK)
+_SUM_BLOCK = 128
+
+
+class InUseError(RuntimeError):
+    """An env was used by two threads at once (it is not thread-safe; it refuses instead of crashing)."""
+
+
+class _Guard:
+    """A non-blocking lock: a second thread entering while the first is inside raises :class:`InUseError`."""
+
+    __slots__ = ("_lock",)
+
+    def __init__(self) -> None:
+        self._lock = threading.Lock()
+
+    def __enter__(self) -> None:
+        if not self._lock.acquire(blocking=False):
+            raise InUseError("env is in use by another thread: one env must not be reset or stepped from two "
+                             "threads at once (give each thread its own env)")
+
+    def __exit__(self, *exc: object) -> None:
+        self._lock.release()
+
+
+def _view(buf: NDArray[Any], start: int, size: int, shape: tuple[int, ...]) -> NDArray[Any]:
+    """Columns ``[start, start + size)`` of every row of ``buf`` as an array of shape ``(rows, *shape)`` (a view,
+    never a copy)."""
+    v = buf[:, start:start + size]
+    v = v.view()
+    v.shape = (buf.shape[0], *shape)  # raises instead of copying
+    return v
+
+
+class Core:
+    """The state of B arenas of one config in the buffers of :func:`fused.batch_step`, and the Python around it:
+    resets (seeds, placement, a physics per arena), noise draws, message delivery, copies.
+
+    Not a public API: :class:`SwarmRelayVectorEnv` and :class:`~swarm_relay_env.relay_env.SwarmRelayEnv` wrap it.
+    """
+
+    def __init__(self, cfg: RelayConfig, num_envs: int) -> None:
+        self.cfg = cfg
+        self.num_envs = b_ = int(num_envs)
+        n = self.n = cfg.n_robots
+        geom = SensorGeometry(cfg)
+        s = self.n_sensors = geom.n_sensors
+        k = cfg.ir_rays_per_sensor
+        self.layout = layout_for(cfg.observation_mode)
+        d = self.obs_dim = self.layout.size
+        pym = self.pymunk = cfg.physics == "pymunk"
+        nrec, stride, sstride = pymunk_record_layout(n) if pym else (0, 0, 0)
+        delay = self.delay = cfg.actuation_delay_steps
+        ibuf = _f.int_buffer_size(n)
+        f_sizes = [n * 3, n * 3, n, n * s, n * s * k, n * n, n * 2, n * 2, n * s, max(n * (n - 1), 1), delay * n * 2,
+                   (nrec + 1) * stride, nrec * sstride, _f.N_FS]
+        i_sizes = [2 * 2 * n * n, 2 * 2 * n, ibuf, _f.N_IS]
+        b_sizes = [n * n, 2 * n, 2 * n, n, n, 2 * n, 8 * n]
+        fo, io, bo = (np.concatenate([[0], np.cumsum(x)]).astype(np.int64) for x in (f_sizes, i_sizes, b_sizes))
+        self.F = np.zeros((b_, int(fo[-1])), dtype=np.float64)
+        self.I = np.zeros((b_, int(io[-1])), dtype=np.int64)
+        self.Bo = np.zeros((b_, int(bo[-1])), dtype=np.bool_)
+        self.U = np.zeros((b_, 9 if pym else 0), dtype=np.uint64)
+        ci = np.zeros(_f.CI_SIZE, dtype=np.int64)
+        ci[_f.CI_PHYS] = 1 if pym else 0
+        ci[_f.CI_N], ci[_f.CI_S], ci[_f.CI_K], ci[_f.CI_TOPK] = n, s, k, geom.top_k
+        ci[_f.CI_DETECT] = geom.detect_robots
+        ci[_f.CI_ROUTING] = ROUTING_CODES[cfg.routing]
+        ci[_f.CI_REFERENCE] = cfg.wall_contact == "reference"
+        ci[_f.CI_PASSES] = KINEMATIC_PASSES
+        ci[_f.CI_NREC], ci[_f.CI_STRIDE], ci[_f.CI_SSTRIDE] = nrec, stride, sstride
+        ci[_f.CI_SUBSTEPS] = cfg.physics_substeps
+        ci[_f.CI_TERMINATE] = cfg.terminate_on_connection
+        ci[_f.CI_MAX_CYCLES] = cfg.max_cycles
+        ci[_f.CI_DELAY] = delay
+        ci[_f.CI_IBUF] = ibuf
+        ci[_f.CI_D] = d
+        ci[_f.CI_MOTOR_NOISE] = cfg.motor_noise_sd > 0.0
+        ci[_f.CI_IR_NOISE] = cfg.ir_noise_sd > 0.0
+        ci[_f.CI_FOFF:_f.CI_FOFF + len(fo)] = fo
+        ci[_f.CI_IOFF:_f.CI_IOFF + len(io)] = io
+        ci[_f.CI_BOFF:_f.CI_BOFF + len(bo)] = bo
+        h = cfg.dt_s / cfg.physics_substeps
+        consts = [0.0] * _f.C_ARRAYS
+        consts[_f.C_RADIUS], consts[_f.C_IR_RANGE] = geom.radius, geom.range
+        consts[_f.C_HALF_W], consts[_f.C_HALF_H] = geom.half_w, geom.half_h
+        consts[_f.C_COMM], consts[_f.C_OPT] = float(cfg.comm_range_m), float(cfg.optimal_range_m)
+        consts[_f.C_DT], consts[_f.C_AXLE] = float(cfg.dt_s), float(cfg.wheel_axle_m)
+        consts[_f.C_MAX_SPEED] = float(cfg.max_wheel_speed_mps)
+        consts[_f.C_MOTOR_SD], consts[_f.C_IR_SD] = float(cfg.motor_noise_sd), float(cfg.ir_noise_sd)
+        consts[_f.C_SPAN] = cfg.home_sink_distance_m - cfg.comm_range_m
+        consts[_f.C_SHAPING], consts[_f.C_GAMMA] = float(cfg.reward_shaping), float(cfg.reward_shaping_gamma)
+        consts[_f.C_SUCCESS], consts[_f.C_TIME] = float(cfg.reward_success), float(cfg.reward_time)
+        consts[_f.C_COLLISION] = float(cfg.reward_collision)
+        consts[_f.C_H] = h
+        lim_x, lim_y = geom.half_w - geom.radius, geom.half_h - geom.radius
+        fparams = lims = np.zeros(0)
+        if pym:
+            # the values ArenaPhysics computes (a physics built at reset is checked against them)
+            from .physics import _CLAMP_TOL, _GET, _SET_FORCE, pb, pymunk
+
+            mass = 0.27
+            moment = pymunk.moment_for_circle(mass, 0.0, geom.radius)
+            fparams = np.array([cfg.wheel_axle_m, mass, moment, h, cfg.dt_s], dtype=np.float64)
+            lims = np.array([lim_x, lim_y, lim_x + _CLAMP_TOL, lim_y + _CLAMP_TOL], dtype=np.float64)
+            lay, slay = pb.get_body_layout(_GET), pb.get_body_layout(_SET_FORCE)
+            ci[_f.CI_IPARAMS:_f.CI_IPARAMS + 7] = [
+                n, lay[pb.BodyFields.ANGLE][0], lay[pb.BodyFields.POSITION][0], lay[pb.BodyFields.VELOCITY][0],
+                lay[pb.BodyFields.ANGULAR_VELOCITY][0], slay[pb.BodyFields.FORCE][0], slay[pb.BodyFields.TORQUE][0]]
+        self.C = np.concatenate([np.array(consts), geom.mount_cs.reshape(-1), geom.ray_cs.reshape(-1),
+                                 np.array([cfg.home_xy, cfg.sink_xy], dtype=np.float64).reshape(-1),
+                                 fparams, lims, np.zeros(9 - len(fparams) - len(lims))])
+        self.CI = ci
+        self.C.flags.writeable = False
+        self.CI.flags.writeable = False
+        self._offsets = (fo, io, bo)
+        self._bind_views()
+        self._zero_actions = np.zeros((b_, n, 2), dtype=np.float64)
+        # per arena: seed sequence, generators, physics, outbox, episodes finished
+        self.seed_seqs: list[np.random.SeedSequence | None] = [None] * b_
+        self.rng_place: list[np.random.Generator | None] = [None] * b_
+        self.rng_motor: list[np.random.Generator | None] = [None] * b_
+        self.rng_ir: list[np.random.Generator | None] = [None] * b_
+        self.rng_chan: list[np.random.Generator | None] = [None] * b_
+        self.physics: list[ArenaPhysics | KinematicPhysics | None] = [None] * b_
+        self.outbox: list[list[tuple[int, Any]]] = [[] for _ in range(b_)]
+        self.episodes = np.zeros(b_, dtype=np.int64)
+
+    def _bind_views(self) -> None:
+        """numpy views of the buffers' fields, shape (B, ...), for the Python side."""
+        fo, io, bo = self._offsets
+        n, s, k = self.n, self.n_sensors, self.cfg.ir_rays_per_sensor
+
+        def fv(q: int, *shape: int) -> NDArray[Any]:
+            return _view(self.F, int(fo[q]), int(fo[q + 1] - fo[q]), shape)
+
+        def iv(q: int, *shape: int) -> NDArray[Any]:
+            return _view(self.I, int(io[q]), int(io[q + 1] - io[q]), shape)
+
+        def bv(q: int, *shape: int) -> NDArray[Any]:
+            return _view(self.Bo, int(bo[q]), int(bo[q + 1] - bo[q]), shape)
+
+        self.poses = fv(_f.F_POSES, n, 3)
+        self.start = fv(_f.F_START, n, 3)
+        self.distance = fv(_f.F_DISTANCE, n)
+        self.ir = fv(_f.F_IR, n, s)
+        self.rays = fv(_f.F_RAYS, n, s, k)
+        self.dist = fv(_f.F_DIST, n, n)
+        self.motor_z = fv(_f.F_MOTOR_Z, n, 2)
+        self.ir_z = fv(_f.F_IR_Z, n, s)
+        self.dbuf = fv(_f.F_DBUF, max(n * (n - 1), 1))
+        self.queue = fv(_f.F_QUEUE, self.delay, n, 2)
+        self.fsc = fv(_f.F_SC, _f.N_FS)
+        self.route = iv(_f.I_ROUTE, 2, 2, n, n)
+        self.length = iv(_f.I_LENGTH, 2, 2, n)
+        self.ibuf = iv(_f.I_IBUF, int(io[_f.I_IBUF + 1] - io[_f.I_IBUF]))
+        self.isc = iv(_f.I_SC, _f.N_IS)
+        self.adj = bv(_f.B_ADJ, n, n)
+        self.in_range = bv(_f.B_IN_RANGE, 2, n)
+        self.on_longest = bv(_f.B_ON_LONGEST, 2, n)
+        self.in_optimal = bv(_f.B_IN_OPTIMAL, n)
+        self.home_comp = bv(_f.B_HOME_COMP, n)
+        self.contacts = bv(_f.B_CONTACTS, 2, n)
+        self.flags = bv(_f.B_FLAGS, 8, n)
+        fo_ = self._offsets[0]
+        stride = int(self.CI[_f.CI_STRIDE])
+        nrec, sstride = int(self.CI[_f.CI_NREC]), int(self.CI[_f.CI_SSTRIDE])
+        self._rec = fv(_f.F_REC, *((nrec + 1, stride) if self.pymunk else (0,)))
+        self._set_rec = fv(_f.F_SETREC, *((nrec, sstride) if self.pymunk else (0,)))
+        del fo_
+
+    def arena_views(self, b: int) -> ArenaViews:
+        """The physics state of arena b as :class:`~swarm_relay_env.physics.ArenaViews` into the buffers."""
+        v = ArenaViews.__new__(ArenaViews)
+        v.poses, v.start, v.contacts, v.distance = self.poses[b], self.start[b], self.contacts[b], self.distance[b]
+        v.fs = self.fsc[b, _f.FS_MAXPEN:_f.FS_MAXPEN + 2]  # FS_DSUM follows
+        v.clamped = self.isc[b, _f.IS_CLAMPED:_f.IS_CLAMPED + 1]
+        if self.pymunk:
+            v.rec, v.set_rec = self._rec[b], self._set_rec[b]
+        return v
+
+    # ------------------------------------------------------------------ reset
+    def seed_arena(self, b: int, seed: int | None) -> None:
+        """New generators for arena b's next episode: from ``SeedSequence(seed)``, or (``seed`` None) the next
+        spawn of its sequence (fresh OS entropy the first time), as the single env's ``reset``."""
+        if seed is not None:
+            if isinstance(seed, (bool, np.bool_)) or not isinstance(seed, (int, np.integer)) or seed < 0:
+                raise ValueError(f"seed must be a non-negative int or None, got {seed!r}")
+            self.seed_seqs[b] = np.random.SeedSequence(int(seed))
+        elif self.seed_seqs[b] is None:
+            self.seed_seqs[b] = np.random.SeedSequence()  # fresh OS entropy; never global numpy state
+        place, motor, irn, chan = self.seed_seqs[b].spawn(4)
+        self.rng_place[b] = np.random.default_rng(place)
+        self.rng_motor[b] = np.random.default_rng(motor)
+        self.rng_ir[b] = np.random.default_rng(irn)
+        self.rng_chan[b] = np.random.default_rng(chan)
+
+    def initial_poses(self, b: int, poses: Any = None) -> NDArray[np.float64]:
+        """Arena b's starting poses: ``poses`` (checked) or the placement draw (SPEC.md 1)."""
+        cfg = self.cfg
+        n = self.n
+        hw, hh, r = cfg.arena_width_m / 2, cfg.arena_height_m / 2, cfg.robot_radius_m
+        if poses is not None:
+            try:
+                p = np.array(poses, dtype=np.float64)
+            except (TypeError, ValueError) as exc:
+                raise ValueError(f"options['poses'] must be an array of shape ({n}, 3) (x, y, heading)") from exc
+            if p.shape != (n, 3):
+                raise ValueError(f"options['poses'] must have shape ({n}, 3) (x, y, heading), got {p.shape}")
+            if not np.isfinite(p).all():
+                raise ValueError("options['poses'] must be finite")
+            out = (np.abs(p[:, 0]) > hw - r + 1e-9) | (np.abs(p[:, 1]) > hh - r + 1e-9)
+            if out.any():
+                raise ValueError(
+                    f"options['poses']: robots {np.flatnonzero(out).tolist()} are not inside the arena "
+                    f"(|x| <= {hw - r:g}, |y| <= {hh - r:g})"
+                )
+            d = np.hypot(p[:, None, 0] - p[None, :, 0], p[:, None, 1] - p[None, :, 1])
+            d[np.diag_indices(n)] = np.inf
+            if (d < 2 * r - 1e-9).any():
+                i, j = np.argwhere(d < 2 * r - 1e-9)[0]
+                raise ValueError(f"options['poses']: robots {i} and {j} overlap (centres {d[i, j]:.4f} m apart)")
+            return p
+        rng = self.rng_place[b]
+        assert rng is not None
+        p = np.empty((n, 3))
+        # SPEC.md 1: x = -W/2 + 0.6 + U * 0.6364 (same for y), heading uniform; drawn robot by robot as (x, y, h).
+        u = rng.random((n, 3))
+        p[:, 0] = -hw + cfg.placement_offset_m + u[:, 0] * cfg.placement_span_m
+        p[:, 1] = -hh + cfg.placement_offset_m + u[:, 1] * cfg.placement_span_m
+        p[:, 2] = (u[:, 2] * 2.0 - 1.0) * math.pi
+        resolve_overlaps(p, r, hw, hh, 10_000)  # ours: deterministic pushing apart, no initial overlap
+        return p
+
+    def place_arena(self, b: int, poses: NDArray[np.float64], infos: bool) -> None:
+        """A new episode in arena b from ``poses``: a new physics and zeroed state; the next :meth:`run` senses
+        it (``MODE_RESET``). ``infos``: whether its steps fill the infos' buffers."""
+        self.physics[b] = None
+        phys = make_physics(self.cfg, poses, self.arena_views(b))
+        if self.pymunk:
+            addr = phys._calls.addresses
+            if addr is None:  # pragma: no cover - another pymunk version
+                raise RuntimeError("this pymunk version's internals differ from what the compiled step calls: "
+                                   "use physics='kinematic' or the pymunk version in pyproject.toml")
+            u = self.U.copy()
+            u[b] = addr
+            self.U = u  # a new array: an address row is never half written
+            self.isc[b, _f.IS_NSET] = phys._n_set
+        self.physics[b] = phys
+        self.route[b] = 0
+        self.length[b] = -1
+        isc = self.isc[b]
+        nset = int(isc[_f.IS_NSET])
+        clamped = int(isc[_f.IS_CLAMPED])
+        isc[:] = 0
+        isc[_f.IS_NSET] = nset
+        isc[_f.IS_CLAMPED] = clamped  # zero: the physics just zeroed it
+        isc[_f.IS_FIRST] = -1
+        isc[_f.IS_MODE] = _f.MODE_RESET
+        isc[_f.IS_INFOS] = infos
+        self.fsc[b] = 0.0
+        if self.delay:
+            self.queue[b] = 0.0
+        self.outbox[b] = []
+        if self.cfg.ir_noise_sd > 0.0:
+            self.ir_z[b] = self.rng_ir[b].standard_normal((self.n, self.n_sensors))
+
+    # ------------------------------------------------------------------ step
+    def run(self, actions: NDArray[np.floating] | None, stepping: Sequence[int] | None = None
+            ) -> tuple[NDArray[np.float32], NDArray[np.float64]]:
+        """One :func:`fused.batch_step` call on the modes in ``isc[:, IS_MODE]``; returns (observations,
+        rewards), new arrays ((B, N, D) float32, (B, N) float64; rows of skipped arenas uninitialised).
+
+        ``actions``: (B, N, 2) float32 / float64 C-contiguous, already checked for shape (None: no arena steps).
+        ``stepping``: the arenas in ``MODE_STEP`` when the caller knows them (noise is drawn for those).
+        Raises ``ValueError`` (nothing changed) when a stepping arena's actions are not finite.
+        """
+        cfg = self.cfg
+        if actions is None:
+            actions = self._zero_actions
+        isc = self.isc
+        noisy = cfg.motor_noise_sd > 0.0 or cfg.ir_noise_sd > 0.0
+        if noisy:
+            if stepping is None:
+                stepping = np.flatnonzero(isc[:, _f.IS_MODE] == _f.MODE_STEP).tolist()
+            for b in stepping:  # noise is drawn only for steps that will happen
+                if not np.isfinite(actions[b]).all():
+                    self._raise_bad_action(actions, b)
+            for b in stepping:
+                if cfg.motor_noise_sd > 0.0:
+                    self.motor_z[b] = self.rng_motor[b].standard_normal((self.n, 2))
+                if cfg.ir_noise_sd > 0.0:
+                    self.ir_z[b] = self.rng_ir[b].standard_normal((self.n, self.n_sensors))
+        obs = np.empty((self.num_envs, self.n, self.obs_dim), dtype=np.float32)
+        rewards = np.empty((self.num_envs, self.n), dtype=np.float64)
+        status, bad = _f.batch_step(actions, obs, rewards, self.F, self.I, self.Bo, self.U, self.C, self.CI)
+        if status != _f.OK:
+            if status == _f.BAD_ACTION:
+                self._raise_bad_action(actions, bad)
+            raise RuntimeError("the batched step's buffers are inconsistent (an internal error; nothing was done)")
+        if self.pymunk or self.n > _SUM_BLOCK:
+            self._after_physics(stepping)
+        return obs, rewards
+
+    def _after_physics(self, stepping: Sequence[int] | None) -> None:
+        """What the compiled step leaves to Python: corrected poses pushed back into pymunk
+        (``ArenaPhysics.finish_step``), numpy's sum of the distances for more than 128 robots."""
+        isc = self.isc
+        if stepping is None:
+            stepping = np.flatnonzero(isc[:, _f.IS_MODE] == _f.MODE_STEP).tolist()
+        for b in stepping:
+            if self.n > _SUM_BLOCK:
+                self.fsc[b, _f.FS_DSUM] = float(self.distance[b].sum())
+            if isc[b, _f.IS_FIX]:
+                isc[b, _f.IS_FIX] = 0
+                self.physics[b]._write_poses(self.poses[b])  # type: ignore[union-attr]
+
+    def _raise_bad_action(self, actions: NDArray[Any], b: int) -> None:
+        bad = np.flatnonzero(~np.isfinite(np.asarray(actions[b], dtype=np.float64)).all(axis=1)).tolist()
+        where = f"arena {b}: " if self.num_envs > 1 else ""
+        raise ValueError(f"actions must be finite: NaN or inf for {where}"
+                         f"{[f'thymio_{i}' for i in bad[:5]]}")
+
+    # ------------------------------------------------------------------ per-arena facts
+    def metrics(self, b: int) -> dict[str, Any]:
+        """Arena b's episode metrics as the single env's ``metrics`` dict (a new dict)."""
+        isc, fsc = self.isc[b], self.fsc[b]
+        first = int(isc[_f.IS_FIRST])
+        return {"step": int(isc[_f.IS_STEP]), "connected": bool(isc[_f.IS_CONNECTED]),
+                "first_connection_step": first if first >= 0 else None, "distance_m": float(fsc[_f.FS_DSUM]),
+                "collisions": int(isc[_f.IS_COLL])}
+
+    def metrics_arrays(self) -> dict[str, NDArray[Any]]:
+        """Every arena's metrics as (B,) arrays (copies); ``first_connection_step`` -1 when none."""
+        isc, fsc = self.isc, self.fsc
+        return {"step": isc[:, _f.IS_STEP].copy(), "connected": isc[:, _f.IS_CONNECTED] != 0,
+                "first_connection_step": isc[:, _f.IS_FIRST].copy(), "distance_m": fsc[:, _f.FS_DSUM].copy(),
+                "collisions": isc[:, _f.IS_COLL].copy(), "episode": self.episodes.copy()}
+
+    def network(self, b: int) -> NetworkState:
+        """Arena b's radio network after its last step: read-only copies (kernels index with these arrays)."""
+        p = int(self.isc[b, _f.IS_PARITY])
+
+        def ro(a: NDArray[Any]) -> NDArray[Any]:
+            c = a.copy()
+            c.flags.writeable = False
+            return c
+
+        return NetworkState(
+            adj=ro(self.adj[b]), dist=ro(self.dist[b]), in_range=ro(self.in_range[b]), route=ro(self.route[b, p]),
+            length=ro(self.length[b, p]), on_longest=ro(self.on_longest[b]),
+            in_optimal_range=ro(self.in_optimal[b]), home_component=ro(self.home_comp[b]),
+            connected=bool(self.isc[b, _f.IS_CONNECTED]), closest_to_sink_m=float(self.fsc[b, _f.FS_CLOSEST]),
+        )
+
+    def deliver(self, b: int) -> Inboxes | None:
+        """Arena b's queued broadcasts delivered (``channel.Inboxes``), or None when nothing was broadcast (no
+        channel draws either)."""
+        outbox = self.outbox[b]
+        if not outbox:
+            return None
+        cfg = self.cfg
+        n = self.n
+        self.outbox[b] = []
+        m = len(outbox)
+        senders = np.fromiter((s for s, _ in outbox), dtype=np.int64, count=m)
+        rng_range = cfg.broadcast_range_m
+        if rng_range is None:
+            received = np.ones((m, n), dtype=np.bool_)
+        else:
+            pos = self.poses[b]
+            d = np.hypot(pos[None, :, 0] - pos[senders, 0][:, None], pos[None, :, 1] - pos[senders, 1][:, None])
+            received = d <= rng_range
+        received[np.arange(m), senders] = False
+        if cfg.broadcast_loss > 0.0:
+            # one draw per (message, robot), message by message, as the channel has always drawn them
+            received &= self.rng_chan[b].random((m, n)) >= cfg.broadcast_loss
+        return Inboxes(outbox, received)
+
+    # ------------------------------------------------------------------ copies
+    def __getstate__(self) -> dict[str, Any]:
+        if self.pymunk and any(p is not None for p in self.physics):
+            raise TypeError("an env with physics='pymunk' cannot be copied or pickled once reset (a pymunk space is "
+                            "C state that cannot be copied exactly); physics='kinematic' envs can, or build a new "
+                            "env and reset it with the same seed")
+        state = {k: v for k, v in self.__dict__.items()
+                 if k in ("cfg", "num_envs", "seed_seqs", "rng_place", "rng_motor", "rng_ir", "rng_chan", "outbox",
+                          "episodes")}
+        state["buffers"] = (self.F.copy(), self.I.copy(), self.Bo.copy())
+        state["has_physics"] = [p is not None for p in self.physics]
+        return state
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        self.__init__(state["cfg"], state["num_envs"])  # type: ignore[misc]
+        for k in ("seed_seqs", "rng_place", "rng_motor", "rng_ir", "rng_chan", "outbox", "episodes"):
+            setattr(self, k, state[k])
+        for b, has in enumerate(state["has_physics"]):
+            if has:
+                self.physics[b] = make_physics(self.cfg, self.poses[b], self.arena_views(b))
+        f, i, bo = state["buffers"]
+        self.F[...] = f
+        self.I[...] = i
+        self.Bo[...] = bo
+
+
+class VectorStep(NamedTuple):
+    """What :meth:`SwarmRelayVectorEnv.step_arrays` returns (row b: arena b)."""
+
+    observations: NDArray[np.float32]
+    """``(B, N, D)``."""
+    rewards: NDArray[np.float64]
+    """``(B, N)``."""
+    terminated: NDArray[np.bool_]
+    """``(B,)``: arena b's episode ended by full connectivity at this step."""
+    truncated: NDArray[np.bool_]
+    """``(B,)``: arena b's episode hit ``max_cycles`` at this step."""
+    flags: NDArray[np.bool_]
+    """``(B, 8, N)``: rows :data:`~swarm_relay_env.relay_env.FLAG_NAMES` per arena (a copy)."""
+    inboxes: list[Inboxes | None]
+    """Arena b's deliveries of this step (None: nothing was broadcast there)."""
+    metrics: dict[str, NDArray[Any]]
+    """Every arena's episode metrics as ``(B,)`` arrays (copies): ``step``, ``connected``,
+    ``first_connection_step`` (-1: none), ``distance_m``, ``collisions``, ``episode`` (episodes arena b finished
+    before the one these rows belong to)."""
+    reset: NDArray[np.bool_]
+    """``(B,)``: arena b was reset by this call (autoreset, or ``reset``): its rows start a new episode."""
