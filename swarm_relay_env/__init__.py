@@ -11,10 +11,12 @@ from . import swarm_relay_v0
 from .comms import HOME, SINK
 from .config import ARENAS, PAPER_ROBOT_COUNTS, RelayConfig, make_config, paper_preset
 from .relay_env import FLAG_NAMES, ArrayStep, SwarmRelayEnv
+from .vector import SwarmRelayVectorEnv, VectorStep
 
 __all__ = [
     "swarm_relay_v0", "SwarmRelayEnv", "RelayConfig", "make_config", "paper_preset", "ARENAS",
     "PAPER_ROBOT_COUNTS", "HOME", "SINK", "__version__", "register_envs", "ArrayStep", "FLAG_NAMES",
+    "SwarmRelayVectorEnv", "VectorStep",
 ]
 __version__ = "0.1.0"
 

@@ -68,6 +68,13 @@ The unwrapped env also exposes ``config``, ``poses`` ((N, 3) x, y, heading), ``n
 ``state_space`` (for centralised critics), and ``broadcast(agent, payload)`` (the message channel). Controllers
 must not read ``poses``, ``network`` or ``state()``.
 
+Batched env
+-----------
+``vector_env(num_envs=B, arena=..., n_robots=..., **overrides)``: B independent arenas stepped by one compiled
+call, every array with a leading batch axis, Gymnasium 1.x's next-step autoreset, per-arena seeds (arena b seeded
+with s_b runs exactly the episodes of a single env seeded with s_b) and a channel per arena
+(``broadcast(b, agent, payload)``). See :mod:`swarm_relay_env.vector`.
+
 Version history
 ---------------
 * v0: first release.
@@ -80,13 +87,22 @@ from typing import Any
 from pettingzoo.utils.conversions import parallel_to_aec, parallel_to_aec_wrapper
 
 from .relay_env import SwarmRelayEnv
+from .vector import SwarmRelayVectorEnv
 
-__all__ = ["env", "parallel_env", "raw_env", "SwarmRelayEnv"]
+__all__ = ["SwarmRelayEnv", "SwarmRelayVectorEnv", "env", "parallel_env", "raw_env", "vector_env"]
 
 
 def parallel_env(**kwargs: Any) -> SwarmRelayEnv:
     """The native ParallelEnv."""
     return SwarmRelayEnv(**kwargs)
+
+
+def vector_env(num_envs: int = 1, **kwargs: Any) -> SwarmRelayVectorEnv:
+    """``num_envs`` independent arenas stepped by one compiled call (a ``gymnasium.vector.VectorEnv``; see
+    :mod:`swarm_relay_env.vector`): observations (B, N, D), actions (B, N, 2), rewards (B, N), terminated /
+    truncated (B,), Gymnasium's next-step autoreset. The other arguments are those of :func:`parallel_env`
+    (no rendering)."""
+    return SwarmRelayVectorEnv(num_envs, **kwargs)
 
 
 def raw_env(**kwargs: Any) -> parallel_to_aec_wrapper:

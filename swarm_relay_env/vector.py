@@ -42,15 +42,17 @@ from __future__ import annotations
 import math
 import threading
 from collections.abc import Sequence
-from typing import Any, NamedTuple
+from typing import Any, ClassVar, NamedTuple
 
+import gymnasium.vector as gym_vector
 import numpy as np
+from gymnasium import spaces
 from numpy.typing import NDArray
 
 from . import fused as _f
 from .channel import Inboxes
 from .comms import ROUTING_CODES, NetworkState
-from .config import RelayConfig
+from .config import RelayConfig, make_config
 from .observations import layout_for
 from .physics import (
     KINEMATIC_PASSES,
@@ -63,7 +65,7 @@ from .physics import (
 )
 from .sensors import SensorGeometry
 
-__all__ = ["Core", "InUseError", "VectorStep"]
+__all__ = ["Core", "InUseError", "SwarmRelayVectorEnv", "VectorStep"]
 
 _F32 = np.dtype(np.float32)
 _F64 = np.dtype(np.float64)
@@ -493,3 +495,258 @@ class VectorStep(NamedTuple):
     before the one these rows belong to)."""
     reset: NDArray[np.bool_]
     """``(B,)``: arena b was reset by this call (autoreset, or ``reset``): its rows start a new episode."""
+
+
+def _arena_seeds(seed: Any, num_envs: int) -> list[int | None]:
+    """``reset``'s ``seed`` as one seed (or None) per arena: None, an int s (arena b: s + b) or one per arena."""
+    if seed is None:
+        return [None] * num_envs
+    if isinstance(seed, (int, np.integer)) and not isinstance(seed, (bool, np.bool_)):
+        if seed < 0:
+            raise ValueError(f"seed must be a non-negative int, a sequence of {num_envs} of them, or None, got {seed}")
+        return [int(seed) + b for b in range(num_envs)]
+    try:
+        seeds = list(seed)
+    except TypeError:
+        raise TypeError(f"seed must be an int, a sequence of {num_envs} ints (one per arena) or None, "
+                        f"got {type(seed).__name__}") from None
+    if len(seeds) != num_envs:
+        raise ValueError(f"seed must give one seed per arena ({num_envs}), got {len(seeds)}")
+    for s in seeds:
+        if s is not None and (isinstance(s, (bool, np.bool_)) or not isinstance(s, (int, np.integer)) or s < 0):
+            raise ValueError(f"every seed must be a non-negative int or None, got {s!r}")
+    return [None if s is None else int(s) for s in seeds]
+
+
+class SwarmRelayVectorEnv(gym_vector.VectorEnv):
+    """B independent arenas of one scenario, stepped by one compiled call (see the module docstring).
+
+    Args:
+        num_envs: B, the number of arenas (>= 1).
+        config, arena, n_robots, **overrides: the scenario, as for ``swarm_relay_v0.parallel_env``.
+        autoreset_mode: ``"next_step"`` (default; Gymnasium's ``AutoresetMode.NEXT_STEP``) or ``"disabled"``.
+    """
+
+    metadata: ClassVar[dict[str, Any]] = {"autoreset_mode": gym_vector.AutoresetMode.NEXT_STEP, "render_modes": []}
+
+    def __init__(self, num_envs: int = 1, config: RelayConfig | None = None, *, arena: str | None = None,
+                 n_robots: int | None = None, autoreset_mode: str = "next_step", **overrides: Any) -> None:
+        if isinstance(num_envs, (bool, np.bool_)) or not isinstance(num_envs, (int, np.integer)) or not (
+                1 <= num_envs <= 1_000_000):
+            raise ValueError(f"num_envs must be an int in [1, 1000000], got {num_envs!r}")
+        modes = {"next_step": gym_vector.AutoresetMode.NEXT_STEP, "disabled": gym_vector.AutoresetMode.DISABLED}
+        if autoreset_mode not in modes:
+            raise ValueError(f"autoreset_mode={autoreset_mode!r} is unknown: allowed are 'next_step', 'disabled'")
+        cfg = make_config(config, arena=arena, n_robots=n_robots, **overrides)
+        self._config = cfg
+        self.num_envs = b_ = int(num_envs)
+        self.autoreset_mode = autoreset_mode
+        self.metadata = {**self.metadata, "autoreset_mode": modes[autoreset_mode]}
+        n = cfg.n_robots
+        self.possible_agents: list[str] = cfg.agent_ids
+        self.layout = layout_for(cfg.observation_mode)
+        low, high = np.tile(self.layout.low, (n, 1)), np.tile(self.layout.high, (n, 1))
+        self.single_observation_space = spaces.Box(low, high, dtype=np.float32)
+        self.single_action_space = spaces.Box(-1.0, 1.0, shape=(n, 2), dtype=np.float32)
+        self.observation_space = spaces.Box(np.broadcast_to(low, (b_, *low.shape)),
+                                            np.broadcast_to(high, (b_, *high.shape)), dtype=np.float32)
+        self.action_space = spaces.Box(-1.0, 1.0, shape=(b_, n, 2), dtype=np.float32)
+        self._core = Core(cfg, b_)
+        self._guard = _Guard()
+        self._live = np.zeros(b_, dtype=np.bool_)  # arena b's episode runs (False: finished, or never reset)
+        self._obs = np.zeros((b_, n, self.layout.size), dtype=np.float32)
+        self._reset_called = False
+
+    @property
+    def config(self) -> RelayConfig:
+        """The scenario of every arena (read-only: the buffers are sized for it)."""
+        return self._config
+
+    @config.setter
+    def config(self, value: Any) -> None:
+        raise AttributeError("env.config is fixed for the env's life (its buffers are sized for it): build a new "
+                             "vector env for another config")
+
+    # ------------------------------------------------------------------ reset
+    def reset(self, *, seed: Any = None, options: dict[str, Any] | None = None
+              ) -> tuple[NDArray[np.float32], dict[str, Any]]:
+        """Reset every arena (or those of ``options["reset_mask"]``, a (B,) bool array); returns the observations
+        (B, N, D) and the infos (``flags``, ``metrics``, ``inboxes``, ``reset``).
+
+        ``seed``: None (each arena's next episode of its own seed sequence; fresh entropy the first time), an int
+        s (arena b gets s + b) or one seed (or None) per arena.
+        """
+        st = self.reset_arrays(seed=seed, options=options)
+        return st.observations, self._infos(st)
+
+    def reset_arrays(self, *, seed: Any = None, options: dict[str, Any] | None = None) -> VectorStep:
+        """:meth:`reset` returning a :class:`VectorStep` (zero rewards, no episode over)."""
+        with self._guard:
+            b_ = self.num_envs
+            if options is not None and not isinstance(options, dict):
+                raise TypeError(f"options must be a dict or None, got {type(options).__name__}")
+            mask = np.ones(b_, dtype=np.bool_)
+            if options and "reset_mask" in options:
+                m = np.asarray(options["reset_mask"])
+                if m.shape != (b_,) or m.dtype != np.bool_:
+                    raise ValueError(f"options['reset_mask'] must be a bool array of shape ({b_},), got "
+                                     f"{m.dtype} {m.shape}")
+                mask = m.copy()
+                if not self._reset_called and not mask.all():
+                    raise ValueError("the first reset must reset every arena (reset_mask all True)")
+            seeds = _arena_seeds(seed, b_)
+            core = self._core
+            core.isc[:, _f.IS_MODE] = _f.MODE_SKIP
+            for b in np.flatnonzero(mask).tolist():
+                self._reset_arena(b, seeds[b])
+            obs, rewards = core.run(None)
+            self._finish_call(obs, rewards, mask, [])
+            self._reset_called = True
+            z = np.zeros(b_, dtype=np.bool_)
+            return VectorStep(obs, rewards, z, z.copy(), core.flags.copy(), [None] * b_, core.metrics_arrays(),
+                              mask)
+
+    def _reset_arena(self, b: int, seed: int | None) -> None:
+        core = self._core
+        if self._live[b] or core.physics[b] is not None:
+            core.episodes[b] += 1
+        core.seed_arena(b, seed)
+        core.place_arena(b, core.initial_poses(b), False)
+        self._live[b] = True
+
+    def _finish_call(self, obs: NDArray[np.float32], rewards: NDArray[np.float64], reset: NDArray[np.bool_],
+                     stepped: list[int]) -> None:
+        """Rows of arenas the call skipped keep their observation (zero rewards); the next call steps every
+        live arena."""
+        core = self._core
+        modes = core.isc[:, _f.IS_MODE]
+        skipped = modes == _f.MODE_SKIP
+        if skipped.any():
+            obs[skipped] = self._obs[skipped]
+            rewards[skipped] = 0.0
+        modes[:] = np.where(self._live, _f.MODE_STEP, _f.MODE_SKIP)
+        self._obs = obs
+
+    # ------------------------------------------------------------------ step
+    def step(self, actions: Any) -> tuple[NDArray[np.float32], NDArray[np.float64], NDArray[np.bool_],
+                                          NDArray[np.bool_], dict[str, Any]]:
+        """Gymnasium's vector step: (observations (B, N, D), rewards (B, N), terminations (B,), truncations (B,),
+        infos). See :meth:`step_arrays`."""
+        st = self.step_arrays(actions)
+        return st.observations, st.rewards, st.terminated, st.truncated, self._infos(st)
+
+    def step_arrays(self, actions: Any) -> VectorStep:
+        """Step every arena with ``actions`` (B, N, 2) (row [b, i]: robot i of arena b; float32, float64 or int,
+        clipped into [-1, 1]); arenas whose episode ended at the last step are reset instead (``next_step``
+        autoreset: their actions are ignored) or left as they are (``disabled``)."""
+        with self._guard:
+            if not self._reset_called:
+                raise RuntimeError("the vector env has not been reset: call env.reset(seed=...) first")
+            b_, n = self.num_envs, self._config.n_robots
+            arr = actions if type(actions) is np.ndarray else None
+            if arr is None or arr.shape != (b_, n, 2) or not (arr.dtype is _F32 or arr.dtype is _F64) \
+                    or not arr.flags.c_contiguous:
+                arr = _as_batch_actions(actions, b_, n)
+            core = self._core
+            reset = np.zeros(b_, dtype=np.bool_)
+            if self.autoreset_mode == "next_step" and not self._live.all():
+                for b in np.flatnonzero(~self._live).tolist():
+                    self._reset_arena(b, None)
+                    reset[b] = True
+            stepping = np.flatnonzero(core.isc[:, _f.IS_MODE] == _f.MODE_STEP).tolist()
+            obs, rewards = core.run(arr, stepping)
+            isc = core.isc
+            term = isc[:, _f.IS_TERM] != 0
+            trunc = isc[:, _f.IS_TRUNC] != 0
+            not_stepped = isc[:, _f.IS_MODE] != _f.MODE_STEP
+            term[not_stepped] = False
+            trunc[not_stepped] = False
+            inboxes: list[Inboxes | None] = [None] * b_
+            for b in stepping:
+                if core.outbox[b]:
+                    inboxes[b] = core.deliver(b)
+            self._live[term | trunc] = False
+            self._finish_call(obs, rewards, reset, stepping)
+            return VectorStep(obs, rewards, term, trunc, core.flags.copy(), inboxes, core.metrics_arrays(), reset)
+
+    @staticmethod
+    def _infos(st: VectorStep) -> dict[str, Any]:
+        return {"flags": st.flags, "metrics": st.metrics, "inboxes": st.inboxes, "reset": st.reset}
+
+    # ------------------------------------------------------------------ channel and views
+    def broadcast(self, arena: int, agent: str | int, payload: Any) -> None:
+        """Queue ``payload`` from ``agent`` (``"thymio_i"`` or i) of arena ``arena``; delivered at the next step to
+        the other robots of that arena only (as the single env's ``broadcast``)."""
+        with self._guard:
+            b = self._arena_index(arena)
+            n = self._config.n_robots
+            if isinstance(agent, str):
+                if not (agent.startswith("thymio_") and agent[7:].isdigit() and int(agent[7:]) < n):
+                    raise KeyError(f"unknown agent {agent!r}: agents are thymio_0 .. thymio_{n - 1}")
+                i = int(agent[7:])
+            elif isinstance(agent, (int, np.integer)) and not isinstance(agent, (bool, np.bool_)) and 0 <= agent < n:
+                i = int(agent)
+            else:
+                raise KeyError(f"agent must be 'thymio_i' or an index in [0, {n}), got {agent!r}")
+            if not self._live[b]:
+                raise ValueError(f"arena {b}'s episode is over: only live robots can broadcast")
+            self._core.outbox[b].append((i, payload))
+
+    def _arena_index(self, arena: Any) -> int:
+        if isinstance(arena, (bool, np.bool_)) or not isinstance(arena, (int, np.integer)) or not (
+                0 <= arena < self.num_envs):
+            raise IndexError(f"arena must be an index in [0, {self.num_envs}), got {arena!r}")
+        if not self._reset_called:
+            raise RuntimeError("the vector env has not been reset: call env.reset(seed=...) first")
+        return int(arena)
+
+    @property
+    def metrics(self) -> dict[str, NDArray[Any]]:
+        """Every arena's episode metrics so far as (B,) arrays (copies)."""
+        return self._core.metrics_arrays()
+
+    @property
+    def poses(self) -> NDArray[np.float64]:
+        """(B, N, 3) poses of every robot (a copy). Controllers must not read this."""
+        return self._core.poses.copy()
+
+    def network(self, arena: int) -> NetworkState:
+        """Arena ``arena``'s radio network after its last step (read-only copies)."""
+        return self._core.network(self._arena_index(arena))
+
+    # ------------------------------------------------------------------ copies
+    def __getstate__(self) -> dict[str, Any]:
+        state = self.__dict__.copy()
+        del state["_guard"]
+        return state
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        self.__dict__.update(state)
+        self._guard = _Guard()
+
+    def __copy__(self) -> SwarmRelayVectorEnv:
+        import copy
+
+        return copy.deepcopy(self)
+
+    def close_extras(self, **kwargs: Any) -> None:
+        """Nothing to release (no worker processes)."""
+
+
+def _as_batch_actions(actions: Any, num_envs: int, n: int) -> NDArray[np.float32] | NDArray[np.float64]:
+    """The vector step's actions as a C-contiguous (B, N, 2) float32 / float64 array, or the error that says what
+    is wrong."""
+    want = f"an array of shape ({num_envs}, {n}, 2) (arena, robot, left/right wheel in [-1, 1])"
+    if actions is None:
+        raise TypeError(f"actions must be {want}, got None")
+    try:
+        arr = np.asarray(actions)
+    except (TypeError, ValueError) as exc:
+        raise TypeError(f"actions must be {want}, got {type(actions).__name__}") from exc
+    if arr.shape != (num_envs, n, 2):
+        raise ValueError(f"actions must be {want}, got shape {arr.shape}")
+    if arr.dtype.kind not in "fiu":
+        raise TypeError(f"actions must be real numbers (float or int arrays), got dtype {arr.dtype}")
+    if arr.dtype == _F32 and arr.dtype.isnative:
+        return np.ascontiguousarray(arr, dtype=np.float32)
+    return np.ascontiguousarray(arr, dtype=np.float64)
