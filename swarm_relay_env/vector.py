@@ -401,12 +401,17 @@ class Core:
                 "first_connection_step": first if first >= 0 else None, "distance_m": float(fsc[_f.FS_DSUM]),
                 "collisions": int(isc[_f.IS_COLL])}
 
-    def metrics_arrays(self) -> dict[str, NDArray[Any]]:
-        """Every arena's metrics as (B,) arrays (copies); ``first_connection_step`` -1 when none."""
-        isc, fsc = self.isc, self.fsc
-        return {"step": isc[:, _f.IS_STEP].copy(), "connected": isc[:, _f.IS_CONNECTED] != 0,
-                "first_connection_step": isc[:, _f.IS_FIRST].copy(), "distance_m": fsc[:, _f.FS_DSUM].copy(),
-                "collisions": isc[:, _f.IS_COLL].copy(), "episode": self.episodes.copy()}
+    def metrics_arrays(self, isc: NDArray[np.int64] | None = None, fsc: NDArray[np.float64] | None = None
+                       ) -> dict[str, NDArray[Any]]:
+        """Every arena's metrics as (B,) arrays (views of copies of the scalars, or of ``isc`` / ``fsc`` when
+        given: copies the caller made); ``first_connection_step`` -1 when none."""
+        if isc is None:
+            isc = self.isc.copy()
+        if fsc is None:
+            fsc = self.fsc.copy()
+        return {"step": isc[:, _f.IS_STEP], "connected": isc[:, _f.IS_CONNECTED] != 0,
+                "first_connection_step": isc[:, _f.IS_FIRST], "distance_m": fsc[:, _f.FS_DSUM],
+                "collisions": isc[:, _f.IS_COLL], "episode": self.episodes.copy()}
 
     def network(self, b: int) -> NetworkState:
         """Arena b's radio network after its last step: read-only copies (kernels index with these arrays)."""
@@ -649,25 +654,34 @@ class SwarmRelayVectorEnv(gym_vector.VectorEnv):
                 arr = _as_batch_actions(actions, b_, n)
             core = self._core
             reset = np.zeros(b_, dtype=np.bool_)
-            if self.autoreset_mode == "next_step" and not self._live.all():
+            all_live = bool(self._live.all())
+            if not all_live and self.autoreset_mode == "next_step":
                 for b in np.flatnonzero(~self._live).tolist():
                     self._reset_arena(b, None)
                     reset[b] = True
-            stepping = np.flatnonzero(core.isc[:, _f.IS_MODE] == _f.MODE_STEP).tolist()
+            modes = core.isc[:, _f.IS_MODE]
+            stepping = None if all_live else np.flatnonzero(modes == _f.MODE_STEP).tolist()
             obs, rewards = core.run(arr, stepping)
-            isc = core.isc
+            isc, fsc = core.isc.copy(), core.fsc.copy()
             term = isc[:, _f.IS_TERM] != 0
             trunc = isc[:, _f.IS_TRUNC] != 0
-            not_stepped = isc[:, _f.IS_MODE] != _f.MODE_STEP
-            term[not_stepped] = False
-            trunc[not_stepped] = False
+            if not all_live:
+                not_stepped = isc[:, _f.IS_MODE] != _f.MODE_STEP
+                term[not_stepped] = False
+                trunc[not_stepped] = False
             inboxes: list[Inboxes | None] = [None] * b_
-            for b in stepping:
-                if core.outbox[b]:
-                    inboxes[b] = core.deliver(b)
-            self._live[term | trunc] = False
-            self._finish_call(obs, rewards, reset, stepping)
-            return VectorStep(obs, rewards, term, trunc, core.flags.copy(), inboxes, core.metrics_arrays(), reset)
+            if any(core.outbox):
+                for b in range(b_) if stepping is None else stepping:
+                    if core.outbox[b]:
+                        inboxes[b] = core.deliver(b)
+            ended = term | trunc
+            if not all_live or ended.any():
+                self._live[ended] = False
+                self._finish_call(obs, rewards, reset, [])
+            else:
+                self._obs = obs
+            return VectorStep(obs, rewards, term, trunc, core.flags.copy(), inboxes, core.metrics_arrays(isc, fsc),
+                              reset)
 
     @staticmethod
     def _infos(st: VectorStep) -> dict[str, Any]:
