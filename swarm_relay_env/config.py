@@ -12,6 +12,8 @@ import math
 from dataclasses import dataclass
 from typing import Any
 
+import numpy as np
+
 __all__ = [
     "ARENAS",
     "PAPER_ROBOT_COUNTS",
@@ -223,10 +225,20 @@ def _fail(cfg: Any, name: str, allowed: str) -> None:
     raise ValueError(f"RelayConfig.{name}={getattr(cfg, name)!r} is invalid: {allowed}")
 
 
+def _numpy_scalar_to_python(cfg: Any, name: str) -> Any:
+    """A numpy scalar field (``np.int64(5)``, ``np.float32(0.1)``, ``np.bool_(True)``) becomes the Python value
+    (the frozen dataclass holds plain ints, floats and bools); other values are returned as they are."""
+    v = getattr(cfg, name)
+    if isinstance(v, np.generic) and isinstance(v, (np.integer, np.floating, np.bool_)):
+        v = v.item()
+        object.__setattr__(cfg, name, v)
+    return v
+
+
 def _check_number(
     cfg: Any, name: str, *, lo: float, hi: float, lo_inclusive: bool = False, hi_inclusive: bool = True
 ) -> None:
-    v = getattr(cfg, name)
+    v = _numpy_scalar_to_python(cfg, name)
     if isinstance(v, bool) or not isinstance(v, (int, float)):
         raise TypeError(f"RelayConfig.{name} must be a number, got {type(v).__name__} {v!r}")
     ok_lo = v >= lo if lo_inclusive else v > lo
@@ -236,7 +248,7 @@ def _check_number(
 
 
 def _check_int(cfg: Any, name: str, *, lo: int, hi: int) -> None:
-    v = getattr(cfg, name)
+    v = _numpy_scalar_to_python(cfg, name)
     if isinstance(v, bool) or not isinstance(v, int):
         raise TypeError(f"RelayConfig.{name} must be an int, got {type(v).__name__} {v!r}")
     if not lo <= v <= hi:
@@ -244,7 +256,7 @@ def _check_int(cfg: Any, name: str, *, lo: int, hi: int) -> None:
 
 
 def _check_bool(cfg: Any, name: str) -> None:
-    v = getattr(cfg, name)
+    v = _numpy_scalar_to_python(cfg, name)
     if not isinstance(v, bool):
         raise TypeError(f"RelayConfig.{name} must be True or False, got {type(v).__name__} {v!r}")
 
