@@ -60,6 +60,18 @@ def parse_set(items: Sequence[str] | None) -> dict[str, Any]:
     return out
 
 
+def parse_arm_set(items: Sequence[str] | None) -> dict[str, dict[str, Any]]:
+    """``["odneat:actuation_delay_steps=1"]`` -> ``{"odneat": {"actuation_delay_steps": 1}}``."""
+    out: dict[str, dict[str, Any]] = {}
+    for item in items or ():
+        name, sep, rest = item.partition(":")
+        name = name.strip()
+        if not sep or not name or "=" not in rest:
+            raise CLIError(f"--arm-set expects CONTROLLER:KEY=VALUE (a RelayConfig field for one arm), got {item!r}")
+        out.setdefault(name, {}).update(parse_set([rest]))
+    return out
+
+
 def _csv(kind: type, name: str):
     def parse(text: str) -> tuple[Any, ...]:
         parts = [p.strip() for p in text.split(",") if p.strip()]
@@ -144,6 +156,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--results", type=Path, default=None, help=f"results file (default {DEFAULT_RESULTS})")
     _add_pool_options(p)
     _add_env_options(p)
+    _add_arm_option(p)
 
     p = sub.add_parser("report", help="tables, Welch t-tests and box plots of results files")
     p.add_argument("results", nargs="+", type=Path, help="results file(s) written by 'swarm-relay sweep'")
@@ -161,10 +174,17 @@ def build_parser() -> argparse.ArgumentParser:
                    help="default: random-walk, home-route, and odneat / ppo where they can be built")
     _add_pool_options(p)
     _add_env_options(p)
+    _add_arm_option(p)
     p.add_argument("--no-plots", action="store_true", help="skip the box plots")
 
     sub.add_parser("train-ppo", help="train the PPO baseline (baselines.ppo_train)", add_help=False)
     return parser
+
+
+def _add_arm_option(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--arm-set", action="append", default=[], metavar="CONTROLLER:KEY=VALUE",
+                   help="override a RelayConfig field for one controller's arm only, e.g. "
+                        "--arm-set odneat:actuation_delay_steps=1 (repeatable)")
 
 
 def _add_pool_options(p: argparse.ArgumentParser) -> None:
@@ -220,7 +240,8 @@ def cmd_run(args: argparse.Namespace) -> int:
     if args.render and args.video:
         raise CLIError("--render human and --video cannot be combined: pick one")
     fidelity = args.fidelity or "default"
-    cfg = build_config(args.arena, args.robots, fidelity=fidelity, overrides=parse_set(args.set))
+    cfg = build_config(args.arena, args.robots, fidelity=fidelity, overrides=parse_set(args.set),
+                       controller=args.controller)
     controller = _make_controller(args.controller, _controller_kwargs(args))
     frames: list[Any] = []
     on_step = None
@@ -304,6 +325,11 @@ def _sweep_settings(args: argparse.Namespace) -> tuple[dict[str, Any], dict[str,
     overrides = {**spec.get("overrides", {}), **parse_set(args.set)}
     if overrides:
         spec["overrides"] = overrides
+    arms = {k: dict(v) for k, v in spec.get("arm_overrides", {}).items()}
+    for name, fields in parse_arm_set(getattr(args, "arm_set", None)).items():
+        arms.setdefault(name, {}).update(fields)
+    if arms:
+        spec["arm_overrides"] = arms
     for name in ("workers", "backend", "address"):
         v = getattr(args, name, None)
         if v is not None:

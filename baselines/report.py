@@ -4,16 +4,19 @@ For every variant in the results (a fidelity mode and code version) and every co
 
 * a table per configuration: per controller the runs, success rate, time to full connectivity (median, quartiles,
   mean; failed runs count as ``max_cycles``, censored, as in the paper), distance travelled and collisions, next to
-  the reference's median [Q1, Q3] and success (SPEC.md 6), and the bounds (minimum relays, kinematic time floor);
+  the reference's median [Q1, Q3] and success (docs/reference.md), and the bounds (minimum relays, kinematic time floor);
 * Welch two-sample t-tests (``scipy.stats.ttest_ind(equal_var=False)``) between every pair of controllers, on time
   to connectivity and on distance, as the paper did for odNEAT vs pre-programmed;
+* each median with a 95 % bootstrap confidence interval (``scipy.stats.bootstrap``, percentile, seeded), and a
+  Mann-Whitney U test of our runs against the reference's own runs per cell (shipped, ``reference_runs``);
 * one paper-layout table of all cells, ours vs reference, with the ratio of medians and a fidelity verdict (median
   within a factor 1.5 of the reference; the faster of each controller pair the same as in the reference);
 * box plots of time and distance per arena, controllers side by side per group size (PNG and SVG, matplotlib Agg),
-  with the reference medians marked.
+  with the reference's own runs as a hatched box beside ours.
 
 Quartiles use linear interpolation between order statistics (numpy's default, R's type 7).
-Files written by :func:`write_report`: ``report.md``, ``summary.csv``, ``welch.csv``, ``time_<arena>.png|svg``,
+Files written by :func:`write_report`: ``report.md``, ``summary.csv``, ``welch.csv``, ``mannwhitney.csv``,
+``time_<arena>.png|svg``,
 ``distance_<arena>.png|svg``.
 """
 
@@ -33,23 +36,31 @@ import numpy as np
 
 from swarm_relay_env import make_config
 
-from .reference import CONTROLLER_LABELS, PAPER_ODNEAT_MEDIANS, PAPER_WELCH_P, ReferenceCell, reference_cell
+from .reference import CONTROLLER_LABELS, PAPER_WELCH_P, ReferenceCell, reference_cell, reference_runs
 from .results import load_many
 
 __all__ = [
+    "CI_LEVEL",
     "FIDELITY_FACTOR",
     "CellSummary",
+    "MannWhitneyResult",
     "WelchResult",
     "bounds",
     "fidelity_rows",
+    "median_ci",
+    "reference_tests",
     "render_markdown",
     "summarise",
     "welch_tests",
     "write_report",
 ]
 
-#: A cell's median is "close to the reference" when within this factor of it (the issue's goal).
+#: A cell's median is "close to the reference" when within this factor of it.
 FIDELITY_FACTOR = 1.5
+#: Confidence level of the bootstrap intervals of medians.
+CI_LEVEL = 0.95
+#: Bootstrap resamples per interval (percentile method; the resampling is seeded, so a report is reproducible).
+CI_RESAMPLES = 4000
 _CONTROLLER_ORDER = ("random-walk", "home-route", "odneat", "ppo")
 
 
@@ -82,6 +93,10 @@ class CellSummary:
     distance_mean: float
     collisions_mean: float
     max_cycles: int
+    time_median_lo: float = math.nan
+    """Lower end of the 95 % bootstrap confidence interval of the time median."""
+    time_median_hi: float = math.nan
+    """Upper end of that interval."""
 
     @property
     def success_rate(self) -> float:
@@ -109,6 +124,79 @@ class WelchResult:
     t: float
     df: float
     p: float
+
+
+@dataclass(frozen=True)
+class MannWhitneyResult:
+    """Mann-Whitney U test (two-sided) of our runs of one cell against the reference's runs of that cell, on
+    time to connectivity; beside it both medians with their bootstrap intervals."""
+
+    variant: str
+    arena: str
+    n_robots: int
+    controller: str
+    n_ours: int
+    n_reference: int
+    median_ours: float
+    median_ours_lo: float
+    median_ours_hi: float
+    median_reference: float
+    median_reference_lo: float
+    median_reference_hi: float
+    u: float
+    p: float
+
+
+def median_ci(x: Sequence[float] | np.ndarray, *, level: float = CI_LEVEL, resamples: int = CI_RESAMPLES,
+              seed: int = 0) -> tuple[float, float]:
+    """Percentile-bootstrap confidence interval of the median of ``x`` (``scipy.stats.bootstrap``, seeded).
+
+    Censored runs count as their budget, as everywhere in the report; a sample whose values are all equal has the
+    interval (v, v); fewer than 2 values give (NaN, NaN).
+    """
+    from scipy import stats
+
+    a = np.asarray(x, dtype=np.float64)
+    if a.size < 2:
+        return math.nan, math.nan
+    if np.all(a == a[0]):
+        return float(a[0]), float(a[0])
+    rng = np.random.default_rng(seed)
+    kwargs: dict[str, Any] = {"rng": rng} if "rng" in _bootstrap_params() else {"random_state": rng}
+    res = stats.bootstrap((a,), np.median, confidence_level=level, n_resamples=resamples, method="percentile",
+                          vectorized=True, axis=-1, **kwargs)
+    return float(res.confidence_interval.low), float(res.confidence_interval.high)
+
+
+def _bootstrap_params() -> frozenset[str]:
+    import inspect
+
+    from scipy import stats
+
+    return frozenset(inspect.signature(stats.bootstrap).parameters)
+
+
+def reference_tests(records: Sequence[Mapping[str, Any]]) -> list[MannWhitneyResult]:
+    """Per cell with reference runs: Mann-Whitney U of our times against the reference's (two-sided)."""
+    from scipy import stats
+
+    out = []
+    for (variant, arena, n, controller), rs in _group(records).items():
+        ref = reference_runs(arena, n, controller)
+        if ref is None:
+            continue
+        t = np.array([r["time_to_connectivity"] for r in rs], dtype=np.float64)
+        u = p = math.nan
+        if len(t) >= 1 and not (np.all(t == t[0]) and np.all(ref == t[0])):
+            res = stats.mannwhitneyu(t, ref, alternative="two-sided")
+            u, p = float(res.statistic), float(res.pvalue)
+        elif len(t) >= 1:
+            u, p = len(t) * len(ref) / 2.0, 1.0  # both samples one and the same value
+        lo, hi = median_ci(t)
+        rlo, rhi = median_ci(ref)
+        out.append(MannWhitneyResult(variant, arena, n, controller, len(t), len(ref), float(np.median(t)), lo, hi,
+                                     float(np.median(ref)), rlo, rhi, u, p))
+    return out
 
 
 def bounds(arena: str, n_robots: int) -> tuple[int, int]:
@@ -156,6 +244,7 @@ def summarise(records: Sequence[Mapping[str, Any]]) -> list[CellSummary]:
         c = np.array([r["collisions"] for r in rs], dtype=np.float64)
         tq1, tmed, tq3 = np.percentile(t, [25, 50, 75])
         dq1, dmed, dq3 = np.percentile(d, [25, 50, 75])
+        lo, hi = median_ci(t)
         out.append(CellSummary(
             variant=variant, arena=arena, n_robots=n, controller=controller, runs=len(rs),
             connected=sum(bool(r["connected"]) for r in rs),
@@ -163,7 +252,7 @@ def summarise(records: Sequence[Mapping[str, Any]]) -> list[CellSummary]:
             time_sd=float(t.std(ddof=1)) if len(t) > 1 else math.nan,
             distance_median=float(dmed), distance_q1=float(dq1), distance_q3=float(dq3),
             distance_mean=float(d.mean()), collisions_mean=float(c.mean()),
-            max_cycles=max(int(r["max_cycles"]) for r in rs),
+            max_cycles=max(int(r["max_cycles"]) for r in rs), time_median_lo=lo, time_median_hi=hi,
         ))
     return out
 
@@ -256,6 +345,7 @@ def render_markdown(records: Sequence[Mapping[str, Any]], *, sources: Sequence[s
     """The whole report as markdown."""
     summaries = summarise(records)
     tests = welch_tests(records)
+    mw = reference_tests(records)
     lines: list[str] = ["# swarm-relay experiment report", ""]
     if sources:
         lines.append("Results: " + ", ".join(f"`{s}`" for s in sources) + f" ({len(records)} runs).")
@@ -263,7 +353,11 @@ def render_markdown(records: Sequence[Mapping[str, Any]], *, sources: Sequence[s
     lines += [
         ("Time to full connectivity is in control steps (0.1 s); a run that never connects counts as its step "
          "budget (censored, as in the paper), so read medians together with the success rate. Quartiles: linear "
-         "interpolation (numpy default). Reference: the paper's own simulator re-run, 30 runs per cell (SPEC.md 6)."),
+         "interpolation (numpy default). Medians come with 95 % percentile-bootstrap confidence intervals "
+         f"({CI_RESAMPLES} resamples, seeded). Reference: the paper's own simulator re-run, every run shipped "
+         "with the package (`baselines/data/reference_runs.csv`): 30 runs per cell for random walk and "
+         "pre-programmed (seeded, bit-exact with the paper), 60-200 pooled runs per cell for its unseeded odNEAT; "
+         "its statistics are computed from those runs exactly as ours."),
         "",
     ]
     variants = sorted({s.variant for s in summaries})
@@ -273,7 +367,7 @@ def render_markdown(records: Sequence[Mapping[str, Any]], *, sources: Sequence[s
         versions = sorted({_env_v(r) for r in records if labels[(r["fidelity"], _env_v(r))] == variant})
         lines += [f"## Fidelity mode `{variant}`", "", f"Env version: {', '.join(versions)}.", ""]
         lines += _paper_table(vs)
-        lines += _fidelity_summary(vs)
+        lines += _fidelity_summary(vs, [m for m in mw if m.variant == variant])
         lines += _paper_welch_table([t for t in tests if t.variant == variant])
         for (arena, n), cells in itertools.groupby(vs, key=lambda s: (s.arena, s.n_robots)):
             cells = list(cells)
@@ -308,25 +402,30 @@ def render_markdown(records: Sequence[Mapping[str, Any]], *, sources: Sequence[s
     return "\n".join(lines)
 
 
+def _mci(median: float, lo: float, hi: float) -> str:
+    """``median (lo-hi)``: a median and its confidence interval."""
+    return f"{_f(median)} ({_f(lo)}-{_f(hi)})"
+
+
+def _ref_ci(arena: str, n: int, controller: str) -> tuple[float, float]:
+    runs = reference_runs(arena, n, controller)
+    return median_ci(runs) if runs is not None else (math.nan, math.nan)
+
+
 def _paper_table(vs: Sequence[CellSummary]) -> list[str]:
     controllers = sorted({s.controller for s in vs}, key=_controller_sort_key)
     head = "| arena | robots | " + " | ".join(
         f"{_label(c)}: ours | {_label(c)}: reference" for c in controllers) + " |"
-    lines = ["### All cells: time to full connectivity, median [Q1, Q3], connected runs", "", head,
+    lines = ["### All cells: time to full connectivity, median (95 % CI), connected runs", "", head,
              "|---|---|" + "---|---|" * len(controllers)]
     cells = {(s.arena, s.n_robots, s.controller): s for s in vs}
     for arena, n in sorted({(s.arena, s.n_robots) for s in vs}):
         row = [arena, str(n)]
         for c in controllers:
             s = cells.get((arena, n, c))
-            ours = f"{_mqq(s.time_median, s.time_q1, s.time_q3)}, {s.connected}/{s.runs}" if s else "-"
+            ours = f"{_mci(s.time_median, s.time_median_lo, s.time_median_hi)}, {s.connected}/{s.runs}" if s else "-"
             ref = reference_cell(arena, n, c)
-            if ref is not None:
-                ref_s = f"{_mqq(ref.median, ref.q1, ref.q3)}, {ref.connected}/{ref.runs}"
-            elif c == "odneat" and (arena, n) in PAPER_ODNEAT_MEDIANS:
-                ref_s = f"{PAPER_ODNEAT_MEDIANS[(arena, n)]:.0f} (paper)"
-            else:
-                ref_s = "-"
+            ref_s = f"{_mci(ref.median, *_ref_ci(arena, n, c))}, {ref.connected}/{ref.runs}" if ref else "-"
             row += [ours, ref_s]
         lines.append("| " + " | ".join(row) + " |")
     lines.append("")
@@ -353,17 +452,32 @@ def _paper_welch_table(tests: Sequence[WelchResult]) -> list[str]:
     return lines
 
 
-def _fidelity_summary(vs: Sequence[CellSummary]) -> list[str]:
+def _fidelity_summary(vs: Sequence[CellSummary], mw: Sequence[MannWhitneyResult] = ()) -> list[str]:
     rows = fidelity_rows(vs)
     if not rows:
         return []
-    lines = [f"Ratio of medians ours / reference (goal: within a factor {FIDELITY_FACTOR:g}):", "",
-             "| arena | robots | controller | ours | reference | ratio | within |", "|---|---|---|---|---|---|---|"]
+    tests = {(m.arena, m.n_robots, m.controller): m for m in mw}
+    lines = [(f"Ratio of medians ours / reference (goal: within a factor {FIDELITY_FACTOR:g}); medians with 95 % "
+              "bootstrap intervals; Mann-Whitney U test of our runs against the reference's runs (two-sided; "
+              "p < 0.05: the distributions differ):"), "",
+             "| arena | robots | controller | ours | reference | ratio | within | Mann-Whitney p |",
+             "|---|---|---|---|---|---|---|---|"]
+    n_differ = 0
     for r in rows:
-        lines.append(f"| {r['arena']} | {r['n_robots']} | {_label(r['controller'])} | {_f(r['ours'].time_median)} | "
-                     f"{_f(r['reference'].median)} | {r['ratio']:.2f} | {'yes' if r['within'] else '**no**'} |")
+        s, ref = r["ours"], r["reference"]
+        m = tests.get((r["arena"], r["n_robots"], r["controller"]))
+        ref_txt = _mci(m.median_reference, m.median_reference_lo, m.median_reference_hi) if m else _f(ref.median)
+        p_txt = _p(m.p) if m else "-"
+        if m is not None and m.p < 0.05:
+            n_differ += 1
+        lines.append(f"| {r['arena']} | {r['n_robots']} | {_label(r['controller'])} | "
+                     f"{_mci(s.time_median, s.time_median_lo, s.time_median_hi)} | {ref_txt} | {r['ratio']:.2f} | "
+                     f"{'yes' if r['within'] else '**no**'} | {p_txt} |")
     n_ok = sum(r["within"] for r in rows)
     lines += ["", f"{n_ok} of {len(rows)} cells within a factor {FIDELITY_FACTOR:g} of the reference median."]
+    if tests:
+        lines.append(f"Mann-Whitney: our runs differ from the reference's (p < 0.05) in {n_differ} of "
+                     f"{len(tests)} cells.")
     checks = _ordering_checks(vs)
     if checks:
         decided = [c for c in checks if c[5] is not None]
@@ -420,41 +534,51 @@ def _box_plots(records: Sequence[Mapping[str, Any]], out_dir: Path) -> list[Path
             width = 0.8 / len(controllers)
             for metric, field_name, ylabel in (("time", "time_to_connectivity", "time to full connectivity (steps)"),
                                                ("distance", "distance_m", "total distance travelled (m)")):
-                fig, ax = plt.subplots(figsize=(1.6 + 1.4 * len(sizes) * max(1, len(controllers) / 2), 4.0))
+                fig, ax = plt.subplots(figsize=(3.4 + 1.4 * len(sizes) * max(1, len(controllers) / 2), 4.0))
                 handles = []
                 ref_handle = None
                 for ci, c in enumerate(controllers):
-                    data, pos = [], []
+                    centre = [si + (ci - (len(controllers) - 1) / 2) * width for si in range(len(sizes))]
+                    # on the time plot, the reference's own runs of the cell as a hatched box to the right of ours
+                    refs = {si: reference_runs(arena, n, c) if metric == "time" else None
+                            for si, n in enumerate(sizes)}
+                    with_ref = any(r is not None and groups.get((variant, arena, sizes[si], c))
+                                   for si, r in refs.items())
+                    box_w = width * (0.42 if with_ref else 0.85)
+                    shift = width * 0.22 if with_ref else 0.0
+                    data, pos, ref_data, ref_pos = [], [], [], []
                     for si, n in enumerate(sizes):
                         rs = groups.get((variant, arena, n, c))
                         if rs:
                             data.append([r[field_name] for r in rs])
-                            pos.append(si + (ci - (len(controllers) - 1) / 2) * width)
+                            pos.append(centre[si] - shift)
+                            if refs[si] is not None:
+                                ref_data.append(refs[si])
+                                ref_pos.append(centre[si] + shift)
                     if not data:
                         continue
-                    bp = ax.boxplot(data, positions=pos, widths=width * 0.85, patch_artist=True,
+                    bp = ax.boxplot(data, positions=pos, widths=box_w, patch_artist=True,
                                     medianprops={"color": "black"}, flierprops={"markersize": 3})
                     for box in bp["boxes"]:
                         box.set_facecolor(colours.get(c, "#cccccc"))
                     handles.append((bp["boxes"][0], _label(c)))
-                    if metric == "time":
-                        ref_pos, ref_med, ref_lo, ref_hi = [], [], [], []
-                        for si, n in enumerate(sizes):
-                            ref = reference_cell(arena, n, c)
-                            if ref is not None and groups.get((variant, arena, n, c)):
-                                ref_pos.append(si + (ci - (len(controllers) - 1) / 2) * width + width * 0.3)
-                                ref_med.append(ref.median)
-                                ref_lo.append(ref.median - ref.q1)
-                                ref_hi.append(ref.q3 - ref.median)
-                        if ref_pos:
-                            ref_handle = ax.errorbar(ref_pos, ref_med, yerr=[ref_lo, ref_hi], fmt="D", ms=4,
-                                                     color="crimson", elinewidth=1, capsize=2, zorder=5)
+                    if ref_data:
+                        rp = ax.boxplot(ref_data, positions=ref_pos, widths=box_w, patch_artist=True,
+                                        medianprops={"color": "black"}, flierprops={"markersize": 2})
+                        for box in rp["boxes"]:
+                            box.set_facecolor("white")
+                            box.set_edgecolor(colours.get(c, "#666666"))
+                            box.set_hatch("////")
+                        ref_handle = rp["boxes"][0]
                 ax.set_xticks(range(len(sizes)), [f"{n} robots" for n in sizes])
                 ax.set_ylabel(ylabel)
                 ax.set_title(f"{arena} arena: {metric}" + (f" ({variant})" if len(variants) > 1 else ""))
                 ax.grid(axis="y", alpha=0.3)
                 if ref_handle is not None:
-                    handles.append((ref_handle, "reference median [Q1, Q3]"))
+                    from matplotlib.patches import Patch
+
+                    handles.append((Patch(facecolor="white", edgecolor="#444444", hatch="////"),
+                                    "reference (hatched)"))
                 if handles:
                     ax.legend([h for h, _ in handles], [lbl for _, lbl in handles], fontsize=8, loc="upper left",
                               bbox_to_anchor=(1.01, 1.0), borderaxespad=0.0)  # beside the axes, never over a box
@@ -501,4 +625,7 @@ def write_report(results: Sequence[str | os.PathLike[str]] | Sequence[Mapping[st
     _write_csv(summary_csv, s_rows, list(s_rows[0]))
     welch_csv = out / "welch.csv"
     _write_csv(welch_csv, [asdict(t) for t in welch_tests(records)], [f for f in WelchResult.__dataclass_fields__])
+    mw_csv = out / "mannwhitney.csv"
+    _write_csv(mw_csv, [asdict(t) for t in reference_tests(records)],
+               [f for f in MannWhitneyResult.__dataclass_fields__])
     return ReportFiles(md, summary_csv, welch_csv, figures, text)

@@ -124,10 +124,14 @@ def _env_payload(env_config: Any, fidelity: str) -> dict[str, Any]:
     return {"env": cfg, "fidelity": fidelity}
 
 
-def env_version(env_config: Any, *, fidelity: str) -> str:
+def env_version(env_config: Any, *, fidelity: str, arms: Mapping[str, Mapping[str, Any]] | None = None) -> str:
     """``<package version>+<hash>`` of the env config apart from arena size and group size (those are in the key),
-    and the fidelity mode's name: runs with equal env versions are comparable across controllers."""
-    return f"{package_version()}+{config_hash(_env_payload(env_config, fidelity))}"
+    and the fidelity mode's name: runs with equal env versions are comparable across controllers. ``arms``: env
+    overrides that single controller arms get on top of ``env_config`` (a sweep's arm overrides), also hashed."""
+    payload = _env_payload(env_config, fidelity)
+    if arms:
+        payload["arms"] = {c: dict(v) for c, v in arms.items() if v}
+    return f"{package_version()}+{config_hash(payload)}"
 
 
 def code_version(env_config: Any, *, fidelity: str, controller_options: Mapping[str, Any] | None = None) -> str:

@@ -31,12 +31,14 @@ from .results import ResultsStore, RunKey, code_version, env_version
 
 __all__ = [
     "DEFAULT_CONTROLLERS",
+    "FIDELITY_ARM_OVERRIDES",
     "FIDELITY_MODES",
     "FIDELITY_NOTES",
     "SweepError",
     "SweepOutcome",
     "SweepSpec",
     "Task",
+    "arm_overrides_of",
     "build_config",
     "default_workers",
     "fidelity_overrides",
@@ -57,6 +59,9 @@ FIDELITY_MODES: dict[str, dict[str, Any]] = {
     "kinematic": {"physics": "kinematic"},
     "kinematic-reference": {"physics": "kinematic", "wall_contact": "reference", "routing": "sequential"},
 }
+#: Env overrides of a fidelity mode for one controller arm only, applied after the mode's own overrides: where
+#: the reference treats arms differently (its network-driven robots act one step late and have motor noise).
+FIDELITY_ARM_OVERRIDES: dict[str, dict[str, dict[str, Any]]] = {}
 FIDELITY_NOTES: dict[str, str] = {
     "default": "ours: pymunk contacts (robots slide along walls), routes propagate one hop per step",
     "reference": "the reference's wall contact (translation undone) and its sequential in-place routing pass",
@@ -81,21 +86,36 @@ def default_workers() -> int:
         return max(1, os.cpu_count() or 1)
 
 
-def fidelity_overrides(name: str) -> dict[str, Any]:
-    """The env overrides of a fidelity mode; unknown names raise with the allowed ones."""
+def fidelity_overrides(name: str, controller: str | None = None) -> dict[str, Any]:
+    """The env overrides of a fidelity mode (for ``controller``'s arm: with the mode's overrides of that arm);
+    unknown names raise with the allowed ones."""
     if name not in FIDELITY_MODES:
         raise ValueError(f"fidelity mode {name!r} is unknown: allowed values are {', '.join(map(repr, FIDELITY_MODES))}")
-    return dict(FIDELITY_MODES[name])
+    out = dict(FIDELITY_MODES[name])
+    if controller is not None:
+        out.update(FIDELITY_ARM_OVERRIDES.get(name, {}).get(controller, {}))
+    return out
+
+
+def arm_overrides_of(fidelity: str, arm_overrides: Mapping[str, Mapping[str, Any]] | None,
+                     controller: str) -> dict[str, Any]:
+    """The env overrides that only ``controller``'s arm gets: the fidelity mode's, then the sweep's own."""
+    return {**FIDELITY_ARM_OVERRIDES.get(fidelity, {}).get(controller, {}),
+            **dict((arm_overrides or {}).get(controller, {}))}
 
 
 def build_config(arena: str, n_robots: int, *, fidelity: str = "default",
-                 overrides: Mapping[str, Any] | None = None) -> RelayConfig:
-    """The env config of one cell: the paper preset, then the fidelity mode, then explicit overrides."""
+                 overrides: Mapping[str, Any] | None = None, controller: str | None = None,
+                 arm_overrides: Mapping[str, Mapping[str, Any]] | None = None) -> RelayConfig:
+    """The env config of one cell: the paper preset, then the fidelity mode, then explicit overrides, then (with
+    ``controller``) the overrides of that controller's arm (the fidelity mode's, then ``arm_overrides``)."""
     if arena not in ARENAS:
         raise ValueError(f"arena {arena!r} is unknown: allowed values are {', '.join(map(repr, ARENAS))}")
     if isinstance(n_robots, bool) or not isinstance(n_robots, int) or n_robots < 1:
         raise ValueError(f"the number of robots must be an integer >= 1, got {n_robots!r}")
     merged = {**fidelity_overrides(fidelity), **dict(overrides or {})}
+    if controller is not None:
+        merged.update(arm_overrides_of(fidelity, arm_overrides, controller))
     for k in ("arena_width_m", "arena_height_m", "n_robots"):
         if k in merged:
             raise ValueError(f"{k} cannot be overridden in a sweep: use the arena and robots settings")
@@ -137,6 +157,9 @@ class SweepSpec:
     """Env config overrides applied after the fidelity mode (e.g. ``{"max_cycles": 2000}``)."""
     controller_options: Mapping[str, Mapping[str, Any]] = field(default_factory=dict)
     """Keyword arguments per controller name, passed to its factory."""
+    arm_overrides: Mapping[str, Mapping[str, Any]] = field(default_factory=dict)
+    """Env config overrides per controller name, for that arm only (after ``overrides`` and the fidelity mode's
+    own arm overrides), e.g. ``{"odneat": {"actuation_delay_steps": 1, "motor_noise_sd": 0.05}}``."""
 
     def __post_init__(self) -> None:
         from .base import controller_names
@@ -164,9 +187,18 @@ class SweepSpec:
         if unknown:
             raise ValueError(f"controller options given for {unknown}, which are not in the sweep's controllers")
         object.__setattr__(self, "controller_options", {k: dict(v) for k, v in self.controller_options.items()})
+        unknown = sorted(set(self.arm_overrides) - set(self.controllers))
+        if unknown:
+            raise ValueError(f"arm overrides given for {unknown}, which are not in the sweep's controllers")
+        for k, v in self.arm_overrides.items():
+            if not isinstance(v, Mapping):
+                raise TypeError(f"SweepSpec.arm_overrides[{k!r}] must be a mapping of RelayConfig fields, got {v!r}")
+        object.__setattr__(self, "arm_overrides", {k: dict(v) for k, v in self.arm_overrides.items()})
         for a in self.arenas:  # validate the overrides once, with the arenas and group sizes of the sweep
             for n in self.robots:
-                build_config(a, n, fidelity=self.fidelity, overrides=self.overrides)
+                for c in self.controllers:
+                    build_config(a, n, fidelity=self.fidelity, overrides=self.overrides, controller=c,
+                                 arm_overrides=self.arm_overrides)
 
     @property
     def n_runs(self) -> int:
@@ -176,7 +208,13 @@ class SweepSpec:
         return (f"{', '.join(self.controllers)} x arenas {', '.join(self.arenas)} x robots "
                 f"{', '.join(map(str, self.robots))} x {self.runs} runs (seeds {seed_of_run(self.first_run)}.."
                 f"{seed_of_run(self.first_run + self.runs - 1)}), fidelity {self.fidelity!r}"
-                + (f", overrides {dict(self.overrides)}" if self.overrides else ""))
+                + (f", overrides {dict(self.overrides)}" if self.overrides else "")
+                + (f", arm overrides {dict(self.arm_overrides)}" if self.arm_overrides else ""))
+
+    def arm_table(self) -> dict[str, dict[str, Any]]:
+        """Every arm's own env overrides (the fidelity mode's and the sweep's), for the arms that have any."""
+        table = {c: arm_overrides_of(self.fidelity, self.arm_overrides, c) for c in self.controllers}
+        return {c: v for c, v in table.items() if v}
 
 
 @dataclass(frozen=True)
@@ -193,6 +231,8 @@ class Task:
     controller_options: tuple[tuple[str, Any], ...]
     code_version: str
     env_version: str
+    arm_overrides: tuple[tuple[str, Any], ...] = ()
+    """This arm's own env overrides (applied after ``overrides``)."""
 
     @property
     def key(self) -> RunKey:
@@ -206,16 +246,22 @@ def make_tasks(spec: SweepSpec) -> list[Task]:
     """Every run of the grid, in grid order (controller, arena, robots, run)."""
     tasks = []
     overrides = tuple(sorted(spec.overrides.items()))
+    arms = spec.arm_table()
     for c in spec.controllers:
         opts = dict(spec.controller_options.get(c, {}))
+        arm = tuple(sorted(arms.get(c, {}).items()))
         for a in spec.arenas:
             for n in spec.robots:
-                cfg = build_config(a, n, fidelity=spec.fidelity, overrides=spec.overrides)
+                cfg = build_config(a, n, fidelity=spec.fidelity, overrides=spec.overrides, controller=c,
+                                   arm_overrides=spec.arm_overrides)
                 version = code_version(cfg, fidelity=spec.fidelity, controller_options=opts)
-                env_v = env_version(cfg, fidelity=spec.fidelity)
+                # the arms of one sweep share an env version (what the report compares across controllers):
+                # the config before any arm's own overrides, and those overrides of every arm
+                base = build_config(a, n, fidelity=spec.fidelity, overrides=spec.overrides)
+                env_v = env_version(base, fidelity=spec.fidelity, arms=arms)
                 for r in range(spec.first_run, spec.first_run + spec.runs):
                     tasks.append(Task(c, a, n, r, seed_of_run(r), spec.fidelity, overrides,
-                                      tuple(sorted(opts.items())), version, env_v))
+                                      tuple(sorted(opts.items())), version, env_v, arm))
     return tasks
 
 
@@ -232,9 +278,11 @@ def run_task(task: Task) -> dict[str, Any]:
     from .base import make_controller
     from .evaluate import run_episode
 
-    cfg = build_config(task.arena, task.n_robots, fidelity=task.fidelity, overrides=dict(task.overrides))
+    cfg = build_config(task.arena, task.n_robots, fidelity=task.fidelity,
+                       overrides={**dict(task.overrides), **dict(task.arm_overrides)})
     controller = make_controller(task.controller, **dict(task.controller_options))
     res = run_episode(controller, cfg, task.seed)
+    arm = {"arm_overrides": dict(task.arm_overrides)} if task.arm_overrides else {}
     return {
         "controller": task.controller,
         "arena": task.arena,
@@ -245,6 +293,7 @@ def run_task(task: Task) -> dict[str, Any]:
         "env_version": task.env_version,
         "fidelity": task.fidelity,
         "overrides": dict(task.overrides),
+        **arm,
         "controller_options": dict(task.controller_options),
         "connected": res.connected,
         "time_to_connectivity": res.time_to_connectivity,
@@ -424,8 +473,8 @@ def _progress_bar(total: int, skipped: int, *, enabled: bool):
 
 
 # ---------------------------------------------------------------------------------------------------- TOML files
-_TOML_KEYS = {"controllers", "arenas", "robots", "runs", "first_run", "fidelity", "env", "controller", "workers",
-              "results", "backend", "address"}
+_TOML_KEYS = {"controllers", "arenas", "robots", "runs", "first_run", "fidelity", "env", "arm_env", "controller",
+              "workers", "results", "backend", "address"}
 
 
 def load_sweep_toml(path: str | os.PathLike[str]) -> dict[str, Any]:
@@ -442,6 +491,8 @@ def load_sweep_toml(path: str | os.PathLike[str]) -> dict[str, Any]:
         max_cycles = 5000
         [controller.home-route] # options of one controller
         pick_interval_steps = 100
+        [arm_env.odneat]        # RelayConfig overrides for one controller's arm only
+        actuation_delay_steps = 1
     """
     try:
         import tomllib
@@ -464,6 +515,10 @@ def load_sweep_toml(path: str | os.PathLike[str]) -> dict[str, Any]:
         if not isinstance(data["env"], dict):
             raise ValueError(f"{p}: [env] must be a table of RelayConfig fields")
         out["overrides"] = dict(data["env"])
+    if "arm_env" in data:
+        if not isinstance(data["arm_env"], dict) or not all(isinstance(v, dict) for v in data["arm_env"].values()):
+            raise ValueError(f"{p}: [arm_env.NAME] must be tables of RelayConfig fields")
+        out["arm_overrides"] = dict(data["arm_env"])
     if "controller" in data:
         if not isinstance(data["controller"], dict) or not all(isinstance(v, dict) for v in data["controller"].values()):
             raise ValueError(f"{p}: [controller.NAME] must be tables of controller options")

@@ -8,8 +8,17 @@ from pathlib import Path
 
 import pytest
 
-from baselines.reference import REFERENCE_TIME, reference_cell, seed_of_run
-from baselines.report import bounds, fidelity_rows, render_markdown, summarise, welch_tests, write_report
+from baselines.reference import REFERENCE_TIME, reference_cell, reference_runs, seed_of_run
+from baselines.report import (
+    bounds,
+    fidelity_rows,
+    median_ci,
+    reference_tests,
+    render_markdown,
+    summarise,
+    welch_tests,
+    write_report,
+)
 
 from .conftest import record, write_results
 
@@ -54,13 +63,18 @@ def test_welch_t_tests_by_hand() -> None:
 
 def test_markdown_tables_show_ours_the_reference_bounds_and_tests() -> None:
     text = render_markdown(_example())
-    assert "| random walk | 4 | 4/4 (100 %) | 250 [175, 325] | 250 | 7384 [4671, 10000] | 20/30 |" in text
-    assert "| pre-programmed | 4 | 3/4 (75 %) | 500 [350, 2950] | 2800 | 3377 [2608, 5628] | 30/30 |" in text
+    # the reference's cells from its shipped runs, with numpy's quartiles: random walk 2x5/10 7383.5 [4812.5,
+    # 10000], pre-programmed 3377 [2677.25, 5436.75] (formatted to whole steps, half to even)
+    assert "| random walk | 4 | 4/4 (100 %) | 250 [175, 325] | 250 | 7384 [4812, 10000] | 20/30 |" in text
+    assert "| pre-programmed | 4 | 3/4 (75 %) | 500 [350, 2950] | 2800 | 3377 [2677, 5437] | 30/30 |" in text
     assert "| time | random walk | pre-programmed | 250 | 2800 | -1.062 | 3.0 |" in text
-    assert "| 2x5 | 10 | 250 [175, 325], 4/4 | 7384 [4671, 10000], 20/30 | 500 [350, 2950], 3/4 |" in text
+    rw, hr = summarise(_example())
+    lo, hi = median_ci(RW_TIMES)
+    rlo, rhi = median_ci(reference_runs("2x5", 10, "random-walk"))
+    assert f"| 2x5 | 10 | 250 ({lo:.0f}-{hi:.0f}), 4/4 | 7384 ({rlo:.0f}-{rhi:.0f}), 20/30 | 500 (" in text
     assert "at least 5 relays" in text and "kinematic floor 220 steps" in text
     # ratio of medians: 250 / 7384 = 0.03 (outside 1.5x), 500 / 3377 = 0.15
-    assert "| 2x5 | 10 | random walk | 250 | 7384 | 0.03 | **no** |" in text
+    assert f"| 2x5 | 10 | random walk | 250 ({lo:.0f}-{hi:.0f}) | 7384 ({rlo:.0f}-{rhi:.0f}) | 0.03 | **no** |" in text
     assert "0 of 2 cells within a factor 1.5" in text
 
 
@@ -70,11 +84,21 @@ def test_fidelity_rows_and_bounds() -> None:
     assert bounds("2x5", 10) == (5, 220) and bounds("4x4", 20) == (5, 233)
 
 
-def test_reference_data_is_spec_section_6() -> None:
+def test_reference_data_are_the_shipped_runs() -> None:
     assert len(REFERENCE_TIME) == 18
     cell = reference_cell("4x4", 10, "random-walk")
-    assert cell is not None and (cell.median, cell.connected) == (10000, 1)
-    assert reference_cell("4x4", 12, "random-walk") is None
+    assert cell is not None and (cell.median, cell.connected, cell.runs) == (10000, 1, 30)
+    assert reference_cell("4x4", 12, "random-walk") is None and reference_runs("4x4", 12, "random-walk") is None
+    # 1,021 runs: 30 per heuristic cell; the pooled odNEAT re-runs (docs/reference.md)
+    assert sum(c.runs for c in REFERENCE_TIME.values()) == 1021
+    pooled = {(a, n): (c.runs, c.median) for (a, n, k), c in REFERENCE_TIME.items() if k == "odneat"}
+    assert pooled == {("2x5", 10): (90, 4111), ("2x5", 15): (150, 1144.5), ("2x5", 20): (90, 405),
+                      ("4x4", 10): (71, 7524), ("4x4", 15): (60, 2363), ("4x4", 20): (200, 637.5)}
+    # the heuristics' medians are the paper's (bit-exact reference runs)
+    assert reference_cell("2x5", 10, "home-route").median == 3377
+    assert reference_cell("4x4", 20, "random-walk").median == 1674
+    runs = reference_runs("2x5", 20, "odneat")
+    assert runs is not None and len(runs) == 90 and not runs.flags.writeable
     assert seed_of_run(0) == 2 and seed_of_run(29) == 31
     with pytest.raises(ValueError, match="non-negative"):
         seed_of_run(-1)
@@ -90,9 +114,39 @@ def test_write_report_files(tmp_path: Path) -> None:
     assert files.figures[0].read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     rows = list(csv.DictReader(files.summary_csv.read_text().splitlines()))
     assert [(r["controller"], float(r["time_median"]), r["ref_median"]) for r in rows] == [
-        ("random-walk", 250.0, "7384"), ("home-route", 500.0, "3377")]
+        ("random-walk", 250.0, "7383.5"), ("home-route", 500.0, "3377.0")]
     welch = list(csv.DictReader(files.welch_csv.read_text().splitlines()))
     assert [w["metric"] for w in welch] == ["time", "distance"]
+    mw = list(csv.DictReader((tmp_path / "out" / "mannwhitney.csv").read_text().splitlines()))
+    assert [(m["controller"], int(m["n_ours"]), int(m["n_reference"])) for m in mw] == [
+        ("random-walk", 4, 30), ("home-route", 4, 30)]
+
+
+def test_median_ci_by_hand() -> None:
+    # every bootstrap median of a sample lies between its smallest and largest value; the interval holds the
+    # sample median; a constant sample's interval is that value; one value has none
+    x = [100, 200, 300, 400, 500, 600, 700]
+    lo, hi = median_ci(x)
+    assert 100 <= lo <= 400 <= hi <= 700 and lo < hi
+    assert median_ci(x) == (lo, hi)  # seeded: the same interval every time
+    assert median_ci([10_000] * 30) == (10_000, 10_000)
+    assert all(math.isnan(v) for v in median_ci([5]))
+    # a large sample's interval is narrow: the median of 0..999 is 499.5, its 95 % interval about +-31
+    lo, hi = median_ci(range(1000))
+    assert 460 < lo < 499.5 < hi < 540
+
+
+def test_mann_whitney_against_the_reference_runs() -> None:
+    from scipy import stats
+
+    ours = [100, 200, 300, 400]
+    recs = [record("random-walk", "2x5", 10, 2 + i, t) for i, t in enumerate(ours)]
+    (m,) = reference_tests(recs)
+    ref = reference_runs("2x5", 10, "random-walk")
+    # every one of our 4 runs is faster than every reference run: U = 0 for ours
+    assert (m.n_ours, m.n_reference, m.u) == (4, 30, 0.0)
+    assert m.p == pytest.approx(stats.mannwhitneyu(ours, ref, alternative="two-sided").pvalue) and m.p < 0.01
+    assert m.median_reference == 7383.5 and m.median_ours == 250
 
 
 def test_variants_are_reported_apart() -> None:
