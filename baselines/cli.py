@@ -34,6 +34,9 @@ DEFAULT_RESULTS = "results/results.jsonl"
 DEFAULT_REPRODUCE_DIR = "swarm-relay-results"
 #: Runs per cell of ``swarm-relay reproduce`` without ``--full``: 10 keeps it to about a minute on 2 cores.
 REPRODUCE_RUNS = 10
+#: The fidelity mode of ``swarm-relay reproduce`` ("reproduce the paper"): the profile closest to the reference.
+#: Other commands, and ``parallel_env()``, default to the env as shipped ('default').
+REPRODUCE_FIDELITY = "paper"
 
 
 class CLIError(Exception):
@@ -110,11 +113,11 @@ class _Parser(argparse.ArgumentParser):
         raise CLIError(message)
 
 
-def _add_env_options(p: argparse.ArgumentParser) -> None:
+def _add_env_options(p: argparse.ArgumentParser, default_fidelity: str = "default") -> None:
     from .sweep import FIDELITY_MODES
 
     p.add_argument("--fidelity", default=None, metavar="MODE",
-                   help=f"named env overrides: {', '.join(FIDELITY_MODES)} (default: default)")
+                   help=f"named env overrides: {', '.join(FIDELITY_MODES)} (default: {default_fidelity})")
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                    help="override a RelayConfig field, e.g. --set max_cycles=2000 (repeatable)")
 
@@ -168,12 +171,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", type=Path, default=Path(DEFAULT_REPRODUCE_DIR),
                    help=f"output directory (default {DEFAULT_REPRODUCE_DIR})")
     p.add_argument("--runs", type=_positive_int("--runs"), default=None,
-                   help=f"runs per cell (default {REPRODUCE_RUNS}; the paper: 30)")
+                   help=f"runs per cell (default {REPRODUCE_RUNS}; the paper: 30; 100+ for medians that carry a "
+                        "claim)")
     p.add_argument("--full", action="store_true", help="30 runs per cell, as the paper")
     p.add_argument("--controllers", type=_csv(str, "--controllers"), default=None,
                    help="default: random-walk, home-route, and odneat / ppo where they can be built")
     _add_pool_options(p)
-    _add_env_options(p)
+    _add_env_options(p, REPRODUCE_FIDELITY)
     _add_arm_option(p)
     p.add_argument("--no-plots", action="store_true", help="skip the box plots")
 
@@ -414,6 +418,7 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
     runs = 30 if args.full else (args.runs or REPRODUCE_RUNS)
     controllers = list(args.controllers) if args.controllers else reproduce_controllers()
     spec, opts = _sweep_settings(args)
+    spec.setdefault("fidelity", REPRODUCE_FIDELITY)
     spec.update({"controllers": tuple(controllers), "runs": runs})
     out = Path(args.out)
     results = out / "results.jsonl"

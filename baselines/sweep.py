@@ -58,16 +58,22 @@ FIDELITY_MODES: dict[str, dict[str, Any]] = {
     "reference-walls": {"wall_contact": "reference"},
     "kinematic": {"physics": "kinematic"},
     "kinematic-reference": {"physics": "kinematic", "wall_contact": "reference", "routing": "sequential"},
+    "paper": {"physics": "kinematic"},
 }
 #: Env overrides of a fidelity mode for one controller arm only, applied after the mode's own overrides: where
 #: the reference treats arms differently (its network-driven robots act one step late and have motor noise).
-FIDELITY_ARM_OVERRIDES: dict[str, dict[str, dict[str, Any]]] = {}
+FIDELITY_ARM_OVERRIDES: dict[str, dict[str, dict[str, Any]]] = {
+    "paper": {"odneat": {"actuation_delay_steps": 1, "motor_noise_sd": 0.05}},
+}
 FIDELITY_NOTES: dict[str, str] = {
     "default": "ours: pymunk contacts (robots slide along walls), routes propagate one hop per step",
     "reference": "the reference's wall contact (translation undone) and its sequential in-place routing pass",
     "reference-walls": "the reference's wall contact only; our one-hop-per-step routing",
     "kinematic": "compiled kinematics (no pymunk; robots slide along walls), our one-hop-per-step routing",
     "kinematic-reference": "the reference's model: compiled kinematics, its wall contact and its sequential routing",
+    "paper": ("the profile closest to the reference as measured (swarm-relay reproduce's default): compiled "
+              "kinematics for every arm; odNEAT's robots act one step late with 5 % motor noise, as the reference's "
+              "network-driven robots"),
 }
 
 #: The controllers of the paper's protocol that exist without training: random walk and pre-programmed.

@@ -142,7 +142,7 @@ def test_reproduce_tiny(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> N
                         "--no-plots")
     assert rc == 0, err
     assert len(read_results(out_dir / "results.jsonl").records) == 2 * 2 * 3
-    assert "## Fidelity mode `default`" in out and (out_dir / "report.md").is_file()
+    assert "## Fidelity mode `paper`" in out and (out_dir / "report.md").is_file()  # reproduce's own default
 
 
 def test_reproduce_picks_the_controllers_that_exist() -> None:
