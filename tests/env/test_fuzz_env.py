@@ -1,0 +1,151 @@
+"""Property-based fuzzing of the env API (Hypothesis): random valid configs, hostile actions (dtypes, shapes,
+NaN / inf, None, strings), resets with odd seeds and options, copies, broadcasts, writes into returned arrays,
+step / step_arrays interleavings, and the batched env. Every call must either work or raise a clear Python error;
+nothing may crash the process.
+
+The property runs in a subprocess (``test_fuzz_runs_without_crashing_the_process``), so that a segfault fails
+that test instead of killing pytest; ``SWARM_RELAY_FUZZ_INNER=1`` runs it in-process.
+"""
+
+from __future__ import annotations
+
+import copy
+import os
+import subprocess
+import sys
+import warnings
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from swarm_relay_env import swarm_relay_v0
+
+INNER = os.environ.get("SWARM_RELAY_FUZZ_INNER") == "1"
+#: what a refused call may raise: clear Python errors, never a crash or a numba TypingError
+REFUSALS = (ValueError, TypeError, KeyError, RuntimeError, AttributeError, IndexError)
+
+configs = st.fixed_dictionaries({
+    "physics": st.sampled_from(["kinematic", "pymunk"]),
+    "n_robots": st.integers(1, 10) | st.sampled_from([np.int64(4), np.int32(2)]),
+    "arena": st.sampled_from(["2x5", "4x4"]),
+    "routing": st.sampled_from(["propagate", "sequential", "exact"]),
+    "observation_mode": st.sampled_from(["ir", "ir+comm"]),
+    "wall_contact": st.sampled_from(["slide", "reference"]),
+    "motor_noise_sd": st.sampled_from([0.0, 0.05]),
+    "ir_noise_sd": st.sampled_from([0.0, 0.03]),
+    "actuation_delay_steps": st.integers(0, 3),
+    "max_cycles": st.integers(1, 25),
+    "terminate_on_connection": st.booleans(),
+    "broadcast_loss": st.sampled_from([0.0, 0.5]),
+    "broadcast_range_m": st.sampled_from([None, 0.5]),
+    "ir_detects_robots": st.booleans(),
+    "comm_range_m": st.sampled_from([1.0, 2.5]),
+})
+
+_DTYPES = ["f2", "f4", "f8", ">f4", ">f8", "i1", "i8", ">i4", "u1", "?", "c8", "O", "U3"]
+_VALUES = st.sampled_from([0.0, 0.5, -1.0, 1.0, 7.5, -1e30, 1e300, np.nan, np.inf, -np.inf])
+
+
+@st.composite
+def actions(draw, n):
+    kind = draw(st.sampled_from(["good", "good", "good", "dtype", "shape", "values", "junk"]))
+    if kind == "junk":
+        return draw(st.sampled_from([None, "go", 3, [1, 2], [[0, 0]] * n, {"x": 1}, object()]))
+    shape = (n, 2)
+    if kind == "shape":
+        shape = draw(st.sampled_from([(n + 1, 2), (n, 3), (2,), (), (1, n, 2), (0, 2)]))
+    arr = np.asarray(draw(st.lists(_VALUES if kind == "values" else st.floats(-2, 2), min_size=int(np.prod(shape)),
+                                   max_size=int(np.prod(shape)))), dtype=np.float64).reshape(shape)
+    dtype = draw(st.sampled_from(_DTYPES)) if kind in ("dtype", "values") else draw(st.sampled_from(["f4", "f8"]))
+    try:
+        with np.errstate(all="ignore"), warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            return arr.astype(dtype)
+    except (ValueError, TypeError, OverflowError):
+        return arr
+
+
+ops = st.lists(st.sampled_from(["step", "step", "step_arrays", "step_arrays", "reset", "copy", "broadcast",
+                                "write", "edit", "config"]), min_size=1, max_size=12)
+
+
+def _check_obs(env, obs):
+    arr = np.stack(list(obs.values())) if isinstance(obs, dict) else obs
+    assert arr.dtype == np.float32 and np.isfinite(arr).all()
+    assert (arr >= 0.0).all() and (arr <= 1.0).all()
+    assert arr.shape == (env.config.n_robots, env.layout.size)
+
+
+def _call(fn, *args, **kwargs):
+    try:
+        return fn(*args, **kwargs)
+    except REFUSALS:
+        return None
+
+
+@pytest.mark.skipif(not INNER, reason="run in a subprocess by test_fuzz_runs_without_crashing_the_process")
+@settings(max_examples=70, deadline=None, suppress_health_check=list(HealthCheck), derandomize=True)
+@given(cfg=configs, script=ops, data=st.data())
+def test_env_api_never_crashes(cfg, script, data):
+    env = swarm_relay_v0.parallel_env(**cfg)
+    n = int(cfg["n_robots"])
+    seed = data.draw(st.sampled_from([0, 1, 12345, None]))
+    obs, _infos = env.reset(seed=seed)
+    _check_obs(env, obs)
+    for op in script:
+        if op == "step":
+            a = data.draw(actions(n))
+            acts = a if not isinstance(a, np.ndarray) or a.shape != (n, 2) else dict(zip(env.possible_agents, a))
+            out = _call(env.step, acts)
+            if out is not None:
+                _check_obs(env, out[0])
+        elif op == "step_arrays":
+            out = _call(env.step_arrays, data.draw(actions(n)))
+            if out is not None:
+                _check_obs(env, out.observations)
+        elif op == "reset":
+            s = data.draw(st.sampled_from([None, 3, -1, 2**70, 1.5, "x", np.int64(9), True]))
+            opt = data.draw(st.sampled_from([None, {}, {"poses": None}, {"poses": np.zeros((n, 3))},
+                                             {"poses": "bad"}, {"poses": np.full((n, 3), np.nan)}, "opts"]))
+            out = _call(env.reset, seed=s, options=opt)
+            if out is not None:
+                _check_obs(env, out[0])
+        elif op == "copy":
+            twin = _call(copy.deepcopy, env)
+            if twin is not None:
+                env = twin
+        elif op == "broadcast":
+            _call(env.broadcast, data.draw(st.sampled_from(["thymio_0", f"thymio_{n}", "x", 0])), {"p": 1})
+        elif op == "write":
+            net = _call(getattr, env, "network")
+            if net is not None:
+                for name in ("route", "length", "adj", "dist"):
+                    _call(getattr(net, name).__setitem__, Ellipsis, 10**9)
+            ir = _call(getattr, env, "ir")
+            if ir is not None:
+                ir[...] = np.nan  # a copy: the env never reads it
+        elif op == "edit":
+            if env.agents:
+                env.agents = env.agents[:-1]
+                _call(env.step, {a: np.zeros(2) for a in env.agents})
+                env.agents = list(env.possible_agents)
+        elif op == "config":
+            _call(setattr, env, "config", env.config)
+    # the batched env with the same config: hostile actions and resets
+    venv = swarm_relay_v0.vector_env(num_envs=2, **cfg)
+    venv.reset(seed=data.draw(st.sampled_from([None, 4, [1, 2]])))
+    for _ in range(3):
+        a = data.draw(actions(n))
+        _call(venv.step_arrays, np.stack([a, a]) if isinstance(a, np.ndarray) and a.dtype != object else a)
+
+
+@pytest.mark.skipif(INNER, reason="the subprocess runs the property itself")
+def test_fuzz_runs_without_crashing_the_process():
+    env = dict(os.environ, SWARM_RELAY_FUZZ_INNER="1")
+    out = subprocess.run([sys.executable, "-m", "pytest", "-o", "addopts=", "-q", "-p", "no:cacheprovider", "-x",
+                          __file__],
+                         capture_output=True, text=True, env=env, timeout=600, check=False)
+    assert out.returncode == 0, (out.returncode, out.stdout[-4000:], out.stderr[-2000:])
+    assert "1 passed" in out.stdout
