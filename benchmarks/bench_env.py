@@ -9,16 +9,10 @@ episode through ``env.step_arrays`` (actions as one array; no obs, rewards or in
 ``env.step``. ``kinematic``: both again with ``physics='kinematic'`` (compiled kinematics instead of pymunk), in
 the same alternation.
 
-A noise-free step runs actions, physics, sensors, network and observation arrays as one compiled call
-(``swarm_relay_env.fused.step_table``). For the breakdown the same episode runs once more with that fusion off
-(``SwarmRelayEnv._fuse_step = False``: the same functions, one compiled call per stage, bit-identical results)
-and a timer around each stage: ``actions`` (validating and converting the action dict), ``physics``
-(ArenaPhysics.step: motor forces, pymunk substeps, contacts), ``sense`` (IR sensors, radio network and routes,
-the observation array and the arrays the infos are built from), ``observations`` (the obs dict), ``infos`` (the
-infos dicts) and ``rest`` (rewards, metrics, termination dicts, the step's own code and the timers' overhead);
-``staged`` is that run's us/step. ``sensors`` and ``comms`` are the IR and network kernels timed alone (through
-their public wrappers) on the final state. Numbers vary with machine load: compare stages as ratios within one
-run, and repeat.
+A step is one call of the batched compiled step (``swarm_relay_env.fused.batch_step``, a batch of one arena);
+``IR kernel alone`` and ``network kernel alone`` are the IR and network kernels timed alone (through their public
+wrappers) on the final state. Numbers vary with machine load: compare as ratios within one run, and repeat.
+``benchmarks/bench_vector.py`` times the batched env.
 """
 
 from __future__ import annotations
@@ -30,10 +24,7 @@ import numpy as np
 
 from swarm_relay_env import swarm_relay_v0
 from swarm_relay_env.comms import NetworkState, compute_network
-from swarm_relay_env.physics import ArenaPhysics
-from swarm_relay_env.sensors import ir_readings
-
-STAGES = ("actions", "physics", "sense", "observations", "infos")
+from swarm_relay_env.sensors import SensorGeometry, ir_readings
 
 
 def _run(env, pool, steps: int) -> float:
@@ -83,50 +74,16 @@ def bench(n: int, steps: int, substeps: int, repeats: int = 3) -> dict[str, floa
         kin_api_us = min(kin_api_us, _run(kin, pool, steps))
         kin_arrays_us = min(kin_arrays_us, _run_arrays(kin, pool_arrays, steps))
 
-    # the same episode again, one compiled call per stage, with a timer around each stage
-    env._fuse_step = False
-    acc = dict.fromkeys(STAGES, 0.0)
-    clock = time.perf_counter
-
-    def timed(fn, stage):
-        def wrapper(*args, **kwargs):
-            t0 = clock()
-            try:
-                return fn(*args, **kwargs)
-            finally:
-                acc[stage] += clock() - t0
-        return wrapper
-
-    physics_step = ArenaPhysics.step
-    for name, stage in (("_parse_actions", "actions"), ("_sense_and_route", "sense"),
-                        ("_observations", "observations"), ("_infos", "infos")):
-        setattr(env, name, timed(getattr(env, name), stage))
-    ArenaPhysics.step = timed(physics_step, "physics")  # type: ignore[method-assign]
-    try:
-        env.reset(seed=0)
-        for k in range(200):
-            env.step(pool[k % len(pool)])
-        for key in acc:
-            acc[key] = 0.0
-        t = clock()
-        for k in range(steps):
-            env.step(pool[(k // 100) % len(pool)])
-        total_us = (clock() - t) / steps * 1e6
-    finally:
-        ArenaPhysics.step = physics_step  # type: ignore[method-assign]
-    out = {"api_us": api_us, "arrays_us": arrays_us, "staged_us": total_us, "kin_api_us": kin_api_us,
-           "kin_arrays_us": kin_arrays_us}
-    out.update({f"{k}_us": v / steps * 1e6 for k, v in acc.items()})
-    out["rest_us"] = total_us - sum(out[f"{k}_us"] for k in STAGES)
+    out = {"api_us": api_us, "arrays_us": arrays_us, "kin_api_us": kin_api_us, "kin_arrays_us": kin_arrays_us}
 
     # the IR and network kernels alone, on the final state, into scratch buffers
-    phys, cfg = env._physics, env.config
-    ir, rays = np.empty_like(env._ir), np.empty_like(env._rays)
-    prev, res = NetworkState.empty(n), NetworkState.empty(n)
-    prev.route[:], prev.length[:] = env._net_prev.route, env._net_prev.length
+    cfg = env.config
+    poses, geom = env.poses, SensorGeometry(cfg)
+    ir, rays = env.ir, env.ray_distances
+    prev, res = env.network, NetworkState.empty(n)
     reps = max(200, steps // 5)
-    out["sensors_us"] = _best(lambda: ir_readings(phys.poses, env._geom, out=ir, rays_out=rays), reps)
-    out["comms_us"] = _best(lambda: compute_network(phys.poses, cfg.home_xy, cfg.sink_xy, cfg.comm_range_m,
+    out["sensors_us"] = _best(lambda: ir_readings(poses, geom, out=ir, rays_out=rays), reps)
+    out["comms_us"] = _best(lambda: compute_network(poses, cfg.home_xy, cfg.sink_xy, cfg.comm_range_m,
                                                     cfg.optimal_range_m, cfg.routing, previous=prev, out=res), reps)
     return out
 
@@ -138,17 +95,13 @@ def main() -> None:
     ap.add_argument("--substeps", type=int, default=4)
     ap.add_argument("--repeats", type=int, default=3)
     args = ap.parse_args()
-    print("| robots | steps/s | us/step | step_arrays us/step | kinematic: us/step | kinematic: step_arrays | staged "
-          "| actions | physics | sense (sensors, comms) | observations | infos | rest |")
-    print("|---|---|---|---|---|---|---|---|---|---|---|---|---|")
+    print("| robots | steps/s | us/step | step_arrays us/step | kinematic: us/step | kinematic: step_arrays "
+          "| IR kernel alone | network kernel alone |")
+    print("|---|---|---|---|---|---|---|---|")
     for n in args.robots:
         r = bench(n, args.steps, args.substeps, args.repeats)
         print(f"| {n} | {1e6 / r['api_us']:,.0f} | {r['api_us']:.1f} | {r['arrays_us']:.1f} | "
-              f"{r['kin_api_us']:.1f} | {r['kin_arrays_us']:.1f} | {r['staged_us']:.1f} | "
-              f"{r['actions_us']:.1f} | "
-              f"{r['physics_us']:.1f} | "
-              f"{r['sense_us']:.1f} ({r['sensors_us']:.1f}, {r['comms_us']:.1f}) | {r['observations_us']:.1f} | "
-              f"{r['infos_us']:.1f} | {r['rest_us']:.1f} |")
+              f"{r['kin_api_us']:.1f} | {r['kin_arrays_us']:.1f} | {r['sensors_us']:.1f} | {r['comms_us']:.1f} |")
 
 
 if __name__ == "__main__":

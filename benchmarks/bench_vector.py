@@ -106,14 +106,9 @@ def main() -> None:
             for key, (run, _b) in runners.items():
                 best[key] = min(best[key], run())
 
-        def cell(key: str) -> str:
-            if key not in best:
-                return "-"
-            b_ = runners[key][1]
-            return f"{b_ * n / best[key]:,.0f} ({best[key] * 1e6:.1f} us)"
-
-        print(f"| {physics} | {cell('baseline')} | {cell('single')} | "
-              + " | ".join(cell(f"B={b}") for b in args.batches) + " |")
+        cells = {key: f"{runners[key][1] * n / t:,.0f} ({t * 1e6:.1f} us)" for key, t in best.items()}
+        print(f"| {physics} | {cells.get('baseline', '-')} | {cells['single']} | "
+              + " | ".join(cells[f"B={b}"] for b in args.batches) + " |")
         if base is not None:
             print(f"<!-- {physics}: single / baseline single time = {best['single'] / best['baseline']:.3f} -->")
 
