@@ -3,15 +3,17 @@
 from __future__ import annotations
 
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass, field
 from typing import Any
 
-from swarm_relay_env import RelayConfig, SwarmRelayEnv
+import numpy as np
+
+from swarm_relay_env import RelayConfig, SwarmRelayEnv, SwarmRelayVectorEnv
 
 from .base import SwarmController
 
-__all__ = ["EpisodeResult", "run_episode"]
+__all__ = ["EpisodeResult", "run_episode", "run_episodes_batched"]
 
 
 @dataclass
@@ -104,3 +106,95 @@ def run_episode(
         wall_time_s=time.perf_counter() - t0,
         extra=controller.summary(),
     )
+
+
+def run_episodes_batched(
+    make_controller: Callable[[], SwarmController], config: RelayConfig, seeds: Sequence[int], *, num_envs: int = 8,
+) -> list[EpisodeResult]:
+    """:func:`run_episode` for every seed of ``seeds``, ``num_envs`` episodes at a time on one batched env
+    (``swarm_relay_v0.vector_env``, autoreset disabled: a finished arena starts the next seed's episode).
+
+    Each arena has its own controller (``make_controller()`` per episode), driven through ``act_arrays`` on its
+    rows of the batch, its messages broadcast in its own arena. Returns the results in the order of ``seeds``, each
+    the same as :func:`run_episode` gives for that seed (``wall_time_s``: the episode's share of the batch's time,
+    from its reset to its last step). Controllers without ``act_arrays`` cannot run on the batch (the batch builds
+    no per-agent infos).
+    """
+    seeds = list(seeds)
+    if not seeds:
+        return []
+    b_ = max(1, min(int(num_envs), len(seeds)))
+    venv = SwarmRelayVectorEnv(b_, config, autoreset_mode="disabled")
+    agents = list(config.agent_ids)
+    n = config.n_robots
+    results: list[EpisodeResult | None] = [None] * len(seeds)
+    slot_task: list[int] = [-1] * b_  # which seed index each arena runs (-1: none)
+    ctrls: list[SwarmController | None] = [None] * b_
+    steps = [0] * b_
+    t_start = [0.0] * b_
+    next_task = 0
+
+    def start(slots: list[int], obs: Any, flags: Any) -> None:
+        for b in slots:
+            c = make_controller()
+            if not c.supports_arrays:
+                raise TypeError(f"controller {c.name!r} has no act_arrays: it cannot run on the batched env")
+            c.reset(agents, seeds[slot_task[b]], config)
+            ctrls[b] = c
+            steps[b] = 0
+            t_start[b] = time.perf_counter()
+            inputs[b] = (obs[b], flags[b], None)
+
+    inputs: list[tuple[Any, ...] | None] = [None] * b_
+    first = list(range(b_))
+    for b in first:
+        slot_task[b] = next_task
+        next_task += 1
+    obs, info = venv.reset(seed=[seeds[slot_task[b]] for b in range(b_)])
+    start(first, obs, info["flags"])
+    actions = np.zeros((b_, n, 2), dtype=np.float32)
+    while any(t >= 0 for t in slot_task):
+        for b in range(b_):
+            c = ctrls[b]
+            if slot_task[b] < 0 or c is None:
+                continue
+            actions[b] = c.act_arrays(*inputs[b])  # type: ignore[misc]
+            if c.uses_channel:
+                for agent, payload in c.outgoing().items():
+                    venv.broadcast(b, agent, payload)
+        st = venv.step_arrays(actions)
+        ended = []
+        for b in range(b_):
+            if slot_task[b] < 0:
+                continue
+            steps[b] += 1
+            inputs[b] = (st.observations[b], st.flags[b], st.inboxes[b])
+            if st.terminated[b] or st.truncated[b]:
+                c = ctrls[b]
+                assert c is not None
+                c.on_episode_end()
+                m = st.metrics
+                first_step = int(m["first_connection_step"][b])
+                results[slot_task[b]] = EpisodeResult(
+                    controller=c.name, arena=config.arena_name, n_robots=n, seed=seeds[slot_task[b]],
+                    connected=first_step >= 0,
+                    time_to_connectivity=first_step if first_step >= 0 else int(config.max_cycles),
+                    steps=steps[b], distance_m=float(m["distance_m"][b]), collisions=int(m["collisions"][b]),
+                    wall_time_s=time.perf_counter() - t_start[b], extra=c.summary(),
+                )
+                ctrls[b] = None
+                if next_task < len(seeds):
+                    slot_task[b] = next_task
+                    next_task += 1
+                    ended.append(b)
+                else:
+                    slot_task[b] = -1
+        if ended:
+            mask = np.zeros(b_, dtype=np.bool_)
+            mask[ended] = True
+            seed_list: list[int | None] = [None] * b_
+            for b in ended:
+                seed_list[b] = seeds[slot_task[b]]
+            obs, info = venv.reset(seed=seed_list, options={"reset_mask": mask})
+            start(ended, obs, info["flags"])
+    return [r for r in results if r is not None]

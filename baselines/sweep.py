@@ -46,6 +46,7 @@ __all__ = [
     "make_tasks",
     "run_sweep",
     "run_task",
+    "run_tasks",
 ]
 
 #: Named sets of env-config overrides. 'default' is the env as shipped (ours). 'reference' mimics the reference's
@@ -284,10 +285,35 @@ def run_task(task: Task) -> dict[str, Any]:
     from .base import make_controller
     from .evaluate import run_episode
 
-    cfg = build_config(task.arena, task.n_robots, fidelity=task.fidelity,
-                       overrides={**dict(task.overrides), **dict(task.arm_overrides)})
+    cfg = _task_config(task)
     controller = make_controller(task.controller, **dict(task.controller_options))
-    res = run_episode(controller, cfg, task.seed)
+    return _record(task, cfg, run_episode(controller, cfg, task.seed))
+
+
+def run_tasks(tasks: Sequence[Task]) -> list[dict[str, Any]]:
+    """Run tasks of one cell (same controller, config and options; see :func:`_batches`) together on one batched
+    env (``evaluate.run_episodes_batched``) and return their records, in order; the same records as
+    :func:`run_task` gives one by one (but ``wall_time_s`` and ``finished``). A controller without
+    ``act_arrays`` runs its tasks one by one."""
+    from .base import make_controller
+    from .evaluate import run_episodes_batched
+
+    if len(tasks) == 1 or not make_controller(tasks[0].controller, **dict(tasks[0].controller_options)
+                                              ).supports_arrays:
+        return [run_task(t) for t in tasks]
+    cfg = _task_config(tasks[0])
+    opts = dict(tasks[0].controller_options)
+    results = run_episodes_batched(lambda: make_controller(tasks[0].controller, **opts), cfg,
+                                   [t.seed for t in tasks], num_envs=len(tasks))
+    return [_record(t, cfg, r) for t, r in zip(tasks, results)]
+
+
+def _task_config(task: Task) -> RelayConfig:
+    return build_config(task.arena, task.n_robots, fidelity=task.fidelity,
+                        overrides={**dict(task.overrides), **dict(task.arm_overrides)})
+
+
+def _record(task: Task, cfg: RelayConfig, res: Any) -> dict[str, Any]:
     arm = {"arm_overrides": dict(task.arm_overrides)} if task.arm_overrides else {}
     return {
         "controller": task.controller,
@@ -313,11 +339,43 @@ def run_task(task: Task) -> dict[str, Any]:
     }
 
 
+#: runs of one cell a worker steps together on one batched env (``run_tasks``): the batch amortises the
+#: per-step Python work of env and controllers (benchmarks/bench_vector.py); small, so that an interrupted sweep
+#: loses few runs and the workers stay balanced
+SWEEP_BATCH = 8
+
+
+def _batches(tasks: Sequence[Task], size: int) -> list[list[Task]]:
+    """``tasks`` in groups of at most ``size`` of the same cell (controller, config, options), in the order of
+    their first task."""
+    groups: dict[tuple[Any, ...], list[list[Task]]] = {}
+    order: list[list[Task]] = []
+    for t in tasks:
+        key = (t.controller, t.arena, t.n_robots, t.fidelity, t.overrides, t.arm_overrides, t.controller_options,
+               t.code_version)
+        chunks = groups.setdefault(key, [])
+        if not chunks or len(chunks[-1]) >= size:
+            chunks.append([])
+            order.append(chunks[-1])
+        chunks[-1].append(t)
+    return order
+
+
 def _safe_run(task: Task) -> tuple[Task, dict[str, Any] | None, str | None]:
     try:
         return task, run_task(task), None
     except Exception:  # noqa: BLE001 - reported by the parent with the task's label; the sweep goes on
         return task, None, traceback.format_exc(limit=8)
+
+
+def _safe_run_batch(tasks: list[Task]) -> list[tuple[Task, dict[str, Any] | None, str | None]]:
+    """:func:`run_tasks`; if the batch fails, its runs one by one, so that only the failing ones fail."""
+    if len(tasks) > 1:
+        try:
+            return [(t, r, None) for t, r in zip(tasks, run_tasks(tasks))]
+        except Exception:  # noqa: BLE001, S110 - retried one by one below, which reports the failing runs
+            pass
+    return [_safe_run(t) for t in tasks]
 
 
 def _worker_init() -> None:
@@ -349,18 +407,19 @@ class SweepOutcome:
 Result = tuple[Task, "dict[str, Any] | None", "str | None"]
 
 
-def _iter_serial(tasks: Sequence[Task]) -> Iterator[Result]:
-    for t in tasks:
-        yield _safe_run(t)
+def _iter_serial(batches: Sequence[list[Task]]) -> Iterator[Result]:
+    for b in batches:
+        yield from _safe_run_batch(b)
 
 
-def _iter_pool(tasks: Sequence[Task], workers: int, start_method: str) -> Iterator[Result]:
+def _iter_pool(batches: Sequence[list[Task]], workers: int, start_method: str) -> Iterator[Result]:
     import multiprocessing as mp
 
     ctx = mp.get_context(start_method)
     pool = ctx.Pool(workers, initializer=_worker_init)
     try:
-        yield from pool.imap_unordered(_safe_run, tasks, chunksize=1)
+        for done in pool.imap_unordered(_safe_run_batch, batches, chunksize=1):
+            yield from done
         pool.close()
         pool.join()
     finally:
@@ -368,7 +427,7 @@ def _iter_pool(tasks: Sequence[Task], workers: int, start_method: str) -> Iterat
         pool.join()
 
 
-def _iter_ray(tasks: Sequence[Task], workers: int | None, address: str | None) -> Iterator[Result]:
+def _iter_ray(batches: Sequence[list[Task]], workers: int | None, address: str | None) -> Iterator[Result]:
     try:
         import ray
     except ImportError:
@@ -379,12 +438,12 @@ def _iter_ray(tasks: Sequence[Task], workers: int | None, address: str | None) -
         if address is None:
             kwargs["num_cpus"] = workers
         ray.init(address=address, **kwargs)
-    remote = ray.remote(num_cpus=1)(_safe_run)
+    remote = ray.remote(num_cpus=1)(_safe_run_batch)
     try:
-        pending = [remote.remote(t) for t in tasks]
+        pending = [remote.remote(b) for b in batches]
         while pending:
             done, pending = ray.wait(pending, num_returns=1)
-            yield ray.get(done[0])
+            yield from ray.get(done[0])
     finally:
         if started:
             ray.shutdown()
@@ -400,6 +459,7 @@ def run_sweep(
     progress: bool = True,
     start_method: str = "spawn",
     on_record: Callable[[dict[str, Any]], None] | None = None,
+    batch: int = SWEEP_BATCH,
 ) -> SweepOutcome:
     """Run every run of ``spec`` that ``results_path`` does not hold yet; append each as it finishes.
 
@@ -408,6 +468,7 @@ def run_sweep(
         backend: 'process' (a multiprocessing pool) or 'ray' (``address`` of a cluster; None starts a local one).
         progress: show a tqdm progress bar with an ETA (on stderr).
         on_record: called with each new record after it is stored.
+        batch: runs of one cell a worker steps together on one batched env (the same records; 1: one by one).
 
     Raises:
         SweepError: some runs failed (the others are stored) or the backend is unavailable.
@@ -419,6 +480,8 @@ def run_sweep(
         raise ValueError(f"workers must be an integer >= 1, got {workers!r}")
     if address is not None and backend != "ray":
         raise ValueError("an address is only used with backend='ray'")
+    if isinstance(batch, bool) or not isinstance(batch, int) or batch < 1:
+        raise ValueError(f"batch must be an integer >= 1, got {batch!r}")
     tasks = make_tasks(spec)
     t0 = time.perf_counter()
     with ResultsStore(results_path) as store:
@@ -426,14 +489,17 @@ def run_sweep(
         outcome = SweepOutcome(Path(results_path), total=len(tasks), skipped=len(tasks) - len(pending))
         pending.sort(key=_expected_cost, reverse=True)
         n_workers = workers if workers is not None else default_workers()
+        # a batch per worker at least: with few runs per cell, smaller batches keep every worker busy
+        size = max(1, min(batch, -(-len(pending) // max(1, n_workers if backend != "ray" else 1))))
+        batches = _batches(pending, size)
         if not pending:
             results: Iterable[Result] = ()
         elif backend == "ray":
-            results = _iter_ray(pending, workers, address)
-        elif n_workers == 1 or len(pending) == 1:
-            results = _iter_serial(pending)
+            results = _iter_ray(batches, workers, address)
+        elif n_workers == 1 or len(batches) == 1:
+            results = _iter_serial(batches)
         else:
-            results = _iter_pool(pending, min(n_workers, len(pending)), start_method)
+            results = _iter_pool(batches, min(n_workers, len(batches)), start_method)
         bar = _progress_bar(len(pending), outcome.skipped, enabled=progress and bool(pending))
         try:
             for task, record, error in results:

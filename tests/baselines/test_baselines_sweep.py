@@ -78,7 +78,7 @@ def test_interrupted_sweep_resumes_with_nothing_lost_or_duplicated(tmp_path: Pat
 
     monkeypatch.setattr(sweep_mod, "run_task", flaky)
     with pytest.raises(KeyboardInterrupt):
-        run_sweep(spec, out, workers=1, progress=False)
+        run_sweep(spec, out, workers=1, progress=False, batch=1)  # run by run (a batch stores its runs at once)
     before = out.read_text().splitlines()
     assert len(before) == 1 + 5
     monkeypatch.setattr(sweep_mod, "run_task", real)
@@ -103,7 +103,7 @@ def test_failed_runs_are_reported_and_the_rest_stored(tmp_path: Path, tiny_overr
     monkeypatch.setattr(sweep_mod, "run_task", broken)
     spec = SweepSpec(controllers=("home-route",), arenas=("2x5",), robots=(4,), runs=3, overrides=tiny_overrides)
     with pytest.raises(SweepError, match=r"(?s)1 of 3 runs failed .*home-route 2x5 N=4 seed=3.*ValueError: boom"):
-        run_sweep(spec, tmp_path / "r.jsonl", workers=1, progress=False)
+        run_sweep(spec, tmp_path / "r.jsonl", workers=1, progress=False, batch=1)
     assert sorted(r["seed"] for r in read_results(tmp_path / "r.jsonl").records) == [2, 4]
 
 
@@ -187,3 +187,46 @@ def test_ray_backend_without_ray_says_how_to_install(tmp_path: Path, tiny_overri
     spec = SweepSpec(controllers=("random-walk",), arenas=("2x5",), robots=(4,), runs=1, overrides=tiny_overrides)
     with pytest.raises(SweepError, match=r"pip install \"swarm-relay\[ray\]\""):
         run_sweep(spec, tmp_path / "r.jsonl", backend="ray", progress=False)
+
+
+def test_batched_sweep_gives_the_records_of_the_one_by_one_sweep(tmp_path: Path, tiny_overrides: dict) -> None:
+    """``run_sweep`` steps the runs of a cell together on one batched env: the same records (but wall times),
+    both physics, a channel-using controller included."""
+    for fidelity in ("default", "kinematic"):
+        spec = SweepSpec(controllers=("random-walk", "home-route", "odneat"), arenas=("2x5",), robots=(4, 6), runs=3,
+                         overrides=tiny_overrides, fidelity=fidelity)
+        one, batched = tmp_path / f"one-{fidelity}.jsonl", tmp_path / f"batch-{fidelity}.jsonl"
+        run_sweep(spec, one, workers=1, progress=False, batch=1)
+        calls = {"n": 0}
+        real = sweep_mod.run_tasks
+
+        def counting(tasks, real=real, calls=calls):
+            calls["n"] += 1
+            assert len(tasks) == 3  # a cell's three runs together
+            return real(tasks)
+
+        sweep_mod.run_tasks = counting
+        try:
+            run_sweep(spec, batched, workers=1, progress=False)
+        finally:
+            sweep_mod.run_tasks = real
+        assert calls["n"] == 6
+
+        def strip(path: Path) -> dict:
+            return {RunKey.of(r): {k: v for k, v in r.items() if k not in ("wall_time_s", "finished")}
+                    for r in read_results(path).records}
+
+        assert strip(one) == strip(batched)
+
+
+def test_a_failing_batch_is_rerun_run_by_run(tmp_path: Path, tiny_overrides: dict,
+                                             monkeypatch: pytest.MonkeyPatch) -> None:
+    import baselines.evaluate as evaluate_mod
+
+    def broken(*args, **kwargs):
+        raise RuntimeError("batch broke")
+
+    monkeypatch.setattr(evaluate_mod, "run_episodes_batched", broken)
+    spec = SweepSpec(controllers=("home-route",), arenas=("2x5",), robots=(4,), runs=3, overrides=tiny_overrides)
+    outcome = run_sweep(spec, tmp_path / "r.jsonl", workers=1, progress=False)
+    assert outcome.completed == 3
