@@ -279,3 +279,22 @@ def test_heuristic_act_arrays_checks_inputs():
     flags[2, 0] = flags[4, 0] = True  # robot 0: on the longest home route, in optimal range -> holds
     out = c.act_arrays(np.zeros((3, 17), np.float32), flags, None)
     assert out.shape == (3, 2) and out[0].tolist() == [0.0, 0.0] and c.summary()["holding_robot_steps"] == 1
+
+
+@pytest.mark.parametrize("name", ["random-walk", "home-route", "odneat", "ppo"])
+def test_every_builtin_controller_runs_on_the_batch(name: str) -> None:
+    """Each built-in controller acts on its arena's rows of a batched env (``run_episodes_batched``): the same
+    episodes as one env at a time."""
+    if name == "ppo":
+        pytest.importorskip("torch")
+    from baselines.base import make_controller
+    from baselines.evaluate import run_episode, run_episodes_batched
+    from swarm_relay_env import make_config
+
+    cfg = make_config(arena="2x5", n_robots=5, physics="kinematic", max_cycles=60, comm_range_m=1.8)
+    seeds = [2, 3, 4, 5, 6]
+    one = [run_episode(make_controller(name), cfg, s).to_dict() for s in seeds]
+    batched = [r.to_dict() for r in run_episodes_batched(lambda: make_controller(name), cfg, seeds, num_envs=3)]
+    for r in one + batched:
+        r.pop("wall_time_s")
+    assert one == batched
