@@ -13,7 +13,7 @@ rewards                   (B, N) float64       as the single env's
 terminated / truncated    (B,) bool            the episode of arena b ended by connectivity / hit max_cycles
 infos["flags"]            (B, 8, N) bool       the single env's ``ArrayStep.flags`` per arena (rows FLAG_NAMES)
 infos["metrics"]          dict of (B,) arrays  step, connected, first_connection_step (-1: none), distance_m,
-                                               collisions, episode (episodes arena b finished so far)
+                                               collisions, episode (index of arena b's episode)
 infos["inboxes"]          list of B            arena b's deliveries (``channel.Inboxes``) or None
 ========================  ===================  ===============================================================
 
@@ -322,10 +322,8 @@ class Core:
         self.length[b] = -1
         isc = self.isc[b]
         nset = int(isc[_f.IS_NSET])
-        clamped = int(isc[_f.IS_CLAMPED])
-        isc[:] = 0
+        isc[:] = 0  # step, collisions, clamps (the new physics' counters), flags
         isc[_f.IS_NSET] = nset
-        isc[_f.IS_CLAMPED] = clamped  # zero: the physics just zeroed it
         isc[_f.IS_FIRST] = -1
         isc[_f.IS_MODE] = _f.MODE_RESET
         isc[_f.IS_INFOS] = infos
@@ -378,11 +376,13 @@ class Core:
         (``ArenaPhysics.finish_step``), numpy's sum of the distances for more than 128 robots."""
         isc = self.isc
         if stepping is None:
-            stepping = np.flatnonzero(isc[:, _f.IS_MODE] == _f.MODE_STEP).tolist()
-        for b in stepping:
-            if self.n > _SUM_BLOCK:
+            stepping = range(self.num_envs)
+        if self.n > _SUM_BLOCK:
+            for b in stepping:
                 self.fsc[b, _f.FS_DSUM] = float(self.distance[b].sum())
-            if isc[b, _f.IS_FIX]:
+        if self.pymunk:
+            fix = isc[:, _f.IS_FIX] != 0
+            for b in np.flatnonzero(fix).tolist():  # only arenas the kernel flagged (stepped ones)
                 isc[b, _f.IS_FIX] = 0
                 self.physics[b]._write_poses(self.poses[b])  # type: ignore[union-attr]
 
@@ -496,8 +496,8 @@ class VectorStep(NamedTuple):
     """Arena b's deliveries of this step (None: nothing was broadcast there)."""
     metrics: dict[str, NDArray[Any]]
     """Every arena's episode metrics as ``(B,)`` arrays (copies): ``step``, ``connected``,
-    ``first_connection_step`` (-1: none), ``distance_m``, ``collisions``, ``episode`` (episodes arena b finished
-    before the one these rows belong to)."""
+    ``first_connection_step`` (-1: none), ``distance_m``, ``collisions``, ``episode`` (the index of the episode
+    these rows belong to: 0 for arena b's first, counting every reset)."""
     reset: NDArray[np.bool_]
     """``(B,)``: arena b was reset by this call (autoreset, or ``reset``): its rows start a new episode."""
 
