@@ -21,6 +21,7 @@ import hashlib
 from pathlib import Path
 
 import numba as nb
+import numpy as np
 
 from . import comms as _comms
 from . import observations as _observations
@@ -145,16 +146,18 @@ def sense_route_observe(
 
 
 # ------------------------------------------------------------------------------------------ the batched step
-# The state of B arenas lives in four buffers with one row per arena: ``F`` (float64), ``I`` (int64), ``Bo``
-# (bool) and ``U`` (uint64: the C addresses pymunk is called through, physics='pymunk' only). A field of arena b
-# is a slice of row b at the offset ``CI`` holds for it, reshaped to the field's shape. numba clamps every slice
-# to its row and checks the size of every reshape, and ``batch_step`` checks every other array it is given
-# against the dimensions in ``CI`` before it touches anything, so no value in these buffers can make a kernel
-# read or write outside them (a wrong offset or dimension raises, or is reported, instead).
+# The state of B arenas lives in three flat buffers, ``F`` (float64), ``I`` (int64) and ``Bo`` (bool), plus ``U``
+# (B, 9) uint64 (the C addresses pymunk is called through, physics='pymunk' only). A field holds every arena's
+# values one after the other: it is the slice of its buffer at the offset ``CI`` holds for it, reshaped to (B, ...)
+# once per call; arena b's part is row b. numba clamps every slice to its buffer and checks the size of every
+# reshape, and ``batch_step`` checks every other array it is given against the dimensions in ``CI`` before it
+# touches anything, so no value in these buffers can make a kernel read or write outside them (a wrong offset or
+# dimension raises, or is reported, instead).
 
 #: ``CI``: the int constants of the env (then the field offsets)
 (CI_PHYS, CI_N, CI_S, CI_K, CI_TOPK, CI_DETECT, CI_ROUTING, CI_REFERENCE, CI_PASSES, CI_NREC, CI_STRIDE,
- CI_SSTRIDE, CI_SUBSTEPS, CI_TERMINATE, CI_MAX_CYCLES, CI_DELAY, CI_IBUF, CI_D, CI_MOTOR_NOISE, CI_IR_NOISE) = range(20)
+ CI_SSTRIDE, CI_SUBSTEPS, CI_TERMINATE, CI_MAX_CYCLES, CI_DELAY, CI_IBUF, CI_D, CI_MOTOR_NOISE, CI_IR_NOISE,
+ CI_B) = range(21)
 #: ``F`` fields: poses (N, 3), the poses a step starts from, distance travelled (N,), IR readings (N, S), ray
 #: distances (N, S, K), robot distances (N, N), wheel speeds (N, 2), motor noise draws (N, 2), IR noise draws
 #: (N, S), the infos' neighbour distances, the delayed commands (delay, N, 2), pymunk's read and write records,
@@ -169,7 +172,7 @@ I_ROUTE, I_LENGTH, I_IBUF, I_SC = range(4)
 B_ADJ, B_IN_RANGE, B_ON_LONGEST, B_IN_OPTIMAL, B_HOME_COMP, B_CONTACTS, B_FLAGS = range(7)
 N_F_FIELDS, N_I_FIELDS, N_B_FIELDS = 14, 4, 7
 #: where in ``CI`` the offsets start (each list ends with the row length), and pymunk's record layout
-CI_FOFF = 20
+CI_FOFF = 21
 CI_IOFF = CI_FOFF + N_F_FIELDS + 1
 CI_BOFF = CI_IOFF + N_I_FIELDS + 1
 CI_IPARAMS = CI_BOFF + N_B_FIELDS + 1
@@ -197,23 +200,24 @@ OK, BAD_ARRAYS, BAD_ACTION = 0, 1, 2
 
 
 @nb.njit(cache=True)
-def _v1(buf, b, o, d0):  # pragma: no cover
-    return buf[b, o:o + d0].reshape((d0,))
+def _c2(buf, o, d0, d1):  # pragma: no cover
+    """The field at ``o`` of a buffer as a (d0, d1) array (numba checks the size; the slice stays in the buffer)."""
+    return buf[o:o + d0 * d1].reshape((d0, d1))
 
 
 @nb.njit(cache=True)
-def _v2(buf, b, o, d0, d1):  # pragma: no cover
-    return buf[b, o:o + d0 * d1].reshape((d0, d1))
+def _c3(buf, o, d0, d1, d2):  # pragma: no cover
+    return buf[o:o + d0 * d1 * d2].reshape((d0, d1, d2))
 
 
 @nb.njit(cache=True)
-def _v3(buf, b, o, d0, d1, d2):  # pragma: no cover
-    return buf[b, o:o + d0 * d1 * d2].reshape((d0, d1, d2))
+def _c4(buf, o, d0, d1, d2, d3):  # pragma: no cover
+    return buf[o:o + d0 * d1 * d2 * d3].reshape((d0, d1, d2, d3))
 
 
 @nb.njit(cache=True)
-def _v4(buf, b, o, d0, d1, d2, d3):  # pragma: no cover
-    return buf[b, o:o + d0 * d1 * d2 * d3].reshape((d0, d1, d2, d3))
+def _c5(buf, o, d0, d1, d2, d3, d4):  # pragma: no cover
+    return buf[o:o + d0 * d1 * d2 * d3 * d4].reshape((d0, d1, d2, d3, d4))
 
 
 @nb.njit(cache=True)
@@ -232,13 +236,13 @@ def _arrays_ok(actions, obs, rewards, F, I, Bo, U, C, CI):  # pragma: no cover
     where they are cut out)."""
     if CI.shape[0] != CI_SIZE:
         return False
-    nb_ = F.shape[0]
+    nb_ = CI[CI_B]
     n, s, k, d = CI[CI_N], CI[CI_S], CI[CI_K], CI[CI_D]
     if n < 1 or s < 1 or k < 1 or not (d == s or d == s + 10) or not 1 <= CI[CI_TOPK] <= k:
         return False
     if not 0 <= CI[CI_ROUTING] <= 2 or CI[CI_DELAY] < 0 or CI[CI_IBUF] < 0:
         return False
-    if I.shape[0] != nb_ or Bo.shape[0] != nb_ or actions.shape[0] != nb_ or obs.shape[0] != nb_:
+    if nb_ < 1 or actions.shape[0] != nb_ or obs.shape[0] != nb_:
         return False
     if actions.shape[1] != n or actions.shape[2] != 2 or obs.shape[1] != n or obs.shape[2] != d:
         return False
@@ -279,26 +283,54 @@ def batch_step(actions, obs, rewards, F, I, Bo, U, C, CI):  # pragma: no cover
     """
     if not _arrays_ok(actions, obs, rewards, F, I, Bo, U, C, CI):
         return BAD_ARRAYS, -1
-    nb_ = F.shape[0]
+    nb_ = CI[CI_B]
     n, s, k = CI[CI_N], CI[CI_S], CI[CI_K]
     fo = CI[CI_FOFF:CI_FOFF + N_F_FIELDS + 1]
     io = CI[CI_IOFF:CI_IOFF + N_I_FIELDS + 1]
     bo = CI[CI_BOFF:CI_BOFF + N_B_FIELDS + 1]
-    # every field's end within its row (a wrong offset is refused here; the reshapes below check the sizes)
+    # every field within its buffer (a wrong offset is refused here; the reshapes below check the sizes)
     for q in range(N_F_FIELDS):
-        if not 0 <= fo[q] <= fo[q + 1] <= F.shape[1]:
+        if not 0 <= fo[q] <= fo[q + 1] <= F.shape[0]:
             return BAD_ARRAYS, -1
     for q in range(N_I_FIELDS):
-        if not 0 <= io[q] <= io[q + 1] <= I.shape[1]:
+        if not 0 <= io[q] <= io[q + 1] <= I.shape[0]:
             return BAD_ARRAYS, -1
     for q in range(N_B_FIELDS):
-        if not 0 <= bo[q] <= bo[q + 1] <= Bo.shape[1]:
+        if not 0 <= bo[q] <= bo[q + 1] <= Bo.shape[0]:
             return BAD_ARRAYS, -1
-    if io[I_SC + 1] - io[I_SC] != N_IS or fo[F_SC + 1] - fo[F_SC] != N_FS:
-        return BAD_ARRAYS, -1
+    delay = CI[CI_DELAY]
+    nrec, stride, sstride = CI[CI_NREC], CI[CI_STRIDE], CI[CI_SSTRIDE]
+    # the fields, (B, ...) each
+    isc_all = _c2(I, io[I_SC], nb_, N_IS)
+    fsc_all = _c2(F, fo[F_SC], nb_, N_FS)
+    poses_all = _c3(F, fo[F_POSES], nb_, n, 3)
+    start_all = _c3(F, fo[F_START], nb_, n, 3)
+    distance_all = _c2(F, fo[F_DISTANCE], nb_, n)
+    ir_all = _c3(F, fo[F_IR], nb_, n, s)
+    rays_all = _c4(F, fo[F_RAYS], nb_, n, s, k)
+    dist_all = _c3(F, fo[F_DIST], nb_, n, n)
+    wheels_all = _c3(F, fo[F_WHEELS], nb_, n, 2)
+    mz_all = _c3(F, fo[F_MOTOR_Z], nb_, n, 2)
+    iz_all = _c3(F, fo[F_IR_Z], nb_, n, s)
+    dbuf_all = _c2(F, fo[F_DBUF], nb_, max(n * (n - 1), 1))
+    queue_all = _c4(F, fo[F_QUEUE], nb_, delay, n, 2)
+    rec_all = _c3(F, fo[F_REC], nb_, nrec + 1 if nrec > 0 else 0, stride)
+    set_rec_all = _c3(F, fo[F_SETREC], nb_, nrec, sstride)
+    route_all = _c5(I, io[I_ROUTE], nb_, 2, 2, n, n)
+    length_all = _c4(I, io[I_LENGTH], nb_, 2, 2, n)
+    ibuf_all = _c2(I, io[I_IBUF], nb_, CI[CI_IBUF])
+    adj_all = _c3(Bo, bo[B_ADJ], nb_, n, n)
+    in_range_all = _c3(Bo, bo[B_IN_RANGE], nb_, 2, n)
+    on_longest_all = _c3(Bo, bo[B_ON_LONGEST], nb_, 2, n)
+    in_optimal_all = _c2(Bo, bo[B_IN_OPTIMAL], nb_, n)
+    home_comp_all = _c2(Bo, bo[B_HOME_COMP], nb_, n)
+    contacts_all = _c3(Bo, bo[B_CONTACTS], nb_, 2, n)
+    flags_all = _c3(Bo, bo[B_FLAGS], nb_, 8, n)
+    no_ints = np.empty(0, dtype=np.int64)
+    no_floats = np.empty(0, dtype=np.float64)
     # every stepped arena's actions must be finite before any arena moves
     for b in range(nb_):
-        if I[b, io[I_SC] + IS_MODE] == MODE_STEP:
+        if isc_all[b, IS_MODE] == MODE_STEP:
             for i in range(n):
                 for c in range(2):
                     v = float(actions[b, i, c])
@@ -316,30 +348,29 @@ def batch_step(actions, obs, rewards, F, I, Bo, U, C, CI):  # pragma: no cover
     iparams = CI[CI_IPARAMS:CI_IPARAMS + 7]
     radius, ir_range, half_w, half_h = C[C_RADIUS], C[C_IR_RANGE], C[C_HALF_W], C[C_HALF_H]
     max_speed, motor_sd, ir_sd = C[C_MAX_SPEED], C[C_MOTOR_SD], C[C_IR_SD]
-    delay = CI[CI_DELAY]
     reference = CI[CI_REFERENCE] != 0
     detect = CI[CI_DETECT] != 0
     for b in range(nb_):
-        isc = _v1(I, b, io[I_SC], N_IS)
+        isc = isc_all[b]
         mode = isc[IS_MODE]
         if mode != MODE_STEP and mode != MODE_RESET:
             continue
-        fsc = _v1(F, b, fo[F_SC], N_FS)
-        poses = _v2(F, b, fo[F_POSES], n, 3)
-        contacts = _v2(Bo, b, bo[B_CONTACTS], 2, n)
-        distance = _v1(F, b, fo[F_DISTANCE], n)
+        fsc = fsc_all[b]
+        poses = poses_all[b]
+        contacts = contacts_all[b]
+        distance = distance_all[b]
         if mode == MODE_STEP:
-            wheels = _v2(F, b, fo[F_WHEELS], n, 2)
+            wheels = wheels_all[b]
             if delay > 0:
                 # the command issued ``delay`` steps ago drives the wheels; this one waits in its slot
-                queue = _v3(F, b, fo[F_QUEUE], delay, n, 2)
+                queue = queue_all[b]
                 slot = isc[IS_QPOS]
                 if not 0 <= slot < delay:
                     return BAD_ARRAYS, -1
                 for i in range(n):
                     for c in range(2):
                         v = float(actions[b, i, c])
-                        v = -1.0 if v < -1.0 else (1.0 if v > 1.0 else v)  # noqa: FURB136 - Python's min/max, signed zeros included
+                        v = -1.0 if v < -1.0 else (1.0 if v > 1.0 else v)  # noqa: FURB136 - np.clip's values
                         wheels[i, c] = queue[slot, i, c]
                         queue[slot, i, c] = v
                 isc[IS_QPOS] = (slot + 1) % delay
@@ -347,18 +378,16 @@ def batch_step(actions, obs, rewards, F, I, Bo, U, C, CI):  # pragma: no cover
             else:
                 prepare_actions(actions[b], max_speed, wheels)
             if CI[CI_MOTOR_NOISE] != 0:
-                mz = _v2(F, b, fo[F_MOTOR_Z], n, 2)
+                mz = mz_all[b]
                 for i in range(n):
                     for c in range(2):
                         w = wheels[i, c] * (1.0 + motor_sd * mz[i, c])
-                        wheels[i, c] = -max_speed if w < -max_speed else (max_speed if w > max_speed else w)  # noqa: FURB136 - Python's min/max, signed zeros included
-            start = _v2(F, b, fo[F_START], n, 3)
+                        wheels[i, c] = -max_speed if w < -max_speed else (max_speed if w > max_speed else w)  # noqa: FURB136
+            start = start_all[b]
             if CI[CI_PHYS] == 1:
-                rec = _v2(F, b, fo[F_REC], CI[CI_NREC] + 1, CI[CI_STRIDE])
-                set_rec = _v2(F, b, fo[F_SETREC], CI[CI_NREC], CI[CI_SSTRIDE])
                 pen, n_out, fix, dist_sum = _step_kernel(
-                    wheels, U[b], isc[IS_NSET], C[C_H], CI[CI_SUBSTEPS], rec, fparams, iparams, set_rec, poses,
-                    start, reference, radius, half_w, half_h, lims, contacts, distance)
+                    wheels, U[b], isc[IS_NSET], C[C_H], CI[CI_SUBSTEPS], rec_all[b], fparams, iparams,
+                    set_rec_all[b], poses, start, reference, radius, half_w, half_h, lims, contacts, distance)
             else:
                 pen, n_out, fix, dist_sum = _kinematic_kernel(
                     wheels, C[C_DT], C[C_AXLE], radius, half_w, half_h, reference, CI[CI_PASSES], poses, start,
@@ -369,36 +398,35 @@ def batch_step(actions, obs, rewards, F, I, Bo, U, C, CI):  # pragma: no cover
                 fsc[FS_MAXPEN] = pen
             isc[IS_CLAMPED] += n_out
             isc[IS_FIX] = 1 if fix else 0
-        ir = _v2(F, b, fo[F_IR], n, s)
-        rays = _v3(F, b, fo[F_RAYS], n, s, k)
+        ir = ir_all[b]
+        rays = rays_all[b]
         do_ir = CI[CI_IR_NOISE] == 0
         if not do_ir:  # the readings, then their noise, before the network (as the staged step)
             _ir_kernel(poses, mount_cs, ray_cs, radius, ir_range, CI[CI_TOPK], half_w, half_h, detect, ir, rays)
-            iz = _v2(F, b, fo[F_IR_Z], n, s)
+            iz = iz_all[b]
             for i in range(n):
                 for c in range(s):
                     v = ir[i, c] * (1.0 + ir_sd * iz[i, c])
-                    ir[i, c] = 0.0 if v < 0.0 else (1.0 if v > 1.0 else v)  # noqa: FURB136 - Python's min/max, signed zeros included
+                    ir[i, c] = 0.0 if v < 0.0 else (1.0 if v > 1.0 else v)  # noqa: FURB136 - np.clip's values
         p = isc[IS_PARITY]
         if p != 0 and p != 1:
             return BAD_ARRAYS, -1
         if mode == MODE_STEP:
             p = 1 - p  # the new network goes into the other route buffer; the current one is its 'previous'
-        route = _v4(I, b, io[I_ROUTE], 2, 2, n, n)
-        length = _v3(I, b, io[I_LENGTH], 2, 2, n)
-        flags = _v2(Bo, b, bo[B_FLAGS], 8, n)
+        route = route_all[b]
+        length = length_all[b]
+        flags = flags_all[b]
         if isc[IS_INFOS] != 0:
-            ibuf = _v1(I, b, io[I_IBUF], CI[CI_IBUF])
-            dbuf = _v1(F, b, fo[F_DBUF], max(n * (n - 1), 1))
-        else:
-            ibuf = _v1(I, b, io[I_IBUF], 0)
-            dbuf = _v1(F, b, fo[F_DBUF], 0)
+            ibuf, dbuf = ibuf_all[b], dbuf_all[b]
+        else:  # no infos: nothing to write (the single env's step_arrays, the batched env)
+            ibuf, dbuf = no_ints, no_floats
+        adj, dist, in_range, on_longest = adj_all[b], dist_all[b], in_range_all[b], on_longest_all[b]
+        in_optimal, home_comp = in_optimal_all[b], home_comp_all[b]
         connected, closest, n_coll, n_nb, n_ints = sense_route_observe(
             poses, mount_cs, ray_cs, radius, ir_range, CI[CI_TOPK], half_w, half_h, detect, do_ir, ir, rays,
             station, C[C_COMM], C[C_OPT], CI[CI_ROUTING], route[1 - p], length[1 - p], route[p], length[p],
-            _v2(Bo, b, bo[B_ADJ], n, n), _v2(F, b, fo[F_DIST], n, n), _v2(Bo, b, bo[B_IN_RANGE], 2, n),
-            _v2(Bo, b, bo[B_ON_LONGEST], 2, n), _v1(Bo, b, bo[B_IN_OPTIMAL], n), _v1(Bo, b, bo[B_HOME_COMP], n),
-            contacts, mode == MODE_STEP, flags, ibuf, dbuf, obs[b])
+            adj, dist, in_range, on_longest, in_optimal, home_comp, contacts, mode == MODE_STEP, flags, ibuf, dbuf,
+            obs[b])
         isc[IS_PARITY] = p
         isc[IS_NCOLL], isc[IS_NNB], isc[IS_NINTS] = n_coll, n_nb, n_ints
         isc[IS_CONNECTED] = 1 if connected else 0

@@ -94,12 +94,10 @@ class _Guard:
         self._lock.release()
 
 
-def _view(buf: NDArray[Any], start: int, size: int, shape: tuple[int, ...]) -> NDArray[Any]:
-    """Columns ``[start, start + size)`` of every row of ``buf`` as an array of shape ``(rows, *shape)`` (a view,
-    never a copy)."""
-    v = buf[:, start:start + size]
-    v = v.view()
-    v.shape = (buf.shape[0], *shape)  # raises instead of copying
+def _view(buf: NDArray[Any], start: int, stop: int, shape: tuple[int, ...]) -> NDArray[Any]:
+    """``buf[start:stop]`` as an array of shape ``shape`` (a view, never a copy)."""
+    v = buf[start:stop].view()
+    v.shape = shape  # raises instead of copying
     return v
 
 
@@ -127,10 +125,12 @@ class Core:
                    (nrec + 1) * stride, nrec * sstride, _f.N_FS]
         i_sizes = [2 * 2 * n * n, 2 * 2 * n, ibuf, _f.N_IS]
         b_sizes = [n * n, 2 * n, 2 * n, n, n, 2 * n, 8 * n]
-        fo, io, bo = (np.concatenate([[0], np.cumsum(x)]).astype(np.int64) for x in (f_sizes, i_sizes, b_sizes))
-        self.F = np.zeros((b_, int(fo[-1])), dtype=np.float64)
-        self.I = np.zeros((b_, int(io[-1])), dtype=np.int64)
-        self.Bo = np.zeros((b_, int(bo[-1])), dtype=np.bool_)
+        # field-major: a field holds every arena's values one after the other (fused.batch_step)
+        fo, io, bo = (np.concatenate([[0], np.cumsum(np.array(x, dtype=np.int64) * b_)]).astype(np.int64)
+                      for x in (f_sizes, i_sizes, b_sizes))
+        self.F = np.zeros(int(fo[-1]), dtype=np.float64)
+        self.I = np.zeros(int(io[-1]), dtype=np.int64)
+        self.Bo = np.zeros(int(bo[-1]), dtype=np.bool_)
         self.U = np.zeros((b_, 9 if pym else 0), dtype=np.uint64)
         ci = np.zeros(_f.CI_SIZE, dtype=np.int64)
         ci[_f.CI_PHYS] = 1 if pym else 0
@@ -148,6 +148,7 @@ class Core:
         ci[_f.CI_D] = d
         ci[_f.CI_MOTOR_NOISE] = cfg.motor_noise_sd > 0.0
         ci[_f.CI_IR_NOISE] = cfg.ir_noise_sd > 0.0
+        ci[_f.CI_B] = b_
         ci[_f.CI_FOFF:_f.CI_FOFF + len(fo)] = fo
         ci[_f.CI_IOFF:_f.CI_IOFF + len(io)] = io
         ci[_f.CI_BOFF:_f.CI_BOFF + len(bo)] = bo
@@ -200,16 +201,16 @@ class Core:
     def _bind_views(self) -> None:
         """numpy views of the buffers' fields, shape (B, ...), for the Python side."""
         fo, io, bo = self._offsets
-        n, s, k = self.n, self.n_sensors, self.cfg.ir_rays_per_sensor
+        n, s, k, b_ = self.n, self.n_sensors, self.cfg.ir_rays_per_sensor, self.num_envs
 
         def fv(q: int, *shape: int) -> NDArray[Any]:
-            return _view(self.F, int(fo[q]), int(fo[q + 1] - fo[q]), shape)
+            return _view(self.F, int(fo[q]), int(fo[q + 1]), (b_, *shape))
 
         def iv(q: int, *shape: int) -> NDArray[Any]:
-            return _view(self.I, int(io[q]), int(io[q + 1] - io[q]), shape)
+            return _view(self.I, int(io[q]), int(io[q + 1]), (b_, *shape))
 
         def bv(q: int, *shape: int) -> NDArray[Any]:
-            return _view(self.Bo, int(bo[q]), int(bo[q + 1] - bo[q]), shape)
+            return _view(self.Bo, int(bo[q]), int(bo[q + 1]), (b_, *shape))
 
         self.poses = fv(_f.F_POSES, n, 3)
         self.start = fv(_f.F_START, n, 3)
@@ -224,7 +225,7 @@ class Core:
         self.fsc = fv(_f.F_SC, _f.N_FS)
         self.route = iv(_f.I_ROUTE, 2, 2, n, n)
         self.length = iv(_f.I_LENGTH, 2, 2, n)
-        self.ibuf = iv(_f.I_IBUF, int(io[_f.I_IBUF + 1] - io[_f.I_IBUF]))
+        self.ibuf = iv(_f.I_IBUF, int(self.CI[_f.CI_IBUF]))
         self.isc = iv(_f.I_SC, _f.N_IS)
         self.adj = bv(_f.B_ADJ, n, n)
         self.in_range = bv(_f.B_IN_RANGE, 2, n)
@@ -233,12 +234,10 @@ class Core:
         self.home_comp = bv(_f.B_HOME_COMP, n)
         self.contacts = bv(_f.B_CONTACTS, 2, n)
         self.flags = bv(_f.B_FLAGS, 8, n)
-        fo_ = self._offsets[0]
         stride = int(self.CI[_f.CI_STRIDE])
         nrec, sstride = int(self.CI[_f.CI_NREC]), int(self.CI[_f.CI_SSTRIDE])
         self._rec = fv(_f.F_REC, *((nrec + 1, stride) if self.pymunk else (0,)))
         self._set_rec = fv(_f.F_SETREC, *((nrec, sstride) if self.pymunk else (0,)))
-        del fo_
 
     def arena_views(self, b: int) -> ArenaViews:
         """The physics state of arena b as :class:`~swarm_relay_env.physics.ArenaViews` into the buffers."""
