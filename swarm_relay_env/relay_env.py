@@ -97,6 +97,8 @@ class SwarmRelayEnv(ParallelEnv):
         self._renderer: Any = None
         self._guard = _Guard()
         self._core = Core(cfg, 1)
+        self._isc0 = self._core.isc[0]  # arena 0's int scalars and flags (views of the batch's buffers)
+        self._flags0 = self._core.flags[0]
         self._live = False
         self._obs = np.zeros((n, self.layout.size), dtype=np.float32)
         self._n_robots = n
@@ -260,22 +262,29 @@ class SwarmRelayEnv(ParallelEnv):
         are not built; ``env.metrics`` has the episode metrics. Any real dtype is accepted (float16, big-endian
         and integer arrays are converted).
         """
-        with self._guard:
-            self._check_live()
+        lock = self._guard._lock  # the guard, inline (the hot path)
+        if not lock.acquire(blocking=False):
+            raise _Guard.in_use()
+        try:
+            if not self._live or self.agents != self.possible_agents:
+                self._check_live()
             n = self._n_robots
             arr = actions if type(actions) is np.ndarray else None
             if arr is None or arr.shape != (n, 2) or not (arr.dtype is _F32 or arr.dtype is _F64) \
                     or not arr.flags.c_contiguous:
                 arr = _as_action_array(actions, n)
             core = self._core
-            core.isc[0, _f.IS_INFOS] = 0
+            isc = self._isc0
+            isc[_f.IS_INFOS] = 0
             obs_b, rew_b = core.run(arr[None], _ONE)
             self._obs = obs = obs_b[0]
-            isc = core.isc[0]
-            term, trunc = bool(isc[_f.IS_TERM]), bool(isc[_f.IS_TRUNC])
-            out = ArrayStep(obs, rew_b[0], term, trunc, core.flags[0].copy(), core.deliver(0))
+            term, trunc = isc[_f.IS_TERM] != 0, isc[_f.IS_TRUNC] != 0
+            out = ArrayStep(obs, rew_b[0], bool(term), bool(trunc), self._flags0.copy(),
+                            core.deliver(0) if core.outbox[0] else None)
             if term or trunc:
                 self._end()
+        finally:
+            lock.release()
         if self.render_mode == "human":
             self.render()
         return out
@@ -435,12 +444,15 @@ class SwarmRelayEnv(ParallelEnv):
         ``TypeError``: its space cannot be copied exactly). The renderer and the thread guard are not copied."""
         state = self.__dict__.copy()
         state["_renderer"] = None
-        del state["_guard"]
+        for name in ("_guard", "_isc0", "_flags0"):
+            del state[name]
         return state
 
     def __setstate__(self, state: dict[str, Any]) -> None:
         self.__dict__.update(state)
         self._guard = _Guard()
+        self._isc0 = self._core.isc[0]
+        self._flags0 = self._core.flags[0]
 
     def __copy__(self) -> SwarmRelayEnv:
         """``copy.copy(env)`` is a deep, independent copy (a shallow one would share the physics)."""

@@ -85,10 +85,14 @@ class _Guard:
     def __init__(self) -> None:
         self._lock = threading.Lock()
 
+    @staticmethod
+    def in_use() -> InUseError:
+        return InUseError("env is in use by another thread: one env must not be reset or stepped from two "
+                          "threads at once (give each thread its own env)")
+
     def __enter__(self) -> None:
         if not self._lock.acquire(blocking=False):
-            raise InUseError("env is in use by another thread: one env must not be reset or stepped from two "
-                             "threads at once (give each thread its own env)")
+            raise self.in_use()
 
     def __exit__(self, *exc: object) -> None:
         self._lock.release()
@@ -188,6 +192,11 @@ class Core:
         self._offsets = (fo, io, bo)
         self._bind_views()
         self._zero_actions = np.zeros((b_, n, 2), dtype=np.float64)
+        self._obs_shape = (b_, n, d)
+        self._rew_shape = (b_, n)
+        self._noisy = cfg.motor_noise_sd > 0.0 or cfg.ir_noise_sd > 0.0
+        #: run() has Python work after the kernel: pymunk's pose write-back, numpy's sum of long distance arrays
+        self._python_after = pym or n > _SUM_BLOCK
         # per arena: seed sequence, generators, physics, outbox, episodes finished
         self.seed_seqs: list[np.random.SeedSequence | None] = [None] * b_
         self.rng_place: list[np.random.Generator | None] = [None] * b_
@@ -347,8 +356,7 @@ class Core:
         if actions is None:
             actions = self._zero_actions
         isc = self.isc
-        noisy = cfg.motor_noise_sd > 0.0 or cfg.ir_noise_sd > 0.0
-        if noisy:
+        if self._noisy:
             if stepping is None:
                 stepping = np.flatnonzero(isc[:, _f.IS_MODE] == _f.MODE_STEP).tolist()
             for b in stepping:  # noise is drawn only for steps that will happen
@@ -359,15 +367,19 @@ class Core:
                     self.motor_z[b] = self.rng_motor[b].standard_normal((self.n, 2))
                 if cfg.ir_noise_sd > 0.0:
                     self.ir_z[b] = self.rng_ir[b].standard_normal((self.n, self.n_sensors))
-        obs = np.empty((self.num_envs, self.n, self.obs_dim), dtype=np.float32)
-        rewards = np.empty((self.num_envs, self.n), dtype=np.float64)
+        obs = np.empty(self._obs_shape, dtype=np.float32)
+        rewards = np.empty(self._rew_shape, dtype=np.float64)
         status, bad = _f.batch_step(actions, obs, rewards, self.F, self.I, self.Bo, self.U, self.C, self.CI)
         if status != _f.OK:
             if status == _f.BAD_ACTION:
                 self._raise_bad_action(actions, bad)
             raise RuntimeError("the batched step's buffers are inconsistent (an internal error; nothing was done)")
-        if self.pymunk or self.n > _SUM_BLOCK:
-            self._after_physics(stepping)
+        if self._python_after:
+            if self.num_envs == 1 and self.n <= _SUM_BLOCK:  # the single env: one flag to look at
+                if self.isc[0, _f.IS_FIX]:
+                    self._after_physics(stepping)
+            else:
+                self._after_physics(stepping)
         return obs, rewards
 
     def _after_physics(self, stepping: Sequence[int] | None) -> None:
