@@ -12,7 +12,7 @@ import baselines.cli as cli
 from baselines.cli import main, parse_set
 from baselines.results import read_results
 
-from .conftest import record, write_results
+from relay_testing import record, write_results
 
 TINY = ["--arena", "2x5", "--robots", "4", "--set", "max_cycles=30"]
 

@@ -12,7 +12,7 @@ from baselines.results import (
 )
 from swarm_relay_env import make_config
 
-from .conftest import record, write_results
+from relay_testing import record, write_results
 
 
 def test_new_store_writes_a_header_and_round_trips_records(tmp_path: Path) -> None:

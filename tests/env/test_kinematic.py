@@ -16,8 +16,7 @@ with warnings.catch_warnings():
     warnings.simplefilter("ignore", DeprecationWarning)
     from pettingzoo.test import api_test, parallel_api_test
 from pettingzoo.utils.conversions import parallel_to_aec
-
-from .test_physics import adversarial_actions
+from relay_testing import adversarial_actions
 
 KIN = {"physics": "kinematic", "terminate_on_connection": False}
 

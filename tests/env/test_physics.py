@@ -6,6 +6,7 @@ import math
 
 import numpy as np
 import pytest
+from relay_testing import adversarial_actions
 
 from swarm_relay_env import swarm_relay_v0
 
@@ -14,17 +15,6 @@ from swarm_relay_env import swarm_relay_v0
 # into a corner adds a little. These bounds are far below the robot radius (80 mm).
 WALL_TOL = 0.006
 ROBOT_TOL = 0.02
-
-
-def adversarial_actions(step, agents, rng):
-    phase = (step // 50) % 4
-    if phase == 0:  # everybody full speed ahead
-        return {a: np.array([1.0, 1.0], np.float32) for a in agents}
-    if phase == 1:  # random extremes, changing every step
-        return {a: rng.choice([-1.0, 1.0], 2).astype(np.float32) for a in agents}
-    if phase == 2:  # spin in place
-        return {a: np.array([-1.0, 1.0], np.float32) for a in agents}
-    return {a: np.array([-1.0, -1.0], np.float32) for a in agents}
 
 
 @pytest.mark.parametrize("arena,n,wall_contact", [("4x4", 20, "slide"), ("2x5", 20, "reference")])
