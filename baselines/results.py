@@ -252,7 +252,7 @@ class ResultsStore:
         self.loaded = LoadedResults(path=self.path)
         self._keys: set[RunKey] = set()
 
-    def __enter__(self) -> ResultsStore:
+    def __enter__(self) -> ResultsStore:  # noqa: PYI034 - typing.Self needs Python 3.11
         self.open()
         return self
 

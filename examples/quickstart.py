@@ -26,7 +26,7 @@ def main(argv: list[str] | None = None) -> dict:
           f"columns {env.layout.names}")
     while env.agents:
         actions = {a: env.action_space(a).sample() for a in env.agents}
-        obs, rewards, terminations, truncations, infos = env.step(actions)
+        obs, rewards, terminations, truncations, infos = env.step(actions)  # noqa: RUF059 - the API, spelled out
     print(env.metrics)
     return env.metrics
 

@@ -13,8 +13,19 @@ from .config import ARENAS, PAPER_ROBOT_COUNTS, RelayConfig, make_config, paper_
 from .relay_env import FLAG_NAMES, ArrayStep, SwarmRelayEnv
 
 __all__ = [
-    "swarm_relay_v0", "SwarmRelayEnv", "RelayConfig", "make_config", "paper_preset", "ARENAS",
-    "PAPER_ROBOT_COUNTS", "HOME", "SINK", "__version__", "register_envs", "ArrayStep", "FLAG_NAMES",
+    "ARENAS",
+    "FLAG_NAMES",
+    "HOME",
+    "PAPER_ROBOT_COUNTS",
+    "SINK",
+    "ArrayStep",
+    "RelayConfig",
+    "SwarmRelayEnv",
+    "__version__",
+    "make_config",
+    "paper_preset",
+    "register_envs",
+    "swarm_relay_v0",
 ]
 __version__ = "0.1.0"
 

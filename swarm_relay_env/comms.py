@@ -37,12 +37,12 @@ from numpy.typing import NDArray
 
 __all__ = [
     "HOME",
-    "SINK",
     "ROUTING_CODES",
+    "SINK",
     "NetworkState",
     "compute_network",
-    "route_tuple",
     "connectivity_progress",
+    "route_tuple",
 ]
 
 #: Marker used for the Home station in route tuples.

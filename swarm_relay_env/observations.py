@@ -29,7 +29,7 @@ import numba as nb
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ["IR_NAMES", "COMM_NAMES", "ObsLayout", "layout_for", "fill_comm_features"]
+__all__ = ["COMM_NAMES", "IR_NAMES", "ObsLayout", "fill_comm_features", "layout_for"]
 
 IR_NAMES = ("ir_front_left", "ir_front_left_centre", "ir_front_centre", "ir_front_right_centre",
             "ir_front_right", "ir_back_left", "ir_back_right")

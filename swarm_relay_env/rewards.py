@@ -24,7 +24,7 @@ from numpy.typing import NDArray
 
 from .config import RelayConfig
 
-__all__ = ["team_reward", "reward_pair", "step_rewards"]
+__all__ = ["reward_pair", "step_rewards", "team_reward"]
 
 
 def team_reward(cfg: RelayConfig, phi_prev: float, phi: float, first_connection: bool) -> float:

@@ -81,7 +81,7 @@ from pettingzoo.utils.conversions import parallel_to_aec, parallel_to_aec_wrappe
 
 from .relay_env import SwarmRelayEnv
 
-__all__ = ["env", "parallel_env", "raw_env", "SwarmRelayEnv"]
+__all__ = ["SwarmRelayEnv", "env", "parallel_env", "raw_env"]
 
 
 def parallel_env(**kwargs: Any) -> SwarmRelayEnv:

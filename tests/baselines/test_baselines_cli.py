@@ -7,12 +7,11 @@ import types
 from pathlib import Path
 
 import pytest
+from relay_testing import record, write_results
 
-import baselines.cli as cli
+from baselines import cli
 from baselines.cli import main, parse_set
 from baselines.results import read_results
-
-from relay_testing import record, write_results
 
 TINY = ["--arena", "2x5", "--robots", "4", "--set", "max_cycles=30"]
 

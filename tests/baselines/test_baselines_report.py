@@ -7,11 +7,10 @@ import math
 from pathlib import Path
 
 import pytest
+from relay_testing import record, write_results
 
 from baselines.reference import REFERENCE_TIME, reference_cell, seed_of_run
 from baselines.report import bounds, fidelity_rows, render_markdown, summarise, welch_tests, write_report
-
-from relay_testing import record, write_results
 
 RW_TIMES = [100, 200, 300, 400]
 HR_TIMES = [200, 400, 600, 10_000]  # the last never connected (censored at the budget)

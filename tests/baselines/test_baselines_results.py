@@ -6,13 +6,19 @@ import json
 from pathlib import Path
 
 import pytest
+from relay_testing import record, write_results
 
 from baselines.results import (
-    FORMAT_NAME, ResultsFileError, ResultsStore, ResultsWarning, RunKey, code_version, env_version, read_results,
+    FORMAT_NAME,
+    ResultsFileError,
+    ResultsStore,
+    ResultsWarning,
+    RunKey,
+    code_version,
+    env_version,
+    read_results,
 )
 from swarm_relay_env import make_config
-
-from relay_testing import record, write_results
 
 
 def test_new_store_writes_a_header_and_round_trips_records(tmp_path: Path) -> None:
@@ -26,7 +32,8 @@ def test_new_store_writes_a_header_and_round_trips_records(tmp_path: Path) -> No
     assert len(lines) == 3
     loaded = read_results(path)
     assert [r["time_to_connectivity"] for r in loaded.records] == [500, 600]
-    assert RunKey("home-route", "2x5", 10, 3, "0.0.0+test") in loaded.keys()
+    keys = loaded.keys()  # a set of RunKey (LoadedResults is not a mapping)
+    assert RunKey("home-route", "2x5", 10, 3, "0.0.0+test") in keys
     with ResultsStore(path) as store:  # reopening keeps what is there
         assert len(store.records) == 2
 

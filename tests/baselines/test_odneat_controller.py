@@ -232,10 +232,10 @@ def test_median_time_beats_random_walk_in_2x5_with_20_robots():
 @pytest.mark.parametrize(
     ("env_kw", "ctrl_kw"),
     [
-        (dict(arena="2x5", n_robots=20, max_cycles=1200, terminate_on_connection=False), {}),
-        (dict(arena="4x4", n_robots=10, max_cycles=800, broadcast_loss=0.2, broadcast_range_m=1.5),
+        ({"arena": "2x5", "n_robots": 20, "max_cycles": 1200, "terminate_on_connection": False}, {}),
+        ({"arena": "4x4", "n_robots": 10, "max_cycles": 800, "broadcast_loss": 0.2, "broadcast_range_m": 1.5},
          {"config": "reference"}),
-        (dict(arena="2x5", n_robots=10, max_cycles=600, motor_noise_sd=0.05), {"p_crossover": 0.5}),
+        ({"arena": "2x5", "n_robots": 10, "max_cycles": 600, "motor_noise_sd": 0.05}, {"p_crossover": 0.5}),
     ],
 )
 def test_array_loop_gives_the_same_episode_as_the_dict_loop(env_kw, ctrl_kw):

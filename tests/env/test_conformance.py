@@ -24,9 +24,9 @@ from swarm_relay_env import swarm_relay_v0
 # In mode "ir" a robot far from every wall sees all zeros, which api_test reports as a warning: expected there.
 _IR_ZEROS = pytest.mark.filterwarnings("ignore:Observation numpy array is all zeros")
 SMALL = [
-    dict(n_robots=3),
-    pytest.param(dict(arena="2x5", n_robots=10, observation_mode="ir"), marks=_IR_ZEROS),
-    dict(routing="exact", n_robots=6),
+    {"n_robots": 3},
+    pytest.param({"arena": "2x5", "n_robots": 10, "observation_mode": "ir"}, marks=_IR_ZEROS),
+    {"routing": "exact", "n_robots": 6},
 ]
 
 
@@ -45,7 +45,7 @@ def test_aec_api(kwargs):
     api_test(swarm_relay_v0.env(**kwargs), num_cycles=30)
 
 
-@pytest.mark.parametrize("kwargs", [{}, dict(n_robots=4, motor_noise_sd=0.05, ir_noise_sd=0.05)])
+@pytest.mark.parametrize("kwargs", [{}, {"n_robots": 4, "motor_noise_sd": 0.05, "ir_noise_sd": 0.05}])
 def test_seed(kwargs):
     seed_test(lambda: swarm_relay_v0.env(**kwargs), num_cycles=40)
     parallel_seed_test(lambda: swarm_relay_v0.parallel_env(**kwargs), num_cycles=40)
@@ -59,7 +59,7 @@ def test_render_headless():
     render_test(lambda render_mode=None: swarm_relay_v0.env(render_mode=render_mode, n_robots=5))
 
 
-@pytest.mark.parametrize("kwargs", [{}, pytest.param(dict(n_robots=4, observation_mode="ir"), marks=_IR_ZEROS)])
+@pytest.mark.parametrize("kwargs", [{}, pytest.param({"n_robots": 4, "observation_mode": "ir"}, marks=_IR_ZEROS)])
 def test_state(kwargs):
     state_test(swarm_relay_v0.env(**kwargs), swarm_relay_v0.parallel_env(**kwargs))
 

@@ -52,12 +52,12 @@ def test_bit_identical_10000_steps_in_two_processes():
 
 def test_same_seed_same_episode_in_process_and_reset_without_seed_continues():
     def run(env, seed):
-        obs, _ = env.reset(seed=seed)
+        env.reset(seed=seed)
         h = hashlib.sha256(env.poses.tobytes())
         for k in range(300):
             acts = {a: np.array([np.sin(k * 0.1 + i), np.cos(k * 0.07 + i)], np.float32)
                     for i, a in enumerate(env.agents)}
-            obs, *_ = env.step(acts)
+            env.step(acts)
             h.update(env.poses.tobytes())
         return h.hexdigest()
 

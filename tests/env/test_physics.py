@@ -84,7 +84,7 @@ def test_reference_wall_contact_undoes_translation():
     env2.reset(seed=0, options={"poses": [[1.9, 0.0, math.radians(45)]]})
     for _ in range(30):
         env2.step({"thymio_0": np.array([1.0, 1.0], np.float32)})
-    x_sl, y_sl, _ = env2.poses[0]
+    _, y_sl, _ = env2.poses[0]
     assert y_sl > 0.3  # sliding along the wall
     assert y_ref < 0.05  # stuck where it touched the wall
     assert x_ref <= 1.92 + 1e-9
