@@ -334,11 +334,27 @@ class OdneatController(SwarmController):
         if self.swarm is None:
             raise RuntimeError("OdneatController.act_arrays needs reset(agents, seed, env_config) first")
         n = len(self._agents)
-        if np.shape(observations)[0] != n or np.shape(flags) != (len(FLAG_NAMES), n):
+        # the compiled step reads columns 0..6 of every row and rows 2, 4, 5 of flags without bounds checks:
+        # everything it indexes is checked here
+        if not isinstance(observations, np.ndarray) or not isinstance(flags, np.ndarray):
+            raise TypeError(
+                "act_arrays needs numpy arrays (the arrays of env.step_arrays), got "
+                f"{type(observations).__name__} and {type(flags).__name__}"
+            )
+        if observations.ndim != 2 or observations.shape[0] != n or flags.shape != (len(FLAG_NAMES), n):
             raise ValueError(
                 f"act_arrays needs observations of shape ({n}, obs_dim) and flags of shape ({len(FLAG_NAMES)}, {n}) "
-                f"(the arrays of env.step_arrays), got {np.shape(observations)} and {np.shape(flags)}"
+                f"(the arrays of env.step_arrays), got {observations.shape} and {flags.shape}"
             )
+        if observations.shape[1] < N_INPUTS:
+            raise ValueError(
+                f"act_arrays needs observations with at least {N_INPUTS} columns (the IR readings {', '.join(IR_NAMES)} "
+                f"first), got shape {observations.shape}"
+            )
+        if observations.dtype != np.float32:
+            raise TypeError(f"act_arrays: observations must be float32 (as env.step_arrays gives), got {observations.dtype}")
+        if flags.dtype != np.bool_:
+            raise TypeError(f"act_arrays: flags must be bool (as env.step_arrays gives), got {flags.dtype}")
         if inboxes is not None and len(inboxes) != n:
             raise ValueError(f"inboxes must have one entry per robot ({n}), got {len(inboxes)}")
         inputs, held, energy, is_delta = self._buffers

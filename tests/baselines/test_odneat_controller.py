@@ -267,6 +267,31 @@ def test_act_arrays_checks_its_inputs():
     assert out.shape == (4, 2) and out.dtype == np.float32
 
 
+
+@pytest.mark.parametrize(
+    ("obs", "flags", "exc", "match"),
+    [
+        (np.zeros((4, 5), np.float32), np.zeros((8, 4), bool), ValueError, r"at least 7 columns.*got shape \(4, 5\)"),
+        (np.zeros((4, 0), np.float32), np.zeros((8, 4), bool), ValueError, "at least 7 columns"),
+        (np.zeros(4, np.float32), np.zeros((8, 4), bool), ValueError, r"shape \(4, obs_dim\)"),
+        (np.zeros((4, 17, 1), np.float32), np.zeros((8, 4), bool), ValueError, r"shape \(4, obs_dim\)"),
+        (np.zeros((4, 17), np.float16), np.zeros((8, 4), bool), TypeError, "observations must be float32"),
+        (np.zeros((4, 17), np.int64), np.zeros((8, 4), bool), TypeError, "observations must be float32"),
+        (np.zeros((4, 17), np.float32), np.zeros((8, 4), np.int8), TypeError, "flags must be bool"),
+        ([[0.0] * 17] * 4, np.zeros((8, 4), bool), TypeError, "numpy arrays"),
+    ],
+)
+def test_act_arrays_refuses_arrays_the_compiled_step_cannot_read(obs, flags, exc, match):
+    """Fewer than 7 observation columns used to be read past the array's end without an error (hardening #2)."""
+    c = _controller()
+    with pytest.raises(exc, match=match):
+        c.act_arrays(obs, flags, None)
+    for quiet in (True, False):  # both paths: the fused quiet step and the prepare + cycle path
+        c = _controller()
+        c.act_arrays(np.zeros((4, 17), np.float32), np.zeros((8, 4), bool), None)
+        with pytest.raises(exc, match=match):
+            c.act_arrays(obs, flags, None if quiet else [[] for _ in range(4)])
+
 @pytest.mark.parametrize("preset", ["default", "reference"])
 def test_python_and_compiled_backends_give_the_same_episode(tmp_path, preset):
     cfg = make_config(arena="2x5", n_robots=20, max_cycles=1500, terminate_on_connection=False)
