@@ -13,7 +13,8 @@ File format (``swarm-relay-results``, version 1)::
   the same without the controller options: the report compares controllers that share it.
 * Only the sweep's parent process writes. Each record is appended as one ``write`` of one line on a file opened
   with ``O_APPEND``, then flushed and ``fsync``-ed, so a killed sweep leaves at most a truncated last line. That
-  line is reported (a :class:`ResultsWarning`) and dropped, and the run it belonged to is redone on resume.
+  line is reported (a :class:`ResultsWarning`) and dropped, and the run it belonged to is redone on resume. A
+  complete last line without its newline (a hand edit) is kept and gets its newline before the next append.
 * A sweep holds an exclusive advisory lock (``flock``) on the file while it appends, so two sweeps cannot
   interleave into one file.
 * Anything else that does not parse (a foreign file, a damaged line in the middle, a newer format version) raises
@@ -272,10 +273,15 @@ class ResultsStore:
                 self.loaded = LoadedResults(path=p)
             else:
                 self.loaded = read_results(p)
+                data = p.read_bytes()
                 if self.loaded.truncated_line is not None:
-                    # cut the partial line so that the next record starts on a line of its own
-                    data = p.read_bytes()
+                    # cut the partial line (read_results warned) so that the next record starts on a line of its own
                     os.ftruncate(fd, data.rfind(b"\n") + 1)
+                    os.fsync(fd)
+                elif not data.endswith(b"\n"):
+                    # a complete last line (header or record) without its newline, e.g. after a hand edit: end it,
+                    # else the next record would be appended onto it
+                    os.write(fd, b"\n")
                     os.fsync(fd)
         except BaseException:
             os.close(fd)

@@ -53,6 +53,35 @@ def test_truncated_last_line_is_reported_dropped_and_cut_before_appending(tmp_pa
     assert path.read_text().endswith("\n")
 
 
+
+@pytest.mark.parametrize("n_records", [0, 1, 2])
+def test_a_complete_last_line_without_its_newline_gets_one_before_appending(tmp_path: Path, n_records: int) -> None:
+    """A hand edit (or a write cut just before its newline) left the last line complete but unterminated: the next
+    sweep used to append onto that line, and from then on the whole file was refused (hardening #3)."""
+    recs = [record("home-route", "2x5", 10, 2 + i, 100 + i) for i in range(n_records)]
+    path = write_results(tmp_path / "r.jsonl", recs)
+    path.write_bytes(path.read_bytes().rstrip(b"\n"))  # the header alone, or the last record, unterminated
+    with ResultsStore(path) as store:
+        assert len(store.records) == n_records
+        assert store.append(record("home-route", "2x5", 10, 50, 700))
+    loaded = read_results(path)  # no warning, no error: every record on its own line
+    assert [r["seed"] for r in loaded.records] == [*(2 + i for i in range(n_records)), 50]
+    assert path.read_text().endswith("\n") and len(path.read_text().splitlines()) == n_records + 2
+    with ResultsStore(path) as store:  # reopening a terminated file changes nothing
+        assert len(store.records) == n_records + 1
+    assert len(path.read_text().splitlines()) == n_records + 2
+
+
+def test_an_unterminated_last_line_that_is_not_a_record_is_refused_not_dropped(tmp_path: Path) -> None:
+    """Complete JSON that is not a valid record is an error naming the line: never cut off silently."""
+    path = write_results(tmp_path / "r.jsonl", [record("home-route", "2x5", 10, 2, 100)])
+    with path.open("a") as fh:
+        fh.write('{"controller": "home-route"}')
+    before = path.read_bytes()
+    with pytest.raises(ResultsFileError, match=r"line 3: the record has no field"):
+        ResultsStore(path).open()
+    assert path.read_bytes() == before
+
 @pytest.mark.parametrize(("content", "message"), [
     ("time,steps\n1,2\n", r"line 1 is not a swarm-relay results header"),
     ('{"format": "something-else", "version": 1}\n', r"line 1 is not a swarm-relay results header"),
