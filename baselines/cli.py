@@ -54,7 +54,7 @@ def parse_set(items: Sequence[str] | None) -> dict[str, Any]:
             raw = {"True": "true", "False": "false", "None": "null"}[raw]
         try:
             value = json.loads(raw)
-        except json.JSONDecodeError:
+        except (json.JSONDecodeError, RecursionError):
             value = raw
         out[key] = value
     return out

@@ -158,7 +158,7 @@ def _check_header(path: Path, line: bytes) -> None:
     )
     try:
         head = json.loads(line)
-    except (json.JSONDecodeError, UnicodeDecodeError):
+    except (json.JSONDecodeError, UnicodeDecodeError, RecursionError):
         raise foreign from None
     if not isinstance(head, dict) or head.get("format") != FORMAT_NAME:
         raise foreign
@@ -220,6 +220,8 @@ def read_results(path: str | os.PathLike[str]) -> LoadedResults:
             continue
         try:
             rec = json.loads(line)
+        except RecursionError:
+            raise ResultsFileError(f"{p}: line {lineno} is nested too deeply to be a record") from None
         except (json.JSONDecodeError, UnicodeDecodeError) as exc:
             if not complete:
                 out.truncated_line = lineno

@@ -158,6 +158,8 @@ def genome_from_json(text: str) -> Genome:
         d = json.loads(text)
     except json.JSONDecodeError as exc:
         raise GenomeFormatError(f"not an odNEAT genome: invalid JSON ({exc})") from exc
+    except RecursionError:  # the parser recurses per nesting level; a genome is 3 levels deep
+        raise GenomeFormatError("not an odNEAT genome: the JSON is nested too deeply") from None
     return genome_from_dict(d)
 
 

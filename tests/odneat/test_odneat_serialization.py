@@ -54,6 +54,17 @@ def test_invalid_json(tmp_path: Path) -> None:
         load_genome(path)
 
 
+
+@pytest.mark.parametrize("doc", ["[" * 100_000 + "]" * 100_000, '{"format": ' * 50_000 + "1" + "}" * 50_000])
+def test_deeply_nested_json_is_a_format_error(tmp_path: Path, doc: str) -> None:
+    """Nesting deeper than the parser's recursion limit raised RecursionError (hardening #9)."""
+    with pytest.raises(GenomeFormatError, match="nested too deeply"):
+        genome_from_json(doc)
+    path = tmp_path / "deep.json"
+    path.write_text(doc)
+    with pytest.raises(GenomeFormatError, match=r"deep.json: not an odNEAT genome: .*nested too deeply"):
+        load_genome(path)
+
 def test_binary_file(tmp_path: Path) -> None:
     path = tmp_path / "blob.json"
     path.write_bytes(b"\xff\xfe\x00\x81")
