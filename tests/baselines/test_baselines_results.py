@@ -140,3 +140,17 @@ def test_code_version_changes_with_the_config_but_not_with_arena_or_group_size()
     assert code_version(a, fidelity="default") != code_version(a, fidelity="reference")
     assert code_version(a, fidelity="default", controller_options={"pick_interval_steps": 50}) != \
         env_version(a, fidelity="default")
+
+
+def test_deeply_nested_results_lines_and_set_values_are_clean_errors(tmp_path: Path) -> None:
+    """Nesting deeper than the JSON parser's recursion limit raised RecursionError (hardening #9)."""
+    from baselines.cli import parse_set
+
+    deep = "[" * 100_000 + "]" * 100_000
+    head = json.dumps({"format": "swarm-relay-results", "version": 1})
+    for content, match in ((f"{head}\n{deep}\n", "line 2 is nested too deeply"), (f"{deep}\n", "line 1 is not")):
+        path = tmp_path / "r.jsonl"
+        path.write_text(content)
+        with pytest.raises(ResultsFileError, match=match):
+            read_results(path)
+    assert parse_set([f"max_cycles={deep}"]) == {"max_cycles": deep}  # kept as text: the config refuses it

@@ -65,6 +65,7 @@ def test_deeply_nested_json_is_a_format_error(tmp_path: Path, doc: str) -> None:
     with pytest.raises(GenomeFormatError, match=r"deep.json: not an odNEAT genome: .*nested too deeply"):
         load_genome(path)
 
+
 def test_binary_file(tmp_path: Path) -> None:
     path = tmp_path / "blob.json"
     path.write_bytes(b"\xff\xfe\x00\x81")
