@@ -5,15 +5,18 @@
   paper's protocol for the heuristic controllers: random walk and pre-programmed x {2x5, 4x4} x {10, 15, 20} robots
   x 30 runs, run r with seed r + 2 (SPEC.md 5).
 * :func:`run_sweep` skips every run already in the results file (same key, see :mod:`baselines.results`), runs the
-  rest in a ``spawn`` process pool (all cores by default; ``workers=1`` runs in-process) or on a Ray cluster
+  rest in ``spawn`` worker processes (all cores by default; ``workers=1`` runs in-process) or on a Ray cluster
   (``backend='ray'``), and appends each finished run from the parent process, atomically. A killed sweep loses at
   most the runs that were in flight; rerunning the same command resumes it.
+* A worker process that dies (the OOM killer, a signal) loses only the run it was running: the sweep starts a new
+  worker and runs that run again, up to ``retries`` more times, then reports it as failed; the sweep finishes.
 * Runs are dispatched longest-expected first (from the reference medians), so the pool does not idle on one long
   4x4 run at the end.
 """
 
 from __future__ import annotations
 
+import collections
 import datetime as _dt
 import os
 import signal
@@ -79,6 +82,23 @@ def default_workers() -> int:
         return max(1, len(os.sched_getaffinity(0)))
     except AttributeError:  # pragma: no cover - macOS / Windows
         return max(1, os.cpu_count() or 1)
+
+
+#: The most worker processes a sweep starts: a multiple of the cores (each run is single-threaded, so more only
+#: adds memory), with a floor so that small machines can still oversubscribe a little.
+def max_workers() -> int:
+    """The largest ``workers`` a sweep accepts: 4 x the cores this process may use, at least 8."""
+    return max(8, 4 * default_workers())
+
+
+def check_workers(workers: Any) -> None:
+    """ValueError unless ``workers`` is None or an integer in [1, :func:`max_workers`]."""
+    if workers is None:
+        return
+    top = max_workers()
+    if isinstance(workers, bool) or not isinstance(workers, int) or not 1 <= workers <= top:
+        raise ValueError(f"workers must be an integer from 1 to {top} (4 x the {default_workers()} cores here, "
+                         f"at least 8), got {workers!r}")
 
 
 def fidelity_overrides(name: str) -> dict[str, Any]:
@@ -271,6 +291,20 @@ def _worker_init() -> None:
     import swarm_relay_env  # noqa: F401  (warm the imports and numba's cache before the first task)
 
 
+def _worker_main(conn: Any) -> None:
+    """A worker process: (index, task) in, (index, result) out, until the parent sends None or goes away."""
+    _worker_init()
+    while True:
+        try:
+            msg = conn.recv()
+        except (EOFError, OSError):
+            return
+        if msg is None:
+            return
+        index, task = msg
+        conn.send((index, _safe_run(task)))
+
+
 @dataclass
 class SweepOutcome:
     """What a sweep did."""
@@ -282,10 +316,14 @@ class SweepOutcome:
     failed: list[tuple[str, str]] = field(default_factory=list)
     wall_time_s: float = 0.0
     interrupted: bool = False
+    retried: int = 0
+    """Runs started again because the worker process running them died (each retry counted)."""
 
     def describe(self) -> str:
         s = (f"{self.completed} runs done, {self.skipped} already in {self.results_path}, {len(self.failed)} failed, "
              f"{self.total} in the sweep; {self.wall_time_s:.1f} s")
+        if self.retried:
+            s += f"; {self.retried} runs retried after their worker process died"
         if self.interrupted:
             s += " (interrupted: rerun the same command to resume)"
         return s
@@ -299,18 +337,105 @@ def _iter_serial(tasks: Sequence[Task]) -> Iterator[Result]:
         yield _safe_run(t)
 
 
-def _iter_pool(tasks: Sequence[Task], workers: int, start_method: str) -> Iterator[Result]:
+def _death(exitcode: int | None) -> str:
+    if exitcode is not None and exitcode < 0:
+        try:
+            name = signal.Signals(-exitcode).name
+        except ValueError:
+            name = f"signal {-exitcode}"
+        hint = " (as the out-of-memory killer does)" if -exitcode == signal.SIGKILL else ""
+        return f"was killed by {name}{hint}"
+    return f"exited with status {exitcode}"
+
+
+class _Worker:
+    """One worker process and the parent's end of its pipe; ``index`` is the task it runs (None: idle)."""
+
+    def __init__(self, ctx: Any) -> None:
+        self.conn, child = ctx.Pipe(duplex=True)
+        self.proc = ctx.Process(target=_worker_main, args=(child,), daemon=True, name="swarm-relay-sweep-worker")
+        self.proc.start()
+        child.close()
+        self.index: int | None = None
+
+    def send(self, index: int, task: Task) -> bool:
+        """Hand a task to an idle worker; False if the worker is gone (the caller replaces it)."""
+        if not self.proc.is_alive():
+            return False
+        try:
+            self.conn.send((index, task))
+        except (BrokenPipeError, ConnectionError, EOFError, OSError):
+            return False
+        self.index = index
+        return True
+
+    def stop(self) -> None:
+        if self.proc.is_alive():
+            self.proc.kill()  # an interrupt or the end: in-flight runs are redone on resume
+        self.proc.join()
+        self.conn.close()
+
+
+def _iter_pool(tasks: Sequence[Task], workers: int, start_method: str, *, retries: int = 1,
+               on_retry: Callable[[Task, str], None] | None = None) -> Iterator[Result]:
+    """Results of ``tasks`` from ``workers`` processes, in finishing order. A worker that dies costs only the run it
+    was running: a new worker takes its place and that run is tried again, at most ``retries`` more times."""
     import multiprocessing as mp
+    from multiprocessing.connection import wait
 
     ctx = mp.get_context(start_method)
-    pool = ctx.Pool(workers, initializer=_worker_init)
+    todo = collections.deque(range(len(tasks)))
+    deaths = [0] * len(tasks)
+    pool: list[_Worker] = []
+    left = len(tasks)
     try:
-        yield from pool.imap_unordered(_safe_run, tasks, chunksize=1)
-        pool.close()
-        pool.join()
+        while left:
+            for w in [w for w in pool if w.index is None and not w.proc.is_alive()]:  # died while idle
+                pool.remove(w)
+                w.stop()
+            while todo and sum(w.index is not None for w in pool) < workers:
+                i = todo.popleft()
+                idle = next((w for w in pool if w.index is None), None)
+                if idle is None or not idle.send(i, tasks[i]):
+                    if idle is not None:
+                        pool.remove(idle)
+                        idle.stop()
+                    fresh = _Worker(ctx)
+                    pool.append(fresh)
+                    if not fresh.send(i, tasks[i]):  # pragma: no cover - a worker dead at birth: counted below
+                        fresh.index = i
+            busy = [w for w in pool if w.index is not None]
+            ready = set(wait([w.conn for w in busy] + [w.proc.sentinel for w in busy]))
+            for w in busy:
+                if w.conn not in ready and w.proc.sentinel not in ready:
+                    continue
+                i = w.index
+                assert i is not None
+                if w.conn in ready:
+                    try:
+                        _, result = w.conn.recv()
+                    except (EOFError, OSError):
+                        pass  # the worker died before it could answer: below
+                    else:
+                        w.index = None
+                        left -= 1
+                        yield result
+                        continue
+                pool.remove(w)
+                w.stop()
+                deaths[i] += 1
+                why = f"its worker process {_death(w.proc.exitcode)}"
+                if deaths[i] <= retries:
+                    if on_retry is not None:
+                        on_retry(tasks[i], why)
+                    todo.appendleft(i)
+                else:
+                    left -= 1
+                    times = "once" if deaths[i] == 1 else f"{deaths[i]} times"
+                    yield tasks[i], None, f"{why}: the run was lost (it died {times}, no retries left)\n"
     finally:
-        pool.terminate()  # on an interrupt: stop the in-flight runs now (they are redone on resume)
-        pool.join()
+        for w in pool:
+            w.stop()
 
 
 def _iter_ray(tasks: Sequence[Task], workers: int | None, address: str | None) -> Iterator[Result]:
@@ -326,10 +451,15 @@ def _iter_ray(tasks: Sequence[Task], workers: int | None, address: str | None) -
         ray.init(address=address, **kwargs)
     remote = ray.remote(num_cpus=1)(_safe_run)
     try:
-        pending = [remote.remote(t) for t in tasks]
+        refs = {remote.remote(t): t for t in tasks}
+        pending = list(refs)
         while pending:
             done, pending = ray.wait(pending, num_returns=1)
-            yield ray.get(done[0])
+            try:
+                result = ray.get(done[0])
+            except Exception as exc:  # noqa: BLE001 - a worker that died (Ray gave up retrying): this run failed
+                result = (refs[done[0]], None, f"{type(exc).__name__}: {exc}\n")
+            yield result
     finally:
         if started:
             ray.shutdown()
@@ -345,6 +475,7 @@ def run_sweep(
     progress: bool = True,
     start_method: str = "spawn",
     on_record: Callable[[dict[str, Any]], None] | None = None,
+    retries: int = 1,
 ) -> SweepOutcome:
     """Run every run of ``spec`` that ``results_path`` does not hold yet; append each as it finishes.
 
@@ -353,6 +484,8 @@ def run_sweep(
         backend: 'process' (a multiprocessing pool) or 'ray' (``address`` of a cluster; None starts a local one).
         progress: show a tqdm progress bar with an ETA (on stderr).
         on_record: called with each new record after it is stored.
+        retries: how many times a run whose worker process died (out of memory, killed) is started again before
+            it counts as failed (process backend; the sweep goes on either way).
 
     Raises:
         SweepError: some runs failed (the others are stored) or the backend is unavailable.
@@ -360,8 +493,9 @@ def run_sweep(
     """
     if backend not in ("process", "ray"):
         raise ValueError(f"backend {backend!r} is unknown: allowed values are 'process', 'ray'")
-    if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int) or workers < 1):
-        raise ValueError(f"workers must be an integer >= 1, got {workers!r}")
+    check_workers(workers)
+    if isinstance(retries, bool) or not isinstance(retries, int) or not 0 <= retries <= 10:
+        raise ValueError(f"retries must be an integer from 0 to 10, got {retries!r}")
     if address is not None and backend != "ray":
         raise ValueError("an address is only used with backend='ray'")
     tasks = make_tasks(spec)
@@ -378,7 +512,13 @@ def run_sweep(
         elif n_workers == 1 or len(pending) == 1:
             results = _iter_serial(pending)
         else:
-            results = _iter_pool(pending, min(n_workers, len(pending)), start_method)
+            def on_retry(task: Task, why: str) -> None:
+                outcome.retried += 1
+                if bar is not None:
+                    bar.set_postfix_str(f"{outcome.retried} retried", refresh=False)
+
+            results = _iter_pool(pending, min(n_workers, len(pending)), start_method, retries=retries,
+                                 on_retry=on_retry)
         bar = _progress_bar(len(pending), outcome.skipped, enabled=progress and bool(pending))
         try:
             for task, record, error in results:

@@ -143,6 +143,75 @@ def test_killed_process_pool_sweep_resumes_and_matches_a_serial_sweep(tmp_path: 
     assert _comparable(pool) == _comparable(read_results(serial).records)
 
 
+
+def test_a_dead_worker_costs_only_its_run_which_is_retried_then_reported(tmp_path: Path,
+                                                                          monkeypatch: pytest.MonkeyPatch) -> None:
+    """A worker process killed mid-run (the OOM killer) hung the sweep forever (hardening #1). Now its run is run
+    again by a new worker (``retries`` times), then reported failed; every other run is stored once."""
+    import dataclasses
+
+    from relay_testing import KillsItsWorker
+
+    spec = SweepSpec(controllers=("home-route",), arenas=("2x5",), robots=(4,), runs=6, overrides={"max_cycles": 40})
+    real_tasks = make_tasks(spec)
+
+    def doomed(tasks):
+        out = []
+        for t in tasks:
+            if t.seed == 3:  # dies once, then runs
+                t = dataclasses.replace(t, controller_options=(
+                    ("stop_on_connection", KillsItsWorker(str(tmp_path / f"died-{t.seed}"), True)),))
+            elif t.seed == 6:  # dies every time
+                t = dataclasses.replace(t, controller_options=(("stop_on_connection", KillsItsWorker("", True)),))
+            out.append(t)
+        return out
+
+    monkeypatch.setattr(sweep_mod, "make_tasks", lambda s: doomed(real_tasks))
+    out = tmp_path / "r.jsonl"
+    records = []
+    with pytest.raises(SweepError, match=r"(?s)1 of 6 runs failed .*seed=6:\nits worker process was killed by SIGKILL"
+                                         r".*died 2 times, no retries left"):
+        run_sweep(spec, out, workers=2, progress=False, on_record=records.append)
+    stored = read_results(out).records
+    assert sorted(r["seed"] for r in stored) == [2, 3, 4, 5, 7]
+    assert len(records) == 5 and (tmp_path / "died-3").exists()
+    with pytest.raises(ValueError, match="retries must be an integer from 0 to 10"):
+        run_sweep(spec, out, workers=2, progress=False, retries=-1)
+
+
+
+def test_sweep_survives_workers_killed_at_random_points(tmp_path: Path) -> None:
+    """Fault injection: SIGKILL a random worker process of a 2-worker sweep at 3 random moments. The sweep finishes;
+    no record is lost, duplicated or damaged (the results equal a serial sweep's); lost runs were retried."""
+    import multiprocessing as mp
+    import random
+
+    rng = random.Random(15)
+    spec = SweepSpec(controllers=("home-route", "random-walk"), arenas=("2x5",), robots=(4,), runs=5,
+                     overrides={"max_cycles": 150})
+    kill_at = set(rng.sample(range(1, 8), 3))  # after these many records
+    killed: list[int] = []
+
+    def kill_one(record: dict) -> None:
+        records.append(record)
+        if len(records) in kill_at:
+            workers = [p for p in mp.active_children() if p.name == "swarm-relay-sweep-worker"]
+            if workers:
+                victim = rng.choice(workers)
+                os.kill(victim.pid, signal.SIGKILL)
+                killed.append(victim.pid)
+
+    records: list[dict] = []
+    out = tmp_path / "pool.jsonl"
+    outcome = run_sweep(spec, out, workers=2, progress=False, on_record=kill_one, retries=3)  # >= the kills
+    assert len(killed) == 3
+    assert outcome.completed == 10 and not outcome.failed
+    stored = read_results(out).records
+    assert len(stored) == 10 and len({RunKey.of(r) for r in stored}) == 10
+    serial = tmp_path / "serial.jsonl"
+    run_sweep(spec, serial, workers=1, progress=False)
+    assert _comparable(stored) == _comparable(read_results(serial).records)
+
 class _nullcontext:
     def __enter__(self) -> None:
         return None

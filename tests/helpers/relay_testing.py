@@ -40,3 +40,30 @@ def adversarial_actions(step, agents, rng):
     if phase == 2:  # spin in place
         return {a: np.array([-1.0, 1.0], np.float32) for a in agents}
     return {a: np.array([-1.0, -1.0], np.float32) for a in agents}
+
+
+def _die_unless_marked(marker: str, value: object) -> object:
+    """Unpickled in a sweep's worker process: the first time (no ``marker`` file yet) the worker kills itself with
+    SIGKILL, as the out-of-memory killer would; later times this returns ``value``. ``marker=''``: always dies."""
+    import os
+    import signal
+
+    if marker and os.path.exists(marker):
+        return value
+    if marker:
+        Path(marker).touch()
+    os.kill(os.getpid(), signal.SIGKILL)
+    return value  # pragma: no cover - never reached
+
+
+class KillsItsWorker:
+    """A controller-option value that kills the worker process unpickling it (once per marker file, or always)."""
+
+    def __init__(self, marker: str, value: object) -> None:
+        self.marker, self.value = marker, value
+
+    def __repr__(self) -> str:
+        return f"KillsItsWorker({self.marker!r}, {self.value!r})"
+
+    def __reduce__(self):
+        return _die_unless_marked, (self.marker, self.value)
