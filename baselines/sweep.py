@@ -41,10 +41,13 @@ __all__ = [
     "SweepSpec",
     "Task",
     "build_config",
+    "check_controllers",
+    "check_workers",
     "default_workers",
     "fidelity_overrides",
     "load_sweep_toml",
     "make_tasks",
+    "max_workers",
     "run_sweep",
     "run_task",
 ]
@@ -278,6 +281,20 @@ def run_task(task: Task) -> dict[str, Any]:
     }
 
 
+def check_controllers(spec: SweepSpec, controllers: Iterable[str] | None = None) -> None:
+    """Build each controller of the sweep once with its options (before any run starts), so that a bad option is
+    one error now, not a failure of every run. SweepError naming the controller, its options and the problem."""
+    from .base import make_controller
+
+    for name in spec.controllers if controllers is None else controllers:
+        opts = dict(spec.controller_options.get(name, {}))
+        try:
+            make_controller(name, **opts)
+        except Exception as exc:  # noqa: BLE001 - any failure to build is reported the same way
+            given = f" with options {opts}" if opts else ""
+            raise SweepError(f"controller {name!r} cannot be built{given}: {type(exc).__name__}: {exc}") from None
+
+
 def _safe_run(task: Task) -> tuple[Task, dict[str, Any] | None, str | None]:
     try:
         return task, run_task(task), None
@@ -504,6 +521,7 @@ def run_sweep(
         pending = [t for t in tasks if t.key not in store]
         outcome = SweepOutcome(Path(results_path), total=len(tasks), skipped=len(tasks) - len(pending))
         pending.sort(key=_expected_cost, reverse=True)
+        check_controllers(spec, sorted({t.controller for t in pending}))
         n_workers = workers if workers is not None else default_workers()
         if not pending:
             results: Iterable[Result] = ()

@@ -85,6 +85,13 @@ def test_bad_input_is_one_clear_line_and_exit_2(capsys: pytest.CaptureFixture[st
     assert "Traceback" not in err
 
 
+def test_sweep_workers_are_capped_with_one_line(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    results = tmp_path / "r.jsonl"
+    rc, _, err = _run(capsys, "sweep", "--workers", "100000", "--results", str(results), "--no-progress")
+    assert rc == 2 and "workers must be an integer from 1 to" in err and "Traceback" not in err
+    assert not results.exists()
+
+
 def test_sweep_then_report(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     results = tmp_path / "r.jsonl"
     argv = ["sweep", "--controllers", "random-walk,home-route", "--arenas", "2x5", "--robots", "4,6", "--runs", "2",

@@ -212,6 +212,26 @@ def test_sweep_survives_workers_killed_at_random_points(tmp_path: Path) -> None:
     run_sweep(spec, serial, workers=1, progress=False)
     assert _comparable(stored) == _comparable(read_results(serial).records)
 
+
+def test_a_bad_controller_option_fails_the_sweep_before_any_run(tmp_path: Path) -> None:
+    """A bad [controller.X] option used to be found only when each run failed, one by one (hardening #9)."""
+    out = tmp_path / "r.jsonl"
+    for opts, message in (({"pick_interval": 50}, "TypeError: .*unexpected keyword argument 'pick_interval'"),
+                          ({"pick_interval_steps": -5}, "ValueError: .*pick_interval_steps")):
+        spec = SweepSpec(controllers=("random-walk", "home-route"), arenas=("2x5",), robots=(4,), runs=2,
+                         overrides={"max_cycles": 30}, controller_options={"home-route": opts})
+        with pytest.raises(SweepError, match=rf"controller 'home-route' cannot be built with options .*{message}"):
+            run_sweep(spec, out, workers=1, progress=False)
+        assert not out.exists() or read_results(out).records == []  # not one run started
+
+
+@pytest.mark.parametrize("workers", [0, -1, 10_000, 2.5, True])
+def test_workers_are_capped(tmp_path: Path, workers: object) -> None:
+    spec = SweepSpec(controllers=("home-route",), arenas=("2x5",), robots=(4,), runs=1, overrides={"max_cycles": 5})
+    with pytest.raises(ValueError, match=rf"workers must be an integer from 1 to {sweep_mod.max_workers()}"):
+        run_sweep(spec, tmp_path / "r.jsonl", workers=workers, progress=False)
+    assert sweep_mod.max_workers() >= 8 and not (tmp_path / "r.jsonl").exists()
+
 class _nullcontext:
     def __enter__(self) -> None:
         return None
