@@ -11,12 +11,14 @@
 
 Every command accepts ``--fidelity MODE`` (a named set of env overrides; see ``baselines.sweep.FIDELITY_MODES``)
 and ``--set key=value`` (any :class:`~swarm_relay_env.RelayConfig` field; values are parsed as JSON, else kept as
-text). Bad input gives a one-line error and exit status 2; ``SWARM_RELAY_DEBUG=1`` shows tracebacks instead.
+text). Bad input, and files that cannot be written (a read-only directory, a full disk, a file where a directory
+should be), give a one-line error and exit status 2; ``SWARM_RELAY_DEBUG=1`` shows tracebacks instead.
 """
 
 from __future__ import annotations
 
 import argparse
+import errno
 import importlib
 import importlib.util
 import json
@@ -222,35 +224,47 @@ def cmd_run(args: argparse.Namespace) -> int:
     fidelity = args.fidelity or "default"
     cfg = build_config(args.arena, args.robots, fidelity=fidelity, overrides=parse_set(args.set))
     controller = _make_controller(args.controller, _controller_kwargs(args))
-    frames: list[Any] = []
     on_step = None
     render_mode = None
+    video = None
+    video_error: list[str] = []
     if args.video is not None:
-        suffix = args.video.suffix.lower()
-        if suffix not in (".gif", ".mp4"):
+        if args.video.suffix.lower() not in (".gif", ".mp4"):
             raise CLIError(f"--video must end in .gif or .mp4, got {args.video.name!r}")
-        if suffix == ".mp4" and importlib.util.find_spec("imageio_ffmpeg") is None:
-            raise CLIError("writing .mp4 needs imageio-ffmpeg: pip install imageio-ffmpeg (or save a .gif)")
+        video = _open_video(args.video)  # before the episode: an unwritable path fails now, not after it
         render_mode = "rgb_array"
         every = args.video_every
 
         def on_step(env: Any) -> None:
-            if env.step_count % every == 0 or not env.agents:
-                frames.append(env.render())
+            if video_error or not (env.step_count % every == 0 or not env.agents):
+                return
+            try:
+                video.append(env.render())  # streamed: one frame in memory, not the episode's
+            except Exception as exc:  # noqa: BLE001 - the episode goes on; the metrics are printed, then this
+                video_error.append(_describe_error(exc))
     elif args.render == "human":
         render_mode = "human"
     try:
         result = run_episode(controller, cfg, args.seed, render_mode=render_mode, on_step=on_step)
-    except Exception as exc:
+    except BaseException as exc:
+        if video is not None:
+            video.discard()
         if render_mode == "human" and type(exc).__name__ == "error":  # pygame.error: no display
             raise CLIError(f"cannot open a window ({exc}); use --video out.gif on a machine without a display") from None
         raise
-    if args.video is not None:
-        _write_video(args.video, frames)
+    if video is not None:
+        if video_error:
+            video.discard()
+        else:
+            try:
+                video.close()
+            except Exception as exc:  # noqa: BLE001 - reported after the metrics
+                video_error.append(_describe_error(exc))
+                video.discard()
     out = result.to_dict()
     out["fidelity"] = fidelity
     out["code_version"] = code_version(cfg, fidelity=fidelity, controller_options=_controller_kwargs(args))
-    if args.video is not None:
+    if args.video is not None and not video_error:
         out["video"] = str(args.video)
     status = "connected" if result.connected else f"never connected (censored at {cfg.max_cycles})"
     print(f"{args.controller} on {args.arena} with {args.robots} robots, seed {args.seed} ({fidelity} fidelity):")
@@ -258,8 +272,8 @@ def cmd_run(args: argparse.Namespace) -> int:
     print(f"  distance travelled:   {result.distance_m:.2f} m")
     print(f"  collisions:           {result.collisions} robot-steps")
     print(f"  wall time:            {result.wall_time_s:.2f} s for {result.steps} steps")
-    if args.video is not None:
-        print(f"  video:                {args.video} ({len(frames)} frames)")
+    if video is not None and not video_error:
+        print(f"  video:                {args.video} ({video.frames} frames)")
     scalars = {k: v for k, v in result.extra.items() if isinstance(v, (int, float, str)) and not isinstance(v, bool)}
     if scalars:  # the controller's own summary (odNEAT: controllers generated, genomes received/accepted, ...)
         print(f"  {args.controller}:")
@@ -268,19 +282,45 @@ def cmd_run(args: argparse.Namespace) -> int:
             print(f"    {k + ':':<{width}} {v}")
     if args.json:
         print(json.dumps(out, sort_keys=True))
+    if video_error:
+        raise CLIError(f"the video {str(args.video)!r} could not be written ({video_error[0]}); "
+                       "the episode's metrics above are complete")
     return 0
 
 
-def _write_video(path: Path, frames: list[Any]) -> None:
+def _os_error_text(exc: OSError) -> str:
+    """One line for an OS error: what, where, and what to do about the common ones."""
+    what = exc.strerror or str(exc) or type(exc).__name__
+    names = [os.fspath(n) for n in (exc.filename, exc.filename2) if n is not None]
+    where = f": {' -> '.join(repr(n) for n in names)}" if names else ""
+    hint = {
+        errno.ENOSPC: "the disk is full: free some space or write elsewhere",
+        errno.EDQUOT: "the disk quota is exhausted: free some space or write elsewhere",
+        errno.EACCES: "no permission to write there: choose another path",
+        errno.EPERM: "no permission to write there: choose another path",
+        errno.EROFS: "the file system is read-only: choose another path",
+        errno.ENOTDIR: "a file is in the way where a directory is needed",
+        errno.EEXIST: "a file is in the way where a directory is needed",
+        errno.EISDIR: "a directory is in the way where a file is needed",
+    }.get(exc.errno or -1)
+    return f"{what}{where}" + (f" ({hint})" if hint else "")
+
+
+def _describe_error(exc: BaseException) -> str:
+    if isinstance(exc, OSError):
+        return _os_error_text(exc)
+    return f"{type(exc).__name__}: {exc}"
+
+
+def _open_video(path: Path) -> Any:
+    from .video import VideoError, open_video
+
     try:
-        import imageio.v3 as iio
-    except ImportError:
-        raise CLIError('--video needs imageio: pip install "swarm-relay[render]"') from None
-    path.parent.mkdir(parents=True, exist_ok=True)
-    if path.suffix.lower() == ".gif":
-        iio.imwrite(path, frames, extension=".gif", duration=100, loop=0)
-    else:
-        iio.imwrite(path, frames, extension=".mp4", fps=10)
+        return open_video(path, fps=10)
+    except VideoError as exc:
+        raise CLIError(str(exc)) from None
+    except OSError as exc:
+        raise CLIError(f"--video {str(path)!r} cannot be written: {_os_error_text(exc)}") from None
 
 
 def _sweep_settings(args: argparse.Namespace) -> tuple[dict[str, Any], dict[str, Any]]:
@@ -455,6 +495,11 @@ def _main(argv: list[str], debug: bool, clean_errors: tuple[type[BaseException],
         devnull = os.open(os.devnull, os.O_WRONLY)
         os.dup2(devnull, sys.stdout.fileno())  # so that the interpreter's final flush cannot fail again
         return 0
+    except OSError as exc:  # a read-only directory, a full disk, a file where a directory should be, ...
+        if debug:
+            raise
+        print(f"swarm-relay: error: {_os_error_text(exc)}", file=sys.stderr)
+        return 2
 
 
 if __name__ == "__main__":  # pragma: no cover - python -m baselines.cli

@@ -236,6 +236,9 @@ class OdneatController(SwarmController):
         if save_networks is not None and not isinstance(save_networks, (str, os.PathLike)):
             raise TypeError(f"save_networks must be a directory path or None, got {type(save_networks).__name__}")
         self.save_networks = None if save_networks is None else Path(save_networks)
+        if self.save_networks is not None and self.save_networks.exists() and not self.save_networks.is_dir():
+            raise ValueError(f"save_networks={str(self.save_networks)!r} is a file: give a directory (it is created "
+                             "if missing)")
         if not isinstance(render_networks, bool):
             raise TypeError(f"render_networks must be True or False, got {render_networks!r}")
         self.render_networks = render_networks

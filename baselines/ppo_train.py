@@ -148,6 +148,13 @@ def cli_main(argv: Sequence[str] | None = None) -> int:
         cfg = _config_from_args(ns)
     except (ValueError, TypeError, FileNotFoundError) as exc:
         parser.error(str(exc))
+    out_dir = Path(cfg.out_dir)
+    if out_dir.exists() and not out_dir.is_dir():
+        parser.error(f"--out-dir {cfg.out_dir!r} is a file: give a directory (it is created if missing)")
+    try:  # before training starts, not at its first checkpoint
+        out_dir.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        parser.error(f"--out-dir {cfg.out_dir!r} cannot be created: {exc.strerror or exc}")
     writer = None
     if ns.tensorboard:
         try:

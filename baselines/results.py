@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import dataclasses
 import datetime as _dt
+import errno
 import hashlib
 import json
 import os
@@ -307,8 +308,8 @@ class ResultsStore:
     def _write(fd: int, obj: Mapping[str, Any]) -> None:
         line = (json.dumps(obj, sort_keys=True, separators=(",", ":"), allow_nan=False) + "\n").encode()
         n = os.write(fd, line)  # one write on an O_APPEND file: the record lands whole or (if killed) truncated
-        if n != len(line):  # pragma: no cover - only on a full disk
-            raise OSError(f"short write to results file ({n} of {len(line)} bytes)")
+        if n != len(line):  # only on a full disk: the partial line is cut when the file is next opened
+            raise OSError(errno.ENOSPC, f"short write ({n} of {len(line)} bytes; is the disk full?)")
         os.fsync(fd)
 
     def close(self) -> None:
@@ -331,7 +332,11 @@ class ResultsStore:
         key = RunKey.of(rec)
         if key in self._keys:
             return False
-        self._write(self._fd, rec)
+        try:
+            self._write(self._fd, rec)
+        except OSError as exc:  # ENOSPC, EIO: say which file; the records before this one are safe
+            raise OSError(exc.errno, f"cannot append to the results file ({exc.strerror or exc})",
+                          str(self.path)) from exc
         self._keys.add(key)
         self.loaded.records.append(rec)
         return True

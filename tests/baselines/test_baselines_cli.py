@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import errno
 import json
 import types
 from pathlib import Path
@@ -181,3 +182,153 @@ def test_version_and_help(capsys: pytest.CaptureFixture[str]) -> None:
     assert info.value.code == 0 and "swarm-relay" in capsys.readouterr().out
     rc, out, _ = _run(capsys)
     assert rc == 2 and "run" in out and "sweep" in out and "reproduce" in out
+
+
+# ---------------------------------------------------------------------------------- OS errors (hardening #4)
+def _one_line(rc: int, err: str, *fragments: str) -> None:
+    assert rc == 2, err
+    assert "Traceback" not in err
+    lines = [ln for ln in err.splitlines() if ln.startswith("swarm-relay: error:")]
+    assert len(lines) == 1, err
+    for f in fragments:
+        assert f in lines[0], err
+
+
+def test_unwritable_results_file_is_one_line(tmp_path: Path, capsys: pytest.CaptureFixture[str],
+                                             monkeypatch: pytest.MonkeyPatch) -> None:
+    blocker = tmp_path / "a-file"
+    blocker.write_text("x")
+    sweep = ["sweep", "--controllers", "home-route", "--arenas", "2x5", "--robots", "4", "--runs", "1",
+             "--set", "max_cycles=20", "--workers", "1", "--no-progress"]
+    rc, _, err = _run(capsys, *sweep, "--results", str(blocker / "r.jsonl"))
+    _one_line(rc, err, "a file is in the way")
+    import baselines.results as results_mod
+
+    real_open = results_mod.os.open
+
+    def read_only(path, *a, **k):  # as in a read-only directory (root, running these tests, may write anywhere)
+        if str(path).endswith("ro.jsonl"):
+            raise PermissionError(errno.EACCES, "Permission denied", str(path))
+        return real_open(path, *a, **k)
+
+    monkeypatch.setattr(results_mod.os, "open", read_only)
+    rc, _, err = _run(capsys, *sweep, "--results", str(tmp_path / "ro.jsonl"))
+    _one_line(rc, err, "Permission denied", "ro.jsonl", "choose another path")
+
+
+def test_full_disk_during_a_sweep_is_one_line_and_keeps_the_stored_runs(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch) -> None:
+    from baselines.results import ResultsStore
+
+    real_write = ResultsStore._write
+    calls = []
+
+    def fill_up(fd, obj):
+        calls.append(obj)
+        if len(calls) == 3:  # the header and one record fit
+            raise OSError(errno.ENOSPC, "No space left on device")
+        real_write(fd, obj)
+
+    monkeypatch.setattr(ResultsStore, "_write", staticmethod(fill_up))
+    results = tmp_path / "r.jsonl"
+    rc, _, err = _run(capsys, "sweep", "--controllers", "home-route", "--arenas", "2x5", "--robots", "4",
+                      "--runs", "3", "--set", "max_cycles=20", "--workers", "1", "--no-progress",
+                      "--results", str(results))
+    _one_line(rc, err, "cannot append to the results file (No space left on device)", "r.jsonl", "disk is full")
+    assert len(read_results(results).records) == 1
+
+
+def test_unwritable_report_directory_is_one_line(tmp_path: Path, capsys: pytest.CaptureFixture[str],
+                                                 monkeypatch: pytest.MonkeyPatch) -> None:
+    path = write_results(tmp_path / "r.jsonl", [record("home-route", "2x5", 10, 2, 100)])
+    blocker = tmp_path / "not-a-dir"
+    blocker.write_text("x")
+    rc, _, err = _run(capsys, "report", str(path), "--out", str(blocker), "--no-plots", "--quiet")
+    _one_line(rc, err, "not-a-dir")
+    real = Path.write_text
+
+    def full(self, *a, **k):
+        if "rep" in self.parts:
+            raise OSError(errno.ENOSPC, "No space left on device", str(self))
+        return real(self, *a, **k)
+
+    monkeypatch.setattr(Path, "write_text", full)
+    rc, _, err = _run(capsys, "report", str(path), "--out", str(tmp_path / "rep"), "--no-plots", "--quiet")
+    _one_line(rc, err, "No space left on device", "disk is full")
+
+
+def test_save_networks_at_a_file_is_one_line_before_the_episode(tmp_path: Path,
+                                                                capsys: pytest.CaptureFixture[str]) -> None:
+    blocker = tmp_path / "nets"
+    blocker.write_text("x")
+    rc, out, err = _run(capsys, "run", "--controller", "odneat", *TINY, "--save-networks", str(blocker))
+    _one_line(rc, err, "is a file: give a directory")
+    assert "time to connectivity" not in out
+
+
+def test_train_ppo_out_dir_at_a_file_is_refused_before_training(tmp_path: Path,
+                                                                capsys: pytest.CaptureFixture[str]) -> None:
+    pytest.importorskip("torch", reason="the rl extra (torch) is not installed")
+    blocker = tmp_path / "run"
+    blocker.write_text("x")
+    with pytest.raises(SystemExit) as info:
+        main(["train-ppo", "--out-dir", str(blocker), "--total-steps", "64"])
+    _, err = capsys.readouterr()
+    assert info.value.code == 2 and "Traceback" not in err
+    assert "--out-dir" in err and "is a file: give a directory" in err
+
+
+def test_unwritable_video_fails_before_the_episode(tmp_path: Path, capsys: pytest.CaptureFixture[str],
+                                                   monkeypatch: pytest.MonkeyPatch) -> None:
+    blocker = tmp_path / "f"
+    blocker.write_text("x")
+    ran = []
+    real = cli.importlib.import_module("baselines.evaluate").run_episode
+    monkeypatch.setattr("baselines.evaluate.run_episode", lambda *a, **k: ran.append(1) or real(*a, **k))
+    rc, out, err = _run(capsys, "run", *TINY, "--video", str(blocker / "ep.gif"))
+    _one_line(rc, err, "--video", "cannot be written", "a file is in the way")
+    assert not ran and "time to connectivity" not in out
+
+
+def test_a_video_that_fails_mid_episode_still_prints_the_metrics(tmp_path: Path, capsys: pytest.CaptureFixture[str],
+                                                                 monkeypatch: pytest.MonkeyPatch) -> None:
+    import baselines.video as video_mod
+
+    real_append = video_mod._GifWriter.append
+
+    def fill_up(self, frame):
+        if self.frames == 2:
+            raise OSError(errno.ENOSPC, "No space left on device", str(self.path))
+        real_append(self, frame)
+
+    monkeypatch.setattr(video_mod._GifWriter, "append", fill_up)
+    gif = tmp_path / "ep.gif"
+    rc, out, err = _run(capsys, "run", *TINY, "--video", str(gif), "--json")
+    _one_line(rc, err, "could not be written", "No space left on device", "metrics above are complete")
+    assert "time to connectivity: 30 steps" in out and "video:" not in out
+    assert json.loads(out.strip().splitlines()[-1])["time_to_connectivity"] == 30
+    assert not gif.exists()  # the partial file is removed
+
+
+def test_video_frames_are_streamed_not_accumulated(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """``run --video`` kept every frame until the episode ended (3.5 GB for 10,000 steps, hardening #5). The
+    writer now gets each frame as it is drawn: peak traced memory stays at a few frames, not the episode's."""
+    import tracemalloc
+
+    import imageio.v3 as iio
+
+    gif = tmp_path / "ep.gif"
+    argv = ["run", "--arena", "2x5", "--robots", "3", "--set", "max_cycles=120", "--set",
+            "terminate_on_connection=false", "--video", str(gif), "--video-every", "1"]
+    tracemalloc.start()
+    try:
+        rc, out, err = _run(capsys, *argv)
+        _, peak = tracemalloc.get_traced_memory()
+    finally:
+        tracemalloc.stop()
+    assert rc == 0, err
+    frames = iio.imread(gif, index=None)
+    assert frames.shape[0] == 121 and f"{gif} (121 frames)" in out
+    frame_bytes = frames[0].nbytes
+    assert frame_bytes > 200_000  # the frames are big enough for the bound below to mean something
+    assert peak < 30 * frame_bytes, (peak, frame_bytes)  # the old code held all 121 (and then a copy)
