@@ -642,12 +642,22 @@ def load_checkpoint(
     needed = ("obs_dim", "action_dim", "actor_hidden", "critic_dim", "critic_hidden", "activation", "action_repeat")
     if not isinstance(arch, dict) or any(k not in arch for k in needed):
         raise CheckpointError(f"{str(path)!r}: architecture entry {arch!r} lacks some of {needed}")
-    if (arch["action_dim"] != 2 or arch["activation"] != "tanh" or not isinstance(arch["action_repeat"], int)
+    if (arch["action_dim"] != 2 or arch["activation"] != "tanh" or not _is_int(arch["action_repeat"])
             or arch["action_repeat"] < 1):
         raise CheckpointError(f"{str(path)!r}: unsupported architecture action_dim={arch['action_dim']}, "
                               f"activation={arch['activation']!r}, action_repeat={arch['action_repeat']!r} (this code "
                               "builds action_dim=2, tanh, action_repeat >= 1)")
-    names = list(ck["obs_layout"].get("names", []))
+    _check_arch_sizes(path, arch)
+    layout = ck["obs_layout"]
+    if (not isinstance(layout, dict) or not isinstance(layout.get("names"), (list, tuple))
+            or not all(isinstance(n, str) for n in layout["names"])):
+        raise CheckpointError(f"{str(path)!r}: the observation layout must be a dict with a list of column names, "
+                              f"got {type(layout).__name__}")
+    # the weights' shapes, dtypes and values, checked against the architecture before any network is built
+    _check_state(path, "actor", ck["actor"], _actor_shapes(arch))
+    if "critic" in ck:
+        _check_state(path, "critic", ck["critic"], _critic_shapes(arch))
+    names = list(layout["names"])
     if len(names) != arch["obs_dim"]:
         raise CheckpointError(f"{str(path)!r}: observation layout has {len(names)} columns but the actor expects "
                               f"obs_dim={arch['obs_dim']}")
@@ -657,7 +667,84 @@ def load_checkpoint(
         for key in ("critic", "optimizer", "global_step", "update", "torch_rng", "config", "env_episodes"):
             if key not in ck:
                 raise CheckpointError(f"{str(path)!r} cannot be resumed: it lacks {key!r} (a policy-only export?)")
+        for key in ("global_step", "update"):
+            if not _is_int(ck[key]) or ck[key] < 0:
+                raise CheckpointError(f"{str(path)!r}: {key} must be an integer >= 0, got {ck[key]!r}")
+        rng = ck["torch_rng"]
+        if not isinstance(rng, torch.Tensor) or rng.dtype != torch.uint8 or rng.dim() != 1:
+            raise CheckpointError(f"{str(path)!r}: torch_rng must be a generator state (a 1-D uint8 tensor)")
+        if not isinstance(ck["optimizer"], dict) or not isinstance(ck["config"], dict):
+            raise CheckpointError(f"{str(path)!r}: the optimizer and config entries must be dicts")
     return ck
+
+
+#: Bounds on a checkpoint's architecture, checked before any network is built: a crafted file must not make
+#: this process allocate more than a few tens of MB (the shipped policy is far smaller).
+MAX_CHECKPOINT_LAYERS = 8
+MAX_CHECKPOINT_WIDTH = 4096
+MAX_CHECKPOINT_PARAMS = 8_000_000
+
+
+def _is_int(v: Any) -> bool:
+    return isinstance(v, int) and not isinstance(v, bool)
+
+
+def _check_arch_sizes(path: Any, arch: dict[str, Any]) -> None:
+    for key in ("obs_dim", "critic_dim"):
+        v = arch[key]
+        if not _is_int(v) or not 1 <= v <= MAX_CHECKPOINT_WIDTH:
+            raise CheckpointError(f"{str(path)!r}: architecture {key}={v!r} must be an integer in "
+                                  f"[1, {MAX_CHECKPOINT_WIDTH}]")
+    for key in ("actor_hidden", "critic_hidden"):
+        v = arch[key]
+        if (not isinstance(v, (list, tuple)) or len(v) > MAX_CHECKPOINT_LAYERS
+                or not all(_is_int(h) and 1 <= h <= MAX_CHECKPOINT_WIDTH for h in v)):
+            raise CheckpointError(f"{str(path)!r}: architecture {key}={v!r} must be a list of at most "
+                                  f"{MAX_CHECKPOINT_LAYERS} layer widths in [1, {MAX_CHECKPOINT_WIDTH}]")
+    for what, shapes in (("actor", _actor_shapes(arch)), ("critic", _critic_shapes(arch))):
+        n = sum(math.prod(s) for s in shapes.values())
+        if n > MAX_CHECKPOINT_PARAMS:
+            raise CheckpointError(f"{str(path)!r}: the {what} architecture has {n:,} parameters, more than the "
+                                  f"{MAX_CHECKPOINT_PARAMS:,} this code loads (a damaged or crafted file?)")
+
+
+def _mlp_shapes(prefix: str, n_in: int, hidden: Sequence[int], n_out: int) -> dict[str, tuple[int, ...]]:
+    """The state-dict shapes of :func:`_mlp` (Linear layers at even indices of the Sequential)."""
+    out: dict[str, tuple[int, ...]] = {}
+    for i, n in enumerate([*hidden, n_out]):
+        out[f"{prefix}.{2 * i}.weight"] = (n, n_in)
+        out[f"{prefix}.{2 * i}.bias"] = (n,)
+        n_in = n
+    return out
+
+
+def _actor_shapes(arch: dict[str, Any]) -> dict[str, tuple[int, ...]]:
+    return {**_mlp_shapes("mean", arch["obs_dim"], arch["actor_hidden"], 2), "log_std": (2,)}
+
+
+def _critic_shapes(arch: dict[str, Any]) -> dict[str, tuple[int, ...]]:
+    return _mlp_shapes("v", arch["critic_dim"], arch["critic_hidden"], 1)
+
+
+def _check_state(path: Any, what: str, state: Any, shapes: dict[str, tuple[int, ...]]) -> None:
+    if not isinstance(state, dict):
+        raise CheckpointError(f"{str(path)!r}: the {what} weights are not a state dict")
+    missing = sorted(set(shapes) - set(state))
+    extra = sorted(set(state) - set(shapes), key=str)
+    if missing or extra:
+        raise CheckpointError(f"{str(path)!r}: {what} weights do not match the architecture (missing {missing}, "
+                              f"unexpected {extra})")
+    for k, shape in shapes.items():
+        v = state[k]
+        if not isinstance(v, torch.Tensor) or not v.is_floating_point():
+            got = v.dtype if isinstance(v, torch.Tensor) else type(v).__name__
+            raise CheckpointError(f"{str(path)!r}: {what} weight {k!r} must be a floating-point tensor, got {got}")
+        if tuple(v.shape) != shape:
+            raise CheckpointError(f"{str(path)!r}: {what} weight {k!r} has shape {tuple(v.shape)}, the "
+                                  f"architecture needs {shape} (wrong architecture)")
+        if not bool(torch.isfinite(v).all()):
+            raise CheckpointError(f"{str(path)!r}: {what} weight {k!r} holds NaN or infinite values (a diverged "
+                                  "or damaged checkpoint)")
 
 
 def _layout_mismatch(path: Any, trained: list[str], env: list[str]) -> str:

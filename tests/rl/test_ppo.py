@@ -218,6 +218,77 @@ def test_wrong_architecture(good_checkpoint, tmp_path):
         ppo.PPOController(bad)
 
 
+def _crafted(good_checkpoint, tmp_path, edit, name="crafted.pt"):
+    ck = torch.load(good_checkpoint, weights_only=True)
+    edit(ck)
+    path = tmp_path / name
+    torch.save(ck, path)
+    return path
+
+
+def test_crafted_architecture_is_refused_before_anything_is_allocated(good_checkpoint, tmp_path):
+    """actor_hidden=[200000, 200000] in a small file made the loader try to allocate 160 GB (hardening #6): the
+    architecture is bounded and checked against the stored tensors before any network is built."""
+    def huge(ck):
+        ck["arch"]["actor_hidden"] = [200_000, 200_000]
+        ck["actor"] = {"mean.0.weight": torch.zeros(1).expand(200_000, 10), "mean.0.bias": torch.zeros(200_000)}
+
+    bad = _crafted(good_checkpoint, tmp_path, huge)
+    assert bad.stat().st_size < 2_000_000
+    with pytest.raises(ppo.CheckpointError, match=r"actor_hidden=\[200000, 200000\] must be a list of at most"):
+        ppo.load_checkpoint(bad)
+    with pytest.raises(ppo.CheckpointError, match="actor_hidden"):
+        ppo.PPOController(bad)
+
+    def wide(ck):  # within each bound, too many parameters in all
+        ck["arch"]["actor_hidden"] = [4096, 4096, 4096]
+
+    with pytest.raises(ppo.CheckpointError, match="parameters, more than the"):
+        ppo.load_checkpoint(_crafted(good_checkpoint, tmp_path, wide))
+
+    def consistent_lie(ck):  # the architecture says 16 units, the stored weights have 8: found before building
+        ck["arch"]["actor_hidden"] = [16]
+
+    with pytest.raises(ppo.CheckpointError, match=r"actor weight 'mean.0.weight' has shape \(8, \d+\).*\(16,"):
+        ppo.load_checkpoint(_crafted(good_checkpoint, tmp_path, consistent_lie))
+
+
+@pytest.mark.parametrize(("edit", "match"), [
+    (lambda ck: ck.__setitem__("obs_layout", ["a", "b"]), "observation layout must be a dict"),
+    (lambda ck: ck["obs_layout"].__setitem__("names", 7), "observation layout must be a dict"),
+    (lambda ck: ck["arch"].__setitem__("obs_dim", "17"), r"obs_dim='17' must be an integer"),
+    (lambda ck: ck["arch"].__setitem__("actor_hidden", "8"), "actor_hidden='8' must be a list"),
+    (lambda ck: ck["arch"].__setitem__("critic_hidden", [0]), r"critic_hidden=\[0\] must be a list"),
+    (lambda ck: ck.__setitem__("actor", [1, 2]), "the actor weights are not a state dict"),
+    (lambda ck: ck["actor"].__setitem__("log_std", 0.5), "'log_std' must be a floating-point tensor, got float"),
+    (lambda ck: ck["actor"].__setitem__("log_std", torch.zeros(2, dtype=torch.int64)), "torch.int64"),
+    (lambda ck: ck["actor"].__setitem__(3, torch.zeros(2)), "unexpected \\[3\\]"),
+    (lambda ck: ck["actor"]["mean.0.weight"].__setitem__((0, 0), float("nan")), "NaN or infinite"),
+    (lambda ck: ck["actor"]["log_std"].fill_(float("inf")), "'log_std' holds NaN or infinite"),
+    (lambda ck: ck["critic"]["v.0.bias"].__setitem__(0, float("nan")), "critic weight 'v.0.bias' holds NaN"),
+])
+def test_malformed_checkpoints_that_load_give_a_checkpoint_error(good_checkpoint, tmp_path, edit, match):
+    """Files torch.load accepts (weights_only) but whose contents are wrong used to give AttributeError or
+    RuntimeError, or loaded NaN weights that failed mid-episode (hardening #6)."""
+    bad = _crafted(good_checkpoint, tmp_path, edit)
+    with pytest.raises(ppo.CheckpointError, match=match):
+        ppo.load_checkpoint(bad)
+    with pytest.raises(ppo.CheckpointError, match=match):
+        ppo.PPOController(bad)
+
+
+@pytest.mark.parametrize(("edit", "match"), [
+    (lambda ck: ck.__setitem__("torch_rng", [1, 2, 3]), "torch_rng must be a generator state"),
+    (lambda ck: ck.__setitem__("update", -1), "update must be an integer >= 0"),
+    (lambda ck: ck.__setitem__("global_step", "many"), "global_step must be an integer"),
+    (lambda ck: ck.__setitem__("optimizer", None), "optimizer and config entries must be dicts"),
+])
+def test_malformed_training_state_is_refused_on_resume(good_checkpoint, tmp_path, edit, match):
+    bad = _crafted(good_checkpoint, tmp_path, edit)
+    ppo.load_checkpoint(bad)  # fine as a policy
+    with pytest.raises(ppo.CheckpointError, match=match):
+        ppo.load_checkpoint(bad, require_training_state=True)
+
 def test_wrong_observation_layout(good_checkpoint, tmp_path):
     ctrl = ppo.PPOController(good_checkpoint)
     ir_only = RelayConfig(n_robots=2, observation_mode="ir")
