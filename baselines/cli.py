@@ -390,14 +390,27 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     return 0
 
 
+def _report_extras(command: str, plots: bool) -> bool:
+    """Check the report's optional dependencies before any work: scipy (the t-tests) is needed, matplotlib only
+    for the box plots (without it: one warning, the tables only). Returns whether to draw the plots."""
+    if importlib.util.find_spec("scipy") is None:
+        raise CLIError(f'{command} needs scipy for the Welch t-tests: pip install "swarm-relay[experiments]"')
+    if plots and importlib.util.find_spec("matplotlib") is None:
+        print('swarm-relay: warning: the box plots need matplotlib, which is not installed: writing the tables only '
+              '(pip install "swarm-relay[experiments]" for the plots, or pass --no-plots)', file=sys.stderr)
+        return False
+    return plots
+
+
 def cmd_report(args: argparse.Namespace) -> int:
     from .report import write_report
 
     for p in args.results:
         if not p.is_file():
             raise CLIError(f"results file {str(p)!r} does not exist")
+    plots = _report_extras("report", not args.no_plots)
     out = args.out if args.out is not None else args.results[0].parent / "report"
-    files = write_report(args.results, out, plots=not args.no_plots)
+    files = write_report(args.results, out, plots=plots)
     if not args.quiet:
         print(files.text)
     print(f"report: {files.markdown}, {files.summary_csv}, {files.welch_csv}, {len(files.figures)} figure files",
@@ -426,13 +439,14 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
     if args.full and args.runs is not None:
         raise CLIError("--full means 30 runs per cell: give --full or --runs, not both")
     runs = 30 if args.full else (args.runs or REPRODUCE_RUNS)
+    plots = _report_extras("reproduce", not args.no_plots)  # before the sweep, not after it
     controllers = list(args.controllers) if args.controllers else reproduce_controllers()
     spec, opts = _sweep_settings(args)
     spec.update({"controllers": tuple(controllers), "runs": runs})
     out = Path(args.out)
     results = out / "results.jsonl"
     _run_sweep(spec, opts, results, progress=not args.no_progress)
-    files = write_report([results], out, plots=not args.no_plots)
+    files = write_report([results], out, plots=plots)
     print(files.text)
     print(f"report: {files.markdown} ({len(files.figures)} figure files in {out})", file=sys.stderr)
     return 0

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import errno
 import json
+import sys
 import types
 from pathlib import Path
 
@@ -332,3 +333,42 @@ def test_video_frames_are_streamed_not_accumulated(tmp_path: Path, capsys: pytes
     frame_bytes = frames[0].nbytes
     assert frame_bytes > 200_000  # the frames are big enough for the bound below to mean something
     assert peak < 30 * frame_bytes, (peak, frame_bytes)  # the old code held all 121 (and then a copy)
+
+
+
+def _without(monkeypatch: pytest.MonkeyPatch, *modules: str) -> None:
+    """As if ``modules`` were not installed (find_spec None, import fails)."""
+    real = cli.importlib.util.find_spec
+    monkeypatch.setattr(cli.importlib.util, "find_spec", lambda name, *a: None if name in modules else real(name, *a))
+    for m in modules:
+        monkeypatch.setitem(sys.modules, m, None)
+        for sub in [k for k in sys.modules if k.startswith(m + ".")]:
+            monkeypatch.setitem(sys.modules, sub, None)
+
+
+def test_reproduce_without_matplotlib_writes_the_tables_and_says_which_extra(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch) -> None:
+    """``reproduce`` without the plotting extra ran the whole sweep, then died with ModuleNotFoundError (#10)."""
+    _without(monkeypatch, "matplotlib")
+    out_dir = tmp_path / "repro"
+    rc, out, err = _run(capsys, "reproduce", "--out", str(out_dir), "--runs", "1", "--controllers", "home-route",
+                        "--set", "max_cycles=15", "--workers", "1", "--no-progress")
+    assert rc == 0, err
+    assert 'box plots need matplotlib, which is not installed: writing the tables only' in err
+    assert "swarm-relay[experiments]" in err and "Traceback" not in err
+    assert err.index("box plots need matplotlib") < err.index("sweep:")  # said before the sweep starts
+    assert (out_dir / "report.md").is_file() and (out_dir / "summary.csv").is_file()
+    assert not list(out_dir.glob("*.png")) and "## Fidelity mode `default`" in out
+
+
+def test_reproduce_without_scipy_stops_before_the_sweep(tmp_path: Path, capsys: pytest.CaptureFixture[str],
+                                                        monkeypatch: pytest.MonkeyPatch) -> None:
+    _without(monkeypatch, "scipy")
+    out_dir = tmp_path / "repro"
+    rc, _, err = _run(capsys, "reproduce", "--out", str(out_dir), "--runs", "1", "--controllers", "home-route",
+                      "--set", "max_cycles=15", "--workers", "1", "--no-progress")
+    _one_line(rc, err, "reproduce needs scipy", "swarm-relay[experiments]")
+    assert not (out_dir / "results.jsonl").exists()
+    path = write_results(tmp_path / "r.jsonl", [record("home-route", "2x5", 10, 2, 100)])
+    rc, _, err = _run(capsys, "report", str(path))
+    _one_line(rc, err, "report needs scipy")
