@@ -111,17 +111,29 @@ def config_hash(payload: Mapping[str, Any]) -> str:
     return hashlib.sha256(text.encode()).hexdigest()[:8]
 
 
+#: RelayConfig fields added after results files existed, with the value that behaves as before their time: they
+#: are left out of the version hash at that value, so the records of earlier runs keep their keys (and resume).
+_FIELDS_ADDED_LATER: dict[str, Any] = {"actuation_delay_steps": 0}
+
+
 def _env_payload(env_config: Any, fidelity: str) -> dict[str, Any]:
     cfg = dataclasses.asdict(env_config) if dataclasses.is_dataclass(env_config) else dict(env_config)
     for k in ("arena_width_m", "arena_height_m", "n_robots"):
         cfg.pop(k, None)
+    for k, old in _FIELDS_ADDED_LATER.items():
+        if k in cfg and cfg[k] == old:
+            del cfg[k]
     return {"env": cfg, "fidelity": fidelity}
 
 
-def env_version(env_config: Any, *, fidelity: str) -> str:
+def env_version(env_config: Any, *, fidelity: str, arms: Mapping[str, Mapping[str, Any]] | None = None) -> str:
     """``<package version>+<hash>`` of the env config apart from arena size and group size (those are in the key),
-    and the fidelity mode's name: runs with equal env versions are comparable across controllers."""
-    return f"{package_version()}+{config_hash(_env_payload(env_config, fidelity))}"
+    and the fidelity mode's name: runs with equal env versions are comparable across controllers. ``arms``: env
+    overrides that single controller arms get on top of ``env_config`` (a sweep's arm overrides), also hashed."""
+    payload = _env_payload(env_config, fidelity)
+    if arms:
+        payload["arms"] = {c: dict(v) for c, v in arms.items() if v}
+    return f"{package_version()}+{config_hash(payload)}"
 
 
 def code_version(env_config: Any, *, fidelity: str, controller_options: Mapping[str, Any] | None = None) -> str:

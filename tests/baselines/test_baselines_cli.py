@@ -150,7 +150,7 @@ def test_reproduce_tiny(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> N
                         "--no-plots")
     assert rc == 0, err
     assert len(read_results(out_dir / "results.jsonl").records) == 2 * 2 * 3
-    assert "## Fidelity mode `default`" in out and (out_dir / "report.md").is_file()
+    assert "## Fidelity mode `paper`" in out and (out_dir / "report.md").is_file()  # reproduce's own default
 
 
 def test_reproduce_picks_the_controllers_that_exist() -> None:
@@ -358,7 +358,7 @@ def test_reproduce_without_matplotlib_writes_the_tables_and_says_which_extra(
     assert "swarm-relay[experiments]" in err and "Traceback" not in err
     assert err.index("box plots need matplotlib") < err.index("sweep:")  # said before the sweep starts
     assert (out_dir / "report.md").is_file() and (out_dir / "summary.csv").is_file()
-    assert not list(out_dir.glob("*.png")) and "## Fidelity mode `default`" in out
+    assert not list(out_dir.glob("*.png")) and "## Fidelity mode `paper`" in out
 
 
 def test_reproduce_without_scipy_stops_before_the_sweep(tmp_path: Path, capsys: pytest.CaptureFixture[str],
