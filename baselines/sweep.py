@@ -429,6 +429,7 @@ class _Worker:
         self.proc.start()
         child.close()
         self.index: int | None = None
+        self.done = 0  # runs it finished
 
     def send(self, index: int, task: Task) -> bool:
         """Hand a task to an idle worker; False if the worker is gone (the caller replaces it)."""
@@ -448,10 +449,16 @@ class _Worker:
         self.conn.close()
 
 
+#: Deaths in a row of worker processes that never finished a run after which a sweep stops (see _iter_pool).
+_MAX_BARREN_DEATHS = 5
+
+
 def _iter_pool(tasks: Sequence[Task], workers: int, start_method: str, *, retries: int = 1,
                on_retry: Callable[[Task, str], None] | None = None) -> Iterator[Result]:
     """Results of ``tasks`` from ``workers`` processes, in finishing order. A worker that dies costs only the run it
-    was running: a new worker takes its place and that run is tried again, at most ``retries`` more times."""
+    was running: a new worker takes its place and that run is tried again, at most ``retries`` more times.
+    :data:`_MAX_BARREN_DEATHS` deaths in a row of workers that never finished a run (an environment where workers
+    cannot start, or memory too short for any run) stop the sweep with a SweepError."""
     import multiprocessing as mp
     from multiprocessing.connection import wait
 
@@ -460,6 +467,7 @@ def _iter_pool(tasks: Sequence[Task], workers: int, start_method: str, *, retrie
     deaths = [0] * len(tasks)
     pool: list[_Worker] = []
     left = len(tasks)
+    barren = 0  # deaths in a row of workers that had not finished a run
     try:
         while left:
             for w in [w for w in pool if w.index is None and not w.proc.is_alive()]:  # died while idle
@@ -490,6 +498,8 @@ def _iter_pool(tasks: Sequence[Task], workers: int, start_method: str, *, retrie
                         pass  # the worker died before it could answer: below
                     else:
                         w.index = None
+                        w.done += 1
+                        barren = 0
                         left -= 1
                         yield result
                         continue
@@ -497,6 +507,11 @@ def _iter_pool(tasks: Sequence[Task], workers: int, start_method: str, *, retrie
                 w.stop()
                 deaths[i] += 1
                 why = f"its worker process {_death(w.proc.exitcode)}"
+                barren = barren + 1 if w.done == 0 else 0
+                if barren >= _MAX_BARREN_DEATHS:
+                    raise SweepError(f"{barren} worker processes in a row died before finishing any run (the last "
+                                     f"{_death(w.proc.exitcode)}, running {tasks[i].label()}): stopping the sweep; "
+                                     "the runs finished so far are stored")
                 if deaths[i] <= retries:
                     if on_retry is not None:
                         on_retry(tasks[i], why)

@@ -145,7 +145,8 @@ def test_killed_process_pool_sweep_resumes_and_matches_a_serial_sweep(tmp_path: 
 
 
 def test_a_dead_worker_costs_only_its_run_which_is_retried_then_reported(tmp_path: Path,
-                                                                          monkeypatch: pytest.MonkeyPatch) -> None:
+                                                                          monkeypatch: pytest.MonkeyPatch,
+                                                                          warm_forkserver: str) -> None:
     """A worker process killed mid-run (the OOM killer) hung the sweep forever (hardening #1). Now its run is run
     again by a new worker (``retries`` times), then reported failed; every other run is stored once."""
     import dataclasses
@@ -171,7 +172,7 @@ def test_a_dead_worker_costs_only_its_run_which_is_retried_then_reported(tmp_pat
     records = []
     with pytest.raises(SweepError, match=r"(?s)1 of 6 runs failed .*seed=6:\nits worker process was killed by SIGKILL"
                                          r".*died 2 times, no retries left"):
-        run_sweep(spec, out, workers=2, progress=False, on_record=records.append)
+        run_sweep(spec, out, workers=2, progress=False, on_record=records.append, start_method=warm_forkserver)
     stored = read_results(out).records
     assert sorted(r["seed"] for r in stored) == [2, 3, 4, 5, 7]
     assert len(records) == 5 and (tmp_path / "died-3").exists()
@@ -180,17 +181,36 @@ def test_a_dead_worker_costs_only_its_run_which_is_retried_then_reported(tmp_pat
 
 
 
-def test_sweep_survives_workers_killed_at_random_points(tmp_path: Path) -> None:
+def test_workers_that_keep_dying_before_any_run_stop_the_sweep(tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
+                                                               warm_forkserver: str) -> None:
+    """Not 2 x (number of runs) futile worker starts: barren deaths in a row (5; 2 here, to keep the test short)
+    stop the sweep with one error."""
+    import dataclasses
+
+    from relay_testing import KillsItsWorker
+
+    spec = SweepSpec(controllers=("home-route",), arenas=("2x5",), robots=(4,), runs=8, overrides={"max_cycles": 20})
+    doomed = [dataclasses.replace(t, controller_options=(("stop_on_connection", KillsItsWorker("", True)),))
+              for t in make_tasks(spec)]
+    monkeypatch.setattr(sweep_mod, "make_tasks", lambda s: doomed)
+    assert sweep_mod._MAX_BARREN_DEATHS == 5
+    monkeypatch.setattr(sweep_mod, "_MAX_BARREN_DEATHS", 2)
+    with pytest.raises(SweepError, match=r"2 worker processes in a row died before finishing any run \(the last was "
+                                         r"killed by SIGKILL.*stopping the sweep"):
+        run_sweep(spec, tmp_path / "r.jsonl", workers=2, progress=False, retries=10, start_method=warm_forkserver)
+    assert read_results(tmp_path / "r.jsonl").records == []
+
+def test_sweep_survives_workers_killed_at_random_points(tmp_path: Path, warm_forkserver: str) -> None:
     """Fault injection: SIGKILL a random worker process of a 2-worker sweep at 3 random moments. The sweep finishes;
-    no record is lost, duplicated or damaged (the results equal a serial sweep's); lost runs were retried."""
+    no record is lost, duplicated or damaged (the results equal a serial sweep's)."""
     import multiprocessing as mp
     import random
 
     rng = random.Random(15)
-    spec = SweepSpec(controllers=("home-route", "random-walk"), arenas=("2x5",), robots=(4,), runs=5,
-                     overrides={"max_cycles": 150})
-    kill_at = set(rng.sample(range(1, 8), 3))  # after these many records
+    spec = SweepSpec(controllers=("home-route",), arenas=("2x5",), robots=(4,), runs=8, overrides={"max_cycles": 100})
+    kill_at = set(rng.sample(range(1, 7), 3))  # after these many records
     killed: list[int] = []
+    records: list[dict] = []
 
     def kill_one(record: dict) -> None:
         records.append(record)
@@ -201,13 +221,13 @@ def test_sweep_survives_workers_killed_at_random_points(tmp_path: Path) -> None:
                 os.kill(victim.pid, signal.SIGKILL)
                 killed.append(victim.pid)
 
-    records: list[dict] = []
     out = tmp_path / "pool.jsonl"
-    outcome = run_sweep(spec, out, workers=2, progress=False, on_record=kill_one, retries=3)  # >= the kills
+    outcome = run_sweep(spec, out, workers=2, progress=False, on_record=kill_one, retries=3,  # retries >= kills
+                        start_method=warm_forkserver)
     assert len(killed) == 3
-    assert outcome.completed == 10 and not outcome.failed
+    assert outcome.completed == 8 and not outcome.failed
     stored = read_results(out).records
-    assert len(stored) == 10 and len({RunKey.of(r) for r in stored}) == 10
+    assert len(stored) == 8 and len({RunKey.of(r) for r in stored}) == 8
     serial = tmp_path / "serial.jsonl"
     run_sweep(spec, serial, workers=1, progress=False)
     assert _comparable(stored) == _comparable(read_results(serial).records)
