@@ -7,6 +7,7 @@ import math
 from pathlib import Path
 
 import pytest
+from relay_testing import record, write_results
 
 from baselines.reference import REFERENCE_TIME, reference_cell, reference_runs, seed_of_run
 from baselines.report import (
@@ -19,8 +20,6 @@ from baselines.report import (
     welch_tests,
     write_report,
 )
-
-from .conftest import record, write_results
 
 RW_TIMES = [100, 200, 300, 400]
 HR_TIMES = [200, 400, 600, 10_000]  # the last never connected (censored at the budget)
@@ -68,7 +67,6 @@ def test_markdown_tables_show_ours_the_reference_bounds_and_tests() -> None:
     assert "| random walk | 4 | 4/4 (100 %) | 250 [175, 325] | 250 | 7384 [4812, 10000] | 20/30 |" in text
     assert "| pre-programmed | 4 | 3/4 (75 %) | 500 [350, 2950] | 2800 | 3377 [2677, 5437] | 30/30 |" in text
     assert "| time | random walk | pre-programmed | 250 | 2800 | -1.062 | 3.0 |" in text
-    rw, hr = summarise(_example())
     lo, hi = median_ci(RW_TIMES)
     rlo, rhi = median_ci(reference_runs("2x5", 10, "random-walk"))
     assert f"| 2x5 | 10 | 250 ({lo:.0f}-{hi:.0f}), 4/4 | 7384 ({rlo:.0f}-{rhi:.0f}), 20/30 | 500 (" in text

@@ -143,6 +143,115 @@ def test_killed_process_pool_sweep_resumes_and_matches_a_serial_sweep(tmp_path: 
     assert _comparable(pool) == _comparable(read_results(serial).records)
 
 
+
+def test_a_dead_worker_costs_only_its_run_which_is_retried_then_reported(tmp_path: Path,
+                                                                          monkeypatch: pytest.MonkeyPatch,
+                                                                          warm_forkserver: str) -> None:
+    """A worker process killed mid-run (the OOM killer) hung the sweep forever (hardening #1). Now its run is run
+    again by a new worker (``retries`` times), then reported failed; every other run is stored once."""
+    import dataclasses
+
+    from relay_testing import KillsItsWorker
+
+    spec = SweepSpec(controllers=("home-route",), arenas=("2x5",), robots=(4,), runs=6, overrides={"max_cycles": 40})
+    real_tasks = make_tasks(spec)
+
+    def doomed(tasks):
+        out = []
+        for t in tasks:
+            if t.seed == 3:  # dies once, then runs
+                t = dataclasses.replace(t, controller_options=(
+                    ("stop_on_connection", KillsItsWorker(str(tmp_path / f"died-{t.seed}"), True)),))
+            elif t.seed == 6:  # dies every time
+                t = dataclasses.replace(t, controller_options=(("stop_on_connection", KillsItsWorker("", True)),))
+            out.append(t)
+        return out
+
+    monkeypatch.setattr(sweep_mod, "make_tasks", lambda s: doomed(real_tasks))
+    out = tmp_path / "r.jsonl"
+    records = []
+    with pytest.raises(SweepError, match=r"(?s)1 of 6 runs failed .*seed=6:\nits worker process was killed by SIGKILL"
+                                         r".*died 2 times, no retries left"):
+        run_sweep(spec, out, workers=2, progress=False, on_record=records.append, start_method=warm_forkserver)
+    stored = read_results(out).records
+    assert sorted(r["seed"] for r in stored) == [2, 3, 4, 5, 7]
+    assert len(records) == 5 and (tmp_path / "died-3").exists()
+    with pytest.raises(ValueError, match="retries must be an integer from 0 to 10"):
+        run_sweep(spec, out, workers=2, progress=False, retries=-1)
+
+
+
+def test_workers_that_keep_dying_before_any_run_stop_the_sweep(tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
+                                                               warm_forkserver: str) -> None:
+    """Not 2 x (number of runs) futile worker starts: barren deaths in a row (5; 2 here, to keep the test short)
+    stop the sweep with one error."""
+    import dataclasses
+
+    from relay_testing import KillsItsWorker
+
+    spec = SweepSpec(controllers=("home-route",), arenas=("2x5",), robots=(4,), runs=8, overrides={"max_cycles": 20})
+    doomed = [dataclasses.replace(t, controller_options=(("stop_on_connection", KillsItsWorker("", True)),))
+              for t in make_tasks(spec)]
+    monkeypatch.setattr(sweep_mod, "make_tasks", lambda s: doomed)
+    assert sweep_mod._MAX_BARREN_DEATHS == 5
+    monkeypatch.setattr(sweep_mod, "_MAX_BARREN_DEATHS", 2)
+    with pytest.raises(SweepError, match=r"2 worker processes in a row died before finishing any run \(the last was "
+                                         r"killed by SIGKILL.*stopping the sweep"):
+        run_sweep(spec, tmp_path / "r.jsonl", workers=2, progress=False, retries=10, start_method=warm_forkserver)
+    assert read_results(tmp_path / "r.jsonl").records == []
+
+def test_sweep_survives_workers_killed_at_random_points(tmp_path: Path, warm_forkserver: str) -> None:
+    """Fault injection: SIGKILL a random worker process of a 2-worker sweep at 3 random moments. The sweep finishes;
+    no record is lost, duplicated or damaged (the results equal a serial sweep's)."""
+    import multiprocessing as mp
+    import random
+
+    rng = random.Random(15)
+    spec = SweepSpec(controllers=("home-route",), arenas=("2x5",), robots=(4,), runs=8, overrides={"max_cycles": 100})
+    kill_at = set(rng.sample(range(1, 7), 3))  # after these many records
+    killed: list[int] = []
+    records: list[dict] = []
+
+    def kill_one(record: dict) -> None:
+        records.append(record)
+        if len(records) in kill_at:
+            workers = [p for p in mp.active_children() if p.name == "swarm-relay-sweep-worker"]
+            if workers:
+                victim = rng.choice(workers)
+                os.kill(victim.pid, signal.SIGKILL)
+                killed.append(victim.pid)
+
+    out = tmp_path / "pool.jsonl"
+    outcome = run_sweep(spec, out, workers=2, progress=False, on_record=kill_one, retries=3,  # retries >= kills
+                        start_method=warm_forkserver)
+    assert len(killed) == 3
+    assert outcome.completed == 8 and not outcome.failed
+    stored = read_results(out).records
+    assert len(stored) == 8 and len({RunKey.of(r) for r in stored}) == 8
+    serial = tmp_path / "serial.jsonl"
+    run_sweep(spec, serial, workers=1, progress=False)
+    assert _comparable(stored) == _comparable(read_results(serial).records)
+
+
+def test_a_bad_controller_option_fails_the_sweep_before_any_run(tmp_path: Path) -> None:
+    """A bad [controller.X] option used to be found only when each run failed, one by one (hardening #9)."""
+    out = tmp_path / "r.jsonl"
+    for opts, message in (({"pick_interval": 50}, "TypeError: .*unexpected keyword argument 'pick_interval'"),
+                          ({"pick_interval_steps": -5}, "ValueError: .*pick_interval_steps")):
+        spec = SweepSpec(controllers=("random-walk", "home-route"), arenas=("2x5",), robots=(4,), runs=2,
+                         overrides={"max_cycles": 30}, controller_options={"home-route": opts})
+        with pytest.raises(SweepError, match=rf"controller 'home-route' cannot be built with options .*{message}"):
+            run_sweep(spec, out, workers=1, progress=False)
+        assert not out.exists() or read_results(out).records == []  # not one run started
+
+
+@pytest.mark.parametrize("workers", [0, -1, 10_000, 2.5, True])
+def test_workers_are_capped(tmp_path: Path, workers: object) -> None:
+    spec = SweepSpec(controllers=("home-route",), arenas=("2x5",), robots=(4,), runs=1, overrides={"max_cycles": 5})
+    with pytest.raises(ValueError, match=rf"workers must be an integer from 1 to {sweep_mod.max_workers()}"):
+        run_sweep(spec, tmp_path / "r.jsonl", workers=workers, progress=False)
+    assert sweep_mod.max_workers() >= 8 and not (tmp_path / "r.jsonl").exists()
+
 class _nullcontext:
     def __enter__(self) -> None:
         return None

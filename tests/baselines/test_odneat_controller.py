@@ -232,10 +232,10 @@ def test_median_time_beats_random_walk_in_2x5_with_20_robots():
 @pytest.mark.parametrize(
     ("env_kw", "ctrl_kw"),
     [
-        (dict(arena="2x5", n_robots=20, max_cycles=1200, terminate_on_connection=False), {}),
-        (dict(arena="4x4", n_robots=10, max_cycles=800, broadcast_loss=0.2, broadcast_range_m=1.5),
+        ({"arena": "2x5", "n_robots": 20, "max_cycles": 1200, "terminate_on_connection": False}, {}),
+        ({"arena": "4x4", "n_robots": 10, "max_cycles": 800, "broadcast_loss": 0.2, "broadcast_range_m": 1.5},
          {"config": "reference"}),
-        (dict(arena="2x5", n_robots=10, max_cycles=600, motor_noise_sd=0.05), {"p_crossover": 0.5}),
+        ({"arena": "2x5", "n_robots": 10, "max_cycles": 600, "motor_noise_sd": 0.05}, {"p_crossover": 0.5}),
     ],
 )
 def test_array_loop_gives_the_same_episode_as_the_dict_loop(env_kw, ctrl_kw):
@@ -266,6 +266,31 @@ def test_act_arrays_checks_its_inputs():
     out = c.act_arrays(np.zeros((4, 17), np.float32), np.zeros((8, 4), bool), None)
     assert out.shape == (4, 2) and out.dtype == np.float32
 
+
+
+@pytest.mark.parametrize(
+    ("obs", "flags", "exc", "match"),
+    [
+        (np.zeros((4, 5), np.float32), np.zeros((8, 4), bool), ValueError, r"at least 7 columns.*got shape \(4, 5\)"),
+        (np.zeros((4, 0), np.float32), np.zeros((8, 4), bool), ValueError, "at least 7 columns"),
+        (np.zeros(4, np.float32), np.zeros((8, 4), bool), ValueError, r"shape \(4, obs_dim\)"),
+        (np.zeros((4, 17, 1), np.float32), np.zeros((8, 4), bool), ValueError, r"shape \(4, obs_dim\)"),
+        (np.zeros((4, 17), np.float16), np.zeros((8, 4), bool), TypeError, "observations must be float32"),
+        (np.zeros((4, 17), np.int64), np.zeros((8, 4), bool), TypeError, "observations must be float32"),
+        (np.zeros((4, 17), np.float32), np.zeros((8, 4), np.int8), TypeError, "flags must be bool"),
+        ([[0.0] * 17] * 4, np.zeros((8, 4), bool), TypeError, "numpy arrays"),
+    ],
+)
+def test_act_arrays_refuses_arrays_the_compiled_step_cannot_read(obs, flags, exc, match):
+    """Fewer than 7 observation columns used to be read past the array's end without an error (hardening #2)."""
+    c = _controller()
+    with pytest.raises(exc, match=match):
+        c.act_arrays(obs, flags, None)
+    for quiet in (True, False):  # both paths: the fused quiet step and the prepare + cycle path
+        c = _controller()
+        c.act_arrays(np.zeros((4, 17), np.float32), np.zeros((8, 4), bool), None)
+        with pytest.raises(exc, match=match):
+            c.act_arrays(obs, flags, None if quiet else [[] for _ in range(4)])
 
 @pytest.mark.parametrize("preset", ["default", "reference"])
 def test_python_and_compiled_backends_give_the_same_episode(tmp_path, preset):

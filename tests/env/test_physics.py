@@ -6,6 +6,7 @@ import math
 
 import numpy as np
 import pytest
+from relay_testing import adversarial_actions
 
 from swarm_relay_env import swarm_relay_v0
 
@@ -14,17 +15,6 @@ from swarm_relay_env import swarm_relay_v0
 # into a corner adds a little. These bounds are far below the robot radius (80 mm).
 WALL_TOL = 0.006
 ROBOT_TOL = 0.02
-
-
-def adversarial_actions(step, agents, rng):
-    phase = (step // 50) % 4
-    if phase == 0:  # everybody full speed ahead
-        return {a: np.array([1.0, 1.0], np.float32) for a in agents}
-    if phase == 1:  # random extremes, changing every step
-        return {a: rng.choice([-1.0, 1.0], 2).astype(np.float32) for a in agents}
-    if phase == 2:  # spin in place
-        return {a: np.array([-1.0, 1.0], np.float32) for a in agents}
-    return {a: np.array([-1.0, -1.0], np.float32) for a in agents}
 
 
 @pytest.mark.parametrize("arena,n,wall_contact", [("4x4", 20, "slide"), ("2x5", 20, "reference")])
@@ -94,7 +84,7 @@ def test_reference_wall_contact_undoes_translation():
     env2.reset(seed=0, options={"poses": [[1.9, 0.0, math.radians(45)]]})
     for _ in range(30):
         env2.step({"thymio_0": np.array([1.0, 1.0], np.float32)})
-    x_sl, y_sl, _ = env2.poses[0]
+    _, y_sl, _ = env2.poses[0]
     assert y_sl > 0.3  # sliding along the wall
     assert y_ref < 0.05  # stuck where it touched the wall
     assert x_ref <= 1.92 + 1e-9
