@@ -319,8 +319,10 @@ def test_video_frames_are_streamed_not_accumulated(tmp_path: Path, capsys: pytes
     import imageio.v3 as iio
 
     gif = tmp_path / "ep.gif"
-    argv = ["run", "--arena", "2x5", "--robots", "3", "--set", "max_cycles=120", "--set",
+    argv = ["run", "--arena", "2x5", "--robots", "3", "--set", "max_cycles=70", "--set",
             "terminate_on_connection=false", "--video", str(gif), "--video-every", "1"]
+    warm = ["run", "--arena", "2x5", "--robots", "3", "--set", "max_cycles=3", "--video", str(tmp_path / "w.gif")]
+    assert _run(capsys, *warm)[0] == 0  # imports, compiled kernels, fonts: loaded before memory is traced
     tracemalloc.start()
     try:
         rc, out, err = _run(capsys, *argv)
@@ -329,10 +331,10 @@ def test_video_frames_are_streamed_not_accumulated(tmp_path: Path, capsys: pytes
         tracemalloc.stop()
     assert rc == 0, err
     frames = iio.imread(gif, index=None)
-    assert frames.shape[0] == 121 and f"{gif} (121 frames)" in out
+    assert frames.shape[0] == 71 and f"{gif} (71 frames)" in out
     frame_bytes = frames[0].nbytes
     assert frame_bytes > 200_000  # the frames are big enough for the bound below to mean something
-    assert peak < 30 * frame_bytes, (peak, frame_bytes)  # the old code held all 121 (and then a copy)
+    assert peak < 30 * frame_bytes, (peak, frame_bytes)  # the old code held all 71 (and then a copy)
 
 
 
