@@ -1,8 +1,9 @@
 """Episode videos written frame by frame (``swarm-relay run --video``): memory stays at one frame, not one episode.
 
-* ``.gif``: Pillow's GIF encoder, one frame at a time (the header from the first frame, then each frame with its own
-  adaptive 256-colour palette, then the trailer). A 10,000-step episode at one frame per 10 steps no longer holds
-  1,000 RGB frames before writing (imageio's GIF writer keeps every frame until it closes).
+* ``.gif``: Pillow's GIF encoder, one frame at a time (the header from the first frame, then each frame as the
+  rectangle that changed since the previous one, with its own adaptive 256-colour palette, then the trailer). A
+  10,000-step episode at one frame per 10 steps no longer holds 1,000 RGB frames before writing (imageio's GIF
+  writer keeps every frame until it closes); only the previous frame is kept, to find what changed.
 * ``.mp4``: imageio-ffmpeg's writer, which pipes each frame to an ffmpeg process.
 
 :func:`open_video` opens (creates) the file at once, so an unwritable path fails before the episode runs.
@@ -61,19 +62,36 @@ class _GifWriter(VideoWriter):
         self._image = Image
         self._fh: BinaryIO | None = open(path, "wb")  # noqa: SIM115 - closed in close()
         self._duration_ms = max(10, round(1000 / fps))
+        self._previous: np.ndarray | None = None
 
     def append(self, frame: Any) -> None:
         if self._fh is None:
             raise ValueError("the video is closed")
         rgb = np.ascontiguousarray(np.asarray(frame, dtype=np.uint8)[..., :3])
-        im = self._image.fromarray(rgb).quantize(colors=256)
-        if self.frames == 0:
+        if rgb.ndim != 3 or rgb.shape[0] < 1 or rgb.shape[1] < 1:
+            raise ValueError(f"a video frame must be an (H, W, 3 or 4) array, got shape {np.shape(frame)}")
+        prev = self._previous
+        if prev is not None and prev.shape != rgb.shape:
+            raise ValueError(f"all frames of a video must have one size: {prev.shape} then {rgb.shape}")
+        if prev is None:
+            y0, y1, x0, x1 = 0, rgb.shape[0], 0, rgb.shape[1]
+        else:  # only the rectangle that changed, drawn over the previous frame (disposal 1: keep it)
+            rows = np.flatnonzero(np.any(prev != rgb, axis=(1, 2)))
+            cols = np.flatnonzero(np.any(prev != rgb, axis=(0, 2)))
+            if rows.size == 0:
+                y0, y1, x0, x1 = 0, 1, 0, 1  # nothing changed: one unchanged pixel carries the frame's duration
+            else:
+                y0, y1, x0, x1 = int(rows[0]), int(rows[-1]) + 1, int(cols[0]), int(cols[-1]) + 1
+        im = self._image.fromarray(rgb[y0:y1, x0:x1]).quantize(colors=256)
+        if prev is None:
             header, _ = self._gif.getheader(im, info={"loop": 0, "duration": self._duration_ms})
             for chunk in header:
                 self._fh.write(chunk)
         # every frame carries its own palette (frames quantised one by one have different ones)
-        for chunk in self._gif.getdata(im, duration=self._duration_ms, include_color_table=True):
+        for chunk in self._gif.getdata(im, offset=(x0, y0), duration=self._duration_ms, disposal=1,
+                                       include_color_table=True):
             self._fh.write(chunk)
+        self._previous = rgb
         self.frames += 1
 
     def close(self) -> None:
