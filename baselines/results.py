@@ -13,7 +13,8 @@ File format (``swarm-relay-results``, version 1)::
   the same without the controller options: the report compares controllers that share it.
 * Only the sweep's parent process writes. Each record is appended as one ``write`` of one line on a file opened
   with ``O_APPEND``, then flushed and ``fsync``-ed, so a killed sweep leaves at most a truncated last line. That
-  line is reported (a :class:`ResultsWarning`) and dropped, and the run it belonged to is redone on resume.
+  line is reported (a :class:`ResultsWarning`) and dropped, and the run it belonged to is redone on resume. A
+  complete last line without its newline (a hand edit) is kept and gets its newline before the next append.
 * A sweep holds an exclusive advisory lock (``flock``) on the file while it appends, so two sweeps cannot
   interleave into one file.
 * Anything else that does not parse (a foreign file, a damaged line in the middle, a newer format version) raises
@@ -24,6 +25,7 @@ from __future__ import annotations
 
 import dataclasses
 import datetime as _dt
+import errno
 import hashlib
 import json
 import os
@@ -169,7 +171,7 @@ def _check_header(path: Path, line: bytes) -> None:
     )
     try:
         head = json.loads(line)
-    except (json.JSONDecodeError, UnicodeDecodeError):
+    except (json.JSONDecodeError, UnicodeDecodeError, RecursionError):
         raise foreign from None
     if not isinstance(head, dict) or head.get("format") != FORMAT_NAME:
         raise foreign
@@ -231,6 +233,8 @@ def read_results(path: str | os.PathLike[str]) -> LoadedResults:
             continue
         try:
             rec = json.loads(line)
+        except RecursionError:
+            raise ResultsFileError(f"{p}: line {lineno} is nested too deeply to be a record") from None
         except (json.JSONDecodeError, UnicodeDecodeError) as exc:
             if not complete:
                 out.truncated_line = lineno
@@ -264,7 +268,7 @@ class ResultsStore:
         self.loaded = LoadedResults(path=self.path)
         self._keys: set[RunKey] = set()
 
-    def __enter__(self) -> ResultsStore:
+    def __enter__(self) -> ResultsStore:  # noqa: PYI034 - typing.Self needs Python 3.11
         self.open()
         return self
 
@@ -284,10 +288,15 @@ class ResultsStore:
                 self.loaded = LoadedResults(path=p)
             else:
                 self.loaded = read_results(p)
+                data = p.read_bytes()
                 if self.loaded.truncated_line is not None:
-                    # cut the partial line so that the next record starts on a line of its own
-                    data = p.read_bytes()
+                    # cut the partial line (read_results warned) so that the next record starts on a line of its own
                     os.ftruncate(fd, data.rfind(b"\n") + 1)
+                    os.fsync(fd)
+                elif not data.endswith(b"\n"):
+                    # a complete last line (header or record) without its newline, e.g. after a hand edit: end it,
+                    # else the next record would be appended onto it
+                    os.write(fd, b"\n")
                     os.fsync(fd)
         except BaseException:
             os.close(fd)
@@ -311,8 +320,8 @@ class ResultsStore:
     def _write(fd: int, obj: Mapping[str, Any]) -> None:
         line = (json.dumps(obj, sort_keys=True, separators=(",", ":"), allow_nan=False) + "\n").encode()
         n = os.write(fd, line)  # one write on an O_APPEND file: the record lands whole or (if killed) truncated
-        if n != len(line):  # pragma: no cover - only on a full disk
-            raise OSError(f"short write to results file ({n} of {len(line)} bytes)")
+        if n != len(line):  # only on a full disk: the partial line is cut when the file is next opened
+            raise OSError(errno.ENOSPC, f"short write ({n} of {len(line)} bytes; is the disk full?)")
         os.fsync(fd)
 
     def close(self) -> None:
@@ -335,7 +344,11 @@ class ResultsStore:
         key = RunKey.of(rec)
         if key in self._keys:
             return False
-        self._write(self._fd, rec)
+        try:
+            self._write(self._fd, rec)
+        except OSError as exc:  # ENOSPC, EIO: say which file; the records before this one are safe
+            raise OSError(exc.errno, f"cannot append to the results file ({exc.strerror or exc})",
+                          str(self.path)) from exc
         self._keys.add(key)
         self.loaded.records.append(rec)
         return True
