@@ -35,6 +35,8 @@ import numba as nb
 import numpy as np
 from numpy.typing import NDArray
 
+from ._grid import build_cells, cache_depends_on_grid
+
 __all__ = [
     "HOME",
     "SINK",
@@ -54,25 +56,68 @@ ROUTING_CODES = {"propagate": 0, "sequential": 1, "exact": 2}
 
 @nb.njit(cache=True)
 def _adjacency(pos, station, comm_range, adj, dist, in_station):  # pragma: no cover
+    """The radio graph: CSR neighbour lists ``(ptr, nbr, nd)`` (robot i's neighbours ``nbr[ptr[i]:ptr[i+1]]`` in
+    increasing id order, ``nd`` their distances), also written into the dense ``adj``/``dist`` (distances of
+    neighbours; every other entry False / 0), and the station range flags.
+
+    Pairs are found through a uniform grid of cells of side ``comm_range`` (``_grid.build_cells``), so the cost
+    is O(N + E) at constant density. Only the entries this buffer held (its old ``adj``) are cleared first:
+    reading a bool matrix is much cheaper than the O(N^2) distance tests it replaces. A distance is computed as
+    ``sqrt(dx^2 + dy^2)`` with ``dx = x_i - x_j`` for either order of the pair, so ``dist`` is symmetric bit for
+    bit, as when each pair was visited once.
+    """
     n = pos.shape[0]
     r2 = comm_range * comm_range
     for i in range(n):
-        dist[i, i] = 0.0
-        adj[i, i] = False
-        for j in range(i + 1, n):
-            dx = pos[i, 0] - pos[j, 0]
-            dy = pos[i, 1] - pos[j, 1]
-            d2 = dx * dx + dy * dy
-            d = np.sqrt(d2)
-            dist[i, j] = d
-            dist[j, i] = d
-            a = d2 <= r2
-            adj[i, j] = a
-            adj[j, i] = a
+        for j in range(n):
+            if adj[i, j]:
+                adj[i, j] = False
+                dist[i, j] = 0.0
         for s in range(2):
             dx = pos[i, 0] - station[s, 0]
             dy = pos[i, 1] - station[s, 1]
             in_station[s, i] = dx * dx + dy * dy <= r2
+    _, _, _, ncx, ncy, start, items, cx, cy = build_cells(pos, comm_range, 2 * n + 16)
+    cap = 0  # candidate pairs: an upper bound on the directed links
+    for j in range(n):
+        for b in range(max(cy[j] - 1, 0), min(cy[j] + 2, ncy)):
+            cap += start[b * ncx + min(cx[j] + 2, ncx)] - start[b * ncx + max(cx[j] - 1, 0)]
+    pi = np.empty(cap, dtype=np.int64)
+    pj = np.empty(cap, dtype=np.int64)
+    pd = np.empty(cap, dtype=np.float64)
+    ptr = np.zeros(n + 1, dtype=np.int64)
+    m = 0
+    for j in range(n):  # j in increasing order: each robot's list receives its neighbours sorted by id
+        xj = pos[j, 0]
+        yj = pos[j, 1]
+        for b in range(max(cy[j] - 1, 0), min(cy[j] + 2, ncy)):
+            for q in range(start[b * ncx + max(cx[j] - 1, 0)], start[b * ncx + min(cx[j] + 2, ncx)]):
+                i = items[q]
+                if i == j:
+                    continue
+                dx = pos[i, 0] - xj
+                dy = pos[i, 1] - yj
+                d2 = dx * dx + dy * dy
+                if d2 <= r2:
+                    pi[m] = i
+                    pj[m] = j
+                    pd[m] = np.sqrt(d2)
+                    ptr[i + 1] += 1
+                    m += 1
+    for i in range(n):
+        ptr[i + 1] += ptr[i]
+    nbr = np.empty(m, dtype=np.int64)
+    nd = np.empty(m, dtype=np.float64)
+    fill = ptr[:-1].copy()
+    for k in range(m):
+        i = pi[k]
+        q = fill[i]
+        nbr[q] = pj[k]
+        nd[q] = pd[k]
+        fill[i] = q + 1
+        adj[i, pj[k]] = True
+        dist[i, pj[k]] = pd[k]
+    return ptr, nbr, nd
 
 
 @nb.njit(cache=True)
@@ -84,9 +129,11 @@ def _contains(route, length, x):  # pragma: no cover
 
 
 @nb.njit(cache=True)
-def _route_step(adj, in_station, old_route, old_len, new_route, new_len, in_place):  # pragma: no cover
-    """One distance-vector pass. ``in_place``: read routes updated earlier in this pass (reference order)."""
-    n = adj.shape[0]
+def _route_step(ptr, nbr, in_station, old_route, old_len, new_route, new_len, in_place):  # pragma: no cover
+    """One distance-vector pass over the CSR graph (neighbours by increasing id, so a strict ``<`` keeps the
+    lowest id among the fewest hops). ``in_place``: read routes updated earlier in this pass (reference order).
+    Cost O(N + E + total route length)."""
+    n = in_station.shape[0]
     src_route = new_route if in_place else old_route
     src_len = new_len if in_place else old_len
     if in_place:
@@ -100,9 +147,8 @@ def _route_step(adj, in_station, old_route, old_len, new_route, new_len, in_plac
             continue
         best = -1
         best_len = 1 << 30
-        for j in range(n):
-            if not adj[i, j]:
-                continue
+        for q in range(ptr[i], ptr[i + 1]):
+            j = nbr[q]
             lj = src_len[j]
             if lj < 0 or lj >= n - 1 or lj >= best_len:
                 continue
@@ -120,8 +166,8 @@ def _route_step(adj, in_station, old_route, old_len, new_route, new_len, in_plac
 
 
 @nb.njit(cache=True)
-def _route_bfs(adj, in_station, new_route, new_len):  # pragma: no cover
-    n = adj.shape[0]
+def _route_bfs(ptr, nbr, in_station, new_route, new_len):  # pragma: no cover
+    n = in_station.shape[0]
     hop = np.full(n, -1, dtype=np.int64)
     order = np.empty(n, dtype=np.int64)
     head = 0
@@ -134,8 +180,9 @@ def _route_bfs(adj, in_station, new_route, new_len):  # pragma: no cover
     while head < tail:
         u = order[head]
         head += 1
-        for v in range(n):
-            if adj[u, v] and hop[v] < 0:
+        for q in range(ptr[u], ptr[u + 1]):  # by increasing id
+            v = nbr[q]
+            if hop[v] < 0:
                 hop[v] = hop[u] + 1
                 order[tail] = v
                 tail += 1
@@ -148,9 +195,9 @@ def _route_bfs(adj, in_station, new_route, new_len):  # pragma: no cover
             new_len[i] = 0
             continue
         parent = -1
-        for j in range(n):  # lowest id among neighbours one hop closer
-            if adj[i, j] and hop[j] == hop[i] - 1:
-                parent = j
+        for p in range(ptr[i], ptr[i + 1]):  # lowest id among neighbours one hop closer
+            if hop[nbr[p]] == hop[i] - 1:
+                parent = nbr[p]
                 break
         lp = new_len[parent]
         for k in range(lp):
@@ -178,21 +225,21 @@ def _longest(route, length, on_longest):  # pragma: no cover
 
 
 @nb.njit(cache=True)
-def _optimal(adj, dist, on_longest, opt_range, out):  # pragma: no cover
-    n = adj.shape[0]
+def _optimal(ptr, nbr, nd, on_longest, opt_range, out):  # pragma: no cover
+    n = on_longest.shape[0]
     for i in range(n):
         ok = True
-        for j in range(n):
-            if adj[i, j] and on_longest[j] and dist[i, j] <= opt_range:
+        for q in range(ptr[i], ptr[i + 1]):
+            if on_longest[nbr[q]] and nd[q] <= opt_range:
                 ok = False
                 break
         out[i] = ok
 
 
 @nb.njit(cache=True)
-def _component(adj, in_station, reach):  # pragma: no cover
+def _component(ptr, nbr, in_station, reach):  # pragma: no cover
     """Robots connected (through the graph) to the station whose range flags are ``in_station``."""
-    n = adj.shape[0]
+    n = in_station.shape[0]
     stack = np.empty(n, dtype=np.int64)
     top = 0
     for i in range(n):
@@ -203,8 +250,9 @@ def _component(adj, in_station, reach):  # pragma: no cover
     while top > 0:
         top -= 1
         u = stack[top]
-        for v in range(n):
-            if adj[u, v] and not reach[v]:
+        for q in range(ptr[u], ptr[u + 1]):
+            v = nbr[q]
+            if not reach[v]:
                 reach[v] = True
                 stack[top] = v
                 top += 1
@@ -213,15 +261,15 @@ def _component(adj, in_station, reach):  # pragma: no cover
 @nb.njit(cache=True)
 def _network_kernel(pos, station, comm_range, opt_range, mode, route, length, new_route, new_len,
                     adj, dist, in_station, on_longest, in_optimal, reach):  # pragma: no cover
-    _adjacency(pos, station, comm_range, adj, dist, in_station)
+    ptr, nbr, nd = _adjacency(pos, station, comm_range, adj, dist, in_station)
     for s in range(2):
         if mode == 2:
-            _route_bfs(adj, in_station[s], new_route[s], new_len[s])
+            _route_bfs(ptr, nbr, in_station[s], new_route[s], new_len[s])
         else:
-            _route_step(adj, in_station[s], route[s], length[s], new_route[s], new_len[s], mode == 1)
+            _route_step(ptr, nbr, in_station[s], route[s], length[s], new_route[s], new_len[s], mode == 1)
         _longest(new_route[s], new_len[s], on_longest[s])
-    _optimal(adj, dist, on_longest[0], opt_range, in_optimal)
-    _component(adj, in_station[0], reach)
+    _optimal(ptr, nbr, nd, on_longest[0], opt_range, in_optimal)
+    _component(ptr, nbr, in_station[0], reach)
     connected = False
     for i in range(pos.shape[0]):
         if reach[i] and in_station[1, i]:
@@ -251,8 +299,8 @@ class NetworkState:
     ``route``/``length`` have a leading axis of 2: index 0 = home routes, 1 = sink routes.
     """
 
-    adj: NDArray[np.bool_]
-    dist: NDArray[np.float64]
+    adj: NDArray[np.bool_]  # (N, N)
+    dist: NDArray[np.float64]  # (N, N): distance between neighbours (where ``adj``), 0 elsewhere
     in_range: NDArray[np.bool_]  # (2, N): in range of Home, of Sink
     route: NDArray[np.int64]  # (2, N, N)
     length: NDArray[np.int64]  # (2, N); -1 = no route
@@ -354,3 +402,6 @@ def neighbour_lists(adj, dist):  # pragma: no cover
     d = np.empty(cnt, dtype=np.float64)
     fill_neighbours(adj, dist, idx, d)
     return ptr, idx, d
+
+
+cache_depends_on_grid((_adjacency, _network_kernel))

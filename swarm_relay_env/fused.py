@@ -17,7 +17,7 @@ from pathlib import Path
 
 import numba as nb
 
-from . import _table
+from . import _grid, _table
 from . import comms as _comms
 from . import observations as _observations
 from . import physics as _physics
@@ -224,5 +224,5 @@ def _cache_also_depends_on(dispatchers, modules) -> None:
 
 _cache_also_depends_on(
     (sense_route_observe, _sense_from_table, kinematic_step_table, step_table),
-    (_comms, _observations, _physics, _sensors, _table),
+    (_comms, _grid, _observations, _physics, _sensors, _table),
 )

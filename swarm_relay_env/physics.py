@@ -31,6 +31,7 @@ from numba.core import types as nbt
 from numba.extending import intrinsic
 from numpy.typing import NDArray
 
+from ._grid import build_cells, cache_depends_on_grid
 from .config import RelayConfig
 
 __all__ = ["ArenaPhysics", "KinematicPhysics", "contact_flags", "make_physics", "resolve_overlaps"]
@@ -168,7 +169,10 @@ _SET_POS = pb.BodyFields.POSITION | pb.BodyFields.ANGLE | pb.BodyFields.VELOCITY
 
 @nb.njit(cache=True)
 def contact_flags(pos, radius, half_w, half_h, tol, wall_out, robot_out):  # pragma: no cover
-    """OR into ``wall_out``/``robot_out`` whether each robot touches a wall / another robot (within ``tol``)."""
+    """OR into ``wall_out``/``robot_out`` whether each robot touches a wall / another robot (within ``tol``).
+
+    Robot pairs are found through cell lists (``_grid.build_cells``): O(N) at constant density.
+    """
     n = pos.shape[0]
     lim_x = half_w - radius - tol
     lim_y = half_h - radius - tol
@@ -178,13 +182,20 @@ def contact_flags(pos, radius, half_w, half_h, tol, wall_out, robot_out):  # pra
         y = pos[i, 1]
         if x <= -lim_x or x >= lim_x or y <= -lim_y or y >= lim_y:
             wall_out[i] = True
-        for j in range(i + 1, n):
-            dx = x - pos[j, 0]
-            dy = y - pos[j, 1]
-            if dx * dx + dy * dy <= d2min:
-                robot_out[i] = True
-                robot_out[j] = True
-
+    _, _, _, ncx, ncy, start, items, cx, cy = build_cells(pos, 2.0 * radius + tol, 2 * n + 16)
+    for i in range(n):
+        x = pos[i, 0]
+        y = pos[i, 1]
+        for b in range(max(cy[i] - 1, 0), min(cy[i] + 2, ncy)):
+            for q in range(start[b * ncx + max(cx[i] - 1, 0)], start[b * ncx + min(cx[i] + 2, ncx)]):
+                j = items[q]
+                if j <= i:
+                    continue
+                dx = x - pos[j, 0]
+                dy = y - pos[j, 1]
+                if dx * dx + dy * dy <= d2min:
+                    robot_out[i] = True
+                    robot_out[j] = True
 
 @nb.njit(cache=True)
 def _motor_kernel(rec, fparams, iparams, wheels, out):  # pragma: no cover
@@ -336,10 +347,43 @@ def _step_kernel(wheels, addr, n_set, h, substeps, rec, fparams, iparams, set_re
 
 
 @nb.njit(cache=True)
+def _later_candidates(ncx, ncy, start, items, cx, cy, i, after, cand):  # pragma: no cover
+    """Write the robots with id > ``after`` in the 3 x 3 cells around robot i's cell into ``cand``, in
+    increasing id order; return how many."""
+    m = 0
+    for b in range(max(cy[i] - 1, 0), min(cy[i] + 2, ncy)):
+        for q in range(start[b * ncx + max(cx[i] - 1, 0)], start[b * ncx + min(cx[i] + 2, ncx)]):
+            j = items[q]
+            if j > after:
+                cand[m] = j
+                m += 1
+    if m > 32:
+        cand[:m].sort()
+    else:  # insertion sort: the lists are short
+        for k in range(1, m):
+            v = cand[k]
+            q = k - 1
+            while q >= 0 and cand[q] > v:
+                cand[q + 1] = cand[q]
+                q -= 1
+            cand[q + 1] = v
+    return m
+
+
+@nb.njit(cache=True)
 def resolve_overlaps(pos, radius, half_w, half_h, max_iter=1000):  # pragma: no cover
     """Push overlapping discs apart (half the overlap each, in id order) and clamp them into the arena.
 
-    Deterministic; used for the initial placement. Returns the number of passes used.
+    Deterministic; used for the initial placement and by both physics. Returns the number of passes used.
+
+    A pass visits every pair (i, j), i < j, in lexicographic order and pushes it apart if it overlaps at that
+    moment, so a push changes what later pairs see. Only pairs within ``reach = 2r (1 + 1e-6)^(1/2)`` can
+    overlap, and those are found through cell lists of side ``reach + slack`` built on anchor positions: while
+    no robot has drifted more than ``slack / 2`` from its anchor, two robots within ``reach`` of each other have
+    anchors within ``reach + slack``, so in adjacent cells. Robot i's partners are its cells' robots of higher
+    id, in increasing id order, and the cells are rebuilt (and i's remaining partners listed again) as soon as a
+    push moves a robot past ``slack / 2``. The pairs skipped are exactly those the all-pairs loop skips (apart,
+    no effect), so the result is bit-identical to it, in O(N) per pass at constant density.
     """
     n = pos.shape[0]
     lo_x = -half_w + radius
@@ -347,10 +391,23 @@ def resolve_overlaps(pos, radius, half_w, half_h, max_iter=1000):  # pragma: no 
     # pairs clearly apart (squared distance above (2r)^2 by a relative margin far above rounding) are skipped
     # without the square root; every other pair is tested exactly as written below
     far2 = 4.0 * radius * radius * (1.0 + 1e-6)
+    slack = math.sqrt(far2)
+    cell = 2.0 * slack
+    drift2 = 0.25 * slack * slack
+    anchor = np.empty((n, 2), dtype=np.float64)
+    cand = np.empty(n, dtype=np.int64)
     for it in range(max_iter):
         moved = False
         for i in range(n):
-            for j in range(i + 1, n):
+            anchor[i, 0] = pos[i, 0]
+            anchor[i, 1] = pos[i, 1]
+        _, _, _, ncx, ncy, start, items, cx, cy = build_cells(pos, cell, 2 * n + 16)
+        for i in range(n):
+            m = _later_candidates(ncx, ncy, start, items, cx, cy, i, i, cand)
+            k = 0
+            while k < m:
+                j = cand[k]
+                k += 1
                 dx = pos[j, 0] - pos[i, 0]
                 dy = pos[j, 1] - pos[i, 1]
                 d2 = dx * dx + dy * dy
@@ -369,6 +426,17 @@ def resolve_overlaps(pos, radius, half_w, half_h, max_iter=1000):  # pragma: no 
                     pos[j, 0] += ux * push
                     pos[j, 1] += uy * push
                     moved = True
+                    ex = pos[i, 0] - anchor[i, 0]
+                    ey = pos[i, 1] - anchor[i, 1]
+                    fx = pos[j, 0] - anchor[j, 0]
+                    fy = pos[j, 1] - anchor[j, 1]
+                    if ex * ex + ey * ey > drift2 or fx * fx + fy * fy > drift2:
+                        for q in range(n):
+                            anchor[q, 0] = pos[q, 0]
+                            anchor[q, 1] = pos[q, 1]
+                        _, _, _, ncx, ncy, start, items, cx, cy = build_cells(pos, cell, 2 * n + 16)
+                        m = _later_candidates(ncx, ncy, start, items, cx, cy, i, j, cand)
+                        k = 0
         for i in range(n):
             pos[i, 0] = min(max(pos[i, 0], lo_x), -lo_x)
             pos[i, 1] = min(max(pos[i, 1], lo_y), -lo_y)
@@ -630,6 +698,10 @@ class KinematicPhysics(_ArenaState):
         """Advance one control step with wheel speeds (N, 2) in m/s (left, right), already limited."""
         wheels = np.ascontiguousarray(wheel_mps, dtype=np.float64)
         self.finish_step(*_kinematic_kernel(wheels, *self.kernel_args))
+
+
+cache_depends_on_grid((contact_flags, _later_candidates, resolve_overlaps, _post_step, _step_kernel,
+                       _kinematic_kernel))
 
 
 def make_physics(cfg: RelayConfig, poses: NDArray[np.float64]) -> ArenaPhysics | KinematicPhysics:

@@ -1,0 +1,146 @@
+"""Cost per robot-step as the swarm grows at constant density, both physics, and where the time goes.
+
+Usage: python benchmarks/bench_scale.py [--robots 20 100 300 1000] [--steps-budget 20000] [--repeats 3]
+
+Density is the paper's 4 x 4 m arena with 20 robots (0.8 m^2 per robot): N robots get a square arena of side
+4 sqrt(N / 20) m (28.3 m for 1,000). The paper's initial placement (a 0.6364 m square near Home) holds about 15
+discs of radius 0.08 m, so for this benchmark the robots start on a jittered square lattice filling the arena
+(``reset(options={'poses': ...})``, seeded; lattice pitch = side / ceil(sqrt(N)), jitter +-0.15 pitch, headings
+uniform), which keeps the density uniform from the first step. Actions: uniform in [-1, 1], a new draw every 100
+steps (a random walk), ``terminate_on_connection=False``, default config otherwise (routing 'propagate', IR sees
+walls only).
+
+Per N and physics: ``step_arrays`` steps/s and us per robot-step (best of ``--repeats`` runs of
+``steps-budget / N`` steps, at least 200, after 50 warm-up steps; the two physics alternate so both see the same
+machine load), and the ratio of the per-robot-step cost to N = 20 in the same run. Then the stages alone on the
+final state (best of 5 batches): ``physics`` (the physics' ``step``; for pymunk also ``space`` = pymunk's own
+``Space.step`` x substeps, its broadphase and solver), ``ir`` (``ir_readings``), ``comms``
+(``compute_network``) and ``obs`` (``fill_comm_features``). Numbers vary with machine load: compare ratios
+within one run.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import time
+
+import numpy as np
+
+from swarm_relay_env import swarm_relay_v0
+from swarm_relay_env.comms import NetworkState, compute_network
+from swarm_relay_env.observations import fill_comm_features
+from swarm_relay_env.sensors import ir_readings
+
+#: m^2 per robot: the paper's 4 x 4 m arena with 20 robots
+AREA_PER_ROBOT = 16.0 / 20.0
+
+
+def arena_side(n: int) -> float:
+    """Side [m] of the square arena that holds ``n`` robots at the paper's density."""
+    return math.sqrt(AREA_PER_ROBOT * n)
+
+
+def lattice_poses(n: int, side: float, radius: float, seed: int = 0) -> np.ndarray:
+    """``n`` poses on a jittered square lattice filling a ``side`` x ``side`` arena (no overlaps, inside)."""
+    rng = np.random.default_rng(seed)
+    k = math.ceil(math.sqrt(n))
+    pitch = side / k
+    ij = np.array([(i, j) for j in range(k) for i in range(k)][:n], dtype=np.float64)
+    jitter = rng.uniform(-0.15, 0.15, (n, 2)) * pitch
+    xy = -side / 2 + (ij + 0.5) * pitch + jitter
+    lim = side / 2 - radius - 1e-6
+    xy = np.clip(xy, -lim, lim)
+    heading = rng.uniform(-math.pi, math.pi, n)
+    return np.column_stack([xy, heading])
+
+
+def make_env(n: int, physics: str, steps: int):
+    side = arena_side(n)
+    env = swarm_relay_v0.parallel_env(n_robots=n, arena_width_m=side, arena_height_m=side, physics=physics,
+                                      terminate_on_connection=False, max_cycles=steps + 10_000)
+    poses = lattice_poses(n, side, env.config.robot_radius_m)
+    return env, poses
+
+
+def _run(env, poses, pool, steps: int) -> float:
+    env.reset_arrays(seed=0, options={"poses": poses})
+    for k in range(50):
+        env.step_arrays(pool[k % len(pool)])
+    t = time.perf_counter()
+    for k in range(steps):
+        env.step_arrays(pool[(k // 100) % len(pool)])
+    return (time.perf_counter() - t) / steps * 1e6
+
+
+def _best(fn, reps: int) -> float:
+    best = float("inf")
+    for _ in range(5):
+        t0 = time.perf_counter()
+        for _ in range(reps):
+            fn()
+        best = min(best, (time.perf_counter() - t0) / reps * 1e6)
+    return best
+
+
+def stages(env, reps: int) -> dict[str, float]:
+    """Each stage alone (us per call) on the env's current state, into scratch buffers where it writes."""
+    phys, cfg = env._physics, env.config
+    n = cfg.n_robots
+    out: dict[str, float] = {}
+    wheels = np.zeros((n, 2))
+    out["physics"] = _best(lambda: phys.step(wheels), reps)
+    if cfg.physics == "pymunk":
+        space, h, sub = phys.space, phys.h, phys._substeps
+
+        def space_steps():
+            for _ in range(sub):
+                space.step(h)
+
+        out["space"] = _best(space_steps, reps)
+    ir, rays = np.empty_like(env._ir), np.empty_like(env._rays)
+    out["ir"] = _best(lambda: ir_readings(phys.poses, env._geom, out=ir, rays_out=rays), reps)
+    prev, res = NetworkState.empty(n), NetworkState.empty(n)
+    prev.route[:], prev.length[:] = env._net_prev.route, env._net_prev.length
+    out["comms"] = _best(lambda: compute_network(phys.poses, cfg.home_xy, cfg.sink_xy, cfg.comm_range_m,
+                                                 cfg.optimal_range_m, cfg.routing, previous=prev, out=res), reps)
+    obs = np.empty(env._obs.shape, dtype=np.float32)
+    out["obs"] = _best(lambda: fill_comm_features(obs, 7, res.in_range, res.length, res.adj, res.on_longest,
+                                                  res.in_optimal_range), reps)
+    return out
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--robots", type=int, nargs="+", default=[20, 100, 300, 1000])
+    ap.add_argument("--steps-budget", type=int, default=20_000, help="robot-steps per timed run (N x steps)")
+    ap.add_argument("--repeats", type=int, default=3)
+    args = ap.parse_args()
+    rng = np.random.default_rng(0)
+    rows = []
+    for n in args.robots:
+        steps = max(200, args.steps_budget // n)
+        pool = [rng.uniform(-1, 1, (n, 2)) for _ in range(16)]
+        envs = {p: make_env(n, p, steps) for p in ("kinematic", "pymunk")}
+        best = dict.fromkeys(envs, float("inf"))
+        for _ in range(args.repeats):
+            for p, (env, poses) in envs.items():
+                best[p] = min(best[p], _run(env, poses, pool, steps))
+        st = {p: stages(env, max(20, steps // 10)) for p, (env, _) in envs.items()}
+        rows.append((n, best, st))
+    base = {p: rows[0][1][p] / rows[0][0] for p in ("kinematic", "pymunk")}
+    print(f"reference for the ratio: N = {rows[0][0]}")
+    print("| robots | arena [m] | physics | steps/s | us/step | us/robot-step | x N0 | stages us: physics (pymunk "
+          "space) | ir | comms | obs |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|")
+    for n, best, st in rows:
+        for p in ("kinematic", "pymunk"):
+            s = st[p]
+            phys = f"{s['physics']:.0f}" + (f" ({s['space']:.0f})" if "space" in s else "")
+            print(f"| {n} | {arena_side(n):.1f} | {p} | {1e6 / best[p]:,.0f} | {best[p]:.0f} | "
+                  f"{best[p] / n:.2f} | {best[p] / n / base[p]:.2f} | {phys} | {s['ir']:.0f} | {s['comms']:.0f} | "
+                  f"{s['obs']:.0f} |")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,378 @@
+"""The grid (cell-list) kernels against the O(N^2) kernels they replaced, kept here as test oracles.
+
+The network, contact and push-apart kernels find neighbours through ``swarm_relay_env._grid``; the dense
+versions below are the code they replaced, verbatim but for their names. Every output must agree bit for bit on
+random layouts of up to a few hundred robots (clusters, coincident centres, far outliers, non-finite centres).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba as nb
+import numpy as np
+import pytest
+
+from swarm_relay_env.comms import ROUTING_CODES, NetworkState, compute_network
+from swarm_relay_env.physics import contact_flags, resolve_overlaps
+
+# ---------------------------------------------------------------- oracles: the dense kernels, as they were
+
+@nb.njit
+def dense_adjacency(pos, station, comm_range, adj, dist, in_station):
+    n = pos.shape[0]
+    r2 = comm_range * comm_range
+    for i in range(n):
+        dist[i, i] = 0.0
+        adj[i, i] = False
+        for j in range(i + 1, n):
+            dx = pos[i, 0] - pos[j, 0]
+            dy = pos[i, 1] - pos[j, 1]
+            d2 = dx * dx + dy * dy
+            d = np.sqrt(d2)
+            dist[i, j] = d
+            dist[j, i] = d
+            a = d2 <= r2
+            adj[i, j] = a
+            adj[j, i] = a
+        for s in range(2):
+            dx = pos[i, 0] - station[s, 0]
+            dy = pos[i, 1] - station[s, 1]
+            in_station[s, i] = dx * dx + dy * dy <= r2
+
+
+@nb.njit
+def dense_contains(route, length, x):
+    for k in range(length):
+        if route[k] == x:
+            return True
+    return False
+
+
+@nb.njit
+def dense_route_step(adj, in_station, old_route, old_len, new_route, new_len, in_place):
+    """One distance-vector pass. ``in_place``: read routes updated earlier in this pass (reference order)."""
+    n = adj.shape[0]
+    src_route = new_route if in_place else old_route
+    src_len = new_len if in_place else old_len
+    if in_place:
+        for i in range(n):
+            new_len[i] = old_len[i]
+            for k in range(old_len[i]):
+                new_route[i, k] = old_route[i, k]
+    for i in range(n):
+        if in_station[i]:
+            new_len[i] = 0
+            continue
+        best = -1
+        best_len = 1 << 30
+        for j in range(n):
+            if not adj[i, j]:
+                continue
+            lj = src_len[j]
+            if lj < 0 or lj >= n - 1 or lj >= best_len:
+                continue
+            if dense_contains(src_route[j], lj, i):
+                continue
+            best = j
+            best_len = lj
+        if best < 0:
+            new_len[i] = -1
+        else:
+            for k in range(best_len):
+                new_route[i, k] = src_route[best, k]
+            new_route[i, best_len] = best
+            new_len[i] = best_len + 1
+
+
+@nb.njit
+def dense_route_bfs(adj, in_station, new_route, new_len):
+    n = adj.shape[0]
+    hop = np.full(n, -1, dtype=np.int64)
+    order = np.empty(n, dtype=np.int64)
+    head = 0
+    tail = 0
+    for i in range(n):
+        if in_station[i]:
+            hop[i] = 0
+            order[tail] = i
+            tail += 1
+    while head < tail:
+        u = order[head]
+        head += 1
+        for v in range(n):
+            if adj[u, v] and hop[v] < 0:
+                hop[v] = hop[u] + 1
+                order[tail] = v
+                tail += 1
+    for i in range(n):
+        new_len[i] = -1
+    # Process in BFS order, so a parent's route is final before its children read it.
+    for q in range(tail):
+        i = order[q]
+        if hop[i] == 0:
+            new_len[i] = 0
+            continue
+        parent = -1
+        for j in range(n):  # lowest id among neighbours one hop closer
+            if adj[i, j] and hop[j] == hop[i] - 1:
+                parent = j
+                break
+        lp = new_len[parent]
+        for k in range(lp):
+            new_route[i, k] = new_route[parent, k]
+        new_route[i, lp] = parent
+        new_len[i] = lp + 1
+
+
+@nb.njit
+def dense_longest(route, length, on_longest):
+    n = length.shape[0]
+    best = -1
+    best_len = -1
+    for i in range(n):
+        if length[i] >= 0 and length[i] > best_len:
+            best = i
+            best_len = length[i]
+    for i in range(n):
+        on_longest[i] = False
+    if best >= 0:
+        on_longest[best] = True
+        for k in range(best_len):
+            on_longest[route[best, k]] = True
+    return best
+
+
+@nb.njit
+def dense_optimal(adj, dist, on_longest, opt_range, out):
+    n = adj.shape[0]
+    for i in range(n):
+        ok = True
+        for j in range(n):
+            if adj[i, j] and on_longest[j] and dist[i, j] <= opt_range:
+                ok = False
+                break
+        out[i] = ok
+
+
+@nb.njit
+def dense_component(adj, in_station, reach):
+    """Robots connected (through the graph) to the station whose range flags are ``in_station``."""
+    n = adj.shape[0]
+    stack = np.empty(n, dtype=np.int64)
+    top = 0
+    for i in range(n):
+        reach[i] = in_station[i]
+        if reach[i]:
+            stack[top] = i
+            top += 1
+    while top > 0:
+        top -= 1
+        u = stack[top]
+        for v in range(n):
+            if adj[u, v] and not reach[v]:
+                reach[v] = True
+                stack[top] = v
+                top += 1
+
+
+@nb.njit
+def dense_network_kernel(pos, station, comm_range, opt_range, mode, route, length, new_route, new_len,
+                    adj, dist, in_station, on_longest, in_optimal, reach):
+    dense_adjacency(pos, station, comm_range, adj, dist, in_station)
+    for s in range(2):
+        if mode == 2:
+            dense_route_bfs(adj, in_station[s], new_route[s], new_len[s])
+        else:
+            dense_route_step(adj, in_station[s], route[s], length[s], new_route[s], new_len[s], mode == 1)
+        dense_longest(new_route[s], new_len[s], on_longest[s])
+    dense_optimal(adj, dist, on_longest[0], opt_range, in_optimal)
+    dense_component(adj, in_station[0], reach)
+    connected = False
+    for i in range(pos.shape[0]):
+        if reach[i] and in_station[1, i]:
+            connected = True
+            break
+    # Progress of Home's component toward Sink: smallest distance to Sink among Home and robots reachable from it.
+    dx = station[0, 0] - station[1, 0]
+    dy = station[0, 1] - station[1, 1]
+    d_hs = np.sqrt(dx * dx + dy * dy)
+    best = d_hs
+    for i in range(pos.shape[0]):
+        if reach[i]:
+            ex = pos[i, 0] - station[1, 0]
+            ey = pos[i, 1] - station[1, 1]
+            d = np.sqrt(ex * ex + ey * ey)
+            if d < best:  # noqa: PLR1730
+                best = d
+    if d_hs <= comm_range:
+        connected = True
+    return connected, best
+
+
+
+
+@nb.njit
+def dense_contact_flags(pos, radius, half_w, half_h, tol, wall_out, robot_out):
+    """OR into ``wall_out``/``robot_out`` whether each robot touches a wall / another robot (within ``tol``)."""
+    n = pos.shape[0]
+    lim_x = half_w - radius - tol
+    lim_y = half_h - radius - tol
+    d2min = (2.0 * radius + tol) ** 2
+    for i in range(n):
+        x = pos[i, 0]
+        y = pos[i, 1]
+        if x <= -lim_x or x >= lim_x or y <= -lim_y or y >= lim_y:
+            wall_out[i] = True
+        for j in range(i + 1, n):
+            dx = x - pos[j, 0]
+            dy = y - pos[j, 1]
+            if dx * dx + dy * dy <= d2min:
+                robot_out[i] = True
+                robot_out[j] = True
+
+
+
+@nb.njit
+def dense_resolve_overlaps(pos, radius, half_w, half_h, max_iter=1000):
+    """Push overlapping discs apart (half the overlap each, in id order) and clamp them into the arena.
+
+    Deterministic; used for the initial placement. Returns the number of passes used.
+    """
+    n = pos.shape[0]
+    lo_x = -half_w + radius
+    lo_y = -half_h + radius
+    # pairs clearly apart (squared distance above (2r)^2 by a relative margin far above rounding) are skipped
+    # without the square root; every other pair is tested exactly as written below
+    far2 = 4.0 * radius * radius * (1.0 + 1e-6)
+    for it in range(max_iter):
+        moved = False
+        for i in range(n):
+            for j in range(i + 1, n):
+                dx = pos[j, 0] - pos[i, 0]
+                dy = pos[j, 1] - pos[i, 1]
+                d2 = dx * dx + dy * dy
+                if d2 > far2:
+                    continue
+                d = math.sqrt(d2)
+                overlap = 2.0 * radius - d
+                if overlap > 1e-9:
+                    if d < 1e-12:  # coincident centres: separate along x (deterministic)
+                        ux, uy = 1.0, 0.0
+                    else:
+                        ux, uy = dx / d, dy / d
+                    push = 0.5 * overlap + 1e-7
+                    pos[i, 0] -= ux * push
+                    pos[i, 1] -= uy * push
+                    pos[j, 0] += ux * push
+                    pos[j, 1] += uy * push
+                    moved = True
+        for i in range(n):
+            pos[i, 0] = min(max(pos[i, 0], lo_x), -lo_x)
+            pos[i, 1] = min(max(pos[i, 1], lo_y), -lo_y)
+        if not moved:
+            return it
+    return max_iter
+
+
+# ---------------------------------------------------------------- layouts
+
+
+def _layouts(rng, n, side):
+    """Uniform, clustered, a chain from Home, and pairs of coincident centres, in a side x side square."""
+    h = side / 2.0
+    uni = rng.uniform(-h, h, (n, 2))
+    centres = rng.uniform(-h, h, (max(n // 25, 1), 2))
+    clu = centres[rng.integers(0, len(centres), n)] + rng.normal(0, 0.15, (n, 2))
+    t = np.linspace(0, 1, n)[:, None]
+    chain = -h + (2 * h) * t + rng.normal(0, 0.05, (n, 2))
+    coinc = uni.copy()
+    coinc[1::7] = coinc[0::7][: len(coinc[1::7])]
+    return [np.clip(p, -h, h) for p in (uni, clu, chain, coinc)]
+
+
+def _poses(xy, rng):
+    return np.column_stack([xy, rng.uniform(-np.pi, np.pi, len(xy))])
+
+
+@pytest.mark.parametrize("routing", list(ROUTING_CODES))
+@pytest.mark.parametrize("n", [1, 2, 7, 60, 250])
+def test_network_equals_dense_kernel(routing, n):
+    rng = np.random.default_rng(n)
+    side = 4.0 * math.sqrt(max(n, 20) / 20.0)
+    home, sink = (-side / 2, -side / 2), (side / 2, side / 2)
+    station = np.array([home, sink])
+    code = ROUTING_CODES[routing]
+    for xy0 in _layouts(rng, n, side):
+        prev_a, prev_b = NetworkState.empty(n), NetworkState.empty(n)
+        out = [NetworkState.empty(n), NetworkState.empty(n)]  # reused alternately, as the env does
+        xy = xy0.copy()
+        for step in range(12):
+            xy = np.clip(xy + rng.normal(0, 0.1, xy.shape), -side / 2, side / 2)
+            pos = np.ascontiguousarray(xy)
+            a = NetworkState.empty(n)
+            ca, ba = dense_network_kernel(pos, station, 1.0, 0.7, code, prev_a.route, prev_a.length, a.route,
+                                          a.length, a.adj, a.dist, a.in_range, a.on_longest, a.in_optimal_range,
+                                          a.home_component)
+            b = compute_network(pos, home, sink, 1.0, 0.7, routing, previous=prev_b, out=out[step % 2])
+            assert (bool(ca), float(ba)) == (b.connected, b.closest_to_sink_m)
+            for f in ("adj", "in_range", "length", "on_longest", "in_optimal_range", "home_component"):
+                assert getattr(b, f).tobytes() == getattr(a, f).tobytes(), f
+            assert b.dist[a.adj].tobytes() == a.dist[a.adj].tobytes()
+            assert not b.dist[~a.adj].any()
+            for s in range(2):
+                for i in range(n):
+                    ln = max(a.length[s, i], 0)
+                    assert b.route[s, i, :ln].tolist() == a.route[s, i, :ln].tolist()
+            prev_a, prev_b = a, b
+
+
+def test_network_non_finite_and_far_centres():
+    rng = np.random.default_rng(3)
+    pos = rng.uniform(-2, 2, (40, 2))
+    pos[3] = (np.nan, 0.0)
+    pos[5] = (np.inf, -np.inf)
+    pos[8] = (1e300, -1e300)
+    pos[9] = (-1e300, 1e300)
+    station = np.array([(-2.0, -2.0), (2.0, 2.0)])
+    a = NetworkState.empty(40)
+    dense_network_kernel(pos, station, 1.0, 0.7, 2, a.route, a.length, a.route, a.length, a.adj, a.dist,
+                         a.in_range, a.on_longest, a.in_optimal_range, a.home_component)
+    b = compute_network(pos, (-2.0, -2.0), (2.0, 2.0), routing="exact")
+    assert b.adj.tobytes() == a.adj.tobytes() and b.length.tobytes() == a.length.tobytes()
+    assert not b.adj[[3, 5, 8, 9]].any()
+
+
+@pytest.mark.parametrize("n", [2, 20, 150, 400])
+def test_contacts_and_push_apart_equal_dense_kernels(n):
+    rng = np.random.default_rng(100 + n)
+    side = 4.0 * math.sqrt(max(n, 20) / 20.0)
+    h = side / 2
+    r = 0.08
+    touched = False
+    for xy in _layouts(rng, n, side) + [rng.uniform(-0.5, 0.5, (n, 2))]:  # the last: a dense crowd
+        pos_a = _poses(np.clip(xy, -h + r, h - r), rng)
+        pos_b = pos_a.copy()
+        ia = dense_resolve_overlaps(pos_a, r, h, h, 50)
+        ib = resolve_overlaps(pos_b, r, h, h, 50)
+        assert ia == ib and pos_a.tobytes() == pos_b.tobytes()
+        for tol in (1e-3, 0.05):
+            wa, ra = np.zeros(n, np.bool_), np.zeros(n, np.bool_)
+            wb, rb = np.zeros(n, np.bool_), np.zeros(n, np.bool_)
+            xy2 = _poses(xy, rng)
+            dense_contact_flags(xy2, r, h, h, tol, wa, ra)
+            contact_flags(xy2, r, h, h, tol, wb, rb)
+            assert np.array_equal(wa, wb) and np.array_equal(ra, rb)
+            touched |= bool(ra.any())
+    assert touched  # the layouts do have robot contacts
+
+
+def test_push_apart_placement_crowd_equals_dense():
+    """The env's initial placement: 20 robots drawn in a 0.6364 m square, pushed apart until none overlaps."""
+    rng = np.random.default_rng(7)
+    for _ in range(5):
+        pos_a = np.column_stack([-2 + 0.6 + rng.random((20, 2)) * 0.6364, rng.uniform(-np.pi, np.pi, 20)])
+        pos_b = pos_a.copy()
+        assert dense_resolve_overlaps(pos_a, 0.08, 2.0, 2.0, 10_000) == resolve_overlaps(pos_b, 0.08, 2.0, 2.0,
+                                                                                          10_000)
+        assert pos_a.tobytes() == pos_b.tobytes()
