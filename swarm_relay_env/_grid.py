@@ -62,16 +62,20 @@ def build_cells(pos, reach, max_cells):  # pragma: no cover
         side = np.inf
         fx = 0.0
         fy = 0.0
-    cap = max(max_cells, 1)
+    cap = max(min(max_cells, n * n // 256 + 1), 1)
     while (np.floor(fx) + 1.0) * (np.floor(fy) + 1.0) > cap:
         side *= 2.0
         fx = (x1 - x0) / side
         fy = (y1 - y0) / side
     ncx = int(np.floor(fx)) + 1
     ncy = int(np.floor(fy)) + 1
-    cx = np.empty(n, dtype=np.int64)
-    cy = np.empty(n, dtype=np.int64)
-    start = np.zeros(ncx * ncy + 1, dtype=np.int64)
+    nc = ncx * ncy
+    block = np.zeros(3 * n + 2 * nc + 1, dtype=np.int64)  # one allocation: cx, cy, items, start, fill
+    cx = block[:n]
+    cy = block[n:2 * n]
+    items = block[2 * n:3 * n]
+    start = block[3 * n:3 * n + nc + 1]
+    fill = block[3 * n + nc + 1:]
     for i in range(n):
         a = (pos[i, 0] - x0) / side if side < np.inf else 0.0
         b = (pos[i, 1] - y0) / side if side < np.inf else 0.0
@@ -84,10 +88,9 @@ def build_cells(pos, reach, max_cells):  # pragma: no cover
         cx[i] = ia
         cy[i] = ib
         start[ib * ncx + ia + 1] += 1
-    for c in range(ncx * ncy):
+    for c in range(nc):
         start[c + 1] += start[c]
-    fill = start[:-1].copy()
-    items = np.empty(n, dtype=np.int64)
+        fill[c] = start[c]
     for i in range(n):  # in id order, so each cell lists its robots by increasing id
         c = cy[i] * ncx + cx[i]
         items[fill[c]] = i

@@ -55,24 +55,44 @@ ROUTING_CODES = {"propagate": 0, "sequential": 1, "exact": 2}
 
 
 @nb.njit(cache=True)
+def _clear_links(adj, dist):  # pragma: no cover
+    """``dist[adj] = 0; adj[:] = False`` for C-contiguous (N, N) arrays: the bool matrix is scanned 64 bytes at a
+    time (eight uint64 words OR-ed), so the scan costs about a memset of ``adj``, not one test per entry."""
+    flat = adj.reshape(-1)
+    df = dist.reshape(-1)
+    m = flat.shape[0]
+    nw = m // 64
+    words = flat[: nw * 64].view(np.uint64)
+    for w in range(nw):
+        b = 8 * w
+        acc = ((words[b] | words[b + 1]) | (words[b + 2] | words[b + 3])) | (
+            (words[b + 4] | words[b + 5]) | (words[b + 6] | words[b + 7]))
+        if acc != 0:
+            for k in range(64 * w, 64 * w + 64):
+                if flat[k]:
+                    df[k] = 0.0
+    for k in range(nw * 64, m):
+        if flat[k]:
+            df[k] = 0.0
+    flat[:] = False
+
+
+@nb.njit(cache=True)
 def _adjacency(pos, station, comm_range, adj, dist, in_station):  # pragma: no cover
     """The radio graph: CSR neighbour lists ``(ptr, nbr, nd)`` (robot i's neighbours ``nbr[ptr[i]:ptr[i+1]]`` in
     increasing id order, ``nd`` their distances), also written into the dense ``adj``/``dist`` (distances of
     neighbours; every other entry False / 0), and the station range flags.
 
     Pairs are found through a uniform grid of cells of side ``comm_range`` (``_grid.build_cells``), so the cost
-    is O(N + E) at constant density. Only the entries this buffer held (its old ``adj``) are cleared first:
-    reading a bool matrix is much cheaper than the O(N^2) distance tests it replaces. A distance is computed as
+    is O(N + E) at constant density, but for clearing what this buffer held (``_clear_links``): a pass over the
+    bool matrix costs about as much as a memset of it, far less than the O(N^2) distance tests it replaces. A distance is computed as
     ``sqrt(dx^2 + dy^2)`` with ``dx = x_i - x_j`` for either order of the pair, so ``dist`` is symmetric bit for
     bit, as when each pair was visited once.
     """
     n = pos.shape[0]
     r2 = comm_range * comm_range
+    _clear_links(adj, dist)
     for i in range(n):
-        for j in range(n):
-            if adj[i, j]:
-                adj[i, j] = False
-                dist[i, j] = 0.0
         for s in range(2):
             dx = pos[i, 0] - station[s, 0]
             dy = pos[i, 1] - station[s, 1]
@@ -82,10 +102,13 @@ def _adjacency(pos, station, comm_range, adj, dist, in_station):  # pragma: no c
     for j in range(n):
         for b in range(max(cy[j] - 1, 0), min(cy[j] + 2, ncy)):
             cap += start[b * ncx + min(cx[j] + 2, ncx)] - start[b * ncx + max(cx[j] - 1, 0)]
-    pi = np.empty(cap, dtype=np.int64)
-    pj = np.empty(cap, dtype=np.int64)
-    pd = np.empty(cap, dtype=np.float64)
-    ptr = np.zeros(n + 1, dtype=np.int64)
+    ints = np.zeros(2 * n + 1 + 3 * cap, dtype=np.int64)  # ptr, fill, then the pairs' i and j, then nbr
+    ptr = ints[:n + 1]
+    fill = ints[n + 1:2 * n + 1]
+    pi = ints[2 * n + 1:2 * n + 1 + cap]
+    pj = ints[2 * n + 1 + cap:2 * n + 1 + 2 * cap]
+    floats = np.empty(2 * cap, dtype=np.float64)  # the pairs' distances, then nd
+    pd = floats[:cap]
     m = 0
     for j in range(n):  # j in increasing order: each robot's list receives its neighbours sorted by id
         xj = pos[j, 0]
@@ -106,9 +129,9 @@ def _adjacency(pos, station, comm_range, adj, dist, in_station):  # pragma: no c
                     m += 1
     for i in range(n):
         ptr[i + 1] += ptr[i]
-    nbr = np.empty(m, dtype=np.int64)
-    nd = np.empty(m, dtype=np.float64)
-    fill = ptr[:-1].copy()
+        fill[i] = ptr[i]
+    nbr = ints[2 * n + 1 + 2 * cap:2 * n + 1 + 2 * cap + m]
+    nd = floats[cap:cap + m]
     for k in range(m):
         i = pi[k]
         q = fill[i]

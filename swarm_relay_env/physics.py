@@ -167,11 +167,17 @@ _SET_FORCE = pb.BodyFields.FORCE | pb.BodyFields.TORQUE
 _SET_POS = pb.BodyFields.POSITION | pb.BodyFields.ANGLE | pb.BodyFields.VELOCITY | pb.BodyFields.ANGULAR_VELOCITY
 
 
+#: up to this many robots, ``contact_flags`` and ``resolve_overlaps`` visit all pairs (as a one-cell grid would)
+#: without building cell lists
+_ALL_PAIRS_MAX = 32
+
+
 @nb.njit(cache=True)
 def contact_flags(pos, radius, half_w, half_h, tol, wall_out, robot_out):  # pragma: no cover
     """OR into ``wall_out``/``robot_out`` whether each robot touches a wall / another robot (within ``tol``).
 
-    Robot pairs are found through cell lists (``_grid.build_cells``): O(N) at constant density.
+    Robot pairs are found through cell lists (``_grid.build_cells``): O(N) at constant density (all pairs up to
+    ``_ALL_PAIRS_MAX`` robots).
     """
     n = pos.shape[0]
     lim_x = half_w - radius - tol
@@ -182,6 +188,15 @@ def contact_flags(pos, radius, half_w, half_h, tol, wall_out, robot_out):  # pra
         y = pos[i, 1]
         if x <= -lim_x or x >= lim_x or y <= -lim_y or y >= lim_y:
             wall_out[i] = True
+    if n <= _ALL_PAIRS_MAX:  # a handful of robots: all pairs, no cells to build
+        for i in range(n):
+            for j in range(i + 1, n):
+                dx = pos[i, 0] - pos[j, 0]
+                dy = pos[i, 1] - pos[j, 1]
+                if dx * dx + dy * dy <= d2min:
+                    robot_out[i] = True
+                    robot_out[j] = True
+        return
     _, _, _, ncx, ncy, start, items, cx, cy = build_cells(pos, 2.0 * radius + tol, 2 * n + 16)
     for i in range(n):
         x = pos[i, 0]
@@ -351,6 +366,11 @@ def _later_candidates(ncx, ncy, start, items, cx, cy, i, after, cand):  # pragma
     """Write the robots with id > ``after`` in the 3 x 3 cells around robot i's cell into ``cand``, in
     increasing id order; return how many."""
     m = 0
+    if ncx * ncy == 1:  # one cell: all robots, already in id order
+        for j in range(after + 1, items.shape[0]):
+            cand[m] = j
+            m += 1
+        return m
     for b in range(max(cy[i] - 1, 0), min(cy[i] + 2, ncy)):
         for q in range(start[b * ncx + max(cx[i] - 1, 0)], start[b * ncx + min(cx[i] + 2, ncx)]):
             j = items[q]
@@ -371,6 +391,40 @@ def _later_candidates(ncx, ncy, start, items, cx, cy, i, after, cand):  # pragma
 
 
 @nb.njit(cache=True)
+def _in_cell(pos, i, x0, y0, side, cx, cy, margin):  # pragma: no cover
+    """Whether robot i lies within ``margin`` of the cell it was binned in (always, for an unbounded cell)."""
+    if not side < np.inf:
+        return True
+    ax = x0 + cx[i] * side
+    ay = y0 + cy[i] * side
+    return ax - margin <= pos[i, 0] <= ax + side + margin and ay - margin <= pos[i, 1] <= ay + side + margin
+
+
+@nb.njit(cache=True)
+def _push_pair(pos, i, j, radius, far2):  # pragma: no cover
+    """Push robots i < j apart by half their overlap each if they overlap; return whether they were pushed."""
+    dx = pos[j, 0] - pos[i, 0]
+    dy = pos[j, 1] - pos[i, 1]
+    d2 = dx * dx + dy * dy
+    if d2 > far2:
+        return False
+    d = math.sqrt(d2)
+    overlap = 2.0 * radius - d
+    if overlap > 1e-9:
+        if d < 1e-12:  # coincident centres: separate along x (deterministic)
+            ux, uy = 1.0, 0.0
+        else:
+            ux, uy = dx / d, dy / d
+        push = 0.5 * overlap + 1e-7
+        pos[i, 0] -= ux * push
+        pos[i, 1] -= uy * push
+        pos[j, 0] += ux * push
+        pos[j, 1] += uy * push
+        return True
+    return False
+
+
+@nb.njit(cache=True)
 def resolve_overlaps(pos, radius, half_w, half_h, max_iter=1000):  # pragma: no cover
     """Push overlapping discs apart (half the overlap each, in id order) and clamp them into the arena.
 
@@ -378,12 +432,13 @@ def resolve_overlaps(pos, radius, half_w, half_h, max_iter=1000):  # pragma: no 
 
     A pass visits every pair (i, j), i < j, in lexicographic order and pushes it apart if it overlaps at that
     moment, so a push changes what later pairs see. Only pairs within ``reach = 2r (1 + 1e-6)^(1/2)`` can
-    overlap, and those are found through cell lists of side ``reach + slack`` built on anchor positions: while
-    no robot has drifted more than ``slack / 2`` from its anchor, two robots within ``reach`` of each other have
-    anchors within ``reach + slack``, so in adjacent cells. Robot i's partners are its cells' robots of higher
-    id, in increasing id order, and the cells are rebuilt (and i's remaining partners listed again) as soon as a
-    push moves a robot past ``slack / 2``. The pairs skipped are exactly those the all-pairs loop skips (apart,
-    no effect), so the result is bit-identical to it, in O(N) per pass at constant density.
+    overlap; they are found through cell lists (``_grid.build_cells``) of side at least ``2 reach``: while
+    every robot lies within ``margin = (side - reach) / 2 - rounding`` of the cell it was binned in, two robots
+    within ``reach`` of each other are in the same or adjacent cells. Robot i's partners are its cells' robots of
+    higher id, in increasing id order; as soon as a push moves a robot past that margin, the cells are rebuilt and
+    i's remaining partners listed again. The pairs skipped are exactly pairs the all-pairs loop skips (apart: no
+    effect), so the result is bit-identical to it, in O(N) per pass at constant density. Up to
+    ``_ALL_PAIRS_MAX`` robots it loops over all pairs directly (cheaper than building cells).
     """
     n = pos.shape[0]
     lo_x = -half_w + radius
@@ -391,50 +446,35 @@ def resolve_overlaps(pos, radius, half_w, half_h, max_iter=1000):  # pragma: no 
     # pairs clearly apart (squared distance above (2r)^2 by a relative margin far above rounding) are skipped
     # without the square root; every other pair is tested exactly as written below
     far2 = 4.0 * radius * radius * (1.0 + 1e-6)
-    slack = math.sqrt(far2)
-    cell = 2.0 * slack
-    drift2 = 0.25 * slack * slack
-    anchor = np.empty((n, 2), dtype=np.float64)
-    cand = np.empty(n, dtype=np.int64)
+    reach = math.sqrt(far2)
+    cand = np.empty(n if n > _ALL_PAIRS_MAX else 0, dtype=np.int64)
     for it in range(max_iter):
         moved = False
-        for i in range(n):
-            anchor[i, 0] = pos[i, 0]
-            anchor[i, 1] = pos[i, 1]
-        _, _, _, ncx, ncy, start, items, cx, cy = build_cells(pos, cell, 2 * n + 16)
+        if n <= _ALL_PAIRS_MAX:  # a handful of robots: all pairs (one cell), no lists to build
+            for i in range(n):
+                for j in range(i + 1, n):
+                    if _push_pair(pos, i, j, radius, far2):
+                        moved = True
+            for i in range(n):
+                pos[i, 0] = min(max(pos[i, 0], lo_x), -lo_x)
+                pos[i, 1] = min(max(pos[i, 1], lo_y), -lo_y)
+            if not moved:
+                return it
+            continue
+        x0, y0, side, ncx, ncy, start, items, cx, cy = build_cells(pos, 2.0 * reach, 2 * n + 16)
+        margin = 0.5 * (side - reach) - 1e-9 * side
         for i in range(n):
             m = _later_candidates(ncx, ncy, start, items, cx, cy, i, i, cand)
             k = 0
             while k < m:
                 j = cand[k]
                 k += 1
-                dx = pos[j, 0] - pos[i, 0]
-                dy = pos[j, 1] - pos[i, 1]
-                d2 = dx * dx + dy * dy
-                if d2 > far2:
-                    continue
-                d = math.sqrt(d2)
-                overlap = 2.0 * radius - d
-                if overlap > 1e-9:
-                    if d < 1e-12:  # coincident centres: separate along x (deterministic)
-                        ux, uy = 1.0, 0.0
-                    else:
-                        ux, uy = dx / d, dy / d
-                    push = 0.5 * overlap + 1e-7
-                    pos[i, 0] -= ux * push
-                    pos[i, 1] -= uy * push
-                    pos[j, 0] += ux * push
-                    pos[j, 1] += uy * push
+                if _push_pair(pos, i, j, radius, far2):
                     moved = True
-                    ex = pos[i, 0] - anchor[i, 0]
-                    ey = pos[i, 1] - anchor[i, 1]
-                    fx = pos[j, 0] - anchor[j, 0]
-                    fy = pos[j, 1] - anchor[j, 1]
-                    if ex * ex + ey * ey > drift2 or fx * fx + fy * fy > drift2:
-                        for q in range(n):
-                            anchor[q, 0] = pos[q, 0]
-                            anchor[q, 1] = pos[q, 1]
-                        _, _, _, ncx, ncy, start, items, cx, cy = build_cells(pos, cell, 2 * n + 16)
+                    if not (_in_cell(pos, i, x0, y0, side, cx, cy, margin)
+                                      and _in_cell(pos, j, x0, y0, side, cx, cy, margin)):
+                        x0, y0, side, ncx, ncy, start, items, cx, cy = build_cells(pos, 2.0 * reach, 2 * n + 16)
+                        margin = 0.5 * (side - reach) - 1e-9 * side
                         m = _later_candidates(ncx, ncy, start, items, cx, cy, i, j, cand)
                         k = 0
         for i in range(n):
@@ -700,7 +740,7 @@ class KinematicPhysics(_ArenaState):
         self.finish_step(*_kinematic_kernel(wheels, *self.kernel_args))
 
 
-cache_depends_on_grid((contact_flags, _later_candidates, resolve_overlaps, _post_step, _step_kernel,
+cache_depends_on_grid((contact_flags, _later_candidates, _in_cell, _push_pair, resolve_overlaps, _post_step, _step_kernel,
                        _kinematic_kernel))
 
 

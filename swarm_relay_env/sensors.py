@@ -18,6 +18,7 @@ import numba as nb
 import numpy as np
 from numpy.typing import NDArray
 
+from ._grid import build_cells, cache_depends_on_grid
 from .config import IR_DIRECTION_DEG, IR_MOUNT_DEG, RelayConfig
 
 __all__ = ["SensorGeometry", "ir_readings", "ray_values"]
@@ -48,8 +49,8 @@ class SensorGeometry:
 
 
 @nb.njit(cache=True, fastmath=False)
-def _ray_hit(ox, oy, dx, dy, half_w, half_h, poses, self_idx, radius, detect_robots, max_d):  # pragma: no cover
-    """Distance along the unit ray (ox, oy) + t (dx, dy) to the nearest obstacle, or max_d if none nearer."""
+def _wall_hit(ox, oy, dx, dy, half_w, half_h, max_d):  # pragma: no cover
+    """Distance along the unit ray (ox, oy) + t (dx, dy) to the nearest wall, or max_d if none nearer."""
     best = max_d
     # Walls: the ray starts inside (or on the boundary of) the free area, so exactly one wall per axis faces it.
     if dx > 1e-12:
@@ -70,38 +71,65 @@ def _ray_hit(ox, oy, dx, dy, half_w, half_h, poses, self_idx, radius, detect_rob
             best = t
     if best < 0.0:
         best = 0.0
+    return best
+
+
+@nb.njit(cache=True, fastmath=False)
+def _robot_hit(ox, oy, dx, dy, poses, j, radius, best):  # pragma: no cover
+    """``best``, or the distance along the ray to robot j's disc if that is nearer (and not behind)."""
+    r2 = radius * radius
+    cx = poses[j, 0] - ox
+    cy = poses[j, 1] - oy
+    proj = cx * dx + cy * dy
+    if proj < -radius:
+        return best
+    perp2 = cx * cx + cy * cy - proj * proj
+    if perp2 > r2:
+        return best
+    inside = cx * cx + cy * cy <= r2
+    if inside:
+        t = 0.0
+    else:
+        t = proj - math.sqrt(r2 - perp2)
+    if 0.0 <= t < best:
+        return t
+    return best
+
+
+@nb.njit(cache=True, fastmath=False)
+def _ray_hit(ox, oy, dx, dy, half_w, half_h, poses, self_idx, radius, detect_robots, max_d):  # pragma: no cover
+    """Distance along the unit ray (ox, oy) + t (dx, dy) to the nearest obstacle, or max_d if none nearer
+    (every other robot tested: the reference :func:`_ir_kernel` is checked against)."""
+    best = _wall_hit(ox, oy, dx, dy, half_w, half_h, max_d)
     if detect_robots:
-        r2 = radius * radius
         for j in range(poses.shape[0]):
-            if j == self_idx:
-                continue
-            cx = poses[j, 0] - ox
-            cy = poses[j, 1] - oy
-            proj = cx * dx + cy * dy
-            if proj < -radius:
-                continue
-            perp2 = cx * cx + cy * cy - proj * proj
-            if perp2 > r2:
-                continue
-            inside = cx * cx + cy * cy <= r2
-            if inside:
-                t = 0.0
-            else:
-                t = proj - math.sqrt(r2 - perp2)
-            if 0.0 <= t < best:
-                best = t
+            if j != self_idx:
+                best = _robot_hit(ox, oy, dx, dy, poses, j, radius, best)
     return best
 
 
 @nb.njit(cache=True)
 def _ir_kernel(poses, mount_cs, ray_cs, radius, rng_m, top_k, half_w, half_h, detect_robots, out, rays):
-    """mount_cs: (S, 2) cos/sin of mount angles; ray_cs: (S, K, 2) cos/sin of every ray's angle (robot frame)."""
+    """mount_cs: (S, 2) cos/sin of mount angles; ray_cs: (S, K, 2) cos/sin of every ray's angle (robot frame).
+
+    With ``detect_robots``, a ray can only hit a robot whose centre lies within ``range + 2 r`` of the sensing
+    robot's centre (the mount point is on its rim, the hit within ``range`` of it, on the other disc): those are
+    found through cell lists of that side (``_grid.build_cells``), so the cost is O(N) at constant density. The
+    nearest hit is a minimum, the same whatever order the candidates come in.
+    """
     n = poses.shape[0]
     ns = mount_cs.shape[0]
     nr = ray_cs.shape[1]
     vals = np.empty(nr)
     reach = radius + rng_m + 1e-9
     far = rng_m + 1e-9
+    if detect_robots:
+        _, _, _, ncx, ncy, start, items, cx, cy = build_cells(poses, (rng_m + 2.0 * radius) * (1.0 + 1e-6),
+                                                              2 * n + 16)
+        cand = np.empty(n, dtype=np.int64)
+    else:
+        ncx = ncy = 0
+        start = items = cx = cy = cand = np.empty(0, dtype=np.int64)
     for i in range(n):
         x = poses[i, 0]
         y = poses[i, 1]
@@ -112,6 +140,13 @@ def _ir_kernel(poses, mount_cs, ray_cs, radius, rng_m, top_k, half_w, half_h, de
                 for k in range(nr):
                     rays[i, s, k] = rng_m
             continue
+        m = 0
+        if detect_robots:  # the robots this one's rays can hit
+            for b in range(max(cy[i] - 1, 0), min(cy[i] + 2, ncy)):
+                for q in range(start[b * ncx + max(cx[i] - 1, 0)], start[b * ncx + min(cx[i] + 2, ncx)]):
+                    if items[q] != i:
+                        cand[m] = items[q]
+                        m += 1
         ch = math.cos(poses[i, 2])
         sh = math.sin(poses[i, 2])
         for s in range(ns):
@@ -129,21 +164,23 @@ def _ir_kernel(poses, mount_cs, ray_cs, radius, rng_m, top_k, half_w, half_h, de
             for k in range(nr):
                 dx = ray_cs[s, k, 0] * ch - ray_cs[s, k, 1] * sh
                 dy = ray_cs[s, k, 1] * ch + ray_cs[s, k, 0] * sh
-                d = _ray_hit(ox, oy, dx, dy, half_w, half_h, poses, i, radius, detect_robots, rng_m)
+                d = _wall_hit(ox, oy, dx, dy, half_w, half_h, rng_m)
+                for q in range(m):
+                    d = _robot_hit(ox, oy, dx, dy, poses, cand[q], radius, d)
                 v = (rng_m - d) / rng_m if d < rng_m else 0.0
                 vals[k] = v
                 rays[i, s, k] = d
             # mean of the top_k largest values (partial selection sort; nr is tiny)
             acc = 0.0
-            for m in range(top_k):
-                bi = m
-                for q in range(m + 1, nr):
+            for m2 in range(top_k):
+                bi = m2
+                for q in range(m2 + 1, nr):
                     if vals[q] > vals[bi]:
                         bi = q
-                tmp = vals[m]
-                vals[m] = vals[bi]
+                tmp = vals[m2]
+                vals[m2] = vals[bi]
                 vals[bi] = tmp
-                acc += vals[m]
+                acc += vals[m2]
             out[i, s] = acc / top_k
 
 
@@ -176,3 +213,6 @@ def ir_readings(
 def ray_values(distance: float, range_m: float) -> float:
     """Value of one ray that hits at ``distance`` (reference formula, for tests and docs)."""
     return (range_m - distance) / range_m if distance < range_m else 0.0
+
+
+cache_depends_on_grid((_ir_kernel,))

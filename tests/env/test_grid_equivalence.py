@@ -1,6 +1,7 @@
+# ruff: noqa: PLR1730 - the oracles are the replaced kernels verbatim
 """The grid (cell-list) kernels against the O(N^2) kernels they replaced, kept here as test oracles.
 
-The network, contact and push-apart kernels find neighbours through ``swarm_relay_env._grid``; the dense
+The network, contact, push-apart and IR (robots visible) kernels find neighbours through ``swarm_relay_env._grid``; the dense
 versions below are the code they replaced, verbatim but for their names. Every output must agree bit for bit on
 random layouts of up to a few hundred robots (clusters, coincident centres, far outliers, non-finite centres).
 """
@@ -13,8 +14,10 @@ import numba as nb
 import numpy as np
 import pytest
 
+from swarm_relay_env import swarm_relay_v0
 from swarm_relay_env.comms import ROUTING_CODES, NetworkState, compute_network
 from swarm_relay_env.physics import contact_flags, resolve_overlaps
+from swarm_relay_env.sensors import SensorGeometry, ir_readings
 
 # ---------------------------------------------------------------- oracles: the dense kernels, as they were
 
@@ -203,7 +206,7 @@ def dense_network_kernel(pos, station, comm_range, opt_range, mode, route, lengt
             ex = pos[i, 0] - station[1, 0]
             ey = pos[i, 1] - station[1, 1]
             d = np.sqrt(ex * ex + ey * ey)
-            if d < best:  # noqa: PLR1730
+            if d < best:
                 best = d
     if d_hs <= comm_range:
         connected = True
@@ -273,6 +276,106 @@ def dense_resolve_overlaps(pos, radius, half_w, half_h, max_iter=1000):
         if not moved:
             return it
     return max_iter
+
+
+@nb.njit(fastmath=False)
+def dense_ray_hit(ox, oy, dx, dy, half_w, half_h, poses, self_idx, radius, detect_robots, max_d):
+    """Distance along the unit ray (ox, oy) + t (dx, dy) to the nearest obstacle, or max_d if none nearer."""
+    best = max_d
+    # Walls: the ray starts inside (or on the boundary of) the free area, so exactly one wall per axis faces it.
+    if dx > 1e-12:
+        t = (half_w - ox) / dx
+        if t < best:
+            best = t
+    elif dx < -1e-12:
+        t = (-half_w - ox) / dx
+        if t < best:
+            best = t
+    if dy > 1e-12:
+        t = (half_h - oy) / dy
+        if t < best:
+            best = t
+    elif dy < -1e-12:
+        t = (-half_h - oy) / dy
+        if t < best:
+            best = t
+    if best < 0.0:
+        best = 0.0
+    if detect_robots:
+        r2 = radius * radius
+        for j in range(poses.shape[0]):
+            if j == self_idx:
+                continue
+            cx = poses[j, 0] - ox
+            cy = poses[j, 1] - oy
+            proj = cx * dx + cy * dy
+            if proj < -radius:
+                continue
+            perp2 = cx * cx + cy * cy - proj * proj
+            if perp2 > r2:
+                continue
+            inside = cx * cx + cy * cy <= r2
+            if inside:
+                t = 0.0
+            else:
+                t = proj - math.sqrt(r2 - perp2)
+            if 0.0 <= t < best:
+                best = t
+    return best
+
+
+@nb.njit
+def dense_ir_kernel(poses, mount_cs, ray_cs, radius, rng_m, top_k, half_w, half_h, detect_robots, out, rays):
+    """mount_cs: (S, 2) cos/sin of mount angles; ray_cs: (S, K, 2) cos/sin of every ray's angle (robot frame)."""
+    n = poses.shape[0]
+    ns = mount_cs.shape[0]
+    nr = ray_cs.shape[1]
+    vals = np.empty(nr)
+    reach = radius + rng_m + 1e-9
+    far = rng_m + 1e-9
+    for i in range(n):
+        x = poses[i, 0]
+        y = poses[i, 1]
+        if not detect_robots and (half_w - abs(x)) > reach and (half_h - abs(y)) > reach:
+            # no wall within reach of any sensor: every ray misses (the common case, and the cheap one)
+            for s in range(ns):
+                out[i, s] = 0.0
+                for k in range(nr):
+                    rays[i, s, k] = rng_m
+            continue
+        ch = math.cos(poses[i, 2])
+        sh = math.sin(poses[i, 2])
+        for s in range(ns):
+            mc = mount_cs[s, 0] * ch - mount_cs[s, 1] * sh
+            ms = mount_cs[s, 1] * ch + mount_cs[s, 0] * sh
+            ox = x + radius * mc
+            oy = y + radius * ms
+            if not detect_robots and (half_w - abs(ox)) > far and (half_h - abs(oy)) > far:
+                # every wall is farther than the range from this mount point: every ray misses, exactly as
+                # _ray_hit would find (a wall's t is its distance over |direction| <= 1, so t > range)
+                out[i, s] = 0.0
+                for k in range(nr):
+                    rays[i, s, k] = rng_m
+                continue
+            for k in range(nr):
+                dx = ray_cs[s, k, 0] * ch - ray_cs[s, k, 1] * sh
+                dy = ray_cs[s, k, 1] * ch + ray_cs[s, k, 0] * sh
+                d = dense_ray_hit(ox, oy, dx, dy, half_w, half_h, poses, i, radius, detect_robots, rng_m)
+                v = (rng_m - d) / rng_m if d < rng_m else 0.0
+                vals[k] = v
+                rays[i, s, k] = d
+            # mean of the top_k largest values (partial selection sort; nr is tiny)
+            acc = 0.0
+            for m in range(top_k):
+                bi = m
+                for q in range(m + 1, nr):
+                    if vals[q] > vals[bi]:
+                        bi = q
+                tmp = vals[m]
+                vals[m] = vals[bi]
+                vals[bi] = tmp
+                acc += vals[m]
+            out[i, s] = acc / top_k
 
 
 # ---------------------------------------------------------------- layouts
@@ -376,3 +479,23 @@ def test_push_apart_placement_crowd_equals_dense():
         assert dense_resolve_overlaps(pos_a, 0.08, 2.0, 2.0, 10_000) == resolve_overlaps(pos_b, 0.08, 2.0, 2.0,
                                                                                           10_000)
         assert pos_a.tobytes() == pos_b.tobytes()
+
+
+@pytest.mark.parametrize("detect_robots", [False, True])
+@pytest.mark.parametrize("n", [20, 120, 400])
+def test_ir_equals_dense_kernel(detect_robots, n):
+    side = 4.0 * math.sqrt(max(n, 20) / 20.0)
+    env = swarm_relay_v0.parallel_env(n_robots=n, arena_width_m=side, arena_height_m=side,
+                                      ir_detects_robots=detect_robots)
+    geom = SensorGeometry(env.config)
+    rng = np.random.default_rng(n)
+    h = side / 2 - geom.radius
+    for xy in _layouts(rng, n, side) + [rng.uniform(-0.6, 0.6, (n, 2))]:
+        poses = _poses(np.clip(xy, -h, h), rng)
+        rays_a = np.empty((n, 7, env.config.ir_rays_per_sensor))
+        ir_a = np.empty((n, 7))
+        dense_ir_kernel(poses, geom.mount_cs, geom.ray_cs, geom.radius, geom.range, geom.top_k, geom.half_w,
+                        geom.half_h, detect_robots, ir_a, rays_a)
+        rays_b = np.empty_like(rays_a)
+        ir_b = ir_readings(poses, geom, rays_out=rays_b)
+        assert ir_b.tobytes() == ir_a.tobytes() and rays_b.tobytes() == rays_a.tobytes()
