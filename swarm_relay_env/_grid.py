@@ -62,7 +62,7 @@ def build_cells(pos, reach, max_cells):  # pragma: no cover
         side = np.inf
         fx = 0.0
         fy = 0.0
-    cap = max(min(max_cells, n * n // 256 + 1), 1)
+    cap = max(max_cells, 1)
     while (np.floor(fx) + 1.0) * (np.floor(fy) + 1.0) > cap:
         side *= 2.0
         fx = (x1 - x0) / side

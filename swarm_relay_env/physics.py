@@ -425,6 +425,50 @@ def _push_pair(pos, i, j, radius, far2):  # pragma: no cover
 
 
 @nb.njit(cache=True)
+def _pass_piece(pos, radius, far2, reach, i0, after, cand, active, moved):  # pragma: no cover
+    """Part of a ``resolve_overlaps`` pass on fresh cell lists: pairs (i0, j > after), then (i, j > i) for
+    i > i0, until a push moves a robot too far from its cell. Returns (i, j) to resume from, or (-1, -1) at the
+    end of the pass. (A separate function, so the cell arrays are never reassigned inside the pair loops: numba
+    compiles those loops much tighter then.)
+
+    Only pairs with an ``active`` robot (moved since the start of the previous pass) are tested: any other pair
+    was apart after its visit in the previous pass (a push leaves a pair 2e-7 m apart) and has not moved since.
+    A pushed robot becomes active and is flagged in ``moved``.
+    """
+    n = pos.shape[0]
+    x0, y0, side, ncx, ncy, start, items, cx, cy = build_cells(pos, 2.0 * reach, 2 * n + 16)
+    margin = 0.5 * (side - reach) - 1e-9 * side
+    n_active = np.zeros(ncx * ncy, dtype=np.int64)  # active robots per cell
+    for i in range(n):
+        if active[i]:
+            n_active[cy[i] * ncx + cx[i]] += 1
+    for i in range(i0, n):
+        if not active[i]:  # only pairs with an active partner: any near?
+            near = 0
+            for b in range(max(cy[i] - 1, 0), min(cy[i] + 2, ncy)):
+                for c in range(b * ncx + max(cx[i] - 1, 0), b * ncx + min(cx[i] + 2, ncx)):
+                    near += n_active[c]
+            if near == 0:
+                continue
+        m = _later_candidates(ncx, ncy, start, items, cx, cy, i, after if i == i0 else i, cand)
+        for k in range(m):
+            j = cand[k]
+            if not (active[i] or active[j]):
+                continue
+            if _push_pair(pos, i, j, radius, far2):
+                moved[i] = True
+                moved[j] = True
+                for r in (i, j):
+                    if not active[r]:
+                        active[r] = True
+                        n_active[cy[r] * ncx + cx[r]] += 1
+                if not (_in_cell(pos, i, x0, y0, side, cx, cy, margin)
+                        and _in_cell(pos, j, x0, y0, side, cx, cy, margin)):
+                    return i, j
+    return -1, -1
+
+
+@nb.njit(cache=True)
 def resolve_overlaps(pos, radius, half_w, half_h, max_iter=1000):  # pragma: no cover
     """Push overlapping discs apart (half the overlap each, in id order) and clamp them into the arena.
 
@@ -436,9 +480,11 @@ def resolve_overlaps(pos, radius, half_w, half_h, max_iter=1000):  # pragma: no 
     every robot lies within ``margin = (side - reach) / 2 - rounding`` of the cell it was binned in, two robots
     within ``reach`` of each other are in the same or adjacent cells. Robot i's partners are its cells' robots of
     higher id, in increasing id order; as soon as a push moves a robot past that margin, the cells are rebuilt and
-    i's remaining partners listed again. The pairs skipped are exactly pairs the all-pairs loop skips (apart: no
-    effect), so the result is bit-identical to it, in O(N) per pass at constant density. Up to
-    ``_ALL_PAIRS_MAX`` robots it loops over all pairs directly (cheaper than building cells).
+    i's remaining partners listed again. After the first pass only pairs with a robot moved since the start of
+    the previous pass (pushed or clamped) are tested (``_pass_piece``). The pairs skipped are exactly pairs the
+    all-pairs loop finds apart (no effect), so the result is bit-identical to it, in O(N) per pass at constant
+    density and O(moved robots) for later passes. Up to ``_ALL_PAIRS_MAX`` robots it loops over all pairs
+    directly (cheaper than building cells).
     """
     n = pos.shape[0]
     lo_x = -half_w + radius
@@ -447,39 +493,32 @@ def resolve_overlaps(pos, radius, half_w, half_h, max_iter=1000):  # pragma: no 
     # without the square root; every other pair is tested exactly as written below
     far2 = 4.0 * radius * radius * (1.0 + 1e-6)
     reach = math.sqrt(far2)
-    cand = np.empty(n if n > _ALL_PAIRS_MAX else 0, dtype=np.int64)
+    big = n > _ALL_PAIRS_MAX
+    cand = np.empty(n if big else 0, dtype=np.int64)
+    active = np.ones(n if big else 0, dtype=np.bool_)  # first pass: every pair
+    moved_now = np.zeros(n if big else 0, dtype=np.bool_)
     for it in range(max_iter):
         moved = False
-        if n <= _ALL_PAIRS_MAX:  # a handful of robots: all pairs (one cell), no lists to build
+        if not big:  # a handful of robots: all pairs (one cell), no lists to build
             for i in range(n):
                 for j in range(i + 1, n):
                     if _push_pair(pos, i, j, radius, far2):
                         moved = True
-            for i in range(n):
-                pos[i, 0] = min(max(pos[i, 0], lo_x), -lo_x)
-                pos[i, 1] = min(max(pos[i, 1], lo_y), -lo_y)
-            if not moved:
-                return it
-            continue
-        x0, y0, side, ncx, ncy, start, items, cx, cy = build_cells(pos, 2.0 * reach, 2 * n + 16)
-        margin = 0.5 * (side - reach) - 1e-9 * side
+        else:
+            i0 = 0
+            after = 0
+            while i0 >= 0:  # a pass, in pieces: each piece ends where the cells must be rebuilt
+                i0, after = _pass_piece(pos, radius, far2, reach, i0, after, cand, active, moved_now)
         for i in range(n):
-            m = _later_candidates(ncx, ncy, start, items, cx, cy, i, i, cand)
-            k = 0
-            while k < m:
-                j = cand[k]
-                k += 1
-                if _push_pair(pos, i, j, radius, far2):
-                    moved = True
-                    if not (_in_cell(pos, i, x0, y0, side, cx, cy, margin)
-                                      and _in_cell(pos, j, x0, y0, side, cx, cy, margin)):
-                        x0, y0, side, ncx, ncy, start, items, cx, cy = build_cells(pos, 2.0 * reach, 2 * n + 16)
-                        margin = 0.5 * (side - reach) - 1e-9 * side
-                        m = _later_candidates(ncx, ncy, start, items, cx, cy, i, j, cand)
-                        k = 0
-        for i in range(n):
-            pos[i, 0] = min(max(pos[i, 0], lo_x), -lo_x)
-            pos[i, 1] = min(max(pos[i, 1], lo_y), -lo_y)
+            x = pos[i, 0]
+            y = pos[i, 1]
+            pos[i, 0] = min(max(x, lo_x), -lo_x)
+            pos[i, 1] = min(max(y, lo_y), -lo_y)
+            if big:
+                moved = moved or moved_now[i]  # pushed in this pass
+                # next pass: the robots pushed or clamped in this one
+                active[i] = moved_now[i] or pos[i, 0] != x or pos[i, 1] != y
+                moved_now[i] = False
         if not moved:
             return it
     return max_iter
@@ -740,7 +779,7 @@ class KinematicPhysics(_ArenaState):
         self.finish_step(*_kinematic_kernel(wheels, *self.kernel_args))
 
 
-cache_depends_on_grid((contact_flags, _later_candidates, _in_cell, _push_pair, resolve_overlaps, _post_step, _step_kernel,
+cache_depends_on_grid((contact_flags, _later_candidates, _in_cell, _push_pair, _pass_piece, resolve_overlaps, _post_step, _step_kernel,
                        _kinematic_kernel))
 
 

@@ -453,8 +453,9 @@ def test_contacts_and_push_apart_equal_dense_kernels(n):
     h = side / 2
     r = 0.08
     touched = False
-    for xy in _layouts(rng, n, side) + [rng.uniform(-0.5, 0.5, (n, 2))]:  # the last: a dense crowd
-        pos_a = _poses(np.clip(xy, -h + r, h - r), rng)
+    # the last two: a dense crowd, and robots up to the walls (so that the clamp moves some)
+    for xy in _layouts(rng, n, side) + [rng.uniform(-0.5, 0.5, (n, 2)), rng.uniform(-h, h, (n, 2))]:
+        pos_a = _poses(xy, rng)  # up to +-h: the clamp moves robots beyond +-(h - r)
         pos_b = pos_a.copy()
         ia = dense_resolve_overlaps(pos_a, r, h, h, 50)
         ib = resolve_overlaps(pos_b, r, h, h, 50)
@@ -499,3 +500,14 @@ def test_ir_equals_dense_kernel(detect_robots, n):
         rays_b = np.empty_like(rays_a)
         ir_b = ir_readings(poses, geom, rays_out=rays_b)
         assert ir_b.tobytes() == ir_a.tobytes() and rays_b.tobytes() == rays_a.tobytes()
+
+
+def test_push_apart_counts_clamp_only_passes_as_the_dense_kernel():
+    """No overlap, but robots beyond the clamp: one pass (the clamp moves robots, pushes nothing), as before."""
+    k = 8
+    g = np.linspace(-2.0, 2.0, k)  # the outer rows lie on the walls, beyond +-(2 - r)
+    xy = np.array([(x, y) for y in g for x in g])
+    pos_a = np.column_stack([xy, np.zeros(k * k)])
+    pos_b = pos_a.copy()
+    assert dense_resolve_overlaps(pos_a, 0.08, 2.0, 2.0, 10) == resolve_overlaps(pos_b, 0.08, 2.0, 2.0, 10) == 0
+    assert pos_a.tobytes() == pos_b.tobytes() and np.abs(pos_b[:, :2]).max() == 2.0 - 0.08
