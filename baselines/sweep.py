@@ -302,6 +302,9 @@ def _iter_serial(tasks: Sequence[Task]) -> Iterator[Result]:
 def _iter_pool(tasks: Sequence[Task], workers: int, start_method: str) -> Iterator[Result]:
     import multiprocessing as mp
 
+    from .warmup import warm_up
+
+    warm_up(tasks)  # compile every kernel once, here, so the spawned workers load them from numba's disk cache
     ctx = mp.get_context(start_method)
     pool = ctx.Pool(workers, initializer=_worker_init)
     try:

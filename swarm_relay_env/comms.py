@@ -55,91 +55,79 @@ ROUTING_CODES = {"propagate": 0, "sequential": 1, "exact": 2}
 
 
 @nb.njit(cache=True)
-def _clear_links(adj, dist):  # pragma: no cover
-    """``dist[adj] = 0; adj[:] = False`` for C-contiguous (N, N) arrays: the bool matrix is scanned 64 bytes at a
-    time (eight uint64 words OR-ed), so the scan costs about a memset of ``adj``, not one test per entry."""
-    flat = adj.reshape(-1)
-    df = dist.reshape(-1)
-    m = flat.shape[0]
-    nw = m // 64
-    words = flat[: nw * 64].view(np.uint64)
-    for w in range(nw):
-        b = 8 * w
-        acc = ((words[b] | words[b + 1]) | (words[b + 2] | words[b + 3])) | (
-            (words[b + 4] | words[b + 5]) | (words[b + 6] | words[b + 7]))
-        if acc != 0:
-            for k in range(64 * w, 64 * w + 64):
-                if flat[k]:
-                    df[k] = 0.0
-    for k in range(nw * 64, m):
-        if flat[k]:
-            df[k] = 0.0
-    flat[:] = False
-
-
-@nb.njit(cache=True)
 def _adjacency(pos, station, comm_range, adj, dist, in_station):  # pragma: no cover
     """The radio graph: CSR neighbour lists ``(ptr, nbr, nd)`` (robot i's neighbours ``nbr[ptr[i]:ptr[i+1]]`` in
     increasing id order, ``nd`` their distances), also written into the dense ``adj``/``dist`` (distances of
     neighbours; every other entry False / 0), and the station range flags.
 
     Pairs are found through a uniform grid of cells of side ``comm_range`` (``_grid.build_cells``), so the cost
-    is O(N + E) at constant density, but for clearing what this buffer held (``_clear_links``): a pass over the
-    bool matrix costs about as much as a memset of it, far less than the O(N^2) distance tests it replaces. A distance is computed as
-    ``sqrt(dx^2 + dy^2)`` with ``dx = x_i - x_j`` for either order of the pair, so ``dist`` is symmetric bit for
-    bit, as when each pair was visited once.
+    is O(N + E) at constant density, but for clearing what this buffer held (``adj`` scanned 64 entries at a
+    time, ``dist`` zeroed where it was set): about 0.1 ns per entry of ``adj``, far less than the O(N^2)
+    distance tests it replaces. A distance is computed as ``sqrt(dx^2 + dy^2)`` with ``dx = x_i - x_j`` for
+    either order of the pair, so ``dist`` is symmetric bit for bit, as when each pair was visited once.
     """
     n = pos.shape[0]
     r2 = comm_range * comm_range
-    _clear_links(adj, dist)
+    for i in range(n):  # clear what this buffer held, 64 entries at a time
+        for j0 in range(0, n, 64):
+            j1 = min(j0 + 64, n)
+            held = False
+            for j in range(j0, j1):
+                held |= adj[i, j]
+            if held:
+                for j in range(j0, j1):
+                    if adj[i, j]:
+                        adj[i, j] = False
+                        dist[i, j] = 0.0
     for i in range(n):
         for s in range(2):
             dx = pos[i, 0] - station[s, 0]
             dy = pos[i, 1] - station[s, 1]
             in_station[s, i] = dx * dx + dy * dy <= r2
-    _, _, _, ncx, ncy, start, items, cx, cy = build_cells(pos, comm_range, 2 * n + 16)
+    _, _, _, ncx, ncy, g = build_cells(pos, comm_range, 2 * n + 16)
+    s0 = 2 * n
     cap = 0  # candidate pairs: an upper bound on the directed links
     for j in range(n):
-        for b in range(max(cy[j] - 1, 0), min(cy[j] + 2, ncy)):
-            cap += start[b * ncx + min(cx[j] + 2, ncx)] - start[b * ncx + max(cx[j] - 1, 0)]
+        a = g[j] % ncx
+        for b in range(max(g[j] // ncx - 1, 0), min(g[j] // ncx + 2, ncy)):
+            cap += g[s0 + b * ncx + min(a + 2, ncx)] - g[s0 + b * ncx + max(a - 1, 0)]
     ints = np.zeros(2 * n + 1 + 3 * cap, dtype=np.int64)  # ptr, fill, then the pairs' i and j, then nbr
-    ptr = ints[:n + 1]
-    fill = ints[n + 1:2 * n + 1]
-    pi = ints[2 * n + 1:2 * n + 1 + cap]
-    pj = ints[2 * n + 1 + cap:2 * n + 1 + 2 * cap]
     floats = np.empty(2 * cap, dtype=np.float64)  # the pairs' distances, then nd
-    pd = floats[:cap]
+    p0 = 2 * n + 1
     m = 0
     for j in range(n):  # j in increasing order: each robot's list receives its neighbours sorted by id
         xj = pos[j, 0]
         yj = pos[j, 1]
-        for b in range(max(cy[j] - 1, 0), min(cy[j] + 2, ncy)):
-            for q in range(start[b * ncx + max(cx[j] - 1, 0)], start[b * ncx + min(cx[j] + 2, ncx)]):
-                i = items[q]
+        a = g[j] % ncx
+        for b in range(max(g[j] // ncx - 1, 0), min(g[j] // ncx + 2, ncy)):
+            for q in range(g[s0 + b * ncx + max(a - 1, 0)], g[s0 + b * ncx + min(a + 2, ncx)]):
+                i = g[n + q]
                 if i == j:
                     continue
                 dx = pos[i, 0] - xj
                 dy = pos[i, 1] - yj
                 d2 = dx * dx + dy * dy
                 if d2 <= r2:
-                    pi[m] = i
-                    pj[m] = j
-                    pd[m] = np.sqrt(d2)
-                    ptr[i + 1] += 1
+                    ints[p0 + m] = i
+                    ints[p0 + cap + m] = j
+                    floats[m] = np.sqrt(d2)
+                    ints[i + 1] += 1
                     m += 1
     for i in range(n):
-        ptr[i + 1] += ptr[i]
-        fill[i] = ptr[i]
-    nbr = ints[2 * n + 1 + 2 * cap:2 * n + 1 + 2 * cap + m]
+        ints[i + 1] += ints[i]
+        ints[n + 1 + i] = ints[i]
+    ptr = ints[:n + 1]
+    nbr = ints[p0 + 2 * cap:p0 + 2 * cap + m]
     nd = floats[cap:cap + m]
     for k in range(m):
-        i = pi[k]
-        q = fill[i]
-        nbr[q] = pj[k]
-        nd[q] = pd[k]
-        fill[i] = q + 1
-        adj[i, pj[k]] = True
-        dist[i, pj[k]] = pd[k]
+        i = ints[p0 + k]
+        j = ints[p0 + cap + k]
+        q = ints[n + 1 + i]
+        nbr[q] = j
+        nd[q] = floats[k]
+        ints[n + 1 + i] = q + 1
+        adj[i, j] = True
+        dist[i, j] = floats[k]
     return ptr, nbr, nd
 
 

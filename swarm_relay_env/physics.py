@@ -197,13 +197,15 @@ def contact_flags(pos, radius, half_w, half_h, tol, wall_out, robot_out):  # pra
                     robot_out[i] = True
                     robot_out[j] = True
         return
-    _, _, _, ncx, ncy, start, items, cx, cy = build_cells(pos, 2.0 * radius + tol, 2 * n + 16)
+    _, _, _, ncx, ncy, g = build_cells(pos, 2.0 * radius + tol, 2 * n + 16)
+    s0 = 2 * n
     for i in range(n):
         x = pos[i, 0]
         y = pos[i, 1]
-        for b in range(max(cy[i] - 1, 0), min(cy[i] + 2, ncy)):
-            for q in range(start[b * ncx + max(cx[i] - 1, 0)], start[b * ncx + min(cx[i] + 2, ncx)]):
-                j = items[q]
+        a = g[i] % ncx
+        for b in range(max(g[i] // ncx - 1, 0), min(g[i] // ncx + 2, ncy)):
+            for q in range(g[s0 + b * ncx + max(a - 1, 0)], g[s0 + b * ncx + min(a + 2, ncx)]):
+                j = g[n + q]
                 if j <= i:
                     continue
                 dx = x - pos[j, 0]
@@ -211,6 +213,7 @@ def contact_flags(pos, radius, half_w, half_h, tol, wall_out, robot_out):  # pra
                 if dx * dx + dy * dy <= d2min:
                     robot_out[i] = True
                     robot_out[j] = True
+
 
 @nb.njit(cache=True)
 def _motor_kernel(rec, fparams, iparams, wheels, out):  # pragma: no cover
@@ -311,7 +314,7 @@ def _post_step(rec, iparams, poses, start, reference, radius, half_w, half_h, li
                 if contacts[0, i]:
                     poses[i, 0] = start[i, 0]
                     poses[i, 1] = start[i, 1]
-            resolve_overlaps(poses, radius, half_w, half_h, 10)
+            resolve_overlaps(poses, radius, half_w, half_h, np.int64(10))  # an int64, not a literal: one compile
             fix = True
     lim_x, lim_y, clamp_x, clamp_y = lims[0], lims[1], lims[2], lims[3]
     mx = abs(poses[0, 0])
@@ -362,45 +365,6 @@ def _step_kernel(wheels, addr, n_set, h, substeps, rec, fparams, iparams, set_re
 
 
 @nb.njit(cache=True)
-def _later_candidates(ncx, ncy, start, items, cx, cy, i, after, cand):  # pragma: no cover
-    """Write the robots with id > ``after`` in the 3 x 3 cells around robot i's cell into ``cand``, in
-    increasing id order; return how many."""
-    m = 0
-    if ncx * ncy == 1:  # one cell: all robots, already in id order
-        for j in range(after + 1, items.shape[0]):
-            cand[m] = j
-            m += 1
-        return m
-    for b in range(max(cy[i] - 1, 0), min(cy[i] + 2, ncy)):
-        for q in range(start[b * ncx + max(cx[i] - 1, 0)], start[b * ncx + min(cx[i] + 2, ncx)]):
-            j = items[q]
-            if j > after:
-                cand[m] = j
-                m += 1
-    if m > 32:
-        cand[:m].sort()
-    else:  # insertion sort: the lists are short
-        for k in range(1, m):
-            v = cand[k]
-            q = k - 1
-            while q >= 0 and cand[q] > v:
-                cand[q + 1] = cand[q]
-                q -= 1
-            cand[q + 1] = v
-    return m
-
-
-@nb.njit(cache=True)
-def _in_cell(pos, i, x0, y0, side, cx, cy, margin):  # pragma: no cover
-    """Whether robot i lies within ``margin`` of the cell it was binned in (always, for an unbounded cell)."""
-    if not side < np.inf:
-        return True
-    ax = x0 + cx[i] * side
-    ay = y0 + cy[i] * side
-    return ax - margin <= pos[i, 0] <= ax + side + margin and ay - margin <= pos[i, 1] <= ay + side + margin
-
-
-@nb.njit(cache=True)
 def _push_pair(pos, i, j, radius, far2):  # pragma: no cover
     """Push robots i < j apart by half their overlap each if they overlap; return whether they were pushed."""
     dx = pos[j, 0] - pos[i, 0]
@@ -436,21 +400,46 @@ def _pass_piece(pos, radius, far2, reach, i0, after, cand, active, moved):  # pr
     A pushed robot becomes active and is flagged in ``moved``.
     """
     n = pos.shape[0]
-    x0, y0, side, ncx, ncy, start, items, cx, cy = build_cells(pos, 2.0 * reach, 2 * n + 16)
+    x0, y0, side, ncx, ncy, g = build_cells(pos, 2.0 * reach, 2 * n + 16)
+    s0 = 2 * n
     margin = 0.5 * (side - reach) - 1e-9 * side
+    check = side < math.inf  # an unbounded cell holds everything: no robot can leave it
     n_active = np.zeros(ncx * ncy, dtype=np.int64)  # active robots per cell
     for i in range(n):
         if active[i]:
-            n_active[cy[i] * ncx + cx[i]] += 1
+            n_active[g[i]] += 1
     for i in range(i0, n):
+        a = g[i] % ncx
+        b_lo = max(g[i] // ncx - 1, 0)
+        b_hi = min(g[i] // ncx + 2, ncy)
         if not active[i]:  # only pairs with an active partner: any near?
             near = 0
-            for b in range(max(cy[i] - 1, 0), min(cy[i] + 2, ncy)):
-                for c in range(b * ncx + max(cx[i] - 1, 0), b * ncx + min(cx[i] + 2, ncx)):
+            for b in range(b_lo, b_hi):
+                for c in range(b * ncx + max(a - 1, 0), b * ncx + min(a + 2, ncx)):
                     near += n_active[c]
             if near == 0:
                 continue
-        m = _later_candidates(ncx, ncy, start, items, cx, cy, i, after if i == i0 else i, cand)
+        # partners: the 3 x 3 cells' robots with a higher id (or above ``after``), sorted by id
+        lo = after if i == i0 else i
+        m = 0
+        for b in range(b_lo, b_hi):
+            for q in range(g[s0 + b * ncx + max(a - 1, 0)], g[s0 + b * ncx + min(a + 2, ncx)]):
+                if g[n + q] > lo:
+                    cand[m] = g[n + q]
+                    m += 1
+        # Shell sort (Knuth's gaps; insertion sort for short lists): cheap for the usual handful, fine for a crowd
+        gap = 1
+        while gap < m // 3:
+            gap = 3 * gap + 1
+        while gap > 0:
+            for k in range(gap, m):
+                v = cand[k]
+                q = k - gap
+                while q >= 0 and cand[q] > v:
+                    cand[q + gap] = cand[q]
+                    q -= gap
+                cand[q + gap] = v
+            gap //= 3
         for k in range(m):
             j = cand[k]
             if not (active[i] or active[j]):
@@ -458,13 +447,19 @@ def _pass_piece(pos, radius, far2, reach, i0, after, cand, active, moved):  # pr
             if _push_pair(pos, i, j, radius, far2):
                 moved[i] = True
                 moved[j] = True
-                for r in (i, j):
-                    if not active[r]:
-                        active[r] = True
-                        n_active[cy[r] * ncx + cx[r]] += 1
-                if not (_in_cell(pos, i, x0, y0, side, cx, cy, margin)
-                        and _in_cell(pos, j, x0, y0, side, cx, cy, margin)):
-                    return i, j
+                if not active[i]:
+                    active[i] = True
+                    n_active[g[i]] += 1
+                if not active[j]:
+                    active[j] = True
+                    n_active[g[j]] += 1
+                if check:  # both still within ``margin`` of the cells they were binned in?
+                    for r in (i, j):
+                        ax = x0 + (g[r] % ncx) * side
+                        ay = y0 + (g[r] // ncx) * side
+                        if not (ax - margin <= pos[r, 0] <= ax + side + margin
+                                and ay - margin <= pos[r, 1] <= ay + side + margin):
+                            return i, j
     return -1, -1
 
 
@@ -505,8 +500,8 @@ def resolve_overlaps(pos, radius, half_w, half_h, max_iter=1000):  # pragma: no 
                     if _push_pair(pos, i, j, radius, far2):
                         moved = True
         else:
-            i0 = 0
-            after = 0
+            i0 = np.int64(0)  # not literals: one compiled _pass_piece
+            after = np.int64(0)
             while i0 >= 0:  # a pass, in pieces: each piece ends where the cells must be rebuilt
                 i0, after = _pass_piece(pos, radius, far2, reach, i0, after, cand, active, moved_now)
         for i in range(n):
@@ -779,7 +774,7 @@ class KinematicPhysics(_ArenaState):
         self.finish_step(*_kinematic_kernel(wheels, *self.kernel_args))
 
 
-cache_depends_on_grid((contact_flags, _later_candidates, _in_cell, _push_pair, _pass_piece, resolve_overlaps, _post_step, _step_kernel,
+cache_depends_on_grid((contact_flags, _push_pair, _pass_piece, resolve_overlaps, _post_step, _step_kernel,
                        _kinematic_kernel))
 
 

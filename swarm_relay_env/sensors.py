@@ -49,8 +49,9 @@ class SensorGeometry:
 
 
 @nb.njit(cache=True, fastmath=False)
-def _wall_hit(ox, oy, dx, dy, half_w, half_h, max_d):  # pragma: no cover
-    """Distance along the unit ray (ox, oy) + t (dx, dy) to the nearest wall, or max_d if none nearer."""
+def _ray_hit(ox, oy, dx, dy, half_w, half_h, poses, cand, m, radius, max_d):  # pragma: no cover
+    """Distance along the unit ray (ox, oy) + t (dx, dy) to the nearest obstacle, or max_d if none nearer: the
+    walls and the robots ``cand[:m]``."""
     best = max_d
     # Walls: the ray starts inside (or on the boundary of) the free area, so exactly one wall per axis faces it.
     if dx > 1e-12:
@@ -71,40 +72,24 @@ def _wall_hit(ox, oy, dx, dy, half_w, half_h, max_d):  # pragma: no cover
             best = t
     if best < 0.0:
         best = 0.0
-    return best
-
-
-@nb.njit(cache=True, fastmath=False)
-def _robot_hit(ox, oy, dx, dy, poses, j, radius, best):  # pragma: no cover
-    """``best``, or the distance along the ray to robot j's disc if that is nearer (and not behind)."""
     r2 = radius * radius
-    cx = poses[j, 0] - ox
-    cy = poses[j, 1] - oy
-    proj = cx * dx + cy * dy
-    if proj < -radius:
-        return best
-    perp2 = cx * cx + cy * cy - proj * proj
-    if perp2 > r2:
-        return best
-    inside = cx * cx + cy * cy <= r2
-    if inside:
-        t = 0.0
-    else:
-        t = proj - math.sqrt(r2 - perp2)
-    if 0.0 <= t < best:
-        return t
-    return best
-
-
-@nb.njit(cache=True, fastmath=False)
-def _ray_hit(ox, oy, dx, dy, half_w, half_h, poses, self_idx, radius, detect_robots, max_d):  # pragma: no cover
-    """Distance along the unit ray (ox, oy) + t (dx, dy) to the nearest obstacle, or max_d if none nearer
-    (every other robot tested: the reference :func:`_ir_kernel` is checked against)."""
-    best = _wall_hit(ox, oy, dx, dy, half_w, half_h, max_d)
-    if detect_robots:
-        for j in range(poses.shape[0]):
-            if j != self_idx:
-                best = _robot_hit(ox, oy, dx, dy, poses, j, radius, best)
+    for q in range(m):
+        j = cand[q]
+        cx = poses[j, 0] - ox
+        cy = poses[j, 1] - oy
+        proj = cx * dx + cy * dy
+        if proj < -radius:
+            continue
+        perp2 = cx * cx + cy * cy - proj * proj
+        if perp2 > r2:
+            continue
+        inside = cx * cx + cy * cy <= r2
+        if inside:
+            t = 0.0
+        else:
+            t = proj - math.sqrt(r2 - perp2)
+        if 0.0 <= t < best:
+            best = t
     return best
 
 
@@ -123,13 +108,12 @@ def _ir_kernel(poses, mount_cs, ray_cs, radius, rng_m, top_k, half_w, half_h, de
     vals = np.empty(nr)
     reach = radius + rng_m + 1e-9
     far = rng_m + 1e-9
+    ncx = 1
+    ncy = 1
+    g = np.zeros(0, dtype=np.int64)
     if detect_robots:
-        _, _, _, ncx, ncy, start, items, cx, cy = build_cells(poses, (rng_m + 2.0 * radius) * (1.0 + 1e-6),
-                                                              2 * n + 16)
-        cand = np.empty(n, dtype=np.int64)
-    else:
-        ncx = ncy = 0
-        start = items = cx = cy = cand = np.empty(0, dtype=np.int64)
+        _, _, _, ncx, ncy, g = build_cells(poses, (rng_m + 2.0 * radius) * (1.0 + 1e-6), 2 * n + 16)
+    cand = np.empty(n if detect_robots else 0, dtype=np.int64)
     for i in range(n):
         x = poses[i, 0]
         y = poses[i, 1]
@@ -142,10 +126,11 @@ def _ir_kernel(poses, mount_cs, ray_cs, radius, rng_m, top_k, half_w, half_h, de
             continue
         m = 0
         if detect_robots:  # the robots this one's rays can hit
-            for b in range(max(cy[i] - 1, 0), min(cy[i] + 2, ncy)):
-                for q in range(start[b * ncx + max(cx[i] - 1, 0)], start[b * ncx + min(cx[i] + 2, ncx)]):
-                    if items[q] != i:
-                        cand[m] = items[q]
+            a = g[i] % ncx
+            for b in range(max(g[i] // ncx - 1, 0), min(g[i] // ncx + 2, ncy)):
+                for q in range(g[2 * n + b * ncx + max(a - 1, 0)], g[2 * n + b * ncx + min(a + 2, ncx)]):
+                    if g[n + q] != i:
+                        cand[m] = g[n + q]
                         m += 1
         ch = math.cos(poses[i, 2])
         sh = math.sin(poses[i, 2])
@@ -164,9 +149,7 @@ def _ir_kernel(poses, mount_cs, ray_cs, radius, rng_m, top_k, half_w, half_h, de
             for k in range(nr):
                 dx = ray_cs[s, k, 0] * ch - ray_cs[s, k, 1] * sh
                 dy = ray_cs[s, k, 1] * ch + ray_cs[s, k, 0] * sh
-                d = _wall_hit(ox, oy, dx, dy, half_w, half_h, rng_m)
-                for q in range(m):
-                    d = _robot_hit(ox, oy, dx, dy, poses, cand[q], radius, d)
+                d = _ray_hit(ox, oy, dx, dy, half_w, half_h, poses, cand, m, radius, rng_m)
                 v = (rng_m - d) / rng_m if d < rng_m else 0.0
                 vals[k] = v
                 rays[i, s, k] = d

@@ -158,8 +158,9 @@ def test_ir_kernel_equals_ray_by_ray(detect_robots):
                 for k in range(cfg.ir_rays_per_sensor):
                     dx = geom.ray_cs[s, k, 0] * ch - geom.ray_cs[s, k, 1] * sh
                     dy = geom.ray_cs[s, k, 1] * ch + geom.ray_cs[s, k, 0] * sh
-                    d = _ray_hit(ox, oy, dx, dy, geom.half_w, geom.half_h, poses, i, geom.radius, detect_robots,
-                                 geom.range)
+                    others = np.array([j for j in range(12) if j != i and detect_robots], dtype=np.int64)
+                    d = _ray_hit(ox, oy, dx, dy, geom.half_w, geom.half_h, poses, others, len(others),
+                                 geom.radius, geom.range)
                     assert rays[i, s, k] == d
                     vals.append((geom.range - d) / geom.range if d < geom.range else 0.0)
                 top = sorted(vals, reverse=True)[: geom.top_k]
