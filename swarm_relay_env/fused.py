@@ -23,6 +23,7 @@ from pathlib import Path
 import numba as nb
 import numpy as np
 
+from . import _grid
 from . import comms as _comms
 from . import observations as _observations
 from . import physics as _physics
@@ -484,5 +485,5 @@ def _cache_also_depends_on(dispatchers, modules) -> None:
 
 _cache_also_depends_on(
     (sense_route_observe, batch_step, _arrays_ok),
-    (_comms, _observations, _physics, _sensors),
+    (_comms, _grid, _observations, _physics, _sensors),
 )
