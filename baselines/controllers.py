@@ -3,8 +3,8 @@
 =============  =====================================  ===============================================
 name           class                                  what it is
 =============  =====================================  ===============================================
-random-walk    baselines.random_walk.RandomWalk       SPEC.md 4: a new direction every 100 steps
-home-route     baselines.home_route.HomeRoute         SPEC.md 4: pre-programmed "longest home route"
+random-walk    baselines.random_walk.RandomWalk       docs/task.md §4: a new direction every 100 steps
+home-route     baselines.home_route.HomeRoute         docs/task.md §4: pre-programmed "longest home route"
 odneat         baselines.odneat_controller.Odneat...  odNEAT per robot, genomes over the env channel
 ppo            baselines.ppo.PPOController            parameter-shared PPO policy (needs the rl extra)
 =============  =====================================  ===============================================

@@ -18,7 +18,7 @@ __all__ = ["EpisodeResult", "run_episode", "run_episodes_batched"]
 
 @dataclass
 class EpisodeResult:
-    """Metrics of one episode (SPEC.md 5)."""
+    """Metrics of one episode (docs/task.md §5)."""
 
     controller: str
     arena: str

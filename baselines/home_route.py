@@ -1,4 +1,4 @@
-"""Pre-programmed "longest home route" controller, the paper's hand-written baseline (SPEC.md 4).
+"""Pre-programmed "longest home route" controller, the paper's hand-written baseline (docs/task.md §4).
 
 Each step, each robot decides from its own radio knowledge (its ``infos`` entry):
 

@@ -1,4 +1,5 @@
-"""odNEAT for the connectivity task, the paper's third arm (SPEC.md 4, ODNEAT.md top table).
+"""odNEAT for the connectivity task, the paper's third arm (docs/task.md §4, docs/odneat_algorithm.md
+decision table).
 
 Every robot runs its own odNEAT learner (:class:`odneat.CompiledSwarm` holds them all in arrays, compiled calls
 for the whole group; ``backend="python"``: the object-based :class:`odneat.OdneatSwarm`, the same run). A robot's network sees the robot's **7 IR readings** (observation columns
@@ -10,10 +11,11 @@ genome (a :class:`odneat.GenomeMessage`) with probability species score / sum of
 
 One step of robot i, with the flags of its own ``infos`` entry (what its radio told it after the last step):
 
-1. **Energy of the last step** (SPEC.md 4), for the controller that chose the last action: on the longest home
-   route and in optimal range -> ``energy := 1``; else collided during the last step -> ``energy := 0``; else
-   ``energy -= 0.001``; clamped to [1e-5, 1000]. Then the learner's end of cycle (:mod:`odneat.learner`): received
-   genomes, age, replacement when ``energy <= 1e-5`` and ``age >= 500``, fitness sample, maybe a broadcast.
+1. **Energy of the last step** (docs/task.md §4), for the controller that chose the last action: on the
+   longest home route and in optimal range -> ``energy := 1``; else collided during the last step ->
+   ``energy := 0``; else ``energy -= 0.001``; clamped to [1e-5, 1000]. Then the learner's end of cycle
+   (:mod:`odneat.learner`): received genomes, age, replacement when ``energy <= 1e-5`` and ``age >= 500``,
+   fitness sample, maybe a broadcast.
 2. **Act**: the active network steps once on the IR readings. If the robot is on the longest home route and in
    optimal range, its motors are forced to stand still (the network's output is overridden).
 
@@ -84,17 +86,17 @@ __all__ = [
 N_INPUTS = len(IR_NAMES)
 #: Network outputs: left and right wheel.
 N_OUTPUTS = 2
-#: Energy of a robot on the longest home route and in optimal range (SPEC.md 4).
+#: Energy of a robot on the longest home route and in optimal range (docs/task.md §4).
 STAND_STILL_ENERGY = 1.0
-#: Energy after a collision (SPEC.md 4).
+#: Energy after a collision (docs/task.md §4).
 COLLISION_ENERGY = 0.0
-#: Energy lost per step otherwise (SPEC.md 4).
+#: Energy lost per step otherwise (docs/task.md §4).
 ENERGY_DECAY = 0.001
 
 @numba.njit(cache=True)
 def _energy_rule(held, collided, energy, is_delta):  # pragma: no cover - compiled
-    """SPEC.md 4 per robot: held (on the longest home route and in optimal range) -> set 1; else collided -> set
-    0; else add -0.001 (``is_delta``)."""
+    """docs/task.md §4 per robot: held (on the longest home route and in optimal range) -> set 1; else
+    collided -> set 0; else add -0.001 (``is_delta``)."""
     for i in range(held.shape[0]):
         if held[i]:
             energy[i] = STAND_STILL_ENERGY

@@ -1,4 +1,4 @@
-"""Random walk, the paper's simplest baseline (SPEC.md 4).
+"""Random walk, the paper's simplest baseline (docs/task.md §4).
 
 Every ``pick_interval_steps`` (100 steps = 10 s) each robot draws one of four wheel-speed pairs, as factors of the
 maximum wheel speed (0.2 m/s), and drives it until its next draw:
@@ -48,10 +48,10 @@ from .base import Action, RobotController, SwarmController, robot_seed_sequences
 __all__ = ["DIRECTIONS", "DIRECTION_NAMES", "PICK_INTERVAL_STEPS", "RandomWalk", "RandomWalkRobot",
            "has_full_connection"]
 
-#: The four wheel-speed pairs (left, right) as fractions of the maximum wheel speed. SPEC.md 4.
+#: The four wheel-speed pairs (left, right) as fractions of the maximum wheel speed. docs/task.md §4.
 DIRECTIONS: NDArray[np.float32] = np.array([[1.0, 1.0], [-1.0, -1.0], [0.5, 1.0], [1.0, 0.5]], dtype=np.float32)
 DIRECTION_NAMES: tuple[str, ...] = ("forward", "backward", "left", "right")
-#: Steps between two direction picks (10 s at dt = 0.1 s). SPEC.md 4.
+#: Steps between two direction picks (10 s at dt = 0.1 s). docs/task.md §4.
 PICK_INTERVAL_STEPS = 100
 # rows of env.step_arrays' flags (swarm_relay_env.FLAG_NAMES)
 _ON_HOME, _ON_SINK, _OPTIMAL = (FLAG_NAMES.index(f) for f in (

@@ -1,4 +1,4 @@
-"""The reference's numbers as data, for side-by-side reports and fidelity checks (docs/reference.md).
+"""The reference's numbers as data, for side-by-side reports and fidelity checks (docs/task.md §6).
 
 "Reference" is the seed paper's own Java simulator (JBotEvolver with the paper's extension), re-run on this kind of
 machine. Every one of its runs is shipped with the package (``baselines/data/reference_runs.csv``, 1,021 runs):
@@ -108,7 +108,7 @@ PAPER_ODNEAT_MEDIANS: dict[tuple[str, int], float] = {
 #: The paper's Welch t-tests odNEAT vs pre-programmed that were significant (20 robots); 10 and 15 were not.
 PAPER_WELCH_P: dict[tuple[str, int], float] = {("4x4", 20): 0.03858, ("2x5", 20): 2.603e-07}
 
-#: docs/reference.md: wall time of one 10,000-step episode in the reference (simulation loop only), seconds:
+#: docs/task.md §7: wall time of one 10,000-step episode in the reference (simulation loop only), seconds:
 #: (controller, robots) -> seconds.
 REFERENCE_SPEED_S: dict[tuple[str, int], float] = {
     ("random-walk", 20): 5.7, ("random-walk", 10): 3.5, ("home-route", 20): 5.9,
@@ -122,7 +122,7 @@ def reference_cell(arena: str, n_robots: int, controller: str) -> ReferenceCell 
 
 
 def seed_of_run(run: int) -> int:
-    """The reference's seed of run ``run`` (0-based): run r uses seed r + 2 (docs/reference.md)."""
+    """The reference's seed of run ``run`` (0-based): run r uses seed r + 2 (docs/task.md §5)."""
     if isinstance(run, bool) or not isinstance(run, int) or run < 0:
         raise ValueError(f"run must be a non-negative int, got {run!r}")
     return run + 2

@@ -4,7 +4,8 @@ For every variant in the results (a fidelity mode and code version) and every co
 
 * a table per configuration: per controller the runs, success rate, time to full connectivity (median, quartiles,
   mean; failed runs count as ``max_cycles``, censored, as in the paper), distance travelled and collisions, next to
-  the reference's median [Q1, Q3] and success (docs/reference.md), and the bounds (minimum relays, kinematic time floor);
+  the reference's median [Q1, Q3] and success (docs/task.md §6), and the bounds (minimum relays, kinematic
+  time floor);
 * Welch two-sample t-tests (``scipy.stats.ttest_ind(equal_var=False)``) between every pair of controllers, on time
   to connectivity and on distance, as the paper did for odNEAT vs pre-programmed;
 * each median with a 95 % bootstrap confidence interval (``scipy.stats.bootstrap``, percentile, seeded), and a

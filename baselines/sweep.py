@@ -3,7 +3,7 @@
 * A :class:`SweepSpec` names the grid: controllers x arenas x group sizes x runs, plus the fidelity mode (a named
   set of env overrides, :data:`FIDELITY_MODES`), further env overrides and controller options. The default is the
   paper's protocol for the heuristic controllers: random walk and pre-programmed x {2x5, 4x4} x {10, 15, 20} robots
-  x 30 runs, run r with seed r + 2 (SPEC.md 5).
+  x 30 runs, run r with seed r + 2 (docs/task.md §5).
 * :func:`run_sweep` skips every run already in the results file (same key, see :mod:`baselines.results`), runs the
   rest in ``spawn`` worker processes (all cores by default; ``workers=1`` runs in-process) or on a Ray cluster
   (``backend='ray'``), and appends each finished run from the parent process, atomically. A killed sweep loses at
@@ -65,7 +65,7 @@ FIDELITY_MODES: dict[str, dict[str, Any]] = {
     "reference-walls": {"wall_contact": "reference"},
     "kinematic": {"physics": "kinematic"},
     "kinematic-reference": {"physics": "kinematic", "wall_contact": "reference", "routing": "sequential"},
-    "paper": {"physics": "kinematic"},
+    "paper": {"physics": "kinematic", "wall_contact": "reference-overlap", "routing": "sequential"},
 }
 #: Env overrides of a fidelity mode for one controller arm only, applied after the mode's own overrides: where
 #: the reference treats arms differently (its network-driven robots act one step late and have motor noise).
@@ -79,7 +79,8 @@ FIDELITY_NOTES: dict[str, str] = {
     "kinematic": "compiled kinematics (no pymunk; robots slide along walls), our one-hop-per-step routing",
     "kinematic-reference": "the reference's model: compiled kinematics, its wall contact and its sequential routing",
     "paper": ("the profile closest to the reference as measured (swarm-relay reproduce's default): compiled "
-              "kinematics for every arm; odNEAT's robots act one step late with 5 % motor noise, as the reference's "
+              "kinematics, the reference's wall rule where a robot would overlap a wall, its sequential routing, "
+              "for every arm; odNEAT's robots act one step late with 5 % motor noise, as the reference's "
               "network-driven robots"),
 }
 
@@ -525,7 +526,8 @@ def _iter_pool(batches: Sequence[list[Task]], workers: int, start_method: str, *
 
     from .warmup import warm_up
 
-    warm_up(tasks)  # compile every kernel once, here, so the spawned workers load them from numba's disk cache
+    # compile every kernel once, here, so the spawned workers load them from numba's disk cache
+    warm_up([t for batch in batches for t in batch])
     ctx = mp.get_context(start_method)
     tasks = [list(b) for b in batches]  # grows when a batch is split
     todo = collections.deque(range(len(tasks)))

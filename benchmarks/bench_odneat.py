@@ -1,13 +1,13 @@
 """Time odNEAT alone (no environment): microseconds per swarm step for 20 robots, 7 inputs, 2 outputs.
 
-Synthetic task: random IR-like inputs; the energy rule has SPEC.md §4's shape (energy := 1 when the robot's
-two outputs are within 0.05 of each other, a stand-in for "on the home route in optimal range"; := 0 on a rare
-random "collision"; else -0.001), so controllers mature, fail and are replaced. Every message broadcast in one
-step reaches all other robots the next step (all-to-all: the reference's unlimited range; broadcasts happen
-every 10 steps). Only odNEAT calls are timed (``act_all`` + ``end_step_all``); building inputs and inboxes is
-not. Numba compilation is excluded by a warm-up run (its time is printed separately). The "median-block
-estimate" scales the median time of 100-step blocks to the whole run: it discounts preemption on a busy
-machine.
+Synthetic task: random IR-like inputs; the energy rule has docs/task.md §4's shape (energy := 1 when the
+robot's two outputs are within 0.05 of each other, a stand-in for "on the home route in optimal range"; := 0
+on a rare random "collision"; else -0.001), so controllers mature, fail and are replaced. Every message
+broadcast in one step reaches all other robots the next step (all-to-all: the reference's unlimited range;
+broadcasts happen every 10 steps). Only odNEAT calls are timed (``act_all`` + ``end_step_all``); building
+inputs and inboxes is not. Numba compilation is excluded by a warm-up run (its time is printed separately).
+The "median-block estimate" scales the median time of 100-step blocks to the whole run: it discounts
+preemption on a busy machine.
 
 Usage: python benchmarks/bench_odneat.py [--steps 10000] [--robots 20] [--repeats 3] [--seed 0]
 """

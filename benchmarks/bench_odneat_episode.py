@@ -9,11 +9,11 @@
 The loop is :func:`baselines.evaluate.run_episode`'s (``act_arrays``, broadcast ``outgoing()``,
 ``env.step_arrays``; ``--dicts``: ``act`` and ``env.step`` with the per-agent dicts, the same episode; odNEAT in
 :class:`odneat.CompiledSwarm`, ``--backend python``: the object-based :class:`odneat.OdneatSwarm`) with
-``terminate_on_connection=False``, so every episode runs the full length, as the reference's timing (SPEC.md 7:
-odNEAT with 20 robots 9.7 s, 1,030 steps/s; 10 robots 5.1 s). "env" is the env step (physics, IR, routes,
-observations, message delivery, and with ``--dicts`` the infos); "controller" is the act call + ``outgoing`` +
-``env.broadcast`` (odNEAT, the energy rule, the override, building actions). A warm-up episode first loads the
-numba caches.
+``terminate_on_connection=False``, so every episode runs the full length, as the reference's timing
+(docs/task.md §7: odNEAT with 20 robots 9.7 s, 1,030 steps/s; 10 robots 5.1 s). "env" is the env step
+(physics, IR, routes, observations, message delivery, and with ``--dicts`` the infos); "controller" is the act
+call + ``outgoing`` + ``env.broadcast`` (odNEAT, the energy rule, the override, building actions). A warm-up
+episode first loads the numba caches.
 
 Each repeat prints wall time and CPU time (``time.process_time``: what this process itself used, so less
 sensitive to other processes on a shared machine). The summary takes the median over repeats; the controller
@@ -179,7 +179,7 @@ def main(argv: list[str] | None = None) -> int:
     for v, vals in ratios.items():
         summary[f"{v}_cpu_ratio"] = round(statistics.median(vals), 3)
         print(f"variant {v} / main run (CPU time, median over repeats): {summary[f'{v}_cpu_ratio']}")
-    print("reference (SPEC.md 7): odNEAT 20 robots 9.7 s (1,030 steps/s), 10 robots 5.1 s")
+    print("reference (docs/task.md §7): odNEAT 20 robots 9.7 s (1,030 steps/s), 10 robots 5.1 s")
     if args.json:
         print(json.dumps(summary, sort_keys=True))
     return 0

@@ -4,8 +4,8 @@ The algorithm of Silva, Urbano, Oliveira & Christensen, "odNEAT: an algorithm fo
 evolution of robot behaviours", *ALIFE 13* (2012), pp. 251-258, doi:10.7551/978-0-262-31050-5-ch034, and
 Silva, Urbano, Correia & Christensen, "odNEAT: an algorithm for decentralised online evolution of robotic
 controllers", *Evolutionary Computation* 23(3):421-449 (2015), doi:10.1162/EVCO_a_00141. The full
-specification and its sources are in ``ODNEAT.md``; its top table is this package's default configuration
-(:class:`OdneatConfig`).
+specification and its sources are in ``docs/odneat_algorithm.md``; its decision table is this package's
+default configuration (:class:`OdneatConfig`).
 
 Algorithm
 ---------

@@ -2,13 +2,13 @@
 
 :class:`~odneat.swarm.OdneatSwarm` keeps one :class:`~odneat.learner.OdneatLearner` per robot, with Python objects
 for every population member, species and tabu entry; that is the readable reference implementation of
-ODNEAT.md. ``CompiledSwarm`` runs the same algorithm with every robot's population, species and tabu list in
-numpy arrays, and the per-cycle work (energy, ageing, fitness samples, receiving genomes, tabu checks,
-speciation, eviction, the broadcast probability) in compiled kernels. Only the rare events stay in Python:
-building a child genome (parent selection, crossover, mutation: :mod:`odneat.crossover`, :mod:`odneat.mutation`)
-and compiling its network. Each robot's generator is shared by both sides (numba draws from a
-``numpy.random.Generator`` exactly as numpy does), so for the same seed, energies and inboxes the two classes give
-bit-identical runs (``tests/odneat/test_odneat_compiled.py`` drives both side by side).
+docs/odneat_algorithm.md. ``CompiledSwarm`` runs the same algorithm with every robot's population, species and
+tabu list in numpy arrays, and the per-cycle work (energy, ageing, fitness samples, receiving genomes, tabu
+checks, speciation, eviction, the broadcast probability) in compiled kernels. Only the rare events stay in
+Python: building a child genome (parent selection, crossover, mutation: :mod:`odneat.crossover`,
+:mod:`odneat.mutation`) and compiling its network. Each robot's generator is shared by both sides (numba draws
+from a ``numpy.random.Generator`` exactly as numpy does), so for the same seed, energies and inboxes the two
+classes give bit-identical runs (``tests/odneat/test_odneat_compiled.py`` drives both side by side).
 
 Layout, per robot ``r`` (row ``r`` of every array):
 

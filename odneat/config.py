@@ -1,9 +1,9 @@
 """The one configuration object of odNEAT: :class:`OdneatConfig`.
 
-Defaults are the project's decision table (``ODNEAT.md``, top table): the seed paper's reference configuration
-with its bugs fixed. Every reference quirk is a named bool switch (default ``False`` = fixed behaviour) and
-every ablation of the odNEAT paper is a switch (default = full algorithm). Variants come from
-:func:`dataclasses.replace`; the preset :data:`REFERENCE` switches the reference's quirks back on.
+Defaults are the project's decision table (``docs/odneat_algorithm.md``, decision table): the seed paper's
+reference configuration with its bugs fixed. Every reference quirk is a named bool switch (default ``False`` =
+fixed behaviour) and every ablation of the odNEAT paper is a switch (default = full algorithm). Variants come
+from :func:`dataclasses.replace`; the preset :data:`REFERENCE` switches the reference's quirks back on.
 """
 
 from __future__ import annotations
@@ -26,7 +26,7 @@ _TABU_POLICIES: tuple[str, ...] = ("cycles_since_match", "last_k_received")
 class OdneatConfig:
     """All odNEAT parameters (keyword-only, immutable, validated on construction).
 
-    Internal population and speciation (ODNEAT.md §6):
+    Internal population and speciation (docs/odneat_algorithm.md §6):
         pop_max (40): capacity of each robot's internal population.
         c_excess (1.0), c_disjoint (1.0), c_weight (0.4): compatibility-distance coefficients.
         compat_threshold (3.0): a genome joins the first species whose random representative is closer than
@@ -47,7 +47,7 @@ class OdneatConfig:
         e_default (0.01): energy of a newly installed controller.
         maturation_cycles (500): a controller is replaced only when energy <= e_min and age >= this.
         fitness_sample_every (1): the running-mean fitness takes one energy sample every this many cycles
-            (``k_sample`` in ODNEAT.md).
+            (``k_sample`` in docs/odneat_algorithm.md §7).
 
     Exchange (§9):
         broadcast_period (10): a broadcast is attempted every this many cycles.
@@ -213,7 +213,7 @@ def _require(name: str, ok: bool, allowed: str, value: object) -> None:
 #: The seed paper's reference code (JBotEvo, a fork of the Thymio odNEAT port) with its quirks switched
 #: back on: no tabu list, the inverted weight-replacement test, clones inheriting fitness, topology-based
 #: genome identity and the double-mapped wheel output. Eviction order and normalisation follow that port
-#: ([T] in ODNEAT.md).
+#: ([T] in docs/odneat_algorithm.md §0).
 REFERENCE: OdneatConfig = OdneatConfig(
     reference_output_mapping=True,
     reference_weight_replace_inverted=True,

@@ -1,10 +1,10 @@
-"""Crossover (ODNEAT.md §5.2): a pure function of two parent genomes and their raw fitness.
+"""Crossover (docs/odneat_algorithm.md §5.2): a pure function of two parent genomes and their raw fitness.
 
 The fitter parent (on equal fitness: the one with fewer links; then the first) is ``best``. Matching link
 genes (same innovation, source and target) come from either parent with probability 1/2, with that parent's
 weight and enabled flag; disjoint and excess genes come from ``best`` only. The child keeps every input and
-output node of ``best`` (the reference would drop unlinked ones, ODNEAT.md §13-P9) plus the end-points of its
-links. There is no weight averaging and no NEAT "disable with 0.75".
+output node of ``best`` (the reference would drop unlinked ones, docs/odneat_algorithm.md §13-P9) plus the
+end-points of its links. There is no weight averaging and no NEAT "disable with 0.75".
 """
 
 from __future__ import annotations

@@ -1,4 +1,5 @@
-"""Compatibility distance between two genomes (ODNEAT.md §6.1; Stanley & Miikkulainen 2002, eq. 1).
+"""Compatibility distance between two genomes (docs/odneat_algorithm.md §6.1; Stanley & Miikkulainen
+2002, eq. 1).
 
 Only enabled links count. With ``N = max(|L1|, |L2|)``, ``r`` the smaller of the two genomes' largest
 innovations, and every distinct innovation visited once::

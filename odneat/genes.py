@@ -1,4 +1,5 @@
-"""Node and link genes (ODNEAT.md §2.1-2.2): immutable records with the reference's equality rules."""
+"""Node and link genes (docs/odneat_algorithm.md §2.1-2.2): immutable records with the reference's equality
+rules."""
 
 from __future__ import annotations
 

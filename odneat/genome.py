@@ -1,8 +1,8 @@
 """Genomes (plain, immutable gene data) and the mutable evaluation record each population keeps per genome.
 
-A :class:`Genome` is the structure only: its id ``"<robot>.<k>"`` (ODNEAT.md §2.3), node genes sorted by id
-and link genes sorted by innovation. Being immutable it is shared, not copied, between robots and messages.
-What changes while a genome is evaluated (fitness, sample count, last energy, species) lives in an
+A :class:`Genome` is the structure only: its id ``"<robot>.<k>"`` (docs/odneat_algorithm.md §2.3), node genes
+sorted by id and link genes sorted by innovation. Being immutable it is shared, not copied, between robots and
+messages. What changes while a genome is evaluated (fitness, sample count, last energy, species) lives in an
 :class:`Individual`, owned by exactly one population.
 """
 
@@ -191,7 +191,7 @@ class Genome:
 
 @dataclass(slots=True, eq=False)
 class Individual:
-    """One genome in a robot's internal population with its evaluation state (ODNEAT.md §2.3).
+    """One genome in a robot's internal population with its evaluation state (docs/odneat_algorithm.md §2.3).
 
     ``fitness`` is the running mean of ``updates_count`` energy samples; ``energy`` the most recent energy
     (for a received genome: the sender's energy when it sent); ``species`` is local and set by the population.
@@ -218,7 +218,8 @@ class Individual:
 def initial_genome(
     n_inputs: int, n_outputs: int, rng: np.random.Generator, config: OdneatConfig, genome_id: str
 ) -> Genome:
-    """Inputs fully connected to outputs with the deterministic ids of ODNEAT.md §4 and U(-W, W) weights.
+    """Inputs fully connected to outputs with the deterministic ids of docs/odneat_algorithm.md §4 and
+    U(-W, W) weights.
 
     Node ids: inputs ``0..I-1``, outputs ``I..I+O-1``; link ``i -> j`` has id ``I + O + i*O + j``. The weights
     are drawn in that (input-major) order from ``rng``.

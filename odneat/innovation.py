@@ -1,4 +1,4 @@
-"""Robot-local innovation ids without a central database (ODNEAT.md §2.4, §4).
+"""Robot-local innovation ids without a central database (docs/odneat_algorithm.md §2.4, §4).
 
 The reference stamps every new gene with ``System.nanoTime()`` since start, which makes runs irreproducible.
 Here an id is a per-robot counter with the robot id packed into the low bits::

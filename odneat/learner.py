@@ -1,4 +1,4 @@
-"""The per-robot online loop of odNEAT (ODNEAT.md §11): :class:`OdneatLearner`.
+"""The per-robot online loop of odNEAT (docs/odneat_algorithm.md §11): :class:`OdneatLearner`.
 
 One control cycle, as the caller drives it::
 
@@ -9,18 +9,18 @@ One control cycle, as the caller drives it::
 
 ``end_step`` does, in this order:
 
-a. receive (ODNEAT.md §9.2): the genomes received since the last cycle, deduplicated by genome id (first copy
-   wins), in arrival order. A genome already in the population (same id) gets one fitness sample equal to the
-   sender's energy; with ``topological_equality`` one whose genes equal a member's (weights ignored) is
-   dropped; otherwise one close to a tabu entry is rejected and refreshes it; otherwise it is inserted with
-   the sender's fitness and sample count (the evicted genome enters the tabu list). The active genome is never
-   evicted.
+a. receive (docs/odneat_algorithm.md §9.2): the genomes received since the last cycle, deduplicated by genome
+   id (first copy wins), in arrival order. A genome already in the population (same id) gets one fitness
+   sample equal to the sender's energy; with ``topological_equality`` one whose genes equal a member's
+   (weights ignored) is dropped; otherwise one close to a tabu entry is rejected and refreshes it; otherwise
+   it is inserted with the sender's fitness and sample count (the evicted genome enters the tabu list). The
+   active genome is never evicted.
 b. tabu timers tick (lazily: entries carry stamps, see :mod:`odneat.tabu`);
 c. ``age += 1``; if ``energy <= e_min`` and ``age >= maturation_cycles`` the controller is replaced
-   (ODNEAT.md §10): parent species by roulette, two binary tournaments, crossover with ``p_crossover``, every
-   mutation operator; the child gets a new id ``"<robot>.<k>"``, fitness 0 and sample count 0 (unless
-   ``inherit_parent_fitness``), is inserted (protected), installed with ``energy = e_default``, ``age = 0``
-   and fresh activations, and gets one fitness sample of ``e_default``;
+   (docs/odneat_algorithm.md §10): parent species by roulette, two binary tournaments, crossover with
+   ``p_crossover``, every mutation operator; the child gets a new id ``"<robot>.<k>"``, fitness 0 and sample
+   count 0 (unless ``inherit_parent_fitness``), is inserted (protected), installed with
+   ``energy = e_default``, ``age = 0`` and fresh activations, and gets one fitness sample of ``e_default``;
 d. otherwise, every ``fitness_sample_every`` cycles, the active genome gets one fitness sample of the energy;
 e. every ``broadcast_period`` cycles, with probability ``min(1, F_S / sum_F)`` of the active genome's species
    (0 when ``sum_F`` is 0) a :class:`~odneat.channel.GenomeMessage` is returned, else ``None``.

@@ -1,4 +1,5 @@
-"""Mutation operators (ODNEAT.md §5.3): pure functions ``(genome, rng, config, ...) -> genome``.
+"""Mutation operators (docs/odneat_algorithm.md §5.3): pure functions
+``(genome, rng, config, ...) -> genome``.
 
 :func:`mutate` applies every operator in the reference's fixed order, each with its own probability: add-link,
 add-node, weight mutation. The input genome is never changed; an operator that does nothing returns its input.

@@ -1,4 +1,5 @@
-"""The phenotype: a genome compiled once into arrays and stepped once per control cycle (ODNEAT.md §3).
+"""The phenotype: a genome compiled once into arrays and stepped once per control cycle
+(docs/odneat_algorithm.md §3).
 
 Every hidden and output node computes ``sigmoid(slope * (bias + sum_k w_k * value_k))`` with the steepened
 sigmoid ``1 / (1 + exp(-slope * x))`` (slope 4.9, NEAT's) and the node's fixed bias (+1). Input nodes hold the
@@ -37,7 +38,7 @@ __all__ = [
     "outputs_to_wheel_speeds",
 ]
 
-# the reference's double mapping: v = 0.8 o - 0.6 m/s, clamped to +-0.2 m/s (SPEC.md §4)
+# the reference's double mapping: v = 0.8 o - 0.6 m/s, clamped to +-0.2 m/s (docs/task.md §4)
 REFERENCE_WHEEL_GAIN = 0.8
 REFERENCE_WHEEL_OFFSET = -0.6
 REFERENCE_WHEEL_LIMIT_MPS = 0.2

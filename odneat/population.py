@@ -1,5 +1,5 @@
-"""A robot's internal population (ODNEAT.md §6, §5.1): species, fitness sharing, insertion and eviction,
-parent selection.
+"""A robot's internal population (docs/odneat_algorithm.md §6, §5.1): species, fitness sharing, insertion and
+eviction, parent selection.
 
 * Speciation: species are kept in creation order; a genome joins the first species whose representative (a
   member drawn at random at every test) is closer than ``compat_threshold``, else it founds a new species.

@@ -1,4 +1,4 @@
-"""The tabu list: a short memory of poor genomes that filters received genomes (ODNEAT.md §8).
+"""The tabu list: a short memory of poor genomes that filters received genomes (docs/odneat_algorithm.md §8).
 
 Evicted genomes enter the list. A received genome that is not already in the population is rejected when its
 compatibility distance to an entry is below ``tabu_threshold``; the first such entry (in insertion order) is

@@ -1,4 +1,5 @@
-"""Communication graph, home/sink routes, longest home route, optimal range, full connectivity (SPEC.md 3).
+"""Communication graph, home/sink routes, longest home route, optimal range, full connectivity
+(docs/task.md §3).
 
 Pure functions over numpy arrays (numba-compiled), tested on hand-built layouts.
 

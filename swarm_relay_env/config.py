@@ -1,8 +1,8 @@
 """Scenario configuration: one frozen, keyword-only dataclass and the paper's presets.
 
-Every number here comes from ``shared/SPEC.md`` (the seed paper and its reference code) unless the field's comment
-says **ours**. Build variants with :func:`dataclasses.replace` or :func:`make_config`; a misspelt field or an invalid
-value raises at once with a message that names the field and what is allowed.
+Every number here comes from ``docs/task.md`` (the seed paper and its reference code) unless the field's
+comment says **ours**. Build variants with :func:`dataclasses.replace` or :func:`make_config`; a misspelt
+field or an invalid value raises at once with a message that names the field and what is allowed.
 """
 
 from __future__ import annotations
@@ -29,14 +29,14 @@ ARENAS: dict[str, tuple[float, float]] = {"2x5": (2.0, 5.0), "4x4": (4.0, 4.0)}
 #: Group sizes of the paper's protocol.
 PAPER_ROBOT_COUNTS: tuple[int, ...] = (10, 15, 20)
 
-#: IR sensor mount angles on the rim, robot frame, degrees (0 = forward, CCW positive). SPEC.md 2.
+#: IR sensor mount angles on the rim, robot frame, degrees (0 = forward, CCW positive). docs/task.md §2.
 IR_MOUNT_DEG: tuple[float, ...] = (37.0, 17.0, 0.0, -17.0, -37.0, 159.0, 201.0)
-#: IR sensor look directions, robot frame, degrees; both rear sensors look straight back. SPEC.md 2.
+#: IR sensor look directions, robot frame, degrees; both rear sensors look straight back. docs/task.md §2.
 IR_DIRECTION_DEG: tuple[float, ...] = (37.0, 17.0, 0.0, -17.0, -37.0, 180.0, 180.0)
 
 _ROUTING_MODES = ("propagate", "sequential", "exact")
 _OBS_MODES = ("ir", "ir+comm")
-_WALL_MODES = ("slide", "reference")
+_WALL_MODES = ("slide", "reference", "reference-overlap")
 _PHYSICS = ("pymunk", "kinematic")
 
 
@@ -44,7 +44,7 @@ _PHYSICS = ("pymunk", "kinematic")
 class RelayConfig:
     """Everything that defines a swarm-relay scenario. Units are in the names."""
 
-    # --- world (SPEC.md 1) -------------------------------------------------------------------------------------
+    # --- world (docs/task.md §1) ----------------------------------------------------------------------------
     arena_width_m: float = 4.0
     """Width W of the free area [-W/2, W/2]."""
     arena_height_m: float = 4.0
@@ -65,7 +65,10 @@ class RelayConfig:
     ``physics='kinematic'``."""
     wall_contact: str = "slide"
     """'slide' (ours, default): pymunk contact, a robot pushing a wall slides along it. 'reference': a robot that
-    ends a step in wall contact has that step's translation undone (rotation kept), as the reference's kinematics."""
+    ends a step in wall contact (within 1 mm of a wall) has that step's translation undone (rotation kept), as the
+    reference's kinematics. 'reference-overlap' (``physics='kinematic'`` only): the translation is undone only when
+    the robot would overlap the wall; a robot resting against a wall can still drive along it (the ``paper``
+    fidelity profile: closest to the reference as measured, docs/experiments.md)."""
     robot_radius_m: float = 0.08
     """Thymio II body, a disc."""
     wheel_axle_m: float = 0.10
@@ -85,7 +88,7 @@ class RelayConfig:
     placement_span_m: float = 0.6364
     """Side of the initial placement square."""
 
-    # --- IR proximity sensors (SPEC.md 2) ---------------------------------------------------------------------
+    # --- IR proximity sensors (docs/task.md §2) -------------------------------------------------------------
     ir_range_m: float = 0.18
     """Sensing range, measured from the sensor's mount point on the rim."""
     ir_rays_per_sensor: int = 7
@@ -99,7 +102,7 @@ class RelayConfig:
     ir_noise_sd: float = 0.0
     """Multiplicative Gaussian noise on each reading (reference: 0.05 available, off in the paper)."""
 
-    # --- communication and routes (SPEC.md 3) ------------------------------------------------------------------
+    # --- communication and routes (docs/task.md §3) ---------------------------------------------------------
     comm_range_m: float = 1.0
     """Radio range, centre to centre (robot to corner point for Home and Sink)."""
     optimal_range_m: float = 0.7
@@ -138,6 +141,9 @@ class RelayConfig:
         _check_int(self, "physics_substeps", lo=1, hi=100)
         _check_choice(self, "wall_contact", _WALL_MODES)
         _check_choice(self, "physics", _PHYSICS)
+        if self.wall_contact == "reference-overlap" and self.physics != "kinematic":
+            raise ValueError("RelayConfig.wall_contact='reference-overlap' needs physics='kinematic' (pymunk knows "
+                             "'slide' and 'reference')")
         _check_number(self, "robot_radius_m", lo=0.005, hi=1.0)
         _check_number(self, "wheel_axle_m", lo=0.001, hi=2.0)
         _check_number(self, "max_wheel_speed_mps", lo=1e-4, hi=10.0)
@@ -209,7 +215,7 @@ class RelayConfig:
     def kinematic_floor_steps(self) -> int:
         """A lower bound on time to connectivity: the farthest relay must cover (D - range) at full speed.
 
-        D is the Home-Sink distance (SPEC.md 6 "bounds": about 220-260 steps for the paper's arenas)."""
+        D is the Home-Sink distance (docs/task.md §6 "bounds": about 220-260 steps for the paper's arenas)."""
         d = self.home_sink_distance_m - self.comm_range_m
         return max(0, math.ceil(d / self.max_wheel_speed_mps / self.dt_s - 1e-9))
 

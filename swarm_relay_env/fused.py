@@ -349,7 +349,8 @@ def batch_step(actions, obs, rewards, F, I, Bo, U, C, CI):  # pragma: no cover
     iparams = CI[CI_IPARAMS:CI_IPARAMS + 7]
     radius, ir_range, half_w, half_h = C[C_RADIUS], C[C_IR_RANGE], C[C_HALF_W], C[C_HALF_H]
     max_speed, motor_sd, ir_sd = C[C_MAX_SPEED], C[C_MOTOR_SD], C[C_IR_SD]
-    reference = CI[CI_REFERENCE] != 0
+    wall_code = CI[CI_REFERENCE]  # physics.WALL_CODES
+    reference = wall_code == 1  # pymunk: 'reference' or not
     detect = CI[CI_DETECT] != 0
     for b in range(nb_):
         isc = isc_all[b]
@@ -391,7 +392,7 @@ def batch_step(actions, obs, rewards, F, I, Bo, U, C, CI):  # pragma: no cover
                     set_rec_all[b], poses, start, reference, radius, half_w, half_h, lims, contacts, distance)
             else:
                 pen, n_out, fix, dist_sum = _kinematic_kernel(
-                    wheels, C[C_DT], C[C_AXLE], radius, half_w, half_h, reference, CI[CI_PASSES], poses, start,
+                    wheels, C[C_DT], C[C_AXLE], radius, half_w, half_h, wall_code, CI[CI_PASSES], poses, start,
                     contacts, distance)
             # the physics' book-keeping (physics._ArenaState.finish_step; Python's max)
             fsc[FS_DSUM] = dist_sum

@@ -3,7 +3,7 @@
 The only module that imports pymunk. State that matters (poses, contacts, distance) is copied into our own numpy
 arrays after every step through ``pymunk.batch``, so nothing downstream touches pymunk objects.
 
-Model (SPEC.md 1):
+Model (docs/task.md §1):
 * a robot is a disc of radius r (0.08 m); wheel speeds vl, vr (each at most 0.2 m/s) give
   v = (vl + vr) / 2 along the heading and omega = (vr - vl) / axle (0.10 m);
 * each motor acts, at every physics substep, as the force and torque that bring the body to its commanded
@@ -159,6 +159,8 @@ def _c_store_int(typingctx, address, value):  # pragma: no cover - compiled
 
 _WALL_T = 0.5  # wall half-thickness [m]; thick walls cannot be tunnelled through
 _CONTACT_TOL = 1e-3
+#: ``RelayConfig.wall_contact`` -> the code the kinematic kernel takes (pymunk knows 'slide' and 'reference')
+WALL_CODES = {"slide": 0, "reference": 1, "reference-overlap": 2}
 #: Velocity kept per second of free motion: 1e-300 ** 0.025 s = 3e-8, i.e. bodies keep no momentum between
 #: substeps (a Thymio's wheels and floor friction stop it at once when its motors stop).
 _DAMPING = 1e-300
@@ -760,8 +762,9 @@ def _kinematic_kernel(wheels, dt, axle, radius, half_w, half_h, reference, max_p
 
     In order: every robot moves along the arc its wheel speeds drive for ``dt`` (exact for constant speeds: the
     chord ``v dt sinc(w dt / 2)`` along the mid-step heading, then the heading turns by ``w dt``); a robot whose
-    new centre lies within ``_CONTACT_TOL`` of a wall (or beyond) is in wall contact: with ``reference`` its
-    translation is undone (rotation kept), otherwise it is clamped onto the boundary (it slides along the wall);
+    new centre lies within ``_CONTACT_TOL`` of a wall (or beyond) is in wall contact: ``reference`` (a
+    :data:`WALL_CODES` value) 1 undoes its translation (rotation kept), 2 undoes it only where the robot would
+    overlap the wall (its centre beyond the boundary), else it is clamped onto the boundary (it slides along it);
     overlapping robots are pushed apart by half the overlap each (``resolve_overlaps``: up to ``max_passes``
     passes in id order, clamped into the arena after each pass); contact flags on the final poses (OR the wall
     contacts of the move); travelled distance added to ``distance``.
@@ -794,7 +797,8 @@ def _kinematic_kernel(wheels, dt, axle, radius, half_w, half_h, reference, max_p
         poses[i, 2] = th + w * dt
         if x <= -band_x or x >= band_x or y <= -band_y or y >= band_y:
             contacts[0, i] = True
-            if reference:
+            # WALL_CODES: 1 undoes the translation on wall contact, 2 only when the robot would overlap the wall
+            if reference == 1 or (reference == 2 and (x < -lim_x or x > lim_x or y < -lim_y or y > lim_y)):
                 x = x0
                 y = y0
         poses[i, 0] = min(max(x, -lim_x), lim_x)
@@ -811,19 +815,20 @@ def _kinematic_kernel(wheels, dt, axle, radius, half_w, half_h, reference, max_p
 class KinematicPhysics(_ArenaState):
     """``physics='kinematic'``: the arena without pymunk, one compiled call per control step (``_kinematic_kernel``).
 
-    The reference's kind of model (SPEC.md 1): robots have no mass or momentum, a robot moves exactly as its
-    wheels drive it unless a wall or another robot is in the way, overlapping robots are pushed apart by half the
-    overlap each, walls per ``wall_contact``. It exposes what the env reads from :class:`ArenaPhysics` (poses,
-    contacts, distance, counters, ``kernel_args``). Centres never leave [-W/2 + r, W/2 - r] x [-H/2 + r, H/2 - r]
-    (the clamp is part of the model, so ``clamped_total`` stays 0); robots can overlap only where more than
-    ``KINEMATIC_PASSES`` passes would be needed to separate a crowd, by a fraction of a millimetre.
+    The reference's kind of model (docs/task.md §1): robots have no mass or momentum, a robot moves exactly as
+    its wheels drive it unless a wall or another robot is in the way, overlapping robots are pushed apart by
+    half the overlap each, walls per ``wall_contact``. It exposes what the env reads from
+    :class:`ArenaPhysics` (poses, contacts, distance, counters, ``kernel_args``). Centres never leave
+    [-W/2 + r, W/2 - r] x [-H/2 + r, H/2 - r] (the clamp is part of the model, so ``clamped_total`` stays 0);
+    robots can overlap only where more than ``KINEMATIC_PASSES`` passes would be needed to separate a crowd,
+    by a fraction of a millimetre.
     """
 
     def __init__(self, cfg: RelayConfig, poses: NDArray[np.float64], views: ArenaViews | None = None) -> None:
         super().__init__(cfg, poses, views)
         #: the arguments of ``_kinematic_kernel`` after the wheel speeds
         self.kernel_args = (float(cfg.dt_s), float(cfg.wheel_axle_m), self.radius, self.half_w, self.half_h,
-                            cfg.wall_contact == "reference", KINEMATIC_PASSES, self.poses, self._start,
+                            WALL_CODES[cfg.wall_contact], KINEMATIC_PASSES, self.poses, self._start,
                             self.contacts, self.distance)
 
     def step(self, wheel_mps: NDArray[np.float64]) -> None:

@@ -1,4 +1,5 @@
-"""IR proximity sensors of the Thymio II, as modelled by the reference (SPEC.md 2), vectorised over robots.
+"""IR proximity sensors of the Thymio II, as modelled by the reference (docs/task.md §2), vectorised over
+robots.
 
 Each of the 7 sensors sits on the rim (radius r) at a mount angle and looks along a direction angle (robot frame,
 0 = forward, counter-clockwise positive). A sensor is a cone sampled by ``rays_per_sensor`` rays spaced

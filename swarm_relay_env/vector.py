@@ -56,6 +56,7 @@ from .config import RelayConfig, make_config
 from .observations import layout_for
 from .physics import (
     KINEMATIC_PASSES,
+    WALL_CODES,
     ArenaPhysics,
     ArenaViews,
     KinematicPhysics,
@@ -141,7 +142,7 @@ class Core:
         ci[_f.CI_N], ci[_f.CI_S], ci[_f.CI_K], ci[_f.CI_TOPK] = n, s, k, geom.top_k
         ci[_f.CI_DETECT] = geom.detect_robots
         ci[_f.CI_ROUTING] = ROUTING_CODES[cfg.routing]
-        ci[_f.CI_REFERENCE] = cfg.wall_contact == "reference"
+        ci[_f.CI_REFERENCE] = WALL_CODES[cfg.wall_contact]
         ci[_f.CI_PASSES] = KINEMATIC_PASSES
         ci[_f.CI_NREC], ci[_f.CI_STRIDE], ci[_f.CI_SSTRIDE] = nrec, stride, sstride
         ci[_f.CI_SUBSTEPS] = cfg.physics_substeps
@@ -275,7 +276,7 @@ class Core:
         self.rng_chan[b] = np.random.default_rng(chan)
 
     def initial_poses(self, b: int, poses: Any = None) -> NDArray[np.float64]:
-        """Arena b's starting poses: ``poses`` (checked) or the placement draw (SPEC.md 1)."""
+        """Arena b's starting poses: ``poses`` (checked) or the placement draw (docs/task.md §1)."""
         cfg = self.cfg
         n = self.n
         hw, hh, r = cfg.arena_width_m / 2, cfg.arena_height_m / 2, cfg.robot_radius_m
@@ -303,7 +304,8 @@ class Core:
         rng = self.rng_place[b]
         assert rng is not None
         p = np.empty((n, 3))
-        # SPEC.md 1: x = -W/2 + 0.6 + U * 0.6364 (same for y), heading uniform; drawn robot by robot as (x, y, h).
+        # docs/task.md §1: x = -W/2 + 0.6 + U * 0.6364 (same for y), heading uniform; drawn robot by robot as
+        # (x, y, h).
         u = rng.random((n, 3))
         p[:, 0] = -hw + cfg.placement_offset_m + u[:, 0] * cfg.placement_span_m
         p[:, 1] = -hh + cfg.placement_offset_m + u[:, 1] * cfg.placement_span_m

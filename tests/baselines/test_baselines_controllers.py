@@ -1,4 +1,4 @@
-"""Random walk and pre-programmed controllers: SPEC.md 4 rules, locality, equivalence, behaviour."""
+"""Random walk and pre-programmed controllers: docs/task.md §4 rules, locality, equivalence, behaviour."""
 
 from __future__ import annotations
 
@@ -66,7 +66,7 @@ def _infos_all_off(agents: list[str]) -> dict[str, dict]:
     return {a: dict(off) for a in agents}
 
 
-# ------------------------------------------------------------------------------------------------ SPEC.md 4 rules
+# -------------------------------------------------------------------------------------- docs/task.md §4 rules
 def test_directions_are_the_four_factor_pairs() -> None:
     assert DIRECTIONS.tolist() == [[1.0, 1.0], [-1.0, -1.0], [0.5, 1.0], [1.0, 0.5]]
     assert PICK_INTERVAL_STEPS == 100

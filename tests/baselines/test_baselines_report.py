@@ -87,7 +87,7 @@ def test_reference_data_are_the_shipped_runs() -> None:
     cell = reference_cell("4x4", 10, "random-walk")
     assert cell is not None and (cell.median, cell.connected, cell.runs) == (10000, 1, 30)
     assert reference_cell("4x4", 12, "random-walk") is None and reference_runs("4x4", 12, "random-walk") is None
-    # 1,021 runs: 30 per heuristic cell; the pooled odNEAT re-runs (docs/reference.md)
+    # 1,021 runs: 30 per heuristic cell; the pooled odNEAT re-runs (docs/task.md §6)
     assert sum(c.runs for c in REFERENCE_TIME.values()) == 1021
     pooled = {(a, n): (c.runs, c.median) for (a, n, k), c in REFERENCE_TIME.items() if k == "odneat"}
     assert pooled == {("2x5", 10): (90, 4111), ("2x5", 15): (150, 1144.5), ("2x5", 20): (90, 405),

@@ -1,5 +1,6 @@
-"""The odNEAT controller: the energy rule and override of SPEC.md 4, the output mapping, the channel, network files,
-determinism, and behaviour in 2x5 with 20 robots (exchange, complexification, faster than random walk)."""
+"""The odNEAT controller: the energy rule and override of docs/task.md §4, the output mapping, the channel,
+network files, determinism, and behaviour in 2x5 with 20 robots (exchange, complexification, faster than
+random walk)."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""Routes, longest home route, optimal range and connectivity on hand-made layouts (SPEC.md 3)."""
+"""Routes, longest home route, optimal range and connectivity on hand-made layouts (docs/task.md §3)."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""Presets match SPEC.md; documented defaults equal the code's."""
+"""Presets match docs/task.md; documented defaults equal the code's."""
 
 from __future__ import annotations
 

@@ -32,7 +32,7 @@ configs = st.fixed_dictionaries({
     "arena": st.sampled_from(["2x5", "4x4"]),
     "routing": st.sampled_from(["propagate", "sequential", "exact"]),
     "observation_mode": st.sampled_from(["ir", "ir+comm"]),
-    "wall_contact": st.sampled_from(["slide", "reference"]),
+    "wall_contact": st.sampled_from(["slide", "reference", "reference-overlap"]),
     "motor_noise_sd": st.sampled_from([0.0, 0.05]),
     "ir_noise_sd": st.sampled_from([0.0, 0.03]),
     "actuation_delay_steps": st.integers(0, 3),
@@ -42,7 +42,8 @@ configs = st.fixed_dictionaries({
     "broadcast_range_m": st.sampled_from([None, 0.5]),
     "ir_detects_robots": st.booleans(),
     "comm_range_m": st.sampled_from([1.0, 2.5]),
-})
+}).map(lambda c: c if c["physics"] == "kinematic" or c["wall_contact"] != "reference-overlap"
+       else {**c, "wall_contact": "reference"})  # 'reference-overlap' is a kinematic mode
 
 _DTYPES = ["f2", "f4", "f8", ">f4", ">f8", "i1", "i8", ">i4", "u1", "?", "c8", "O", "U3"]
 _VALUES = st.sampled_from([0.0, 0.5, -1.0, 1.0, 7.5, -1e30, 1e300, np.nan, np.inf, -np.inf])

@@ -1,5 +1,6 @@
-"""``physics='kinematic'``: the reference's kind of kinematics, compiled (SPEC.md 1), checked against hand-computed
-motion, the arena and robot-overlap invariants, and the rest of the env (conformance, determinism, array path)."""
+"""``physics='kinematic'``: the reference's kind of kinematics, compiled (docs/task.md §1), checked against
+hand-computed motion, the arena and robot-overlap invariants, and the rest of the env (conformance,
+determinism, array path)."""
 
 from __future__ import annotations
 
@@ -78,6 +79,26 @@ def test_wall_slide_and_reference_undo():
     assert x == pytest.approx(1.9 + c, abs=1e-12) and y == pytest.approx(c, abs=1e-12)
     assert infos["thymio_0"]["collided"]
     assert ref.metrics["distance_m"] == pytest.approx(0.02, abs=1e-12)
+
+
+def test_reference_overlap_undoes_only_a_step_into_the_wall():
+    # 'reference-overlap': a step that would put the centre beyond x = 1.92 is undone, but a robot within the
+    # 1 mm contact band (touching, not overlapping) keeps its translation and can drive along the wall
+    ov = _one([1.9, 0.0, math.radians(45)], wall_contact="reference-overlap")
+    _drive(ov, [1.0, 1.0], 2)
+    c = 0.02 * math.cos(math.radians(45))
+    x, y, _ = ov.poses[0]
+    assert x == pytest.approx(1.9 + c, abs=1e-12) and y == pytest.approx(c, abs=1e-12)  # the 2nd step: undone
+    # in the band: 0.5 mm from the limit, driving straight up the wall (heading 90 degrees)
+    for mode, moves in (("reference-overlap", True), ("reference", False)):
+        env = _one([1.9195, 0.0, math.pi / 2], wall_contact=mode)
+        infos = _drive(env, [1.0, 1.0], 10)
+        x, y, _ = env.poses[0]
+        assert infos["thymio_0"]["collided"]  # within 1 mm of the wall: in contact either way
+        assert x == pytest.approx(1.9195, abs=1e-12)
+        assert y == pytest.approx(0.2 if moves else 0.0, abs=1e-12), mode
+    with pytest.raises(ValueError, match="needs physics='kinematic'"):
+        swarm_relay_v0.parallel_env(wall_contact="reference-overlap")
 
 
 def test_pushing_moves_both_by_half_the_overlap():

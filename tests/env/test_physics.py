@@ -1,4 +1,4 @@
-"""Robots never leave the arena or pass through each other, whatever the actions (SPEC.md 1)."""
+"""Robots never leave the arena or pass through each other, whatever the actions (docs/task.md §1)."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""IR readings for placed robots and walls, against values computed by hand (SPEC.md 2)."""
+"""IR readings for placed robots and walls, against values computed by hand (docs/task.md §2)."""
 
 from __future__ import annotations
 
