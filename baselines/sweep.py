@@ -365,20 +365,27 @@ def _record(task: Task, cfg: RelayConfig, res: Any) -> dict[str, Any]:
 
 #: runs of one cell a worker steps together on one batched env (``run_tasks``): the batch amortises the
 #: per-step Python work of env and controllers (benchmarks/bench_vector.py); small, so that an interrupted sweep
-#: loses few runs and the workers stay balanced. A batch whose worker dies is run again run by run.
+#: loses few runs and the workers stay balanced. A batch whose worker dies is run again run by run. Only
+#: ``physics='kinematic'`` cells are batched: with pymunk a batch is not faster (its C step is most of the time)
+#: and odNEAT on a pymunk batch took 1.65x as long as its runs one by one (8 runs of 4x4/20, same process).
 SWEEP_BATCH = 8
 
 
 def _batches(tasks: Sequence[Task], size: int) -> list[list[Task]]:
-    """``tasks`` in groups of at most ``size`` of the same cell (controller, config, options), in the order of
-    their first task."""
+    """``tasks`` in groups of at most ``size`` (1 for pymunk cells) of the same cell (controller, config,
+    options), in the order of their first task."""
     groups: dict[tuple[Any, ...], list[list[Task]]] = {}
+    sizes: dict[tuple[Any, ...], int] = {}
     order: list[list[Task]] = []
     for t in tasks:
         key = (t.controller, t.arena, t.n_robots, t.fidelity, t.overrides, t.arm_overrides, t.controller_options,
                t.code_version)
+        if key not in sizes:
+            cfg = build_config(t.arena, t.n_robots, fidelity=t.fidelity,
+                               overrides={**dict(t.overrides), **dict(t.arm_overrides)})
+            sizes[key] = size if cfg.physics == "kinematic" else 1
         chunks = groups.setdefault(key, [])
-        if not chunks or len(chunks[-1]) >= size:
+        if not chunks or len(chunks[-1]) >= sizes[key]:
             chunks.append([])
             order.append(chunks[-1])
         chunks[-1].append(t)

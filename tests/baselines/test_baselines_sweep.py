@@ -299,9 +299,11 @@ def test_ray_backend_without_ray_says_how_to_install(tmp_path: Path, tiny_overri
 
 
 def test_batched_sweep_gives_the_records_of_the_one_by_one_sweep(tmp_path: Path, tiny_overrides: dict) -> None:
-    """``run_sweep`` steps the runs of a cell together on one batched env: the same records (but wall times),
-    both physics, a channel-using controller included."""
+    """``run_sweep`` steps the runs of a kinematic cell together on one batched env (pymunk cells run by run: a
+    batch is not faster there): the same records (but wall times), both physics, a channel-using controller
+    included; and a pymunk batch run by ``run_tasks`` itself gives those records too."""
     for fidelity in ("default", "kinematic"):
+        per_batch = 3 if fidelity == "kinematic" else 1
         spec = SweepSpec(controllers=("random-walk", "home-route", "odneat"), arenas=("2x5",), robots=(4, 6), runs=3,
                          overrides=tiny_overrides, fidelity=fidelity)
         one, batched = tmp_path / f"one-{fidelity}.jsonl", tmp_path / f"batch-{fidelity}.jsonl"
@@ -311,7 +313,7 @@ def test_batched_sweep_gives_the_records_of_the_one_by_one_sweep(tmp_path: Path,
 
         def counting(tasks, real=real, calls=calls):
             calls["n"] += 1
-            assert len(tasks) == 3  # a cell's three runs together
+            assert len(tasks) == per_batch  # a kinematic cell's three runs together
             return real(tasks)
 
         sweep_mod.run_tasks = counting
@@ -319,7 +321,13 @@ def test_batched_sweep_gives_the_records_of_the_one_by_one_sweep(tmp_path: Path,
             run_sweep(spec, batched, workers=1, progress=False)
         finally:
             sweep_mod.run_tasks = real
-        assert calls["n"] == 6
+        assert calls["n"] == (6 if fidelity == "kinematic" else 0)  # pymunk runs go through run_task
+        if fidelity == "default":  # the batched pymunk path itself still gives the same records
+            tasks = [t for t in make_tasks(spec) if (t.controller, t.n_robots) == ("odneat", 6)]
+            recs = {RunKey.of(r): r for r in read_results(one).records}
+            for t, r in zip(tasks, sweep_mod.run_tasks(tasks)):
+                for k in ("time_to_connectivity", "distance_m", "collisions", "steps", "extra"):
+                    assert r[k] == recs[t.key][k]
 
         def strip(path: Path) -> dict:
             return {RunKey.of(r): {k: v for k, v in r.items() if k not in ("wall_time_s", "finished")}
