@@ -135,7 +135,9 @@ class Core:
         self.F = np.zeros(int(fo[-1]), dtype=np.float64)
         self.I = np.zeros(int(io[-1]), dtype=np.int64)
         self.Bo = np.zeros(int(bo[-1]), dtype=np.bool_)
+        #: pymunk's C addresses per arena (read-only: only place_arena replaces it, with a new array)
         self.U = np.zeros((b_, 9 if pym else 0), dtype=np.uint64)
+        self.U.flags.writeable = False
         ci = np.zeros(_f.CI_SIZE, dtype=np.int64)
         ci[_f.CI_PHYS] = 1 if pym else 0
         ci[_f.CI_N], ci[_f.CI_S], ci[_f.CI_K], ci[_f.CI_TOPK] = n, s, k, geom.top_k
@@ -323,7 +325,8 @@ class Core:
                                    "use physics='kinematic' or the pymunk version in pyproject.toml")
             u = self.U.copy()
             u[b] = addr
-            self.U = u  # a new array: an address row is never half written
+            u.flags.writeable = False
+            self.U = u  # a new array: an address row is never half written, nor written from outside
             self.isc[b, _f.IS_NSET] = phys._n_set
         self.physics[b] = phys
         self.route[b] = 0
