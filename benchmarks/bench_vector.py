@@ -7,7 +7,8 @@ For each physics: ``single``: one env driven through ``env.step_arrays`` (now a 
 same compiled step); ``B=k``: ``swarm_relay_v0.vector_env(num_envs=k)`` driven through ``step_arrays`` with
 (k, N, 2) float32 actions; ``baseline single``: the single env of another checkout of the package (``--baseline
 DIR``, a directory holding a ``swarm_relay_env`` package, e.g. ``git archive <commit> swarm_relay_env | tar -x -C
-DIR``), imported under another name into the same process, so that both run under the same machine load. Each
+DIR``), imported under another name into the same process, so that both run under the same machine load (use that
+directory for nothing else: numba's cache in its ``__pycache__`` names the modules it was compiled under). Each
 run steps about ``--robot-steps`` robot-steps after a warm-up (random actions, a new draw every 100 steps,
 ``terminate_on_connection=False``, episodes long enough that no run resets); the runs alternate, ``--repeats``
 times, and the best of each is reported. numba runs single-threaded: one core. Numbers vary with machine load:
