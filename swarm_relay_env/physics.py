@@ -31,6 +31,7 @@ from numba.core import types as nbt
 from numba.extending import intrinsic
 from numpy.typing import NDArray
 
+from ._grid import build_cells, cache_depends_on_grid
 from .config import RelayConfig
 
 __all__ = ["ArenaPhysics", "ArenaViews", "KinematicPhysics", "contact_flags", "make_physics", "pymunk_record_layout",
@@ -167,9 +168,18 @@ _SET_FORCE = pb.BodyFields.FORCE | pb.BodyFields.TORQUE
 _SET_POS = pb.BodyFields.POSITION | pb.BodyFields.ANGLE | pb.BodyFields.VELOCITY | pb.BodyFields.ANGULAR_VELOCITY
 
 
+#: up to this many robots, ``contact_flags`` and ``resolve_overlaps`` visit all pairs (as a one-cell grid would)
+#: without building cell lists
+_ALL_PAIRS_MAX = 32
+
+
 @nb.njit(cache=True)
 def contact_flags(pos, radius, half_w, half_h, tol, wall_out, robot_out):  # pragma: no cover
-    """OR into ``wall_out``/``robot_out`` whether each robot touches a wall / another robot (within ``tol``)."""
+    """OR into ``wall_out``/``robot_out`` whether each robot touches a wall / another robot (within ``tol``).
+
+    Robot pairs are found through cell lists (``_grid.build_cells``): O(N) at constant density (all pairs up to
+    ``_ALL_PAIRS_MAX`` robots).
+    """
     n = pos.shape[0]
     lim_x = half_w - radius - tol
     lim_y = half_h - radius - tol
@@ -179,12 +189,31 @@ def contact_flags(pos, radius, half_w, half_h, tol, wall_out, robot_out):  # pra
         y = pos[i, 1]
         if x <= -lim_x or x >= lim_x or y <= -lim_y or y >= lim_y:
             wall_out[i] = True
-        for j in range(i + 1, n):
-            dx = x - pos[j, 0]
-            dy = y - pos[j, 1]
-            if dx * dx + dy * dy <= d2min:
-                robot_out[i] = True
-                robot_out[j] = True
+    if n <= _ALL_PAIRS_MAX:  # a handful of robots: all pairs, no cells to build
+        for i in range(n):
+            for j in range(i + 1, n):
+                dx = pos[i, 0] - pos[j, 0]
+                dy = pos[i, 1] - pos[j, 1]
+                if dx * dx + dy * dy <= d2min:
+                    robot_out[i] = True
+                    robot_out[j] = True
+        return
+    _, _, _, ncx, ncy, g = build_cells(pos, 2.0 * radius + tol, 2 * n + 16)
+    s0 = 2 * n
+    for i in range(n):
+        x = pos[i, 0]
+        y = pos[i, 1]
+        a = g[i] % ncx
+        for b in range(max(g[i] // ncx - 1, 0), min(g[i] // ncx + 2, ncy)):
+            for q in range(g[s0 + b * ncx + max(a - 1, 0)], g[s0 + b * ncx + min(a + 2, ncx)]):
+                j = g[n + q]
+                if j <= i:
+                    continue
+                dx = x - pos[j, 0]
+                dy = y - pos[j, 1]
+                if dx * dx + dy * dy <= d2min:
+                    robot_out[i] = True
+                    robot_out[j] = True
 
 
 @nb.njit(cache=True)
@@ -286,7 +315,7 @@ def _post_step(rec, iparams, poses, start, reference, radius, half_w, half_h, li
                 if contacts[0, i]:
                     poses[i, 0] = start[i, 0]
                     poses[i, 1] = start[i, 1]
-            resolve_overlaps(poses, radius, half_w, half_h, 10)
+            resolve_overlaps(poses, radius, half_w, half_h, np.int64(10))  # an int64, not a literal: one compile
             fix = True
     lim_x, lim_y, clamp_x, clamp_y = lims[0], lims[1], lims[2], lims[3]
     mx = abs(poses[0, 0])
@@ -337,10 +366,121 @@ def _step_kernel(wheels, addr, n_set, h, substeps, rec, fparams, iparams, set_re
 
 
 @nb.njit(cache=True)
+def _push_pair(pos, i, j, radius, far2):  # pragma: no cover
+    """Push robots i < j apart by half their overlap each if they overlap; return whether they were pushed."""
+    dx = pos[j, 0] - pos[i, 0]
+    dy = pos[j, 1] - pos[i, 1]
+    d2 = dx * dx + dy * dy
+    if d2 > far2:
+        return False
+    d = math.sqrt(d2)
+    overlap = 2.0 * radius - d
+    if overlap > 1e-9:
+        if d < 1e-12:  # coincident centres: separate along x (deterministic)
+            ux, uy = 1.0, 0.0
+        else:
+            ux, uy = dx / d, dy / d
+        push = 0.5 * overlap + 1e-7
+        pos[i, 0] -= ux * push
+        pos[i, 1] -= uy * push
+        pos[j, 0] += ux * push
+        pos[j, 1] += uy * push
+        return True
+    return False
+
+
+@nb.njit(cache=True)
+def _pass_piece(pos, radius, far2, reach, i0, after, cand, active, moved):  # pragma: no cover
+    """Part of a ``resolve_overlaps`` pass on fresh cell lists: pairs (i0, j > after), then (i, j > i) for
+    i > i0, until a push moves a robot too far from its cell. Returns (i, j) to resume from, or (-1, -1) at the
+    end of the pass. (A separate function, so the cell arrays are never reassigned inside the pair loops: numba
+    compiles those loops much tighter then.)
+
+    Only pairs with an ``active`` robot (moved since the start of the previous pass) are tested: any other pair
+    was apart after its visit in the previous pass (a push leaves a pair 2e-7 m apart) and has not moved since.
+    A pushed robot becomes active and is flagged in ``moved``.
+    """
+    n = pos.shape[0]
+    x0, y0, side, ncx, ncy, g = build_cells(pos, 2.0 * reach, 2 * n + 16)
+    s0 = 2 * n
+    margin = 0.5 * (side - reach) - 1e-9 * side
+    check = side < math.inf  # an unbounded cell holds everything: no robot can leave it
+    n_active = np.zeros(ncx * ncy, dtype=np.int64)  # active robots per cell
+    for i in range(n):
+        if active[i]:
+            n_active[g[i]] += 1
+    for i in range(i0, n):
+        a = g[i] % ncx
+        b_lo = max(g[i] // ncx - 1, 0)
+        b_hi = min(g[i] // ncx + 2, ncy)
+        if not active[i]:  # only pairs with an active partner: any near?
+            near = 0
+            for b in range(b_lo, b_hi):
+                for c in range(b * ncx + max(a - 1, 0), b * ncx + min(a + 2, ncx)):
+                    near += n_active[c]
+            if near == 0:
+                continue
+        # partners: the 3 x 3 cells' robots with a higher id (or above ``after``), sorted by id
+        lo = after if i == i0 else i
+        m = 0
+        for b in range(b_lo, b_hi):
+            for q in range(g[s0 + b * ncx + max(a - 1, 0)], g[s0 + b * ncx + min(a + 2, ncx)]):
+                if g[n + q] > lo:
+                    cand[m] = g[n + q]
+                    m += 1
+        # Shell sort (Knuth's gaps; insertion sort for short lists): cheap for the usual handful, fine for a crowd
+        gap = 1
+        while gap < m // 3:
+            gap = 3 * gap + 1
+        while gap > 0:
+            for k in range(gap, m):
+                v = cand[k]
+                q = k - gap
+                while q >= 0 and cand[q] > v:
+                    cand[q + gap] = cand[q]
+                    q -= gap
+                cand[q + gap] = v
+            gap //= 3
+        for k in range(m):
+            j = cand[k]
+            if not (active[i] or active[j]):
+                continue
+            if _push_pair(pos, i, j, radius, far2):
+                moved[i] = True
+                moved[j] = True
+                if not active[i]:
+                    active[i] = True
+                    n_active[g[i]] += 1
+                if not active[j]:
+                    active[j] = True
+                    n_active[g[j]] += 1
+                if check:  # both still within ``margin`` of the cells they were binned in?
+                    for r in (i, j):
+                        ax = x0 + (g[r] % ncx) * side
+                        ay = y0 + (g[r] // ncx) * side
+                        if not (ax - margin <= pos[r, 0] <= ax + side + margin
+                                and ay - margin <= pos[r, 1] <= ay + side + margin):
+                            return i, j
+    return -1, -1
+
+
+@nb.njit(cache=True)
 def resolve_overlaps(pos, radius, half_w, half_h, max_iter=1000):  # pragma: no cover
     """Push overlapping discs apart (half the overlap each, in id order) and clamp them into the arena.
 
-    Deterministic; used for the initial placement. Returns the number of passes used.
+    Deterministic; used for the initial placement and by both physics. Returns the number of passes used.
+
+    A pass visits every pair (i, j), i < j, in lexicographic order and pushes it apart if it overlaps at that
+    moment, so a push changes what later pairs see. Only pairs within ``reach = 2r (1 + 1e-6)^(1/2)`` can
+    overlap; they are found through cell lists (``_grid.build_cells``) of side at least ``2 reach``: while
+    every robot lies within ``margin = (side - reach) / 2 - rounding`` of the cell it was binned in, two robots
+    within ``reach`` of each other are in the same or adjacent cells. Robot i's partners are its cells' robots of
+    higher id, in increasing id order; as soon as a push moves a robot past that margin, the cells are rebuilt and
+    i's remaining partners listed again. After the first pass only pairs with a robot moved since the start of
+    the previous pass (pushed or clamped) are tested (``_pass_piece``). The pairs skipped are exactly pairs the
+    all-pairs loop finds apart (no effect), so the result is bit-identical to it, in O(N) per pass at constant
+    density and O(moved robots) for later passes. Up to ``_ALL_PAIRS_MAX`` robots it loops over all pairs
+    directly (cheaper than building cells).
     """
     n = pos.shape[0]
     lo_x = -half_w + radius
@@ -348,31 +488,33 @@ def resolve_overlaps(pos, radius, half_w, half_h, max_iter=1000):  # pragma: no 
     # pairs clearly apart (squared distance above (2r)^2 by a relative margin far above rounding) are skipped
     # without the square root; every other pair is tested exactly as written below
     far2 = 4.0 * radius * radius * (1.0 + 1e-6)
+    reach = math.sqrt(far2)
+    big = n > _ALL_PAIRS_MAX
+    cand = np.empty(n if big else 0, dtype=np.int64)
+    active = np.ones(n if big else 0, dtype=np.bool_)  # first pass: every pair
+    moved_now = np.zeros(n if big else 0, dtype=np.bool_)
     for it in range(max_iter):
         moved = False
+        if not big:  # a handful of robots: all pairs (one cell), no lists to build
+            for i in range(n):
+                for j in range(i + 1, n):
+                    if _push_pair(pos, i, j, radius, far2):
+                        moved = True
+        else:
+            i0 = np.int64(0)  # not literals: one compiled _pass_piece
+            after = np.int64(0)
+            while i0 >= 0:  # a pass, in pieces: each piece ends where the cells must be rebuilt
+                i0, after = _pass_piece(pos, radius, far2, reach, i0, after, cand, active, moved_now)
         for i in range(n):
-            for j in range(i + 1, n):
-                dx = pos[j, 0] - pos[i, 0]
-                dy = pos[j, 1] - pos[i, 1]
-                d2 = dx * dx + dy * dy
-                if d2 > far2:
-                    continue
-                d = math.sqrt(d2)
-                overlap = 2.0 * radius - d
-                if overlap > 1e-9:
-                    if d < 1e-12:  # coincident centres: separate along x (deterministic)
-                        ux, uy = 1.0, 0.0
-                    else:
-                        ux, uy = dx / d, dy / d
-                    push = 0.5 * overlap + 1e-7
-                    pos[i, 0] -= ux * push
-                    pos[i, 1] -= uy * push
-                    pos[j, 0] += ux * push
-                    pos[j, 1] += uy * push
-                    moved = True
-        for i in range(n):
-            pos[i, 0] = min(max(pos[i, 0], lo_x), -lo_x)
-            pos[i, 1] = min(max(pos[i, 1], lo_y), -lo_y)
+            x = pos[i, 0]
+            y = pos[i, 1]
+            pos[i, 0] = min(max(x, lo_x), -lo_x)
+            pos[i, 1] = min(max(y, lo_y), -lo_y)
+            if big:
+                moved = moved or moved_now[i]  # pushed in this pass
+                # next pass: the robots pushed or clamped in this one
+                active[i] = moved_now[i] or pos[i, 0] != x or pos[i, 1] != y
+                moved_now[i] = False
         if not moved:
             return it
     return max_iter
@@ -688,6 +830,10 @@ class KinematicPhysics(_ArenaState):
         """Advance one control step with wheel speeds (N, 2) in m/s (left, right), already limited."""
         wheels = np.ascontiguousarray(wheel_mps, dtype=np.float64)
         self.finish_step(*_kinematic_kernel(wheels, *self.kernel_args))
+
+
+cache_depends_on_grid((contact_flags, _push_pair, _pass_piece, resolve_overlaps, _post_step, _step_kernel,
+                       _kinematic_kernel))
 
 
 def make_physics(cfg: RelayConfig, poses: NDArray[np.float64], views: ArenaViews | None = None
