@@ -525,7 +525,8 @@ def _iter_pool(batches: Sequence[list[Task]], workers: int, start_method: str, *
 
     from .warmup import warm_up
 
-    warm_up(tasks)  # compile every kernel once, here, so the spawned workers load them from numba's disk cache
+    # compile every kernel once, here, so the spawned workers load them from numba's disk cache
+    warm_up([t for batch in batches for t in batch])
     ctx = mp.get_context(start_method)
     tasks = [list(b) for b in batches]  # grows when a batch is split
     todo = collections.deque(range(len(tasks)))
