@@ -1,6 +1,9 @@
 """Communication graph, home/sink routes, longest home route, optimal range, full connectivity (SPEC.md 3).
 
-Pure functions over numpy arrays (numba-compiled), tested on hand-built layouts.
+Pure functions over numpy arrays (numba-compiled), tested on hand-built layouts. Links are found through a
+uniform grid of cells (``_grid.build_cells``) and kept as CSR neighbour lists in robot id order, so the graph,
+routes, longest route, optimal range and Home's component cost O(N + E) (plus the routes' length) at constant
+density; the dense ``adj``/``dist`` outputs are written from those lists.
 
 Definitions
 -----------
