@@ -47,15 +47,11 @@ def build_cells(pos, reach, max_cells):  # pragma: no cover
         x = pos[i, 0]
         y = pos[i, 1]
         if x - x == 0.0:  # finite
-            if x < x0:
-                x0 = x
-            if x > x1:
-                x1 = x
+            x0 = min(x0, x)
+            x1 = max(x1, x)
         if y - y == 0.0:
-            if y < y0:
-                y0 = y
-            if y > y1:
-                y1 = y
+            y0 = min(y0, y)
+            y1 = max(y1, y)
     if x0 > x1:
         x0 = x1 = 0.0
     if y0 > y1:
