@@ -23,10 +23,13 @@ Multi-Agent Games"): every robot of every env copy is one sample stream; all sha
 Episodes that hit ``max_cycles`` are *truncated*: their last reward is bootstrapped with ``gamma * V(final)``;
 episodes that connect Home and Sink *terminate* (value 0).
 
-Vectorisation: ``num_envs`` env copies, cycled over ``scenarios`` (e.g. the paper's six), stepped in
-``num_workers`` sub-processes (``spawn``; 0 = in this process). Each copy keeps its scenario; a copy's k-th
-episode uses the seed ``SeedSequence([seed, copy, k])``, so one ``seed`` reproduces the whole run on CPU
-(``torch_threads=1`` by default for the same reason).
+Vectorisation: ``num_envs`` env copies, cycled over ``scenarios`` (e.g. the paper's six), stepped in this
+process by the batched env (``swarm_relay_v0.vector_env``: the copies of one scenario are the arenas of one
+``SwarmRelayVectorEnv``, so a vector step is one compiled call per scenario). Each copy keeps its scenario; a copy's
+k-th episode uses the seed ``SeedSequence([seed, copy, k])``, so one ``seed`` reproduces the whole run on CPU
+(``torch_threads=1`` by default for the same reason). The curve is bit-identical to the one the earlier
+sub-process vector env (one ``SwarmRelayEnv`` per copy) gave for the same config (tested against curves it
+recorded).
 
 Randomness: one ``torch.Generator`` seeded from ``seed`` initialises the networks, samples actions and shuffles
 minibatches; nothing touches torch's or numpy's global RNG.
@@ -45,9 +48,7 @@ import csv
 import dataclasses
 import json
 import math
-import multiprocessing as mp
 import os
-import signal
 import time
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
@@ -65,7 +66,7 @@ except ImportError as exc:  # pragma: no cover - exercised only without torch
         "baselines.ppo needs PyTorch, which is not installed: pip install \"swarm-relay[rl]\""
     ) from exc
 
-from swarm_relay_env import RelayConfig, SwarmRelayEnv, paper_preset
+from swarm_relay_env import RelayConfig, SwarmRelayVectorEnv, paper_preset
 from swarm_relay_env.observations import layout_for
 
 from .base import SwarmController, robot_seed_sequences
@@ -119,15 +120,14 @@ class PPOConfig:
     checkpoint_interval: int = 20
     """Write ``out_dir/checkpoint.pt`` every this many updates (and at the end)."""
     torch_threads: int = 1
-    """Threads for torch in the learner (1 keeps runs bit-reproducible and leaves the cores to the env workers)."""
+    """Threads for torch in the learner (a run is bit-reproducible for a given count; 1 gives the curves of earlier
+    versions)."""
 
     # --- environments
     scenarios: tuple[str, ...] = PAPER_SCENARIOS
     """Training scenarios "arena:robots"; env copy i uses scenarios[i % len(scenarios)]."""
     num_envs: int = 6
     """Env copies stepped in lock-step."""
-    num_workers: int = 2
-    """Sub-processes that step the env copies (0 = step them in this process)."""
     max_cycles: int = 2_000
     """Training episode cap in steps (the paper's episodes are 10,000; shorter ones give more episodes)."""
     action_repeat: int = 4
@@ -190,13 +190,10 @@ class PPOConfig:
     def __post_init__(self) -> None:
         _positive_int(self, "total_steps", "num_envs", "max_cycles", "action_repeat", "num_steps", "update_epochs",
                       "num_minibatches", "checkpoint_interval", "torch_threads", "eval_seeds", "eval_max_cycles")
-        for name in ("num_workers", "eval_interval", "seed"):
+        for name in ("eval_interval", "seed"):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, int) or v < 0:
                 raise ValueError(f"PPOConfig.{name} must be an int >= 0, got {v!r}")
-        if self.num_workers > self.num_envs:
-            raise ValueError(f"PPOConfig.num_workers={self.num_workers} exceeds num_envs={self.num_envs}: "
-                             "each worker needs at least one env copy")
         if self.reward_shaping_gamma is not None and not 0.0 <= self.reward_shaping_gamma <= 1.0:
             raise ValueError(f"PPOConfig.reward_shaping_gamma={self.reward_shaping_gamma!r} must lie in [0, 1] or be None")
         for name in ("gamma", "gae_lambda"):
@@ -250,14 +247,20 @@ class PPOConfig:
 
     @classmethod
     def from_dict(cls, d: Mapping[str, Any], **overrides: Any) -> PPOConfig:
-        """Rebuild a config (e.g. the one stored in a checkpoint); unknown keys raise."""
+        """Rebuild a config (e.g. the one stored in a checkpoint); unknown keys raise. ``num_workers`` (the
+        sub-process count of earlier versions, which stepped the copies in worker processes) is dropped: the
+        batched env steps every copy in this process."""
         names = {f.name for f in dataclasses.fields(cls)}
-        merged = {**d, **overrides}
+        merged = {k: v for k, v in {**d, **overrides}.items() if k not in _RETIRED_FIELDS}
         unknown = sorted(set(merged) - names)
         if unknown:
             raise ValueError(f"unknown PPOConfig field(s) {unknown}: known fields are {sorted(names)}")
         kw = {k: tuple(v) if isinstance(v, list) else v for k, v in merged.items()}
         return cls(**kw)
+
+
+#: Fields of earlier versions' configs that :meth:`PPOConfig.from_dict` drops (they no longer mean anything).
+_RETIRED_FIELDS = ("num_workers",)
 
 
 def _positive_int(cfg: PPOConfig, *names: str) -> None:
@@ -310,216 +313,175 @@ def critic_features(state: NDArray[np.float32], n: int, obs_dim: int, env_config
 
 
 # ================================================================================================ vector env
-class _EnvCopy:
-    """One env copy with its own episode counter; auto-resets when an episode ends."""
+def _critic_features_batch(poses: NDArray[np.float64], obs: NDArray[np.float32],
+                           env_config: RelayConfig) -> NDArray[np.float32]:
+    """:func:`critic_features` of B arenas at once: ``(B, N, 3)`` poses and ``(B, N, D)`` observations ->
+    ``(B, N, F)``, bit for bit what :func:`critic_features` gives on each arena's ``env.state()``."""
+    w, h = env_config.arena_width_m, env_config.arena_height_m
+    n = poses.shape[1]
+    pose = np.stack([poses[..., 0] / (w / 2), poses[..., 1] / (h / 2), np.cos(poses[..., 2]),
+                     np.sin(poses[..., 2])], axis=-1)
+    np.clip(pose, -1.0, 1.0, out=pose)
+    per = np.concatenate([pose.astype(np.float32), obs], axis=2)
+    extra = np.broadcast_to(np.array([w / (w + h), n / 20.0]).astype(np.float32), (per.shape[0], 2))
+    pooled = np.concatenate([per.mean(axis=1), per.max(axis=1), extra], axis=1)
+    return np.concatenate([per, np.broadcast_to(pooled[:, None, :], (*per.shape[:2], pooled.shape[1]))], axis=2)
 
-    def __init__(self, spec: str, cfg_dict: dict[str, Any], index: int, episodes_started: int) -> None:
-        cfg = PPOConfig.from_dict(cfg_dict)
+
+class _Scenario:
+    """The env copies of one scenario: one batched env (``swarm_relay_v0.vector_env``, no autoreset) whose arena
+    b is env copy ``copies[b]``; ``rows`` are those copies' robot rows in the learner's batch."""
+
+    def __init__(self, spec: str, env_config: RelayConfig, copies: list[int], rows: NDArray[np.int64]) -> None:
         self.spec = spec
-        self.env = SwarmRelayEnv(_env_config(spec, cfg))
-        self.agents = list(self.env.possible_agents)
-        self.n = len(self.agents)
-        self.obs_dim = self.env.layout.size
-        self.seed = cfg.seed
-        self.repeat = cfg.action_repeat
-        self.gamma = cfg.gamma
-        self.index = index
-        self.episodes = episodes_started
-        self.ep_return = 0.0
-        self.w_ind = cfg.reward_individual
-        self.phi = np.zeros(self.n)
+        self.config = env_config
+        self.copies = copies
+        self.rows = rows
+        self.n = env_config.n_robots
+        self.venv = SwarmRelayVectorEnv(len(copies), config=env_config, autoreset_mode="disabled")
+        c = env_config
+        self._sink = np.asarray(c.sink_xy, dtype=np.float64)
+        self._span = float(np.hypot(*(self._sink - np.asarray(c.home_xy)))) - c.comm_range_m
 
-    def _potential(self) -> NDArray[np.float64]:
-        """phi_i of ``PPOConfig.reward_individual``: how far robot i, if connected to Home, reaches toward Sink."""
-        c = self.env.config
-        sink = np.asarray(c.sink_xy)
-        span = float(np.hypot(*(sink - np.asarray(c.home_xy)))) - c.comm_range_m
-        d = np.hypot(*(self.env.poses[:, :2] - sink).T)
-        return self.env.network.home_component * np.clip(1.0 - (d - c.comm_range_m) / span, 0.0, 1.0)
-
-    def _episode_seed(self) -> int:
-        return int(np.random.SeedSequence([self.seed, self.index, self.episodes]).generate_state(1)[0])
-
-    def reset(self) -> tuple[NDArray[np.float32], NDArray[np.float32]]:
-        obs, _ = self.env.reset(seed=self._episode_seed())
-        self.episodes += 1
-        self.ep_return = 0.0
-        if self.w_ind:
-            self.phi = self._potential()
-        return self._obs(obs), self._cfeat()
-
-    def _obs(self, obs: Mapping[str, NDArray[np.float32]]) -> NDArray[np.float32]:
-        return np.stack([obs[a] for a in self.agents]).astype(np.float32, copy=False)
-
-    def _cfeat(self) -> NDArray[np.float32]:
-        return critic_features(self.env.state(), self.n, self.obs_dim, self.env.config)
-
-    def step(self, actions: NDArray[np.float32]) -> dict[str, Any]:
-        """Hold ``actions`` for ``action_repeat`` env steps (fewer if the episode ends); reward of the decision:
-        sum_i gamma^i r_i over those steps."""
-        act = dict(zip(self.agents, actions))
-        r = np.zeros(self.n, dtype=np.float64)
-        a0 = self.agents[0]
-        for i in range(self.repeat):
-            obs, rew, term, trunc, _ = self.env.step(act)
-            ri = np.array([rew[a] for a in self.agents])
-            if self.w_ind:
-                phi = self._potential()
-                ri = ri + self.w_ind * (phi - self.phi)
-                self.phi = phi
-            r += self.gamma**i * ri
-            self.ep_return += float(ri.mean())
-            ended = bool(term[a0] or trunc[a0])
-            if ended:
-                break
-        r = r.astype(np.float32)
-        out: dict[str, Any] = {"reward": r, "ended": ended, "truncated": bool(trunc[a0] and not term[a0])}
-        if ended:
-            m = self.env.metrics
-            first = m["first_connection_step"]
-            out["episode"] = {"scenario": self.spec, "connected": first is not None,
-                              "time": int(first) if first is not None else int(self.env.config.max_cycles),
-                              "return": self.ep_return}
-            if out["truncated"]:
-                out["final_cfeat"] = self._cfeat()
-            out["obs"], out["cfeat"] = self.reset()
-        else:
-            out["obs"], out["cfeat"] = self._obs(obs), self._cfeat()
+    def potential(self, arenas: Sequence[int]) -> NDArray[np.float64]:
+        """phi_i of ``PPOConfig.reward_individual`` for the given arenas, ``(len(arenas), N)``: how far robot i,
+        if connected to Home, reaches toward Sink."""
+        c = self.config
+        poses = self.venv.poses
+        out = np.zeros((len(arenas), self.n))
+        for j, b in enumerate(arenas):
+            d = np.hypot(*(poses[b, :, :2] - self._sink).T)
+            out[j] = self.venv.network(b).home_component * np.clip(1.0 - (d - c.comm_range_m) / self._span, 0.0, 1.0)
         return out
 
-
-def _worker(conn: Any, copies: list[tuple[str, int, int]], cfg_dict: dict[str, Any]) -> None:
-    """Sub-process loop: owns some env copies, steps them on request."""
-    signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is handled by the learner, which closes us
-    torch.set_num_threads(1)  # this process only steps envs; never let torch's pool compete with them
-    envs = [_EnvCopy(spec, cfg_dict, idx, ep) for spec, idx, ep in copies]
-    try:
-        while True:
-            try:
-                cmd, data = conn.recv()
-            except EOFError:  # the learner went away without saying goodbye
-                break
-            if cmd == "reset":
-                conn.send([e.reset() for e in envs])
-            elif cmd == "step":
-                conn.send([e.step(a) for e, a in zip(envs, data)])
-            elif cmd == "close":
-                break
-    finally:
-        for e in envs:
-            e.env.close()
-        conn.close()
+    def cfeat(self, obs: NDArray[np.float32]) -> NDArray[np.float32]:
+        return _critic_features_batch(self.venv.poses, obs, self.config)
 
 
-class VecRelay:
-    """``num_envs`` env copies stepped together; robots of all copies are concatenated into one batch of R rows."""
+class _Envs:
+    """``num_envs`` env copies stepped in lock-step in this process; the robots of all copies, in copy order, are
+    the R rows of the learner's batch.
+
+    Copy i plays ``scenarios[i % len(scenarios)]``; the copies of one scenario are the arenas of one batched env
+    (:class:`~swarm_relay_env.vector.SwarmRelayVectorEnv`), so a vector step is one compiled call per scenario.
+    Copy i's k-th episode is seeded with ``SeedSequence([seed, i, k])`` (the batched env's arena b seeded with s
+    runs exactly the episode of a single env reset with seed s).
+    """
 
     def __init__(self, cfg: PPOConfig, episodes_started: Sequence[int] | None = None) -> None:
         specs = [cfg.scenarios[i % len(cfg.scenarios)] for i in range(cfg.num_envs)]
         eps = list(episodes_started) if episodes_started is not None else [0] * cfg.num_envs
         if len(eps) != cfg.num_envs:
             raise ValueError(f"checkpoint has episode counters for {len(eps)} env copies, config has {cfg.num_envs}")
+        self.specs = specs
         self.robots = [parse_scenario(s)[1] for s in specs]
-        #: Episodes started per copy (tracked here, so a checkpoint never has to ask the workers).
-        self.episodes = eps.copy()
-        self.offsets = np.concatenate([[0], np.cumsum(self.robots)]).astype(int)
+        #: Episodes started per copy.
+        self.episodes = [int(e) for e in eps]
+        self.offsets = np.concatenate([[0], np.cumsum(self.robots)]).astype(np.int64)
         self.num_robots = int(self.offsets[-1])
-        cfg_dict = cfg.to_dict()
-        self._local: list[_EnvCopy] = []
-        self._procs: list[Any] = []
-        self._conns: list[Any] = []
-        if cfg.num_workers == 0:
-            self._local = [_EnvCopy(s, cfg_dict, i, eps[i]) for i, s in enumerate(specs)]
-            self._groups = [list(range(cfg.num_envs))]
-        else:
-            # Balance robots per worker: assign the biggest copies first to the least loaded worker.
-            load = [0] * cfg.num_workers
-            self._groups = [[] for _ in range(cfg.num_workers)]
-            for i in sorted(range(cfg.num_envs), key=lambda i: (-self.robots[i], i)):
-                w = min(range(cfg.num_workers), key=lambda w: (load[w], w))
-                self._groups[w].append(i)
-                load[w] += self.robots[i]
-            for g in self._groups:
-                g.sort()
-            ctx = mp.get_context("spawn")  # fork after torch/numba threads exist is unsafe
-            for g in self._groups:
-                parent, child = ctx.Pipe()
-                p = ctx.Process(target=_worker, args=(child, [(specs[i], i, eps[i]) for i in g], cfg_dict),
-                                daemon=True)
-                p.start()
-                child.close()
-                self._procs.append(p)
-                self._conns.append(parent)
+        self.seed, self.repeat, self.gamma, self.w_ind = cfg.seed, cfg.action_repeat, cfg.gamma, cfg.reward_individual
+        self.groups: list[_Scenario] = []
+        for spec in dict.fromkeys(specs):
+            copies = [i for i, s in enumerate(specs) if s == spec]
+            rows = np.concatenate([np.arange(self.offsets[i], self.offsets[i + 1]) for i in copies])
+            self.groups.append(_Scenario(spec, _env_config(spec, cfg), copies, rows))
+        self.ep_return = np.zeros(cfg.num_envs)
+        self.phi = [np.zeros((len(g.copies), g.n)) for g in self.groups]
 
-    def _scatter(self, per_env: list[Any]) -> list[Any]:
-        out: list[Any] = [None] * len(self.robots)
-        for g, res in zip(self._groups, per_env):
-            for i, r in zip(g, res):
-                out[i] = r
-        return out
+    def _episode_seed(self, copy: int) -> int:
+        return int(np.random.SeedSequence([self.seed, copy, self.episodes[copy]]).generate_state(1)[0])
 
-    def _call(self, cmd: str, payload: list[Any] | None) -> list[Any]:
-        if self._local:
-            if cmd == "reset":
-                return [e.reset() for e in self._local]
-            assert payload is not None
-            return [e.step(a) for e, a in zip(self._local, payload)]
-        try:
-            for conn, g in zip(self._conns, self._groups):
-                conn.send((cmd, None if payload is None else [payload[i] for i in g]))
-            return self._scatter([conn.recv() for conn in self._conns])
-        except (EOFError, ConnectionError) as exc:
-            codes = [p.exitcode for p in self._procs]
-            raise RuntimeError(
-                f"an env worker process died (exit codes {codes}: {type(exc).__name__}). Workers are started with "
-                "'spawn', so a script that calls train() must guard it with `if __name__ == \"__main__\":`; "
-                "num_workers=0 steps the envs in this process instead"
-            ) from None
+    def _reset(self, g: _Scenario, arenas: list[int]) -> tuple[NDArray[np.float32], NDArray[np.float32]]:
+        """New episodes in ``arenas`` of ``g`` (each with its copy's next episode seed); observations and critic
+        features of every arena of ``g``."""
+        seeds: list[int | None] = [None] * len(g.copies)
+        mask = np.zeros(len(g.copies), dtype=np.bool_)
+        for b in arenas:
+            i = g.copies[b]
+            seeds[b] = self._episode_seed(i)
+            self.episodes[i] += 1
+            self.ep_return[i] = 0.0
+            mask[b] = True
+        obs = g.venv.reset_arrays(seed=seeds, options={"reset_mask": mask}).observations
+        if self.w_ind:
+            self.phi[self.groups.index(g)][arenas] = g.potential(arenas)
+        return obs, g.cfeat(obs)
 
     def reset(self) -> tuple[NDArray[np.float32], NDArray[np.float32]]:
-        res = self._call("reset", None)
-        self.episodes = [e + 1 for e in self.episodes]
-        return np.concatenate([r[0] for r in res]), np.concatenate([r[1] for r in res])
+        obs = np.empty((self.num_robots, self.groups[0].venv.layout.size), dtype=np.float32)
+        cfeat: NDArray[np.float32] | None = None
+        for g in self.groups:
+            o, c = self._reset(g, list(range(len(g.copies))))
+            if cfeat is None:
+                cfeat = np.empty((self.num_robots, c.shape[2]), dtype=np.float32)
+            obs[g.rows], cfeat[g.rows] = o.reshape(-1, o.shape[2]), c.reshape(-1, c.shape[2])
+        assert cfeat is not None
+        return obs, cfeat
 
     def step(self, actions: NDArray[np.float32]) -> dict[str, Any]:
-        """Step every copy; rows of the result follow the copies' order."""
-        o = self.offsets
-        res = self._call("step", [actions[o[i]:o[i + 1]] for i in range(len(self.robots))])
-        ended = np.zeros(self.num_robots, dtype=np.bool_)
+        """Hold ``actions`` (R, 2) for ``action_repeat`` env steps (fewer for a copy whose episode ends); a copy's
+        reward of the decision is sum_i gamma^i r_i over its steps. Copies whose episode ended are reset."""
+        obs_out = np.empty((self.num_robots, self.groups[0].venv.layout.size), dtype=np.float32)
+        cfeat_out: NDArray[np.float32] | None = None
+        reward = np.empty(self.num_robots, dtype=np.float32)
+        ended_rows = np.zeros(self.num_robots, dtype=np.bool_)
         trunc_rows: list[tuple[slice, NDArray[np.float32]]] = []
-        episodes = []
-        for i, r in enumerate(res):
-            sl = slice(o[i], o[i + 1])
-            if r["ended"]:
-                ended[sl] = True
-                self.episodes[i] += 1
-                episodes.append(r["episode"])
-                if r["truncated"]:
-                    trunc_rows.append((sl, r["final_cfeat"]))
-        return {
-            "obs": np.concatenate([r["obs"] for r in res]),
-            "cfeat": np.concatenate([r["cfeat"] for r in res]),
-            "reward": np.concatenate([r["reward"] for r in res]),
-            "ended": ended, "truncated": trunc_rows, "episodes": episodes,
-        }
+        episodes: list[tuple[int, dict[str, Any]]] = []
+        for gi, g in enumerate(self.groups):
+            b_ = len(g.copies)
+            act = np.ascontiguousarray(actions[g.rows].reshape(b_, g.n, 2))
+            r = np.zeros((b_, g.n), dtype=np.float64)
+            ended = np.zeros(b_, dtype=np.bool_)
+            trunc = np.zeros(b_, dtype=np.bool_)
+            copies = np.asarray(g.copies)
+            for i in range(self.repeat):
+                st = g.venv.step_arrays(act)
+                ri = st.rewards
+                if self.w_ind:
+                    live = np.flatnonzero(~ended).tolist()
+                    phi = g.potential(live)
+                    ri = ri.copy()
+                    ri[live] += self.w_ind * (phi - self.phi[gi][live])
+                    self.phi[gi][live] = phi
+                live_now = ~ended
+                r[live_now] += self.gamma**i * ri[live_now]
+                self.ep_return[copies[live_now]] += ri[live_now].mean(axis=1)
+                trunc |= st.truncated & ~st.terminated
+                ended |= st.terminated | st.truncated
+                if ended.all():
+                    break
+            obs = st.observations
+            reward[g.rows] = r.astype(np.float32).reshape(-1)
+            done = np.flatnonzero(ended).tolist()
+            if done:
+                m = g.venv.metrics
+                final_cfeat = g.cfeat(obs)
+                for b in done:
+                    i = int(copies[b])
+                    sl = slice(int(self.offsets[i]), int(self.offsets[i + 1]))
+                    ended_rows[sl] = True
+                    first = int(m["first_connection_step"][b])
+                    episodes.append((i, {"scenario": g.spec, "connected": first >= 0,
+                                         "time": first if first >= 0 else int(g.config.max_cycles),
+                                         "return": float(self.ep_return[i])}))
+                    if trunc[b]:
+                        trunc_rows.append((sl, final_cfeat[b]))
+                obs, cfeat = self._reset(g, done)
+            else:
+                cfeat = g.cfeat(obs)
+            if cfeat_out is None:
+                cfeat_out = np.empty((self.num_robots, cfeat.shape[2]), dtype=np.float32)
+            obs_out[g.rows] = obs.reshape(-1, obs.shape[2])
+            cfeat_out[g.rows] = cfeat.reshape(-1, cfeat.shape[2])
+        # copy order, as the learner's rows
+        trunc_rows.sort(key=lambda t: t[0].start)
+        episodes.sort(key=lambda e: e[0])
+        return {"obs": obs_out, "cfeat": cfeat_out, "reward": reward, "ended": ended_rows, "truncated": trunc_rows,
+                "episodes": [e for _, e in episodes]}
 
     def close(self) -> None:
-        for conn in self._conns:
-            try:
-                conn.send(("close", None))
-            except (BrokenPipeError, OSError):
-                pass
-        for p in self._procs:
-            p.join(timeout=5)
-            if p.is_alive():
-                p.terminate()
-                p.join(timeout=5)
-        for conn in self._conns:
-            conn.close()
-        self._procs, self._conns = [], []
-        for e in self._local:
-            e.env.close()
-        self._local = []
+        for g in self.groups:
+            g.venv.close()
 
 
 # ================================================================================================== networks
@@ -816,7 +778,7 @@ def train(config: PPOConfig, *, on_update: Callable[[dict[str, Any]], None] | No
         return payload
 
     # --- 2. environments and rollout storage --------------------------------------------------------------------
-    envs = VecRelay(cfg, episodes_started)
+    envs = _Envs(cfg, episodes_started)
     T, R = cfg.num_steps, envs.num_robots
     gamma = cfg.gamma**cfg.action_repeat  # discount per decision
     obs_buf = torch.zeros((T, R, arch["obs_dim"]))

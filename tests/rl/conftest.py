@@ -13,7 +13,7 @@ def tiny_config(tmp_path):
     from baselines.ppo import PPOConfig
 
     def make(**overrides):
-        kw = {"seed": 3, "total_steps": 128, "num_envs": 2, "num_workers": 0, "scenarios": ("2x5:4", "4x4:3"),
+        kw = {"seed": 3, "total_steps": 128, "num_envs": 2, "scenarios": ("2x5:4", "4x4:3"),
               "max_cycles": 40, "num_steps": 16, "action_repeat": 1, "actor_hidden": (16, 16), "critic_hidden": (16,),
               "eval_interval": 2, "eval_scenarios": ("2x5:4",), "eval_max_cycles": 30, "checkpoint_interval": 1,
               "out_dir": str(tmp_path / "run")}

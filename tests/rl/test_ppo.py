@@ -42,7 +42,7 @@ def _same(a, b):
 @pytest.mark.parametrize(("field", "value", "match"), [
     ("scenarios", ("3x3:5",), "arena:robots"),
     ("scenarios", ("4x4",), "arena:robots"),
-    ("num_workers", 3, "exceeds num_envs"),
+    ("num_envs", 0, "num_envs"),
     ("gamma", 1.5, "gamma"),
     ("actor_hidden", (), "actor_hidden"),
     ("total_steps", 0, "total_steps"),
@@ -96,11 +96,24 @@ def test_one_seed_reproduces_the_curve(tiny_config, tmp_path):
     assert _curve(c) != _curve(a)
 
 
-def test_subprocess_workers_match_in_process(tiny_config, tmp_path):
-    """Two spawn workers step the copies; the curve equals stepping them here (bit for bit)."""
-    local = ppo.train(tiny_config(total_steps=64, out_dir=str(tmp_path / "local"), eval_interval=0))
-    workers = ppo.train(tiny_config(total_steps=64, num_workers=2, out_dir=str(tmp_path / "w"), eval_interval=0))
-    _same(_curve(local), _curve(workers))
+def test_curves_equal_those_of_the_subprocess_vector_env(tmp_path):
+    """Training on the batched env gives, bit for bit, the curves and weights the earlier sub-process vector env
+    (one SwarmRelayEnv per copy, ``VecRelay`` of commit 86c0dae) recorded for the same configs: one with
+    action_repeat 1, one with two copies of a scenario in one batched env (arenas 0 and 2), action repeat,
+    truncation bootstraps and the per-robot shaping."""
+    import hashlib
+    import json
+    from pathlib import Path
+
+    golden = json.loads((Path(__file__).parent / "data" / "ppo_vecrelay_curves.json").read_text())
+    for name, rec in golden.items():
+        kw = {k: tuple(v) if isinstance(v, list) else v for k, v in rec["config"].items()}
+        result = ppo.train(ppo.PPOConfig(**kw, out_dir=str(tmp_path / name)))
+        _same(_curve(result), rec["curve"])
+        ck = ppo.load_checkpoint(result.checkpoint, require_training_state=True)
+        digest = hashlib.sha256(b"".join(ck["actor"][k].numpy().tobytes() for k in sorted(ck["actor"])))
+        assert digest.hexdigest() == rec["actor_sha256"], name
+        assert ck["env_episodes"] == rec["env_episodes"]
 
 
 def test_no_global_rng_is_touched(tiny_config):
@@ -168,7 +181,7 @@ def test_policy_export_cannot_be_resumed_but_can_act(tiny_config, tmp_path):
 # ------------------------------------------------------------------------------------------------ bad files
 @pytest.fixture(scope="module")
 def good_checkpoint(tmp_path_factory):
-    cfg = ppo.PPOConfig(seed=0, total_steps=32, num_envs=1, num_workers=0, scenarios=("2x5:2",), max_cycles=20,
+    cfg = ppo.PPOConfig(seed=0, total_steps=32, num_envs=1, scenarios=("2x5:2",), max_cycles=20,
                         num_steps=16, action_repeat=2, actor_hidden=(8,), critic_hidden=(8,), eval_interval=0,
                         out_dir=str(tmp_path_factory.mktemp("good")))
     return ppo.train(cfg).checkpoint
@@ -283,30 +296,115 @@ def test_shaping_discount_reaches_the_env_config():
 def test_individual_reward_adds_each_robots_own_progress(tiny_config):
     """reward_individual: robot i's reward gains w * (phi_i' - phi_i), phi_i = its reach toward Sink while it is
     connected to Home (0 otherwise); checked against a recomputation from poses and the network."""
-    import numpy as np
+    from baselines.ppo import _Envs
 
-    from baselines.ppo import _EnvCopy
-
-    cfg = tiny_config(reward_individual=5.0, action_repeat=1)
-    plain = _EnvCopy("2x5:4", {**cfg.to_dict(), "reward_individual": 0.0}, 0, 0)
-    shaped = _EnvCopy("2x5:4", cfg.to_dict(), 0, 0)
+    cfg = tiny_config(reward_individual=5.0, action_repeat=1, num_envs=1, scenarios=("2x5:4",))
+    plain = _Envs(dataclasses.replace(cfg, reward_individual=0.0))
+    shaped = _Envs(cfg)
     plain.reset(), shaped.reset()
-    c = shaped.env.config
+    venv = shaped.groups[0].venv
+    c = venv.config
     sink, span = np.asarray(c.sink_xy), np.hypot(*(np.asarray(c.sink_xy) - c.home_xy)) - c.comm_range_m
 
-    def phi(env):
-        d = np.hypot(*(env.poses[:, :2] - sink).T)
-        return env.network.home_component * np.clip(1 - (d - c.comm_range_m) / span, 0, 1)
+    def phi():
+        d = np.hypot(*(venv.poses[0, :, :2] - sink).T)
+        return venv.network(0).home_component * np.clip(1 - (d - c.comm_range_m) / span, 0, 1)
 
     act = np.tile(np.array([1.0, 0.8], dtype=np.float32), (4, 1))
     changed = 0
     for _ in range(35):  # within one episode (max_cycles 40: the copy resets itself at the end)
-        before = phi(shaped.env)
+        before = phi()
         a, b = plain.step(act), shaped.step(act)
-        after = phi(shaped.env)
+        after = phi()
         np.testing.assert_allclose(b["reward"], a["reward"] + np.float32(5.0) * (after - before), rtol=1e-5, atol=1e-6)
         changed += int(np.abs(after - before).max() > 1e-6)
     assert changed > 10  # the term really moved
+
+
+class _OneCopy:
+    """The test oracle: one env copy as the earlier sub-process vector env stepped it (a SwarmRelayEnv and the
+    dict API; episode k seeded with SeedSequence([seed, copy, k]); a decision held for `repeat` steps, cut short
+    when the episode ends, which resets the copy)."""
+
+    def __init__(self, env_config, seed, index, repeat, gamma):
+        from swarm_relay_env import SwarmRelayEnv
+
+        self.env, self.seed, self.index, self.repeat, self.gamma = SwarmRelayEnv(env_config), seed, index, repeat, gamma
+        self.agents, self.episodes, self.ret = list(self.env.possible_agents), 0, 0.0
+
+    def _cfeat(self):
+        return ppo.critic_features(self.env.state(), len(self.agents), self.env.layout.size, self.env.config)
+
+    def reset(self):
+        obs, _ = self.env.reset(seed=int(np.random.SeedSequence([self.seed, self.index, self.episodes])
+                                         .generate_state(1)[0]))
+        self.episodes += 1
+        self.ret = 0.0
+        return np.stack([obs[a] for a in self.agents]), self._cfeat()
+
+    def step(self, actions):
+        r = np.zeros(len(self.agents))
+        for i in range(self.repeat):
+            obs, rew, term, trunc, _ = self.env.step(dict(zip(self.agents, actions)))
+            ri = np.array([rew[a] for a in self.agents])
+            r += self.gamma**i * ri
+            self.ret += float(ri.mean())
+            if term[self.agents[0]] or trunc[self.agents[0]]:
+                break
+        out = {"reward": r.astype(np.float32), "term": term[self.agents[0]], "trunc": trunc[self.agents[0]],
+               "return": self.ret, "first": self.env.metrics["first_connection_step"]}
+        out["final_cfeat"] = self._cfeat()
+        if out["term"] or out["trunc"]:
+            out["obs"], out["cfeat"] = self.reset()
+        else:
+            out["obs"], out["cfeat"] = np.stack([obs[a] for a in self.agents]), self._cfeat()
+        return out
+
+
+def test_batched_copies_step_as_single_envs(tiny_config, monkeypatch):
+    """_Envs (the copies of a scenario as arenas of one batched env) against single envs stepped one by one:
+    observations, critic features, decision rewards, episode ends inside a held decision (terminations: a radio
+    range that connects within a few steps), truncations, episode records and resets, bit for bit."""
+    orig = ppo._env_config
+
+    def env_config(spec, cfg):  # a long radio range: Home and Sink connect after some steps
+        return dataclasses.replace(orig(spec, cfg), comm_range_m=3.85 if spec.startswith("2x5") else 4.2)
+
+    monkeypatch.setattr(ppo, "_env_config", env_config)
+    cfg = tiny_config(num_envs=5, scenarios=("2x5:6", "4x4:3"), action_repeat=3, max_cycles=30, seed=11)
+    envs = ppo._Envs(cfg)
+    specs = [cfg.scenarios[i % 2] for i in range(5)]
+    ref = [_OneCopy(env_config(s, cfg), cfg.seed, i, 3, cfg.gamma) for i, s in enumerate(specs)]
+    o = envs.offsets
+    obs, cfeat = envs.reset()
+    first = [r.reset() for r in ref]
+    np.testing.assert_array_equal(obs, np.concatenate([f[0] for f in first]))
+    np.testing.assert_array_equal(cfeat, np.concatenate([f[1] for f in first]))
+    rng = np.random.default_rng(0)
+    ends = {"term": 0, "trunc": 0, "mid_decision": 0}
+    for _ in range(60):
+        act = rng.uniform(-0.3, 1.2, (envs.num_robots, 2)).astype(np.float32)  # mostly forward, some clipped
+        res = envs.step(act)
+        outs = [r.step(act[o[i]:o[i + 1]]) for i, r in enumerate(ref)]
+        np.testing.assert_array_equal(res["obs"], np.concatenate([x["obs"] for x in outs]))
+        np.testing.assert_array_equal(res["cfeat"], np.concatenate([x["cfeat"] for x in outs]))
+        np.testing.assert_array_equal(res["reward"], np.concatenate([x["reward"] for x in outs]))
+        done = [i for i, x in enumerate(outs) if x["term"] or x["trunc"]]
+        assert res["ended"].tolist() == np.repeat([i in done for i in range(5)], envs.robots).tolist()
+        assert [e["scenario"] for e in res["episodes"]] == [specs[i] for i in done]
+        for e, i in zip(res["episodes"], done):
+            x = outs[i]
+            assert e["connected"] == (x["first"] is not None) and e["return"] == x["return"]
+            assert e["time"] == (x["first"] if x["first"] is not None else 30)
+            ends["term"] += bool(x["term"])
+            ends["trunc"] += bool(x["trunc"] and not x["term"])
+            ends["mid_decision"] += bool(x["term"] and x["first"] % 3)
+        trunc = [i for i in done if outs[i]["trunc"] and not outs[i]["term"]]
+        assert [sl.start for sl, _ in res["truncated"]] == [int(o[i]) for i in trunc]
+        for (_, fc), i in zip(res["truncated"], trunc):
+            np.testing.assert_array_equal(fc, outs[i]["final_cfeat"])
+    assert envs.episodes == [r.episodes for r in ref]
+    assert ends["term"] > 3 and ends["trunc"] > 3 and ends["mid_decision"] > 0, ends
 
 
 @pytest.mark.parametrize("deterministic", [True, False])

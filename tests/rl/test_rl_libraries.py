@@ -62,7 +62,7 @@ def test_ppo_train_cli_smoke(tmp_path):
     from baselines import ppo, ppo_train
 
     out = tmp_path / "cli"
-    args = ["--total-steps", "64", "--num-envs", "2", "--num-workers", "0", "--scenarios", "2x5:3", "4x4:2",
+    args = ["--total-steps", "64", "--num-envs", "2", "--scenarios", "2x5:3", "4x4:2",
             "--max-cycles", "32", "--num-steps", "8", "--action-repeat", "2", "--actor-hidden", "8",
             "--critic-hidden", "8", "--eval-interval", "2", "--eval-scenarios", "2x5:3", "--eval-max-cycles", "20",
             "--out-dir", str(out), "--export", str(tmp_path / "policy.pt"), "--no-progress"]
