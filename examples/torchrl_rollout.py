@@ -1,9 +1,11 @@
-"""TorchRL: wrap swarm_relay_v0 with ``PettingZooWrapper`` and collect a rollout as a TensorDict.
+"""TorchRL's generic route: the plain ParallelEnv in ``PettingZooWrapper``, one env, a rollout as a TensorDict.
 
 All robots form one TorchRL agent group (``"thymio"``), so observations come as ``(steps, N, 17)``, actions as
 ``(steps, N, 2)`` and rewards as ``(steps, N, 1)``; ``return_state=True`` adds the global ``state`` for centralised
-critics. TorchRL turns every ``infos`` entry into a fixed-shape tensor, so :class:`NumericInfos` keeps only the
-scalar per-robot flags (neighbour lists, routes, inbox and the metrics dict vary in size).
+critics. TorchRL turns every ``infos`` entry into a fixed-shape tensor, so ``adapters.numeric_infos`` keeps the
+fixed-size numbers only (flags, neighbour count, metrics; neighbour lists, routes and inboxes vary in size).
+For training, the batched env's own adapter (``adapters.as_torchrl_env``, examples/torchrl_mappo.py) is faster:
+B arenas in one compiled call instead of one env through PettingZoo's dicts.
 
     pip install "swarm-relay[rl]" torchrl
     python examples/torchrl_rollout.py [--steps 50] [--robots 10] [--arena 2x5]
@@ -16,33 +18,13 @@ import warnings
 from typing import Any
 
 import torch
-from pettingzoo.utils.wrappers import BaseParallelWrapper
 from torchrl.envs.libs.pettingzoo import PettingZooWrapper
 
-from swarm_relay_env import swarm_relay_v0
-
-#: The infos entries TorchRL can stack (one bool per robot).
-NUMERIC_INFO_KEYS = ("in_home_range", "in_sink_range", "on_longest_home_route", "on_longest_sink_route",
-                     "in_optimal_range", "collided")
-
-
-class NumericInfos(BaseParallelWrapper):
-    """Keep only fixed-size numeric ``infos`` entries, as TorchRL's PettingZooWrapper requires."""
-
-    def _strip(self, infos: dict[str, dict[str, Any]]) -> dict[str, dict[str, Any]]:
-        return {a: {k: float(info[k]) for k in NUMERIC_INFO_KEYS} for a, info in infos.items()}
-
-    def reset(self, seed=None, options=None):
-        obs, infos = self.env.reset(seed=seed, options=options)
-        return obs, self._strip(infos)
-
-    def step(self, actions):
-        obs, rewards, terms, truncs, infos = self.env.step(actions)
-        return obs, rewards, terms, truncs, self._strip(infos)
+from swarm_relay_env import adapters, swarm_relay_v0
 
 
 def make_env(arena: str, robots: int, max_cycles: int, seed: int) -> PettingZooWrapper:
-    par = NumericInfos(swarm_relay_v0.parallel_env(arena=arena, n_robots=robots, max_cycles=max_cycles))
+    par = adapters.numeric_infos(swarm_relay_v0.parallel_env(arena=arena, n_robots=robots, max_cycles=max_cycles))
     with warnings.catch_warnings():
         # TorchRL warns that it was tested with PettingZoo 1.24.3; this project uses 1.27 (verified by the tests).
         warnings.filterwarnings("ignore", message="PettingZoo in TorchRL is tested", category=UserWarning)
