@@ -1,0 +1,143 @@
+"""PPO training throughput: the batched env (``baselines/ppo.py`` now) against the sub-process vector env it
+replaced (``VecRelay``, read from git), in the same run, on the same env code.
+
+The old path is ``baselines/ppo.py`` of ``--base`` (default: the parent of the commit that removed ``VecRelay``),
+run from a temporary copy of this tree's ``baselines/`` with that one file swapped in, so both paths step the same
+env (this tree's ``swarm_relay_env``). Each training runs in its own process (the old one spawns its workers), the
+paths alternate for ``--rounds`` rounds, and the learning curves (every ``progress.csv`` column but the timings)
+are compared: with ``torch_threads=1`` they must be identical.
+
+Reported per run: wall time of ``train()`` (after imports), steady-state throughput (env steps of updates 2..n over
+their rollout + update time, so the first update's JIT-cache load and worker start-up are left out) and the
+rollout part alone.
+
+    python benchmarks/bench_ppo.py [--total-steps 30720] [--rounds 2] [--threads 1 2] [--json out.json]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import shutil
+import statistics
+import subprocess
+import sys
+import tempfile
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+TIMING = ("wall_time_s", "steps_per_s", "rollout_s", "update_s")
+
+RUNNER = r"""
+import json, sys, time
+from baselines import ppo
+kw = json.loads(sys.argv[1])
+if __name__ == "__main__":
+    t = time.perf_counter()
+    r = ppo.train(ppo.PPOConfig(**kw))
+    wall = time.perf_counter() - t
+    print("RESULT " + json.dumps({"wall_s": wall, "global_step": r.global_step, "curve": r.curve,
+                                  "module": ppo.__file__}))
+"""
+
+
+def _git(*args: str) -> str:
+    return subprocess.run(["git", *args], cwd=ROOT, check=True, capture_output=True, text=True).stdout.strip()
+
+
+def default_base() -> str:
+    """The parent of the commit that removed ``class VecRelay`` from baselines/ppo.py."""
+    commits = _git("log", "--format=%H", "-S", "class VecRelay", "--", "baselines/ppo.py").split()
+    if not commits:
+        raise SystemExit("no commit in this history removed VecRelay: pass --base REV")
+    return commits[0] + "^"
+
+
+def old_tree(base: str, where: Path) -> Path:
+    """A copy of this tree's baselines/ with ppo.py as of ``base``; returns the directory to put on PYTHONPATH."""
+    pkg = where / "baselines"
+    shutil.copytree(ROOT / "baselines", pkg, ignore=shutil.ignore_patterns("__pycache__", "data"))
+    src = _git("show", f"{base}:baselines/ppo.py")
+    if "class VecRelay" not in src:
+        raise SystemExit(f"baselines/ppo.py of {base} has no VecRelay: pass the commit before it was removed")
+    (pkg / "ppo.py").write_text(src)
+    return where
+
+
+def run(kw: dict, pythonpath: str, out_dir: Path) -> dict:
+    kw = {**kw, "out_dir": str(out_dir)}
+    env = {**os.environ, "PYTHONPATH": pythonpath}
+    p = subprocess.run([sys.executable, "-c", RUNNER, json.dumps(kw)], cwd=out_dir.parent, env=env,
+                       capture_output=True, text=True)
+    if p.returncode != 0:
+        raise SystemExit(f"training failed ({pythonpath}):\n{p.stderr[-3000:]}")
+    line = next(x for x in p.stdout.splitlines() if x.startswith("RESULT "))
+    res = json.loads(line[7:])
+    steady = res["curve"][1:] or res["curve"]
+    per_update = res["curve"][0]["global_step"]
+    t_steady = sum(r["rollout_s"] + r["update_s"] for r in steady)
+    res["steady_steps_per_s"] = per_update * len(steady) / t_steady
+    res["rollout_steps_per_s"] = per_update * len(steady) / sum(r["rollout_s"] for r in steady)
+    res["update_s"] = statistics.median(r["update_s"] for r in steady)
+    res["steps_per_s"] = res["global_step"] / res["wall_s"]
+    return res
+
+
+def _curve(res: dict) -> list[dict]:
+    return [{k: v for k, v in r.items() if k not in TIMING} for r in res["curve"]]
+
+
+def main(argv: list[str] | None = None) -> dict:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--total-steps", type=int, default=30_720, help="env steps per training (3,072 per update)")
+    ap.add_argument("--rounds", type=int, default=2)
+    ap.add_argument("--base", default=None, help="git revision whose baselines/ppo.py has VecRelay")
+    ap.add_argument("--old-workers", type=int, default=2, help="the old path's num_workers (its default: 2)")
+    ap.add_argument("--threads", type=int, nargs="+", default=[1],
+                    help="torch_threads of the new path (1: the recipe's; 2 uses both cores for the learner)")
+    ap.add_argument("--json", default=None)
+    args = ap.parse_args(argv)
+
+    base = args.base or default_base()
+    kw = {"total_steps": args.total_steps, "eval_interval": 0, "checkpoint_interval": 1000}
+    rows: dict[str, list[dict]] = {}
+    with tempfile.TemporaryDirectory() as tmp:
+        tmp_p = Path(tmp)
+        old_pp = f"{old_tree(base, tmp_p / 'old')}{os.pathsep}{ROOT}"
+        new_pp = str(ROOT)
+        runs = [("old", old_pp, {**kw, "num_workers": args.old_workers})]
+        runs += [(f"new t{t}", new_pp, {**kw, "torch_threads": t}) for t in args.threads]
+        for rnd in range(args.rounds):
+            for name, pp, k in runs:
+                res = run(k, pp, tmp_p / f"{name.replace(' ', '_')}_{rnd}")
+                rows.setdefault(name, []).append(res)
+                print(f"round {rnd} {name:8s} wall {res['wall_s']:7.1f} s  {res['steps_per_s']:7.0f} steps/s  "
+                      f"steady {res['steady_steps_per_s']:7.0f} steps/s  rollout {res['rollout_steps_per_s']:7.0f} "
+                      f"steps/s  update {res['update_s']:.3f} s", flush=True)
+    old, new = rows["old"][0], rows["new t1"][0]
+    same = _curve(old) == _curve(new) and all(_curve(r) == _curve(old) for r in rows["old"] + rows["new t1"])
+    summary = {"base": _git("rev-parse", "--short", base), "total_steps": args.total_steps, "rounds": args.rounds,
+               "old_workers": args.old_workers, "curves_identical_threads_1": same, "paths": {}}
+    print(f"\nbase {summary['base']}, {args.total_steps} env steps per training, median of {args.rounds} rounds; "
+          f"curves identical (torch_threads=1): {same}\n")
+    print("| path | wall s | env steps/s (wall) | steady env steps/s | rollout env steps/s | update s | ratio (wall) "
+          "| ratio (steady) |")
+    print("|---|---|---|---|---|---|---|---|")
+    med = {name: {k: statistics.median(r[k] for r in rs) for k in
+                  ("wall_s", "steps_per_s", "steady_steps_per_s", "rollout_steps_per_s", "update_s")}
+           for name, rs in rows.items()}
+    for name, m in med.items():
+        ratio_w = m["steps_per_s"] / med["old"]["steps_per_s"]
+        ratio_s = m["steady_steps_per_s"] / med["old"]["steady_steps_per_s"]
+        summary["paths"][name] = {**m, "ratio_wall": ratio_w, "ratio_steady": ratio_s}
+        print(f"| {name} | {m['wall_s']:.1f} | {m['steps_per_s']:.0f} | {m['steady_steps_per_s']:.0f} | "
+              f"{m['rollout_steps_per_s']:.0f} | {m['update_s']:.3f} | {ratio_w:.2f} | {ratio_s:.2f} |")
+    if args.json:
+        Path(args.json).write_text(json.dumps(summary, indent=1))
+    del old, new
+    return summary
+
+
+if __name__ == "__main__":
+    main()
