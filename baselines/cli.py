@@ -34,6 +34,9 @@ DEFAULT_RESULTS = "results/results.jsonl"
 DEFAULT_REPRODUCE_DIR = "swarm-relay-results"
 #: Runs per cell of ``swarm-relay reproduce`` without ``--full``: 10 keeps it to about a minute on 2 cores.
 REPRODUCE_RUNS = 10
+#: The fidelity mode of ``swarm-relay reproduce`` ("reproduce the paper"): the profile closest to the reference.
+#: Other commands, and ``parallel_env()``, default to the env as shipped ('default').
+REPRODUCE_FIDELITY = "paper"
 
 
 class CLIError(Exception):
@@ -57,6 +60,18 @@ def parse_set(items: Sequence[str] | None) -> dict[str, Any]:
         except json.JSONDecodeError:
             value = raw
         out[key] = value
+    return out
+
+
+def parse_arm_set(items: Sequence[str] | None) -> dict[str, dict[str, Any]]:
+    """``["odneat:actuation_delay_steps=1"]`` -> ``{"odneat": {"actuation_delay_steps": 1}}``."""
+    out: dict[str, dict[str, Any]] = {}
+    for item in items or ():
+        name, sep, rest = item.partition(":")
+        name = name.strip()
+        if not sep or not name or "=" not in rest:
+            raise CLIError(f"--arm-set expects CONTROLLER:KEY=VALUE (a RelayConfig field for one arm), got {item!r}")
+        out.setdefault(name, {}).update(parse_set([rest]))
     return out
 
 
@@ -98,11 +113,11 @@ class _Parser(argparse.ArgumentParser):
         raise CLIError(message)
 
 
-def _add_env_options(p: argparse.ArgumentParser) -> None:
+def _add_env_options(p: argparse.ArgumentParser, default_fidelity: str = "default") -> None:
     from .sweep import FIDELITY_MODES
 
     p.add_argument("--fidelity", default=None, metavar="MODE",
-                   help=f"named env overrides: {', '.join(FIDELITY_MODES)} (default: default)")
+                   help=f"named env overrides: {', '.join(FIDELITY_MODES)} (default: {default_fidelity})")
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                    help="override a RelayConfig field, e.g. --set max_cycles=2000 (repeatable)")
 
@@ -144,6 +159,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--results", type=Path, default=None, help=f"results file (default {DEFAULT_RESULTS})")
     _add_pool_options(p)
     _add_env_options(p)
+    _add_arm_option(p)
 
     p = sub.add_parser("report", help="tables, Welch t-tests and box plots of results files")
     p.add_argument("results", nargs="+", type=Path, help="results file(s) written by 'swarm-relay sweep'")
@@ -155,16 +171,24 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", type=Path, default=Path(DEFAULT_REPRODUCE_DIR),
                    help=f"output directory (default {DEFAULT_REPRODUCE_DIR})")
     p.add_argument("--runs", type=_positive_int("--runs"), default=None,
-                   help=f"runs per cell (default {REPRODUCE_RUNS}; the paper: 30)")
+                   help=f"runs per cell (default {REPRODUCE_RUNS}; the paper: 30; 100+ for medians that carry a "
+                        "claim)")
     p.add_argument("--full", action="store_true", help="30 runs per cell, as the paper")
     p.add_argument("--controllers", type=_csv(str, "--controllers"), default=None,
                    help="default: random-walk, home-route, and odneat / ppo where they can be built")
     _add_pool_options(p)
-    _add_env_options(p)
+    _add_env_options(p, REPRODUCE_FIDELITY)
+    _add_arm_option(p)
     p.add_argument("--no-plots", action="store_true", help="skip the box plots")
 
     sub.add_parser("train-ppo", help="train the PPO baseline (baselines.ppo_train)", add_help=False)
     return parser
+
+
+def _add_arm_option(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--arm-set", action="append", default=[], metavar="CONTROLLER:KEY=VALUE",
+                   help="override a RelayConfig field for one controller's arm only, e.g. "
+                        "--arm-set odneat:actuation_delay_steps=1 (repeatable)")
 
 
 def _add_pool_options(p: argparse.ArgumentParser) -> None:
@@ -220,7 +244,8 @@ def cmd_run(args: argparse.Namespace) -> int:
     if args.render and args.video:
         raise CLIError("--render human and --video cannot be combined: pick one")
     fidelity = args.fidelity or "default"
-    cfg = build_config(args.arena, args.robots, fidelity=fidelity, overrides=parse_set(args.set))
+    cfg = build_config(args.arena, args.robots, fidelity=fidelity, overrides=parse_set(args.set),
+                       controller=args.controller)
     controller = _make_controller(args.controller, _controller_kwargs(args))
     frames: list[Any] = []
     on_step = None
@@ -304,6 +329,11 @@ def _sweep_settings(args: argparse.Namespace) -> tuple[dict[str, Any], dict[str,
     overrides = {**spec.get("overrides", {}), **parse_set(args.set)}
     if overrides:
         spec["overrides"] = overrides
+    arms = {k: dict(v) for k, v in spec.get("arm_overrides", {}).items()}
+    for name, fields in parse_arm_set(getattr(args, "arm_set", None)).items():
+        arms.setdefault(name, {}).update(fields)
+    if arms:
+        spec["arm_overrides"] = arms
     for name in ("workers", "backend", "address"):
         v = getattr(args, name, None)
         if v is not None:
@@ -388,6 +418,7 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
     runs = 30 if args.full else (args.runs or REPRODUCE_RUNS)
     controllers = list(args.controllers) if args.controllers else reproduce_controllers()
     spec, opts = _sweep_settings(args)
+    spec.setdefault("fidelity", REPRODUCE_FIDELITY)
     spec.update({"controllers": tuple(controllers), "runs": runs})
     out = Path(args.out)
     results = out / "results.jsonl"

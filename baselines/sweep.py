@@ -31,12 +31,14 @@ from .results import ResultsStore, RunKey, code_version, env_version
 
 __all__ = [
     "DEFAULT_CONTROLLERS",
+    "FIDELITY_ARM_OVERRIDES",
     "FIDELITY_MODES",
     "FIDELITY_NOTES",
     "SweepError",
     "SweepOutcome",
     "SweepSpec",
     "Task",
+    "arm_overrides_of",
     "build_config",
     "default_workers",
     "fidelity_overrides",
@@ -44,6 +46,7 @@ __all__ = [
     "make_tasks",
     "run_sweep",
     "run_task",
+    "run_tasks",
 ]
 
 #: Named sets of env-config overrides. 'default' is the env as shipped (ours). 'reference' mimics the reference's
@@ -56,6 +59,12 @@ FIDELITY_MODES: dict[str, dict[str, Any]] = {
     "reference-walls": {"wall_contact": "reference"},
     "kinematic": {"physics": "kinematic"},
     "kinematic-reference": {"physics": "kinematic", "wall_contact": "reference", "routing": "sequential"},
+    "paper": {"physics": "kinematic"},
+}
+#: Env overrides of a fidelity mode for one controller arm only, applied after the mode's own overrides: where
+#: the reference treats arms differently (its network-driven robots act one step late and have motor noise).
+FIDELITY_ARM_OVERRIDES: dict[str, dict[str, dict[str, Any]]] = {
+    "paper": {"odneat": {"actuation_delay_steps": 1, "motor_noise_sd": 0.05}},
 }
 FIDELITY_NOTES: dict[str, str] = {
     "default": "ours: pymunk contacts (robots slide along walls), routes propagate one hop per step",
@@ -63,6 +72,9 @@ FIDELITY_NOTES: dict[str, str] = {
     "reference-walls": "the reference's wall contact only; our one-hop-per-step routing",
     "kinematic": "compiled kinematics (no pymunk; robots slide along walls), our one-hop-per-step routing",
     "kinematic-reference": "the reference's model: compiled kinematics, its wall contact and its sequential routing",
+    "paper": ("the profile closest to the reference as measured (swarm-relay reproduce's default): compiled "
+              "kinematics for every arm; odNEAT's robots act one step late with 5 % motor noise, as the reference's "
+              "network-driven robots"),
 }
 
 #: The controllers of the paper's protocol that exist without training: random walk and pre-programmed.
@@ -81,21 +93,36 @@ def default_workers() -> int:
         return max(1, os.cpu_count() or 1)
 
 
-def fidelity_overrides(name: str) -> dict[str, Any]:
-    """The env overrides of a fidelity mode; unknown names raise with the allowed ones."""
+def fidelity_overrides(name: str, controller: str | None = None) -> dict[str, Any]:
+    """The env overrides of a fidelity mode (for ``controller``'s arm: with the mode's overrides of that arm);
+    unknown names raise with the allowed ones."""
     if name not in FIDELITY_MODES:
         raise ValueError(f"fidelity mode {name!r} is unknown: allowed values are {', '.join(map(repr, FIDELITY_MODES))}")
-    return dict(FIDELITY_MODES[name])
+    out = dict(FIDELITY_MODES[name])
+    if controller is not None:
+        out.update(FIDELITY_ARM_OVERRIDES.get(name, {}).get(controller, {}))
+    return out
+
+
+def arm_overrides_of(fidelity: str, arm_overrides: Mapping[str, Mapping[str, Any]] | None,
+                     controller: str) -> dict[str, Any]:
+    """The env overrides that only ``controller``'s arm gets: the fidelity mode's, then the sweep's own."""
+    return {**FIDELITY_ARM_OVERRIDES.get(fidelity, {}).get(controller, {}),
+            **dict((arm_overrides or {}).get(controller, {}))}
 
 
 def build_config(arena: str, n_robots: int, *, fidelity: str = "default",
-                 overrides: Mapping[str, Any] | None = None) -> RelayConfig:
-    """The env config of one cell: the paper preset, then the fidelity mode, then explicit overrides."""
+                 overrides: Mapping[str, Any] | None = None, controller: str | None = None,
+                 arm_overrides: Mapping[str, Mapping[str, Any]] | None = None) -> RelayConfig:
+    """The env config of one cell: the paper preset, then the fidelity mode, then explicit overrides, then (with
+    ``controller``) the overrides of that controller's arm (the fidelity mode's, then ``arm_overrides``)."""
     if arena not in ARENAS:
         raise ValueError(f"arena {arena!r} is unknown: allowed values are {', '.join(map(repr, ARENAS))}")
     if isinstance(n_robots, bool) or not isinstance(n_robots, int) or n_robots < 1:
         raise ValueError(f"the number of robots must be an integer >= 1, got {n_robots!r}")
     merged = {**fidelity_overrides(fidelity), **dict(overrides or {})}
+    if controller is not None:
+        merged.update(arm_overrides_of(fidelity, arm_overrides, controller))
     for k in ("arena_width_m", "arena_height_m", "n_robots"):
         if k in merged:
             raise ValueError(f"{k} cannot be overridden in a sweep: use the arena and robots settings")
@@ -137,6 +164,9 @@ class SweepSpec:
     """Env config overrides applied after the fidelity mode (e.g. ``{"max_cycles": 2000}``)."""
     controller_options: Mapping[str, Mapping[str, Any]] = field(default_factory=dict)
     """Keyword arguments per controller name, passed to its factory."""
+    arm_overrides: Mapping[str, Mapping[str, Any]] = field(default_factory=dict)
+    """Env config overrides per controller name, for that arm only (after ``overrides`` and the fidelity mode's
+    own arm overrides), e.g. ``{"odneat": {"actuation_delay_steps": 1, "motor_noise_sd": 0.05}}``."""
 
     def __post_init__(self) -> None:
         from .base import controller_names
@@ -164,9 +194,18 @@ class SweepSpec:
         if unknown:
             raise ValueError(f"controller options given for {unknown}, which are not in the sweep's controllers")
         object.__setattr__(self, "controller_options", {k: dict(v) for k, v in self.controller_options.items()})
+        unknown = sorted(set(self.arm_overrides) - set(self.controllers))
+        if unknown:
+            raise ValueError(f"arm overrides given for {unknown}, which are not in the sweep's controllers")
+        for k, v in self.arm_overrides.items():
+            if not isinstance(v, Mapping):
+                raise TypeError(f"SweepSpec.arm_overrides[{k!r}] must be a mapping of RelayConfig fields, got {v!r}")
+        object.__setattr__(self, "arm_overrides", {k: dict(v) for k, v in self.arm_overrides.items()})
         for a in self.arenas:  # validate the overrides once, with the arenas and group sizes of the sweep
             for n in self.robots:
-                build_config(a, n, fidelity=self.fidelity, overrides=self.overrides)
+                for c in self.controllers:
+                    build_config(a, n, fidelity=self.fidelity, overrides=self.overrides, controller=c,
+                                 arm_overrides=self.arm_overrides)
 
     @property
     def n_runs(self) -> int:
@@ -176,7 +215,13 @@ class SweepSpec:
         return (f"{', '.join(self.controllers)} x arenas {', '.join(self.arenas)} x robots "
                 f"{', '.join(map(str, self.robots))} x {self.runs} runs (seeds {seed_of_run(self.first_run)}.."
                 f"{seed_of_run(self.first_run + self.runs - 1)}), fidelity {self.fidelity!r}"
-                + (f", overrides {dict(self.overrides)}" if self.overrides else ""))
+                + (f", overrides {dict(self.overrides)}" if self.overrides else "")
+                + (f", arm overrides {dict(self.arm_overrides)}" if self.arm_overrides else ""))
+
+    def arm_table(self) -> dict[str, dict[str, Any]]:
+        """Every arm's own env overrides (the fidelity mode's and the sweep's), for the arms that have any."""
+        table = {c: arm_overrides_of(self.fidelity, self.arm_overrides, c) for c in self.controllers}
+        return {c: v for c, v in table.items() if v}
 
 
 @dataclass(frozen=True)
@@ -193,6 +238,8 @@ class Task:
     controller_options: tuple[tuple[str, Any], ...]
     code_version: str
     env_version: str
+    arm_overrides: tuple[tuple[str, Any], ...] = ()
+    """This arm's own env overrides (applied after ``overrides``)."""
 
     @property
     def key(self) -> RunKey:
@@ -206,16 +253,22 @@ def make_tasks(spec: SweepSpec) -> list[Task]:
     """Every run of the grid, in grid order (controller, arena, robots, run)."""
     tasks = []
     overrides = tuple(sorted(spec.overrides.items()))
+    arms = spec.arm_table()
     for c in spec.controllers:
         opts = dict(spec.controller_options.get(c, {}))
+        arm = tuple(sorted(arms.get(c, {}).items()))
         for a in spec.arenas:
             for n in spec.robots:
-                cfg = build_config(a, n, fidelity=spec.fidelity, overrides=spec.overrides)
+                cfg = build_config(a, n, fidelity=spec.fidelity, overrides=spec.overrides, controller=c,
+                                   arm_overrides=spec.arm_overrides)
                 version = code_version(cfg, fidelity=spec.fidelity, controller_options=opts)
-                env_v = env_version(cfg, fidelity=spec.fidelity)
+                # the arms of one sweep share an env version (what the report compares across controllers):
+                # the config before any arm's own overrides, and those overrides of every arm
+                base = build_config(a, n, fidelity=spec.fidelity, overrides=spec.overrides)
+                env_v = env_version(base, fidelity=spec.fidelity, arms=arms)
                 for r in range(spec.first_run, spec.first_run + spec.runs):
                     tasks.append(Task(c, a, n, r, seed_of_run(r), spec.fidelity, overrides,
-                                      tuple(sorted(opts.items())), version, env_v))
+                                      tuple(sorted(opts.items())), version, env_v, arm))
     return tasks
 
 
@@ -232,9 +285,36 @@ def run_task(task: Task) -> dict[str, Any]:
     from .base import make_controller
     from .evaluate import run_episode
 
-    cfg = build_config(task.arena, task.n_robots, fidelity=task.fidelity, overrides=dict(task.overrides))
+    cfg = _task_config(task)
     controller = make_controller(task.controller, **dict(task.controller_options))
-    res = run_episode(controller, cfg, task.seed)
+    return _record(task, cfg, run_episode(controller, cfg, task.seed))
+
+
+def run_tasks(tasks: Sequence[Task]) -> list[dict[str, Any]]:
+    """Run tasks of one cell (same controller, config and options; see :func:`_batches`) together on one batched
+    env (``evaluate.run_episodes_batched``) and return their records, in order; the same records as
+    :func:`run_task` gives one by one (but ``wall_time_s`` and ``finished``). A controller without
+    ``act_arrays`` runs its tasks one by one."""
+    from .base import make_controller
+    from .evaluate import run_episodes_batched
+
+    if len(tasks) == 1 or not make_controller(tasks[0].controller, **dict(tasks[0].controller_options)
+                                              ).supports_arrays:
+        return [run_task(t) for t in tasks]
+    cfg = _task_config(tasks[0])
+    opts = dict(tasks[0].controller_options)
+    results = run_episodes_batched(lambda: make_controller(tasks[0].controller, **opts), cfg,
+                                   [t.seed for t in tasks], num_envs=len(tasks))
+    return [_record(t, cfg, r) for t, r in zip(tasks, results)]
+
+
+def _task_config(task: Task) -> RelayConfig:
+    return build_config(task.arena, task.n_robots, fidelity=task.fidelity,
+                        overrides={**dict(task.overrides), **dict(task.arm_overrides)})
+
+
+def _record(task: Task, cfg: RelayConfig, res: Any) -> dict[str, Any]:
+    arm = {"arm_overrides": dict(task.arm_overrides)} if task.arm_overrides else {}
     return {
         "controller": task.controller,
         "arena": task.arena,
@@ -245,6 +325,7 @@ def run_task(task: Task) -> dict[str, Any]:
         "env_version": task.env_version,
         "fidelity": task.fidelity,
         "overrides": dict(task.overrides),
+        **arm,
         "controller_options": dict(task.controller_options),
         "connected": res.connected,
         "time_to_connectivity": res.time_to_connectivity,
@@ -258,11 +339,43 @@ def run_task(task: Task) -> dict[str, Any]:
     }
 
 
+#: runs of one cell a worker steps together on one batched env (``run_tasks``): the batch amortises the
+#: per-step Python work of env and controllers (benchmarks/bench_vector.py); small, so that an interrupted sweep
+#: loses few runs and the workers stay balanced
+SWEEP_BATCH = 8
+
+
+def _batches(tasks: Sequence[Task], size: int) -> list[list[Task]]:
+    """``tasks`` in groups of at most ``size`` of the same cell (controller, config, options), in the order of
+    their first task."""
+    groups: dict[tuple[Any, ...], list[list[Task]]] = {}
+    order: list[list[Task]] = []
+    for t in tasks:
+        key = (t.controller, t.arena, t.n_robots, t.fidelity, t.overrides, t.arm_overrides, t.controller_options,
+               t.code_version)
+        chunks = groups.setdefault(key, [])
+        if not chunks or len(chunks[-1]) >= size:
+            chunks.append([])
+            order.append(chunks[-1])
+        chunks[-1].append(t)
+    return order
+
+
 def _safe_run(task: Task) -> tuple[Task, dict[str, Any] | None, str | None]:
     try:
         return task, run_task(task), None
     except Exception:  # noqa: BLE001 - reported by the parent with the task's label; the sweep goes on
         return task, None, traceback.format_exc(limit=8)
+
+
+def _safe_run_batch(tasks: list[Task]) -> list[tuple[Task, dict[str, Any] | None, str | None]]:
+    """:func:`run_tasks`; if the batch fails, its runs one by one, so that only the failing ones fail."""
+    if len(tasks) > 1:
+        try:
+            return [(t, r, None) for t, r in zip(tasks, run_tasks(tasks))]
+        except Exception:  # noqa: BLE001, S110 - retried one by one below, which reports the failing runs
+            pass
+    return [_safe_run(t) for t in tasks]
 
 
 def _worker_init() -> None:
@@ -294,18 +407,19 @@ class SweepOutcome:
 Result = tuple[Task, "dict[str, Any] | None", "str | None"]
 
 
-def _iter_serial(tasks: Sequence[Task]) -> Iterator[Result]:
-    for t in tasks:
-        yield _safe_run(t)
+def _iter_serial(batches: Sequence[list[Task]]) -> Iterator[Result]:
+    for b in batches:
+        yield from _safe_run_batch(b)
 
 
-def _iter_pool(tasks: Sequence[Task], workers: int, start_method: str) -> Iterator[Result]:
+def _iter_pool(batches: Sequence[list[Task]], workers: int, start_method: str) -> Iterator[Result]:
     import multiprocessing as mp
 
     ctx = mp.get_context(start_method)
     pool = ctx.Pool(workers, initializer=_worker_init)
     try:
-        yield from pool.imap_unordered(_safe_run, tasks, chunksize=1)
+        for done in pool.imap_unordered(_safe_run_batch, batches, chunksize=1):
+            yield from done
         pool.close()
         pool.join()
     finally:
@@ -313,7 +427,7 @@ def _iter_pool(tasks: Sequence[Task], workers: int, start_method: str) -> Iterat
         pool.join()
 
 
-def _iter_ray(tasks: Sequence[Task], workers: int | None, address: str | None) -> Iterator[Result]:
+def _iter_ray(batches: Sequence[list[Task]], workers: int | None, address: str | None) -> Iterator[Result]:
     try:
         import ray
     except ImportError:
@@ -324,12 +438,12 @@ def _iter_ray(tasks: Sequence[Task], workers: int | None, address: str | None) -
         if address is None:
             kwargs["num_cpus"] = workers
         ray.init(address=address, **kwargs)
-    remote = ray.remote(num_cpus=1)(_safe_run)
+    remote = ray.remote(num_cpus=1)(_safe_run_batch)
     try:
-        pending = [remote.remote(t) for t in tasks]
+        pending = [remote.remote(b) for b in batches]
         while pending:
             done, pending = ray.wait(pending, num_returns=1)
-            yield ray.get(done[0])
+            yield from ray.get(done[0])
     finally:
         if started:
             ray.shutdown()
@@ -345,6 +459,7 @@ def run_sweep(
     progress: bool = True,
     start_method: str = "spawn",
     on_record: Callable[[dict[str, Any]], None] | None = None,
+    batch: int = SWEEP_BATCH,
 ) -> SweepOutcome:
     """Run every run of ``spec`` that ``results_path`` does not hold yet; append each as it finishes.
 
@@ -353,6 +468,7 @@ def run_sweep(
         backend: 'process' (a multiprocessing pool) or 'ray' (``address`` of a cluster; None starts a local one).
         progress: show a tqdm progress bar with an ETA (on stderr).
         on_record: called with each new record after it is stored.
+        batch: runs of one cell a worker steps together on one batched env (the same records; 1: one by one).
 
     Raises:
         SweepError: some runs failed (the others are stored) or the backend is unavailable.
@@ -364,6 +480,8 @@ def run_sweep(
         raise ValueError(f"workers must be an integer >= 1, got {workers!r}")
     if address is not None and backend != "ray":
         raise ValueError("an address is only used with backend='ray'")
+    if isinstance(batch, bool) or not isinstance(batch, int) or batch < 1:
+        raise ValueError(f"batch must be an integer >= 1, got {batch!r}")
     tasks = make_tasks(spec)
     t0 = time.perf_counter()
     with ResultsStore(results_path) as store:
@@ -371,14 +489,17 @@ def run_sweep(
         outcome = SweepOutcome(Path(results_path), total=len(tasks), skipped=len(tasks) - len(pending))
         pending.sort(key=_expected_cost, reverse=True)
         n_workers = workers if workers is not None else default_workers()
+        # a batch per worker at least: with few runs per cell, smaller batches keep every worker busy
+        size = max(1, min(batch, -(-len(pending) // max(1, n_workers if backend != "ray" else 1))))
+        batches = _batches(pending, size)
         if not pending:
             results: Iterable[Result] = ()
         elif backend == "ray":
-            results = _iter_ray(pending, workers, address)
-        elif n_workers == 1 or len(pending) == 1:
-            results = _iter_serial(pending)
+            results = _iter_ray(batches, workers, address)
+        elif n_workers == 1 or len(batches) == 1:
+            results = _iter_serial(batches)
         else:
-            results = _iter_pool(pending, min(n_workers, len(pending)), start_method)
+            results = _iter_pool(batches, min(n_workers, len(batches)), start_method)
         bar = _progress_bar(len(pending), outcome.skipped, enabled=progress and bool(pending))
         try:
             for task, record, error in results:
@@ -424,8 +545,8 @@ def _progress_bar(total: int, skipped: int, *, enabled: bool):
 
 
 # ---------------------------------------------------------------------------------------------------- TOML files
-_TOML_KEYS = {"controllers", "arenas", "robots", "runs", "first_run", "fidelity", "env", "controller", "workers",
-              "results", "backend", "address"}
+_TOML_KEYS = {"controllers", "arenas", "robots", "runs", "first_run", "fidelity", "env", "arm_env", "controller",
+              "workers", "results", "backend", "address"}
 
 
 def load_sweep_toml(path: str | os.PathLike[str]) -> dict[str, Any]:
@@ -442,6 +563,8 @@ def load_sweep_toml(path: str | os.PathLike[str]) -> dict[str, Any]:
         max_cycles = 5000
         [controller.home-route] # options of one controller
         pick_interval_steps = 100
+        [arm_env.odneat]        # RelayConfig overrides for one controller's arm only
+        actuation_delay_steps = 1
     """
     try:
         import tomllib
@@ -464,6 +587,10 @@ def load_sweep_toml(path: str | os.PathLike[str]) -> dict[str, Any]:
         if not isinstance(data["env"], dict):
             raise ValueError(f"{p}: [env] must be a table of RelayConfig fields")
         out["overrides"] = dict(data["env"])
+    if "arm_env" in data:
+        if not isinstance(data["arm_env"], dict) or not all(isinstance(v, dict) for v in data["arm_env"].values()):
+            raise ValueError(f"{p}: [arm_env.NAME] must be tables of RelayConfig fields")
+        out["arm_overrides"] = dict(data["arm_env"])
     if "controller" in data:
         if not isinstance(data["controller"], dict) or not all(isinstance(v, dict) for v in data["controller"].values()):
             raise ValueError(f"{p}: [controller.NAME] must be tables of controller options")
