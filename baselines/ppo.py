@@ -337,6 +337,9 @@ class _Scenario:
         self.config = env_config
         self.copies = copies
         self.rows = rows
+        #: ``rows`` as a slice when they are contiguous (one copy, or consecutive copies)
+        self.rows_slice = (slice(int(rows[0]), int(rows[-1]) + 1) if np.array_equal(rows, np.arange(rows[0],
+                           rows[-1] + 1)) else None)
         self.n = env_config.n_robots
         self.venv = SwarmRelayVectorEnv(len(copies), config=env_config, autoreset_mode="disabled")
         c = env_config
@@ -385,7 +388,8 @@ class _Envs:
             copies = [i for i, s in enumerate(specs) if s == spec]
             rows = np.concatenate([np.arange(self.offsets[i], self.offsets[i + 1]) for i in copies])
             self.groups.append(_Scenario(spec, _env_config(spec, cfg), copies, rows))
-        self.ep_return = np.zeros(cfg.num_envs)
+        #: per scenario: the return (mean over robots) of each arena's episode so far
+        self.ep_return = [np.zeros(len(g.copies)) for g in self.groups]
         self.phi = [np.zeros((len(g.copies), g.n)) for g in self.groups]
 
     def _episode_seed(self, copy: int) -> int:
@@ -394,17 +398,18 @@ class _Envs:
     def _reset(self, g: _Scenario, arenas: list[int]) -> tuple[NDArray[np.float32], NDArray[np.float32]]:
         """New episodes in ``arenas`` of ``g`` (each with its copy's next episode seed); observations and critic
         features of every arena of ``g``."""
+        gi = self.groups.index(g)
         seeds: list[int | None] = [None] * len(g.copies)
         mask = np.zeros(len(g.copies), dtype=np.bool_)
         for b in arenas:
             i = g.copies[b]
             seeds[b] = self._episode_seed(i)
             self.episodes[i] += 1
-            self.ep_return[i] = 0.0
+            self.ep_return[gi][b] = 0.0
             mask[b] = True
         obs = g.venv.reset_arrays(seed=seeds, options={"reset_mask": mask}).observations
         if self.w_ind:
-            self.phi[self.groups.index(g)][arenas] = g.potential(arenas)
+            self.phi[gi][arenas] = g.potential(arenas)
         return obs, g.cfeat(obs)
 
     def reset(self) -> tuple[NDArray[np.float32], NDArray[np.float32]]:
@@ -414,7 +419,8 @@ class _Envs:
             o, c = self._reset(g, list(range(len(g.copies))))
             if cfeat is None:
                 cfeat = np.empty((self.num_robots, c.shape[2]), dtype=np.float32)
-            obs[g.rows], cfeat[g.rows] = o.reshape(-1, o.shape[2]), c.reshape(-1, c.shape[2])
+            rows = g.rows_slice if g.rows_slice is not None else g.rows
+            obs[rows], cfeat[rows] = o.reshape(-1, o.shape[2]), c.reshape(-1, c.shape[2])
         assert cfeat is not None
         return obs, cfeat
 
@@ -429,41 +435,49 @@ class _Envs:
         episodes: list[tuple[int, dict[str, Any]]] = []
         for gi, g in enumerate(self.groups):
             b_ = len(g.copies)
-            act = np.ascontiguousarray(actions[g.rows].reshape(b_, g.n, 2))
+            rows = g.rows_slice if g.rows_slice is not None else g.rows
+            act = np.ascontiguousarray(actions[rows].reshape(b_, g.n, 2))
             r = np.zeros((b_, g.n), dtype=np.float64)
             ended = np.zeros(b_, dtype=np.bool_)
             trunc = np.zeros(b_, dtype=np.bool_)
-            copies = np.asarray(g.copies)
+            ep_ret = self.ep_return[gi]
             for i in range(self.repeat):
                 st = g.venv.step_arrays(act)
                 ri = st.rewards
+                any_ended = bool(ended.any())
                 if self.w_ind:
                     live = np.flatnonzero(~ended).tolist()
                     phi = g.potential(live)
                     ri = ri.copy()
                     ri[live] += self.w_ind * (phi - self.phi[gi][live])
                     self.phi[gi][live] = phi
-                live_now = ~ended
-                r[live_now] += self.gamma**i * ri[live_now]
-                self.ep_return[copies[live_now]] += ri[live_now].mean(axis=1)
-                trunc |= st.truncated & ~st.terminated
-                ended |= st.terminated | st.truncated
-                if ended.all():
-                    break
+                if any_ended:  # arenas whose episode ended earlier in this decision: no more reward
+                    live_now = ~ended
+                    r[live_now] += self.gamma**i * ri[live_now]
+                    ep_ret[live_now] += ri[live_now].mean(axis=1)
+                else:
+                    r += self.gamma**i * ri
+                    ep_ret += ri.mean(axis=1)
+                end = st.terminated | st.truncated
+                if end.any():
+                    trunc |= st.truncated & ~st.terminated
+                    ended |= end
+                    if ended.all():
+                        break
             obs = st.observations
-            reward[g.rows] = r.astype(np.float32).reshape(-1)
+            reward[rows] = r.astype(np.float32).reshape(-1)
             done = np.flatnonzero(ended).tolist()
             if done:
                 m = g.venv.metrics
                 final_cfeat = g.cfeat(obs)
                 for b in done:
-                    i = int(copies[b])
+                    i = g.copies[b]
                     sl = slice(int(self.offsets[i]), int(self.offsets[i + 1]))
                     ended_rows[sl] = True
                     first = int(m["first_connection_step"][b])
                     episodes.append((i, {"scenario": g.spec, "connected": first >= 0,
                                          "time": first if first >= 0 else int(g.config.max_cycles),
-                                         "return": float(self.ep_return[i])}))
+                                         "return": float(ep_ret[b])}))
                     if trunc[b]:
                         trunc_rows.append((sl, final_cfeat[b]))
                 obs, cfeat = self._reset(g, done)
@@ -471,8 +485,8 @@ class _Envs:
                 cfeat = g.cfeat(obs)
             if cfeat_out is None:
                 cfeat_out = np.empty((self.num_robots, cfeat.shape[2]), dtype=np.float32)
-            obs_out[g.rows] = obs.reshape(-1, obs.shape[2])
-            cfeat_out[g.rows] = cfeat.reshape(-1, cfeat.shape[2])
+            obs_out[rows] = obs.reshape(-1, obs.shape[2])
+            cfeat_out[rows] = cfeat.reshape(-1, cfeat.shape[2])
         # copy order, as the learner's rows
         trunc_rows.sort(key=lambda t: t[0].start)
         episodes.sort(key=lambda e: e[0])
