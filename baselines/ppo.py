@@ -67,6 +67,7 @@ except ImportError as exc:  # pragma: no cover - exercised only without torch
     ) from exc
 
 from swarm_relay_env import RelayConfig, SwarmRelayVectorEnv, paper_preset
+from swarm_relay_env.adapters import arena_states
 from swarm_relay_env.observations import layout_for
 
 from .base import SwarmController, robot_seed_sequences
@@ -313,19 +314,16 @@ def critic_features(state: NDArray[np.float32], n: int, obs_dim: int, env_config
 
 
 # ================================================================================================ vector env
-def _critic_features_batch(poses: NDArray[np.float64], obs: NDArray[np.float32],
+def _critic_features_batch(states: NDArray[np.float32], n: int, obs_dim: int,
                            env_config: RelayConfig) -> NDArray[np.float32]:
-    """:func:`critic_features` of B arenas at once: ``(B, N, 3)`` poses and ``(B, N, D)`` observations ->
-    ``(B, N, F)``, bit for bit what :func:`critic_features` gives on each arena's ``env.state()``."""
+    """:func:`critic_features` of B arenas at once: ``(B, S)`` states (``adapters.arena_states``, row b = arena
+    b's ``env.state()``) -> ``(B, N, F)``, bit for bit what :func:`critic_features` gives on each row."""
+    b_ = states.shape[0]
+    per = np.concatenate([states[:, : 4 * n].reshape(b_, n, 4), states[:, 4 * n:].reshape(b_, n, obs_dim)], axis=2)
     w, h = env_config.arena_width_m, env_config.arena_height_m
-    n = poses.shape[1]
-    pose = np.stack([poses[..., 0] / (w / 2), poses[..., 1] / (h / 2), np.cos(poses[..., 2]),
-                     np.sin(poses[..., 2])], axis=-1)
-    np.clip(pose, -1.0, 1.0, out=pose)
-    per = np.concatenate([pose.astype(np.float32), obs], axis=2)
-    extra = np.broadcast_to(np.array([w / (w + h), n / 20.0]).astype(np.float32), (per.shape[0], 2))
+    extra = np.broadcast_to(np.array([w / (w + h), n / 20.0]).astype(np.float32), (b_, 2))
     pooled = np.concatenate([per.mean(axis=1), per.max(axis=1), extra], axis=1)
-    return np.concatenate([per, np.broadcast_to(pooled[:, None, :], (*per.shape[:2], pooled.shape[1]))], axis=2)
+    return np.concatenate([per, np.broadcast_to(pooled[:, None, :], (b_, n, pooled.shape[1]))], axis=2)
 
 
 class _Scenario:
@@ -358,7 +356,7 @@ class _Scenario:
         return out
 
     def cfeat(self, obs: NDArray[np.float32]) -> NDArray[np.float32]:
-        return _critic_features_batch(self.venv.poses, obs, self.config)
+        return _critic_features_batch(arena_states(self.venv, obs), self.n, obs.shape[2], self.config)
 
 
 class _Envs:

@@ -51,6 +51,7 @@ __all__ = [
     "NUMERIC_INFO_NAMES",
     "NumericInfos",
     "RobotVectorEnv",
+    "arena_states",
     "as_gymnasium_vector",
     "as_sb3_vec_env",
     "as_torchrl_env",
@@ -80,6 +81,20 @@ def _arena_seed(seed: Any, num_envs: int, who: str) -> Any:
         raise ValueError(f"{who}: seed must be None, an int (arena b gets seed + b) or a list of one seed per arena "
                          f"({num_envs}), got a sequence of {len(seeds)}")
     return seeds
+
+
+def arena_states(venv: SwarmRelayVectorEnv, observations: NDArray[np.float32]) -> NDArray[np.float32]:
+    """Every arena's global state for centralised critics, ``(B, N * (4 + D))`` float32: row b is, bit for bit,
+    what ``SwarmRelayEnv.state()`` gives for arena b (per robot x/(W/2), y/(H/2), cos h, sin h, clipped to
+    [-1, 1], then every robot's observation), from the batched env's poses and the ``(B, N, D)`` observations it
+    just returned."""
+    cfg = venv.config
+    p = venv.poses
+    pose = np.stack([p[..., 0] / (cfg.arena_width_m / 2), p[..., 1] / (cfg.arena_height_m / 2), np.cos(p[..., 2]),
+                     np.sin(p[..., 2])], axis=-1)
+    np.clip(pose, -1.0, 1.0, out=pose)
+    b_ = pose.shape[0]
+    return np.concatenate([pose.reshape(b_, -1), observations.reshape(b_, -1)], axis=1).astype(np.float32)
 
 
 # ================================================================================================ fixed-size infos
@@ -371,16 +386,7 @@ def _torchrl_class() -> type:
                 {**flags(b_, 1), group: Composite(flags(b_, n, 1), shape=(b_, n), device=device)},
                 shape=(b_,), device=device)
             self._next_seed: int | None = None
-            w, h = venv.config.arena_width_m, venv.config.arena_height_m
-            self._half = np.array([w / 2, h / 2])
-
-        def _state(self, obs: NDArray[np.float32]) -> NDArray[np.float32]:
-            p = self.venv.poses
-            pose = np.stack([p[..., 0] / self._half[0], p[..., 1] / self._half[1], np.cos(p[..., 2]),
-                             np.sin(p[..., 2])], axis=-1)
-            np.clip(pose, -1.0, 1.0, out=pose)
-            b_ = self.num_arenas
-            return np.concatenate([pose.reshape(b_, -1), obs.reshape(b_, -1)], axis=1).astype(np.float32)
+            self._was_reset = False
 
         def _out(self, obs: NDArray[np.float32], rewards: NDArray[np.float64] | None,
                  term: NDArray[np.bool_], trunc: NDArray[np.bool_]) -> Any:
@@ -398,7 +404,7 @@ def _torchrl_class() -> type:
             out: dict[str, Any] = {self.group: TensorDict(grp, batch_size=(b_, n), device=dev),
                                    "done": dn, "terminated": t, "truncated": tr}
             if self.with_state:
-                out["state"] = torch.from_numpy(self._state(obs)).to(dev)
+                out["state"] = torch.from_numpy(arena_states(self.venv, obs)).to(dev)
             return TensorDict(out, batch_size=(b_,), device=dev)
 
         def _reset(self, tensordict: Any = None, **kwargs: Any) -> Any:
@@ -413,8 +419,9 @@ def _torchrl_class() -> type:
                     gm = g.reshape(b_, -1).any(-1).cpu().numpy()
                     mask = gm if mask is None else mask | gm
             seed, self._next_seed = self._next_seed, None
-            if mask is None or mask.all() or not self.venv._reset_called:
+            if mask is None or mask.all() or not self._was_reset:
                 st = self.venv.reset_arrays(seed=seed)
+                self._was_reset = True
             else:
                 seeds = None if seed is None else [seed + b for b in range(b_)]
                 st = self.venv.reset_arrays(seed=seeds, options={"reset_mask": mask})

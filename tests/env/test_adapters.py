@@ -16,8 +16,8 @@ from gymnasium.wrappers.vector import RecordEpisodeStatistics
 from swarm_relay_env import FLAG_NAMES, adapters, swarm_relay_v0
 
 
-def _venv(b=2, n=4, max_cycles=12, **kw):
-    return swarm_relay_v0.vector_env(num_envs=b, n_robots=n, max_cycles=max_cycles, physics="kinematic", **kw)
+def _venv(b=2, n=4, max_cycles=12, physics="kinematic", **kw):
+    return swarm_relay_v0.vector_env(num_envs=b, n_robots=n, max_cycles=max_cycles, physics=physics, **kw)
 
 
 def test_gymnasium_vector_is_the_batched_env_flattened_by_robot():
@@ -109,3 +109,22 @@ def test_adapters_import_without_torch():
             "bad = [m for m in ('torch', 'stable_baselines3', 'torchrl') if m in sys.modules]; "
             "assert not bad, bad")
     subprocess.run([sys.executable, "-c", code], check=True)
+
+
+@pytest.mark.parametrize("physics", ["pymunk", "kinematic"])
+def test_arena_states_are_the_single_envs_state(physics):
+    venv = _venv(b=3, n=5, max_cycles=30, physics=physics)
+    singles = [swarm_relay_v0.parallel_env(n_robots=5, max_cycles=30, physics=physics) for _ in range(3)]
+    obs, _ = venv.reset(seed=4)
+    for b, e in enumerate(singles):
+        e.reset(seed=4 + b)
+    rng = np.random.default_rng(2)
+    for _ in range(15):
+        states = adapters.arena_states(venv, obs)
+        assert states.shape == (3, 5 * 21) and states.dtype == np.float32
+        for b, e in enumerate(singles):
+            np.testing.assert_array_equal(states[b], e.state())
+        a = rng.uniform(-1, 1, (3, 5, 2))
+        obs = venv.step_arrays(a).observations
+        for b, e in enumerate(singles):
+            e.step_arrays(a[b])
