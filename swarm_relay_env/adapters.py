@@ -152,7 +152,9 @@ class RobotVectorEnv(gym_vector.VectorEnv):
     ``single_observation_space`` is ``Box(0, 1, (D,))``, ``single_action_space`` ``Box(-1, 1, (2,))``; a step takes
     ``(B * N, 2)`` actions and returns ``(B * N, D)`` observations, ``(B * N,)`` rewards and termination /
     truncation flags (an arena's flag repeated for each of its robots). Autoreset: the batched env's (next step,
-    Gymnasium's default). ``reset(seed=s)``: arena b gets ``s + b``; a list seeds arena by arena (B seeds).
+    Gymnasium's default; with ``autoreset_mode="disabled"``, ``reset(options={"reset_mask": m})`` takes Gymnasium's
+    ``(B * N,)`` mask, all robots of an arena alike). ``reset(seed=s)``: arena b gets ``s + b``; a list seeds arena
+    by arena (B seeds).
 
     ``infos``: per sub-env arrays (each with its ``"_name"`` mask, all True, as Gymnasium's vector infos have):
     ``arena``, ``robot``, the robot's flags (:data:`~swarm_relay_env.relay_env.FLAG_NAMES`) and its arena's
@@ -178,6 +180,16 @@ class RobotVectorEnv(gym_vector.VectorEnv):
 
     def reset(self, *, seed: Any = None, options: dict[str, Any] | None = None
               ) -> tuple[NDArray[np.float32], dict[str, Any]]:
+        if options and "reset_mask" in options:  # Gymnasium's per-sub-env mask -> the batched env's per-arena one
+            m = np.asarray(options["reset_mask"])
+            if m.shape != (self.num_envs,) or m.dtype != np.bool_:
+                raise ValueError(f"options['reset_mask'] must be a bool array of shape ({self.num_envs},) (one per "
+                                 f"robot), got {m.dtype} {m.shape}")
+            per_arena = m.reshape(self.num_arenas, self.n_robots)
+            if not (per_arena == per_arena[:, :1]).all():
+                raise ValueError("options['reset_mask'] must mark all robots of an arena alike: an arena's robots "
+                                 "are reset together")
+            options = {**options, "reset_mask": per_arena[:, 0].copy()}
         st = self.venv.reset_arrays(seed=_arena_seed(seed, self.num_arenas, "as_gymnasium_vector"),
                                     options=options)
         return st.observations.reshape(self.num_envs, -1), self._infos(st)

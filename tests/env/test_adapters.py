@@ -54,6 +54,19 @@ def test_gymnasium_vector_is_the_batched_env_flattened_by_robot():
     g.close()
 
 
+def test_gymnasium_vector_without_autoreset_takes_a_mask_per_robot():
+    g = adapters.as_gymnasium_vector(_venv(max_cycles=5, autoreset_mode="disabled"))
+    assert g.metadata["autoreset_mode"] == AutoresetMode.DISABLED
+    g.reset(seed=0)
+    for _ in range(5):
+        *_, trunc, info = g.step(np.zeros((8, 2)))
+    assert trunc.all()
+    _, info = g.reset(options={"reset_mask": np.array([False] * 4 + [True] * 4)})
+    assert info["step"].tolist() == [5] * 4 + [0] * 4
+    with pytest.raises(ValueError, match="all robots of an arena alike"):
+        g.reset(options={"reset_mask": np.array([True] + [False] * 7)})
+
+
 def test_gymnasium_vector_wrappers_work():
     """Gymnasium's own vector wrappers run on it: episode statistics per robot."""
     g = RecordEpisodeStatistics(adapters.as_gymnasium_vector(_venv(max_cycles=10)))
