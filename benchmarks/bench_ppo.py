@@ -11,7 +11,8 @@ Reported per run: wall time of ``train()`` (after imports), steady-state through
 their rollout + update time, so the first update's JIT-cache load and worker start-up are left out) and the
 rollout part alone.
 
-    python benchmarks/bench_ppo.py [--total-steps 30720] [--rounds 2] [--threads 1 2] [--json out.json]
+    python benchmarks/bench_ppo.py [--total-steps 30720] [--rounds 2] [--threads 1 2]
+                                   [--variant num_envs=24,num_steps=32] [--json out.json]
 """
 
 from __future__ import annotations
@@ -68,7 +69,7 @@ def old_tree(base: str, where: Path) -> Path:
 def run(kw: dict, pythonpath: str, out_dir: Path) -> dict:
     kw = {**kw, "out_dir": str(out_dir)}
     env = {**os.environ, "PYTHONPATH": pythonpath}
-    p = subprocess.run([sys.executable, "-c", RUNNER, json.dumps(kw)], cwd=out_dir.parent, env=env,
+    p = subprocess.run([sys.executable, "-c", RUNNER, json.dumps(kw)], check=False, cwd=out_dir.parent, env=env,
                        capture_output=True, text=True)
     if p.returncode != 0:
         raise SystemExit(f"training failed ({pythonpath}):\n{p.stderr[-3000:]}")
@@ -96,6 +97,9 @@ def main(argv: list[str] | None = None) -> dict:
     ap.add_argument("--old-workers", type=int, default=2, help="the old path's num_workers (its default: 2)")
     ap.add_argument("--threads", type=int, nargs="+", default=[1],
                     help="torch_threads of the new path (1: the recipe's; 2 uses both cores for the learner)")
+    ap.add_argument("--variant", action="append", default=[], metavar="K=V,K=V",
+                    help="also time the new path with these PPOConfig overrides (e.g. num_envs=24,num_steps=32: "
+                         "the same batch per update from four arenas per scenario; a different recipe)")
     ap.add_argument("--json", default=None)
     args = ap.parse_args(argv)
 
@@ -108,6 +112,9 @@ def main(argv: list[str] | None = None) -> dict:
         new_pp = str(ROOT)
         runs = [("old", old_pp, {**kw, "num_workers": args.old_workers})]
         runs += [(f"new t{t}", new_pp, {**kw, "torch_threads": t}) for t in args.threads]
+        for v in args.variant:
+            over = {k: json.loads(x) for k, x in (item.split("=", 1) for item in v.split(","))}
+            runs.append((f"new {v}", new_pp, {**kw, **over}))
         for rnd in range(args.rounds):
             for name, pp, k in runs:
                 res = run(k, pp, tmp_p / f"{name.replace(' ', '_')}_{rnd}")
