@@ -14,9 +14,21 @@ from .relay_env import FLAG_NAMES, ArrayStep, SwarmRelayEnv
 from .vector import SwarmRelayVectorEnv, VectorStep
 
 __all__ = [
-    "swarm_relay_v0", "SwarmRelayEnv", "RelayConfig", "make_config", "paper_preset", "ARENAS",
-    "PAPER_ROBOT_COUNTS", "HOME", "SINK", "__version__", "register_envs", "ArrayStep", "FLAG_NAMES",
-    "SwarmRelayVectorEnv", "VectorStep",
+    "ARENAS",
+    "FLAG_NAMES",
+    "HOME",
+    "PAPER_ROBOT_COUNTS",
+    "SINK",
+    "ArrayStep",
+    "RelayConfig",
+    "SwarmRelayEnv",
+    "SwarmRelayVectorEnv",
+    "VectorStep",
+    "__version__",
+    "make_config",
+    "paper_preset",
+    "register_envs",
+    "swarm_relay_v0",
 ]
 __version__ = "0.1.0"
 

@@ -13,7 +13,7 @@ rewards                   (B, N) float64       as the single env's
 terminated / truncated    (B,) bool            the episode of arena b ended by connectivity / hit max_cycles
 infos["flags"]            (B, 8, N) bool       the single env's ``ArrayStep.flags`` per arena (rows FLAG_NAMES)
 infos["metrics"]          dict of (B,) arrays  step, connected, first_connection_step (-1: none), distance_m,
-                                               collisions, episode (episodes arena b finished so far)
+                                               collisions, episode (index of arena b's episode)
 infos["inboxes"]          list of B            arena b's deliveries (``channel.Inboxes``) or None
 ========================  ===================  ===============================================================
 
@@ -85,21 +85,23 @@ class _Guard:
     def __init__(self) -> None:
         self._lock = threading.Lock()
 
+    @staticmethod
+    def in_use() -> InUseError:
+        return InUseError("env is in use by another thread: one env must not be reset or stepped from two "
+                          "threads at once (give each thread its own env)")
+
     def __enter__(self) -> None:
         if not self._lock.acquire(blocking=False):
-            raise InUseError("env is in use by another thread: one env must not be reset or stepped from two "
-                             "threads at once (give each thread its own env)")
+            raise self.in_use()
 
     def __exit__(self, *exc: object) -> None:
         self._lock.release()
 
 
-def _view(buf: NDArray[Any], start: int, size: int, shape: tuple[int, ...]) -> NDArray[Any]:
-    """Columns ``[start, start + size)`` of every row of ``buf`` as an array of shape ``(rows, *shape)`` (a view,
-    never a copy)."""
-    v = buf[:, start:start + size]
-    v = v.view()
-    v.shape = (buf.shape[0], *shape)  # raises instead of copying
+def _view(buf: NDArray[Any], start: int, stop: int, shape: tuple[int, ...]) -> NDArray[Any]:
+    """``buf[start:stop]`` as an array of shape ``shape`` (a view, never a copy)."""
+    v = buf[start:stop].view()
+    v.shape = shape  # raises instead of copying
     return v
 
 
@@ -127,10 +129,12 @@ class Core:
                    (nrec + 1) * stride, nrec * sstride, _f.N_FS]
         i_sizes = [2 * 2 * n * n, 2 * 2 * n, ibuf, _f.N_IS]
         b_sizes = [n * n, 2 * n, 2 * n, n, n, 2 * n, 8 * n]
-        fo, io, bo = (np.concatenate([[0], np.cumsum(x)]).astype(np.int64) for x in (f_sizes, i_sizes, b_sizes))
-        self.F = np.zeros((b_, int(fo[-1])), dtype=np.float64)
-        self.I = np.zeros((b_, int(io[-1])), dtype=np.int64)
-        self.Bo = np.zeros((b_, int(bo[-1])), dtype=np.bool_)
+        # field-major: a field holds every arena's values one after the other (fused.batch_step)
+        fo, io, bo = (np.concatenate([[0], np.cumsum(np.array(x, dtype=np.int64) * b_)]).astype(np.int64)
+                      for x in (f_sizes, i_sizes, b_sizes))
+        self.F = np.zeros(int(fo[-1]), dtype=np.float64)
+        self.I = np.zeros(int(io[-1]), dtype=np.int64)
+        self.Bo = np.zeros(int(bo[-1]), dtype=np.bool_)
         self.U = np.zeros((b_, 9 if pym else 0), dtype=np.uint64)
         ci = np.zeros(_f.CI_SIZE, dtype=np.int64)
         ci[_f.CI_PHYS] = 1 if pym else 0
@@ -148,6 +152,7 @@ class Core:
         ci[_f.CI_D] = d
         ci[_f.CI_MOTOR_NOISE] = cfg.motor_noise_sd > 0.0
         ci[_f.CI_IR_NOISE] = cfg.ir_noise_sd > 0.0
+        ci[_f.CI_B] = b_
         ci[_f.CI_FOFF:_f.CI_FOFF + len(fo)] = fo
         ci[_f.CI_IOFF:_f.CI_IOFF + len(io)] = io
         ci[_f.CI_BOFF:_f.CI_BOFF + len(bo)] = bo
@@ -187,6 +192,11 @@ class Core:
         self._offsets = (fo, io, bo)
         self._bind_views()
         self._zero_actions = np.zeros((b_, n, 2), dtype=np.float64)
+        self._obs_shape = (b_, n, d)
+        self._rew_shape = (b_, n)
+        self._noisy = cfg.motor_noise_sd > 0.0 or cfg.ir_noise_sd > 0.0
+        #: run() has Python work after the kernel: pymunk's pose write-back, numpy's sum of long distance arrays
+        self._python_after = pym or n > _SUM_BLOCK
         # per arena: seed sequence, generators, physics, outbox, episodes finished
         self.seed_seqs: list[np.random.SeedSequence | None] = [None] * b_
         self.rng_place: list[np.random.Generator | None] = [None] * b_
@@ -200,16 +210,16 @@ class Core:
     def _bind_views(self) -> None:
         """numpy views of the buffers' fields, shape (B, ...), for the Python side."""
         fo, io, bo = self._offsets
-        n, s, k = self.n, self.n_sensors, self.cfg.ir_rays_per_sensor
+        n, s, k, b_ = self.n, self.n_sensors, self.cfg.ir_rays_per_sensor, self.num_envs
 
         def fv(q: int, *shape: int) -> NDArray[Any]:
-            return _view(self.F, int(fo[q]), int(fo[q + 1] - fo[q]), shape)
+            return _view(self.F, int(fo[q]), int(fo[q + 1]), (b_, *shape))
 
         def iv(q: int, *shape: int) -> NDArray[Any]:
-            return _view(self.I, int(io[q]), int(io[q + 1] - io[q]), shape)
+            return _view(self.I, int(io[q]), int(io[q + 1]), (b_, *shape))
 
         def bv(q: int, *shape: int) -> NDArray[Any]:
-            return _view(self.Bo, int(bo[q]), int(bo[q + 1] - bo[q]), shape)
+            return _view(self.Bo, int(bo[q]), int(bo[q + 1]), (b_, *shape))
 
         self.poses = fv(_f.F_POSES, n, 3)
         self.start = fv(_f.F_START, n, 3)
@@ -224,7 +234,7 @@ class Core:
         self.fsc = fv(_f.F_SC, _f.N_FS)
         self.route = iv(_f.I_ROUTE, 2, 2, n, n)
         self.length = iv(_f.I_LENGTH, 2, 2, n)
-        self.ibuf = iv(_f.I_IBUF, int(io[_f.I_IBUF + 1] - io[_f.I_IBUF]))
+        self.ibuf = iv(_f.I_IBUF, int(self.CI[_f.CI_IBUF]))
         self.isc = iv(_f.I_SC, _f.N_IS)
         self.adj = bv(_f.B_ADJ, n, n)
         self.in_range = bv(_f.B_IN_RANGE, 2, n)
@@ -233,12 +243,10 @@ class Core:
         self.home_comp = bv(_f.B_HOME_COMP, n)
         self.contacts = bv(_f.B_CONTACTS, 2, n)
         self.flags = bv(_f.B_FLAGS, 8, n)
-        fo_ = self._offsets[0]
         stride = int(self.CI[_f.CI_STRIDE])
         nrec, sstride = int(self.CI[_f.CI_NREC]), int(self.CI[_f.CI_SSTRIDE])
         self._rec = fv(_f.F_REC, *((nrec + 1, stride) if self.pymunk else (0,)))
         self._set_rec = fv(_f.F_SETREC, *((nrec, sstride) if self.pymunk else (0,)))
-        del fo_
 
     def arena_views(self, b: int) -> ArenaViews:
         """The physics state of arena b as :class:`~swarm_relay_env.physics.ArenaViews` into the buffers."""
@@ -322,10 +330,8 @@ class Core:
         self.length[b] = -1
         isc = self.isc[b]
         nset = int(isc[_f.IS_NSET])
-        clamped = int(isc[_f.IS_CLAMPED])
-        isc[:] = 0
+        isc[:] = 0  # step, collisions, clamps (the new physics' counters), flags
         isc[_f.IS_NSET] = nset
-        isc[_f.IS_CLAMPED] = clamped  # zero: the physics just zeroed it
         isc[_f.IS_FIRST] = -1
         isc[_f.IS_MODE] = _f.MODE_RESET
         isc[_f.IS_INFOS] = infos
@@ -350,8 +356,7 @@ class Core:
         if actions is None:
             actions = self._zero_actions
         isc = self.isc
-        noisy = cfg.motor_noise_sd > 0.0 or cfg.ir_noise_sd > 0.0
-        if noisy:
+        if self._noisy:
             if stepping is None:
                 stepping = np.flatnonzero(isc[:, _f.IS_MODE] == _f.MODE_STEP).tolist()
             for b in stepping:  # noise is drawn only for steps that will happen
@@ -362,15 +367,19 @@ class Core:
                     self.motor_z[b] = self.rng_motor[b].standard_normal((self.n, 2))
                 if cfg.ir_noise_sd > 0.0:
                     self.ir_z[b] = self.rng_ir[b].standard_normal((self.n, self.n_sensors))
-        obs = np.empty((self.num_envs, self.n, self.obs_dim), dtype=np.float32)
-        rewards = np.empty((self.num_envs, self.n), dtype=np.float64)
+        obs = np.empty(self._obs_shape, dtype=np.float32)
+        rewards = np.empty(self._rew_shape, dtype=np.float64)
         status, bad = _f.batch_step(actions, obs, rewards, self.F, self.I, self.Bo, self.U, self.C, self.CI)
         if status != _f.OK:
             if status == _f.BAD_ACTION:
                 self._raise_bad_action(actions, bad)
             raise RuntimeError("the batched step's buffers are inconsistent (an internal error; nothing was done)")
-        if self.pymunk or self.n > _SUM_BLOCK:
-            self._after_physics(stepping)
+        if self._python_after:
+            if self.num_envs == 1 and self.n <= _SUM_BLOCK:  # the single env: one flag to look at
+                if self.isc[0, _f.IS_FIX]:
+                    self._after_physics(stepping)
+            else:
+                self._after_physics(stepping)
         return obs, rewards
 
     def _after_physics(self, stepping: Sequence[int] | None) -> None:
@@ -378,11 +387,13 @@ class Core:
         (``ArenaPhysics.finish_step``), numpy's sum of the distances for more than 128 robots."""
         isc = self.isc
         if stepping is None:
-            stepping = np.flatnonzero(isc[:, _f.IS_MODE] == _f.MODE_STEP).tolist()
-        for b in stepping:
-            if self.n > _SUM_BLOCK:
+            stepping = range(self.num_envs)
+        if self.n > _SUM_BLOCK:
+            for b in stepping:
                 self.fsc[b, _f.FS_DSUM] = float(self.distance[b].sum())
-            if isc[b, _f.IS_FIX]:
+        if self.pymunk:
+            fix = isc[:, _f.IS_FIX] != 0
+            for b in np.flatnonzero(fix).tolist():  # only arenas the kernel flagged (stepped ones)
                 isc[b, _f.IS_FIX] = 0
                 self.physics[b]._write_poses(self.poses[b])  # type: ignore[union-attr]
 
@@ -496,8 +507,8 @@ class VectorStep(NamedTuple):
     """Arena b's deliveries of this step (None: nothing was broadcast there)."""
     metrics: dict[str, NDArray[Any]]
     """Every arena's episode metrics as ``(B,)`` arrays (copies): ``step``, ``connected``,
-    ``first_connection_step`` (-1: none), ``distance_m``, ``collisions``, ``episode`` (episodes arena b finished
-    before the one these rows belong to)."""
+    ``first_connection_step`` (-1: none), ``distance_m``, ``collisions``, ``episode`` (the index of the episode
+    these rows belong to: 0 for arena b's first, counting every reset)."""
     reset: NDArray[np.bool_]
     """``(B,)``: arena b was reset by this call (autoreset, or ``reset``): its rows start a new episode."""
 

@@ -6,13 +6,19 @@ import json
 from pathlib import Path
 
 import pytest
+from relay_testing import record, write_results
 
 from baselines.results import (
-    FORMAT_NAME, ResultsFileError, ResultsStore, ResultsWarning, RunKey, code_version, env_version, read_results,
+    FORMAT_NAME,
+    ResultsFileError,
+    ResultsStore,
+    ResultsWarning,
+    RunKey,
+    code_version,
+    env_version,
+    read_results,
 )
 from swarm_relay_env import make_config
-
-from .conftest import record, write_results
 
 
 def test_new_store_writes_a_header_and_round_trips_records(tmp_path: Path) -> None:
@@ -26,7 +32,8 @@ def test_new_store_writes_a_header_and_round_trips_records(tmp_path: Path) -> No
     assert len(lines) == 3
     loaded = read_results(path)
     assert [r["time_to_connectivity"] for r in loaded.records] == [500, 600]
-    assert RunKey("home-route", "2x5", 10, 3, "0.0.0+test") in loaded.keys()
+    keys = loaded.keys()  # a set of RunKey (LoadedResults is not a mapping)
+    assert RunKey("home-route", "2x5", 10, 3, "0.0.0+test") in keys
     with ResultsStore(path) as store:  # reopening keeps what is there
         assert len(store.records) == 2
 
@@ -45,6 +52,35 @@ def test_truncated_last_line_is_reported_dropped_and_cut_before_appending(tmp_pa
     assert [r["seed"] for r in loaded.records] == [2, 3]
     assert path.read_text().endswith("\n")
 
+
+
+@pytest.mark.parametrize("n_records", [0, 1, 2])
+def test_a_complete_last_line_without_its_newline_gets_one_before_appending(tmp_path: Path, n_records: int) -> None:
+    """A hand edit (or a write cut just before its newline) left the last line complete but unterminated: the next
+    sweep used to append onto that line, and from then on the whole file was refused (hardening #3)."""
+    recs = [record("home-route", "2x5", 10, 2 + i, 100 + i) for i in range(n_records)]
+    path = write_results(tmp_path / "r.jsonl", recs)
+    path.write_bytes(path.read_bytes().rstrip(b"\n"))  # the header alone, or the last record, unterminated
+    with ResultsStore(path) as store:
+        assert len(store.records) == n_records
+        assert store.append(record("home-route", "2x5", 10, 50, 700))
+    loaded = read_results(path)  # no warning, no error: every record on its own line
+    assert [r["seed"] for r in loaded.records] == [*(2 + i for i in range(n_records)), 50]
+    assert path.read_text().endswith("\n") and len(path.read_text().splitlines()) == n_records + 2
+    with ResultsStore(path) as store:  # reopening a terminated file changes nothing
+        assert len(store.records) == n_records + 1
+    assert len(path.read_text().splitlines()) == n_records + 2
+
+
+def test_an_unterminated_last_line_that_is_not_a_record_is_refused_not_dropped(tmp_path: Path) -> None:
+    """Complete JSON that is not a valid record is an error naming the line: never cut off silently."""
+    path = write_results(tmp_path / "r.jsonl", [record("home-route", "2x5", 10, 2, 100)])
+    with path.open("a") as fh:
+        fh.write('{"controller": "home-route"}')
+    before = path.read_bytes()
+    with pytest.raises(ResultsFileError, match=r"line 3: the record has no field"):
+        ResultsStore(path).open()
+    assert path.read_bytes() == before
 
 @pytest.mark.parametrize(("content", "message"), [
     ("time,steps\n1,2\n", r"line 1 is not a swarm-relay results header"),
@@ -104,3 +140,17 @@ def test_code_version_changes_with_the_config_but_not_with_arena_or_group_size()
     assert code_version(a, fidelity="default") != code_version(a, fidelity="reference")
     assert code_version(a, fidelity="default", controller_options={"pick_interval_steps": 50}) != \
         env_version(a, fidelity="default")
+
+
+def test_deeply_nested_results_lines_and_set_values_are_clean_errors(tmp_path: Path) -> None:
+    """Nesting deeper than the JSON parser's recursion limit raised RecursionError (hardening #9)."""
+    from baselines.cli import parse_set
+
+    deep = "[" * 100_000 + "]" * 100_000
+    head = json.dumps({"format": "swarm-relay-results", "version": 1})
+    for content, match in ((f"{head}\n{deep}\n", "line 2 is nested too deeply"), (f"{deep}\n", "line 1 is not")):
+        path = tmp_path / "r.jsonl"
+        path.write_text(content)
+        with pytest.raises(ResultsFileError, match=match):
+            read_results(path)
+    assert parse_set([f"max_cycles={deep}"]) == {"max_cycles": deep}  # kept as text: the config refuses it
