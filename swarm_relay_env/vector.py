@@ -56,6 +56,7 @@ from .config import RelayConfig, make_config
 from .observations import layout_for
 from .physics import (
     KINEMATIC_PASSES,
+    WALL_CODES,
     ArenaPhysics,
     ArenaViews,
     KinematicPhysics,
@@ -135,13 +136,15 @@ class Core:
         self.F = np.zeros(int(fo[-1]), dtype=np.float64)
         self.I = np.zeros(int(io[-1]), dtype=np.int64)
         self.Bo = np.zeros(int(bo[-1]), dtype=np.bool_)
+        #: pymunk's C addresses per arena (read-only: only place_arena replaces it, with a new array)
         self.U = np.zeros((b_, 9 if pym else 0), dtype=np.uint64)
+        self.U.flags.writeable = False
         ci = np.zeros(_f.CI_SIZE, dtype=np.int64)
         ci[_f.CI_PHYS] = 1 if pym else 0
         ci[_f.CI_N], ci[_f.CI_S], ci[_f.CI_K], ci[_f.CI_TOPK] = n, s, k, geom.top_k
         ci[_f.CI_DETECT] = geom.detect_robots
         ci[_f.CI_ROUTING] = ROUTING_CODES[cfg.routing]
-        ci[_f.CI_REFERENCE] = cfg.wall_contact == "reference"
+        ci[_f.CI_REFERENCE] = WALL_CODES[cfg.wall_contact]
         ci[_f.CI_PASSES] = KINEMATIC_PASSES
         ci[_f.CI_NREC], ci[_f.CI_STRIDE], ci[_f.CI_SSTRIDE] = nrec, stride, sstride
         ci[_f.CI_SUBSTEPS] = cfg.physics_substeps
@@ -275,7 +278,7 @@ class Core:
         self.rng_chan[b] = np.random.default_rng(chan)
 
     def initial_poses(self, b: int, poses: Any = None) -> NDArray[np.float64]:
-        """Arena b's starting poses: ``poses`` (checked) or the placement draw (SPEC.md 1)."""
+        """Arena b's starting poses: ``poses`` (checked) or the placement draw (docs/task.md §1)."""
         cfg = self.cfg
         n = self.n
         hw, hh, r = cfg.arena_width_m / 2, cfg.arena_height_m / 2, cfg.robot_radius_m
@@ -303,7 +306,8 @@ class Core:
         rng = self.rng_place[b]
         assert rng is not None
         p = np.empty((n, 3))
-        # SPEC.md 1: x = -W/2 + 0.6 + U * 0.6364 (same for y), heading uniform; drawn robot by robot as (x, y, h).
+        # docs/task.md §1: x = -W/2 + 0.6 + U * 0.6364 (same for y), heading uniform; drawn robot by robot as
+        # (x, y, h).
         u = rng.random((n, 3))
         p[:, 0] = -hw + cfg.placement_offset_m + u[:, 0] * cfg.placement_span_m
         p[:, 1] = -hh + cfg.placement_offset_m + u[:, 1] * cfg.placement_span_m
@@ -323,7 +327,8 @@ class Core:
                                    "use physics='kinematic' or the pymunk version in pyproject.toml")
             u = self.U.copy()
             u[b] = addr
-            self.U = u  # a new array: an address row is never half written
+            u.flags.writeable = False
+            self.U = u  # a new array: an address row is never half written, nor written from outside
             self.isc[b, _f.IS_NSET] = phys._n_set
         self.physics[b] = phys
         self.route[b] = 0
