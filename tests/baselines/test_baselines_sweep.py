@@ -311,7 +311,7 @@ def test_batched_sweep_gives_the_records_of_the_one_by_one_sweep(tmp_path: Path,
         calls = {"n": 0}
         real = sweep_mod.run_tasks
 
-        def counting(tasks, real=real, calls=calls):
+        def counting(tasks, real=real, calls=calls, per_batch=per_batch):
             calls["n"] += 1
             assert len(tasks) == per_batch  # a kinematic cell's three runs together
             return real(tasks)
