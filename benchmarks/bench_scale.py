@@ -30,7 +30,7 @@ import numpy as np
 from swarm_relay_env import swarm_relay_v0
 from swarm_relay_env.comms import NetworkState, compute_network
 from swarm_relay_env.observations import fill_comm_features
-from swarm_relay_env.sensors import ir_readings
+from swarm_relay_env.sensors import SensorGeometry, ir_readings
 
 #: m^2 per robot: the paper's 4 x 4 m arena with 20 robots
 AREA_PER_ROBOT = 16.0 / 20.0
@@ -98,10 +98,12 @@ def stages(env, reps: int) -> dict[str, float]:
                 space.step(h)
 
         out["space"] = _best(space_steps, reps)
-    ir, rays = np.empty_like(env._ir), np.empty_like(env._rays)
-    out["ir"] = _best(lambda: ir_readings(phys.poses, env._geom, out=ir, rays_out=rays), reps)
+    ir, rays = env.ir, env.ray_distances  # copies: scratch buffers of the right shapes
+    geom = SensorGeometry(cfg)
+    out["ir"] = _best(lambda: ir_readings(phys.poses, geom, out=ir, rays_out=rays), reps)
     prev, res = NetworkState.empty(n), NetworkState.empty(n)
-    prev.route[:], prev.length[:] = env._net_prev.route, env._net_prev.length
+    net = env.network  # the last step's routes (read-only copies) stand in for the previous step's
+    prev.route[:], prev.length[:] = net.route, net.length
     out["comms"] = _best(lambda: compute_network(phys.poses, cfg.home_xy, cfg.sink_xy, cfg.comm_range_m,
                                                  cfg.optimal_range_m, cfg.routing, previous=prev, out=res), reps)
     obs = np.empty(env._obs.shape, dtype=np.float32)
