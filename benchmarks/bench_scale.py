@@ -26,6 +26,7 @@ import math
 import time
 
 import numpy as np
+from bench_env import _best  # the script's own directory is on sys.path (python benchmarks/...)
 
 from swarm_relay_env import swarm_relay_v0
 from swarm_relay_env.comms import NetworkState, compute_network
@@ -73,14 +74,6 @@ def _run(env, poses, pool, steps: int) -> float:
     return (time.perf_counter() - t) / steps * 1e6
 
 
-def _best(fn, reps: int) -> float:
-    best = float("inf")
-    for _ in range(5):
-        t0 = time.perf_counter()
-        for _ in range(reps):
-            fn()
-        best = min(best, (time.perf_counter() - t0) / reps * 1e6)
-    return best
 
 
 def stages(env, reps: int) -> dict[str, float]:
