@@ -58,11 +58,50 @@ SINK = -2
 ROUTING_CODES = {"propagate": 0, "sequential": 1, "exact": 2}
 
 
+#: up to this many robots, :func:`_adjacency` tests all pairs (cheaper than building cells)
+_ALL_PAIRS_MAX = 48
+
+
+@nb.njit(cache=True)
+def _adjacency_all_pairs(pos, station, r2, adj, dist, in_station):  # pragma: no cover
+    """:func:`_adjacency` for a few robots: every ordered pair, every entry of ``adj``/``dist`` written (the
+    diagonal False / 0), no branch on whether a pair is linked. The same pairs in the same order, and the same
+    operations on each (``dx = x_i - x_j`` for robot i's list), so the result is bit-identical to the grid's."""
+    n = pos.shape[0]
+    for i in range(n):
+        for s in range(2):
+            dx = pos[i, 0] - station[s, 0]
+            dy = pos[i, 1] - station[s, 1]
+            in_station[s, i] = dx * dx + dy * dy <= r2
+    ints = np.empty(n + 1 + n * n, dtype=np.int64)  # ptr, then nbr (one spare slot per row: branch-free writes)
+    nd_all = np.empty(n * n, dtype=np.float64)
+    nbr_all = ints[n + 1:]
+    q = 0
+    ints[0] = 0
+    for i in range(n):
+        xi = pos[i, 0]
+        yi = pos[i, 1]
+        for j in range(n):
+            dx = xi - pos[j, 0]
+            dy = yi - pos[j, 1]
+            d2 = dx * dx + dy * dy
+            c = (d2 <= r2) & (j != i)
+            d = np.sqrt(d2) if c else 0.0
+            adj[i, j] = c
+            dist[i, j] = d
+            nbr_all[q] = j
+            nd_all[q] = d
+            q += 1 if c else 0
+        ints[i + 1] = q
+    return ints[:n + 1], nbr_all[:q], nd_all[:q]
+
+
 @nb.njit(cache=True)
 def _adjacency(pos, station, comm_range, adj, dist, in_station):  # pragma: no cover
     """The radio graph: CSR neighbour lists ``(ptr, nbr, nd)`` (robot i's neighbours ``nbr[ptr[i]:ptr[i+1]]`` in
     increasing id order, ``nd`` their distances), also written into the dense ``adj``/``dist`` (distances of
-    neighbours; every other entry False / 0), and the station range flags.
+    neighbours; every other entry False / 0), and the station range flags. Up to ``_ALL_PAIRS_MAX`` robots
+    :func:`_adjacency_all_pairs` computes the same without cells (at 20 robots about a fifth of the cost).
 
     Pairs are found through a uniform grid of cells of side ``comm_range`` (``_grid.build_cells``), so the cost
     is O(N + E) at constant density, but for clearing what this buffer held (``adj`` scanned 64 entries at a
@@ -72,6 +111,8 @@ def _adjacency(pos, station, comm_range, adj, dist, in_station):  # pragma: no c
     """
     n = pos.shape[0]
     r2 = comm_range * comm_range
+    if n <= _ALL_PAIRS_MAX:
+        return _adjacency_all_pairs(pos, station, r2, adj, dist, in_station)
     for i in range(n):  # clear what this buffer held, 64 entries at a time
         for j0 in range(0, n, 64):
             j1 = min(j0 + 64, n)
@@ -156,28 +197,51 @@ def _route_step(ptr, nbr, in_station, old_route, old_len, new_route, new_len, in
             new_len[i] = old_len[i]
             for k in range(old_len[i]):
                 new_route[i, k] = old_route[i, k]
+    # up to 64 robots, "is i on j's route" is one bit of j's route as a set (ids outside [0, n) left out: no i
+    # equals them), kept up to date as routes are written in place: the same answer as _contains, in O(1)
+    small = n <= 64
+    mask = np.zeros(n if small else 0, dtype=np.uint64)
+    if small:
+        for j in range(n):
+            m = np.uint64(0)
+            lj = src_len[j]
+            for k in range(lj if lj < n - 1 else 0):  # a longer route is never looked into
+                r = src_route[j, k]
+                if 0 <= r < n:
+                    m |= np.uint64(1) << np.uint64(r)
+            mask[j] = m
     for i in range(n):
         if in_station[i]:
             new_len[i] = 0
+            if small and in_place:
+                mask[i] = 0
             continue
         best = -1
         best_len = 1 << 30
+        bit = np.uint64(1) << np.uint64(i if small else 0)
         for q in range(ptr[i], ptr[i + 1]):
             j = nbr[q]
             lj = src_len[j]
             if lj < 0 or lj >= n - 1 or lj >= best_len:
                 continue
-            if _contains(src_route[j], lj, i):
+            if small:
+                if mask[j] & bit:
+                    continue
+            elif _contains(src_route[j], lj, i):
                 continue
             best = j
             best_len = lj
         if best < 0:
             new_len[i] = -1
+            if small and in_place:
+                mask[i] = 0
         else:
             for k in range(best_len):
                 new_route[i, k] = src_route[best, k]
             new_route[i, best_len] = best
             new_len[i] = best_len + 1
+            if small and in_place:
+                mask[i] = mask[best] | (np.uint64(1) << np.uint64(best))
 
 
 @nb.njit(cache=True)
@@ -419,4 +483,4 @@ def neighbour_lists(adj, dist):  # pragma: no cover
     return ptr, idx, d
 
 
-cache_depends_on_grid((_adjacency, _network_kernel))
+cache_depends_on_grid((_adjacency, _adjacency_all_pairs, _network_kernel))

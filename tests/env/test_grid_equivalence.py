@@ -430,15 +430,16 @@ def test_network_equals_dense_kernel(routing, n):
             prev_a, prev_b = a, b
 
 
-def test_network_non_finite_and_far_centres():
+@pytest.mark.parametrize("n", [40, 100])  # both sides of comms._ALL_PAIRS_MAX
+def test_network_non_finite_and_far_centres(n):
     rng = np.random.default_rng(3)
-    pos = rng.uniform(-2, 2, (40, 2))
+    pos = rng.uniform(-2, 2, (n, 2))
     pos[3] = (np.nan, 0.0)
     pos[5] = (np.inf, -np.inf)
     pos[8] = (1e300, -1e300)
     pos[9] = (-1e300, 1e300)
     station = np.array([(-2.0, -2.0), (2.0, 2.0)])
-    a = NetworkState.empty(40)
+    a = NetworkState.empty(n)
     dense_network_kernel(pos, station, 1.0, 0.7, 2, a.route, a.length, a.route, a.length, a.adj, a.dist,
                          a.in_range, a.on_longest, a.in_optimal_range, a.home_component)
     b = compute_network(pos, (-2.0, -2.0), (2.0, 2.0), routing="exact")
