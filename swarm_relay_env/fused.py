@@ -148,7 +148,9 @@ def sense_route_observe(
 
 # ------------------------------------------------------------------------------------------ the batched step
 # The state of B arenas lives in three flat buffers, ``F`` (float64), ``I`` (int64) and ``Bo`` (bool), plus ``U``
-# (B, 9) uint64 (the C addresses pymunk is called through, physics='pymunk' only). A field holds every arena's
+# (B, 9) uint64 (the C addresses pymunk is called through, physics='pymunk' only: the read-only array of a
+# ``physics.PymunkAddressTable``, immutable memory derived from the spaces' own cffi objects and checked against
+# the env's arenas before every call; never an array a caller could write). A field holds every arena's
 # values one after the other: it is the slice of its buffer at the offset ``CI`` holds for it, reshaped to (B, ...)
 # once per call; arena b's part is row b. numba clamps every slice to its buffer and checks the size of every
 # reshape, and ``batch_step`` checks every other array it is given against the dimensions in ``CI`` before it
@@ -331,6 +333,8 @@ def batch_step(actions, obs, rewards, F, I, Bo, U, C, CI):  # pragma: no cover
     no_floats = np.empty(0, dtype=np.float64)
     # every stepped arena's actions must be finite before any arena moves
     for b in range(nb_):
+        if CI[CI_PHYS] == 1 and isc_all[b, IS_NSET] != nrec * sstride:  # pymunk's set array: all its records
+            return BAD_ARRAYS, -1
         if isc_all[b, IS_MODE] == MODE_STEP:
             for i in range(n):
                 for c in range(2):

@@ -21,6 +21,7 @@ Model (docs/task.md §1):
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import numba as nb
 import numpy as np
@@ -34,8 +35,8 @@ from numpy.typing import NDArray
 from ._grid import build_cells, cache_depends_on_grid
 from .config import RelayConfig
 
-__all__ = ["ArenaPhysics", "ArenaViews", "KinematicPhysics", "contact_flags", "make_physics", "pymunk_record_layout",
-           "resolve_overlaps"]
+__all__ = ["ArenaPhysics", "ArenaViews", "KinematicPhysics", "PymunkAddressTable", "contact_flags", "make_physics",
+           "pymunk_record_layout", "resolve_overlaps"]
 
 class _BatchCalls:
     """The three pymunk calls of the hot loop, with their cffi arguments built once.
@@ -50,8 +51,9 @@ class _BatchCalls:
         self.space = space
         self.get_buf = get_buf
         self.set_buf = set_buf
-        #: the addresses ``_step_kernel`` calls through (None: pymunk's internals are not as it assumes)
-        self.addresses: NDArray[np.uint64] | None = None
+        #: whether ``_step_kernel`` can call this space (pymunk's internals are as it assumes); the addresses
+        #: themselves are derived when a :class:`PymunkAddressTable` is built
+        self.kernel_ok = False
         try:
             ffi, lib = pb.ffi, pb.lib
             self._lib = lib
@@ -73,17 +75,13 @@ class _BatchCalls:
             self.fast = False
             return
         try:
-            # The same calls as raw addresses, for _step_kernel: the space, cpSpaceEachBody, cpSpaceStep, the set
-            # iterator and its data, the set array's ``num``, the get iterator and its data, the get array's ``num``.
-            # The cffi objects above own everything these point to and live as long as this object.
-            addr = [space._space, ffi.addressof(lib, "cpSpaceEachBody"), ffi.addressof(lib, "cpSpaceStep"),
-                    self._set_fn, self._set_data, ffi.addressof(self._set_arr, "num"),
-                    self._get_fn, self._get_data, ffi.addressof(self._get_arr, "num")]
-            if (ffi.typeof(self._set_arr).item.fields[0][1].type is ffi.typeof("int") and ffi.sizeof("int") == 4
-                    and ffi.typeof("cpFloat") is ffi.typeof("double")):
-                self.addresses = np.array([int(ffi.cast("uintptr_t", a)) for a in addr], dtype=np.uint64)
+            # _step_kernel makes the same calls through raw addresses (PymunkAddressTable); the cffi objects above
+            # own everything those point to and live as long as this object. It stores ``num`` as a 32-bit int.
+            self.kernel_ok = bool(
+                ffi.typeof(self._set_arr).item.fields[0][1].type is ffi.typeof("int") and ffi.sizeof("int") == 4
+                and ffi.typeof("cpFloat") is ffi.typeof("double"))
         except (AttributeError, TypeError, KeyError, IndexError, ffi.error):  # pragma: no cover - other pymunk
-            self.addresses = None
+            self.kernel_ok = False
 
     def get(self) -> None:
         if self.fast:
@@ -106,6 +104,110 @@ class _BatchCalls:
             for _ in range(substeps):
                 pb.set_space_bodies(self.space, _SET_FORCE, self.set_buf)
                 self.space.step(h)
+
+
+def _space_addresses(phys: object) -> tuple[list[int], tuple[object, ...]]:
+    """The 9 C addresses ``_step_kernel`` calls arena ``phys``'s space through, and the objects that own what
+    they point to (kept alive with the addresses, whatever happens to the attributes they were read from).
+
+    Derived afresh from the cffi objects pymunk and :class:`_BatchCalls` own (never from an array anyone could
+    write): the space, ``cpSpaceEachBody``, ``cpSpaceStep``, the set iterator and its data, the set array's
+    ``num``, the get iterator and its data, the get array's ``num``. Every object is type-checked, and both
+    pymunk arrays must be bound to the physics' own record arrays with their full size (so pymunk reads and
+    writes only those, and never grows them); anything else raises ``TypeError``.
+    """
+    if type(phys) is not ArenaPhysics:
+        raise TypeError(f"pymunk addresses come only from an ArenaPhysics, got {type(phys).__name__}")
+    calls = phys.__dict__.get("_calls")
+    space = phys.__dict__.get("space")
+    if type(calls) is not _BatchCalls or not calls.kernel_ok or type(space) is not pymunk.Space \
+            or calls.space is not space:
+        raise TypeError("this ArenaPhysics has no pymunk batch calls to compile against")
+    ffi, lib = pb.ffi, pb.lib
+    objs = {"space": space._space, "set data": calls._set_data, "get data": calls._get_data,
+            "set array": calls._set_arr, "get array": calls._get_arr}
+    want = {"space": "cpSpace *", "set data": "pmBatchedData *", "get data": "pmBatchedData *",
+            "set array": "pmFloatArray *", "get array": "pmFloatArray *"}
+    for key, ctype in want.items():
+        if not isinstance(objs[key], ffi.CData) or ffi.typeof(objs[key]) is not ffi.typeof(ctype):
+            raise TypeError(f"pymunk's {key} is not a {ctype}")
+    if calls._set_data.floatArray != calls._set_arr or calls._get_data.floatArray != calls._get_arr:
+        raise TypeError("pymunk's batch data do not point at their arrays")
+    nrec, stride, sstride = pymunk_record_layout(phys.n)
+    for arr, buf, rec, shape in ((calls._set_arr, calls.set_buf, phys._set_rec, (nrec, sstride)),
+                                 (calls._get_arr, calls.get_buf, phys._rec, (nrec + 1, stride))):
+        if (type(rec) is not np.ndarray or rec.dtype != np.float64 or not rec.flags.c_contiguous
+                or rec.shape != shape or int(ffi.cast("uintptr_t", arr.arr)) != rec.ctypes.data
+                or arr.max != rec.size or buf._float_arr != arr):
+            raise TypeError("pymunk's batch arrays are not bound to this physics' record arrays")
+    addr = [space._space, ffi.addressof(lib, "cpSpaceEachBody"), ffi.addressof(lib, "cpSpaceStep"),
+            ffi.addressof(lib, "pmSpaceBodySetIteratorFuncBatched"), calls._set_data,
+            ffi.addressof(calls._set_arr, "num"), ffi.addressof(lib, "pmSpaceBodyGetIteratorFuncBatched"),
+            calls._get_data, ffi.addressof(calls._get_arr, "num")]
+    keep = (phys.n, space, phys, space._space, calls, *objs.values(), calls.set_buf, calls.get_buf,
+            calls.set_buf._float_buf, calls.get_buf._float_buf, phys._set_rec, phys._rec)
+    return [int(ffi.cast("uintptr_t", a)) for a in addr], keep
+
+
+class PymunkAddressTable:
+    """The C addresses the compiled step calls pymunk through, one row of 9 per arena (zeros: no space), in
+    memory nobody can write, tied to the physics objects they were derived from.
+
+    Built only from :class:`ArenaPhysics` objects (:func:`_space_addresses` derives every address from their
+    cffi objects and checks it) and held in an immutable ``bytes``: ``array`` (B, 9) uint64 is a read-only view
+    of it that numpy refuses to make writeable, and the table itself cannot be changed (``__slots__``, no
+    attribute can be set). It keeps alive every object the addresses point into, so replacing an attribute of a
+    physics cannot free what the kernel calls through. ``owners`` are the physics objects: :meth:`check` (before
+    every compiled call) refuses a table that is not one, or not built from exactly the caller's arenas, or
+    whose spaces gained bodies (pymunk would grow the record arrays it does not own).
+    """
+
+    __slots__ = ("_data", "_keep", "array", "owners")
+
+    def __init__(self, physics: list[ArenaPhysics | None] | tuple[ArenaPhysics | None, ...],
+                 previous: PymunkAddressTable | None = None) -> None:
+        owners = tuple(physics)
+        rows = np.zeros((len(owners), 9), dtype=np.uint64)
+        keep: list[tuple[object, ...]] = [()] * len(owners)
+        reuse = type(previous) is PymunkAddressTable and len(previous.owners) == len(owners)
+        for b, phys in enumerate(owners):
+            if phys is None:
+                continue
+            if reuse and previous.owners[b] is phys:  # type: ignore[union-attr]
+                rows[b] = previous.array[b]  # type: ignore[union-attr]
+                keep[b] = previous._keep[b]  # type: ignore[union-attr]
+            else:
+                addr, keep[b] = _space_addresses(phys)
+                rows[b] = addr
+        data = rows.tobytes()
+        object.__setattr__(self, "_data", data)
+        object.__setattr__(self, "_keep", tuple(keep))
+        object.__setattr__(self, "array", np.frombuffer(data, dtype=np.uint64).reshape(rows.shape))
+        object.__setattr__(self, "owners", owners)
+
+    def __setattr__(self, name: str, value: object) -> None:
+        raise AttributeError("a PymunkAddressTable cannot be changed: build a new one")
+
+    def __delattr__(self, name: str) -> None:
+        raise AttributeError("a PymunkAddressTable cannot be changed: build a new one")
+
+    def __reduce__(self) -> object:
+        raise TypeError("pymunk addresses cannot be pickled or copied (they are valid only in this process)")
+
+    @staticmethod
+    def check(table: object, physics: list[ArenaPhysics | None] | tuple[ArenaPhysics | None, ...]
+              ) -> NDArray[np.uint64]:
+        """``table.array`` if ``table`` is a table built from exactly ``physics`` (by identity) whose spaces
+        hold the bodies they were built with, else ``RuntimeError`` (nothing is called)."""
+        if type(table) is not PymunkAddressTable or len(table.owners) != len(physics) or any(
+                a is not b for a, b in zip(table.owners, physics, strict=True)):
+            raise RuntimeError("the pymunk address table does not belong to this env's arenas (an attribute was "
+                               "replaced?): nothing was stepped")
+        for keep in table._keep:
+            if keep and len(keep[1]._bodies) != keep[0]:  # type: ignore[attr-defined]
+                raise RuntimeError("bodies were added to or removed from an arena's pymunk space: the compiled "
+                                   "step reads exactly the env's robots (nothing was stepped)")
+        return table.array
 
 
 @intrinsic
@@ -666,26 +768,30 @@ class ArenaPhysics(_ArenaState):
         self._set_rec[:] = 0.0
         self._set_buf = pb.Buffer()
         self._set_buf.set_float_buf(memoryview(self._set_rec.reshape(-1)))
-        self._fparams = np.array([cfg.wheel_axle_m, mass, moment, self.h, cfg.dt_s], dtype=np.float64)
+        self._fparams = _frozen([cfg.wheel_axle_m, mass, moment, self.h, cfg.dt_s], np.float64)
         self._calls = _BatchCalls(space, self._buf, self._set_buf)
-        self._iparams = np.array([n, self._ang_off, self._pos_off, self._vel_off, self._angvel_off,
-                                  self._force_off, self._torque_off], dtype=np.int64)
+        self._iparams = _frozen([n, self._ang_off, self._pos_off, self._vel_off, self._angvel_off,
+                                 self._force_off, self._torque_off], np.int64)  # record offsets the kernel reads
         self._substeps = cfg.physics_substeps
         calls = self._calls
-        self._n_set = int(self._set_buf._float_arr.num) if calls.addresses is not None else 0
+        self._n_set = int(self._set_buf._float_arr.num) if calls.kernel_ok else 0
         self._reference = cfg.wall_contact == "reference"
         lim_x = self.half_w - self.radius
         lim_y = self.half_h - self.radius
         # pymunk leaves contacts overlapping by about collision_slop; only clearly deeper penetration is clamped
-        self._lims = np.array([lim_x, lim_y, lim_x + _CLAMP_TOL, lim_y + _CLAMP_TOL], dtype=np.float64)
-        #: the arguments of ``_step_kernel`` after the wheel speeds (None: pymunk internals differ, no kernel)
+        self._lims = _frozen([lim_x, lim_y, lim_x + _CLAMP_TOL, lim_y + _CLAMP_TOL], np.float64)
+        #: the arguments of ``_step_kernel`` after the wheel speeds and the addresses (None: pymunk internals
+        #: differ, no kernel)
         self.kernel_args: tuple | None = None
-        if calls.addresses is not None:
+        #: the addresses ``_step_kernel`` calls through (None: no kernel)
+        self._table: PymunkAddressTable | None = None
+        if calls.kernel_ok:
             self.kernel_args = (
-                calls.addresses, self._n_set, self.h, self._substeps, self._rec, self._fparams,
+                self._n_set, self.h, self._substeps, self._rec, self._fparams,
                 self._iparams, self._set_rec, self.poses, self._start, self._reference, self.radius, self.half_w,
                 self.half_h, self._lims, self.contacts, self.distance,
             )
+            self._table = PymunkAddressTable([self])
         self._read()
     def _check_order(self) -> int:
         buf = pb.Buffer()
@@ -731,9 +837,11 @@ class ArenaPhysics(_ArenaState):
         ``_step_kernel``, which makes pymunk's C calls itself (``_pre_step``, substeps, ``_post_step`` from Python
         if pymunk's internals are not as expected).
         """
-        wheels = np.ascontiguousarray(wheel_mps, dtype=np.float64)
+        wheels = _checked_wheels(wheel_mps, self.n)
         if self.kernel_args is not None:
-            self.finish_step(*_step_kernel(wheels, *self.kernel_args))
+            addr = PymunkAddressTable.check(self._table, (self,))[0]
+            self._check_kernel_args()
+            self.finish_step(*_step_kernel(wheels, addr, *self.kernel_args))
         else:  # pymunk internals other than _step_kernel expects (and the equivalence test)
             calls = self._calls
             _pre_step(self._rec, self._fparams, self._iparams, wheels, self._set_rec, self.poses, self._start)
@@ -743,12 +851,47 @@ class ArenaPhysics(_ArenaState):
                                          self.radius, self.half_w, self.half_h, self._lims, self.contacts,
                                          self.distance))
 
+    def _check_kernel_args(self) -> None:
+        """``kernel_args`` are still the ones built at construction (the kernel indexes those arrays with the
+        sizes pymunk's records were laid out for)."""
+        ka = self.kernel_args
+        ok = (type(ka) is tuple and len(ka) == 16 and ka[0] == self._n_set and ka[3] is self._rec
+              and ka[4] is self._fparams and ka[5] is self._iparams and ka[6] is self._set_rec
+              and ka[13] is self._lims and _state_arrays_ok(self, ka[7], ka[8], ka[14], ka[15]))
+        nrec, stride, sstride = pymunk_record_layout(self.n)
+        ok = ok and self._rec.shape == (nrec + 1, stride) and self._set_rec.shape == (nrec, sstride) and (
+            self._n_set == nrec * sstride)
+        if not ok:
+            raise RuntimeError("ArenaPhysics.kernel_args were replaced: set it to None (the Python path) or build "
+                               "a new physics")
+
     def finish_step(self, pen: float, n_out: int, fix: bool, distance_sum: float) -> None:
         """The counters (``_ArenaState.finish_step``), and the corrected poses pushed back into pymunk when
         ``_step_kernel`` / ``_post_step`` changed them."""
         super().finish_step(pen, n_out, fix, distance_sum)
         if fix:
             self._write_poses(self.poses)
+
+
+def _frozen(values: list[float] | list[int], dtype: type) -> NDArray[Any]:
+    """A 1-d array in an immutable ``bytes`` (numpy refuses to make it writeable)."""
+    return np.frombuffer(np.array(values, dtype=dtype).tobytes(), dtype=dtype)
+
+
+def _state_arrays_ok(phys: _ArenaState, poses: object, start: object, contacts: object, distance: object) -> bool:
+    """The state arrays a step kernel gets are the physics' own, with the shapes it was built with."""
+    n = phys.n
+    return (poses is phys.poses and start is phys._start and contacts is phys.contacts
+            and distance is phys.distance and phys.poses.shape == (n, 3) and phys._start.shape == (n, 3)
+            and phys.contacts.shape == (2, n) and phys.distance.shape == (n,))
+
+
+def _checked_wheels(wheel_mps: object, n: int) -> NDArray[np.float64]:
+    """Wheel speeds as a C-contiguous (n, 2) float64 array, or ``ValueError`` (the kernels index it by robot)."""
+    wheels = np.ascontiguousarray(wheel_mps, dtype=np.float64)
+    if wheels.shape != (n, 2):
+        raise ValueError(f"wheel speeds must have shape ({n}, 2) (left, right per robot), got {wheels.shape}")
+    return wheels
 
 
 #: Push-apart passes per control step of ``physics='kinematic'`` (each pass: every overlapping pair, in id order).
@@ -833,8 +976,11 @@ class KinematicPhysics(_ArenaState):
 
     def step(self, wheel_mps: NDArray[np.float64]) -> None:
         """Advance one control step with wheel speeds (N, 2) in m/s (left, right), already limited."""
-        wheels = np.ascontiguousarray(wheel_mps, dtype=np.float64)
-        self.finish_step(*_kinematic_kernel(wheels, *self.kernel_args))
+        wheels = _checked_wheels(wheel_mps, self.n)
+        ka = self.kernel_args
+        if not (type(ka) is tuple and len(ka) == 11 and _state_arrays_ok(self, ka[7], ka[8], ka[9], ka[10])):
+            raise RuntimeError("KinematicPhysics.kernel_args were replaced: build a new physics")
+        self.finish_step(*_kinematic_kernel(wheels, *ka))
 
 
 cache_depends_on_grid((contact_flags, _push_pair, _pass_piece, resolve_overlaps, _post_step, _step_kernel,

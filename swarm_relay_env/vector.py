@@ -60,6 +60,7 @@ from .physics import (
     ArenaPhysics,
     ArenaViews,
     KinematicPhysics,
+    PymunkAddressTable,
     make_physics,
     pymunk_record_layout,
     resolve_overlaps,
@@ -136,9 +137,10 @@ class Core:
         self.F = np.zeros(int(fo[-1]), dtype=np.float64)
         self.I = np.zeros(int(io[-1]), dtype=np.int64)
         self.Bo = np.zeros(int(bo[-1]), dtype=np.bool_)
-        #: pymunk's C addresses per arena (read-only: only place_arena replaces it, with a new array)
-        self.U = np.zeros((b_, 9 if pym else 0), dtype=np.uint64)
-        self.U.flags.writeable = False
+        #: pymunk's C addresses per arena (physics.PymunkAddressTable: immutable, checked against ``physics``
+        #: before every call); place_arena replaces it with a new table
+        self._table = PymunkAddressTable([None] * b_) if pym else None
+        self._no_addresses = np.frombuffer(b"", dtype=np.uint64).reshape(b_, 0)  # kinematic: (B, 0), read-only
         ci = np.zeros(_f.CI_SIZE, dtype=np.int64)
         ci[_f.CI_PHYS] = 1 if pym else 0
         ci[_f.CI_N], ci[_f.CI_S], ci[_f.CI_K], ci[_f.CI_TOPK] = n, s, k, geom.top_k
@@ -321,14 +323,11 @@ class Core:
         self.physics[b] = None
         phys = make_physics(self.cfg, poses, self.arena_views(b))
         if self.pymunk:
-            addr = phys._calls.addresses
-            if addr is None:  # pragma: no cover - another pymunk version
+            if phys._table is None:  # pragma: no cover - another pymunk version
                 raise RuntimeError("this pymunk version's internals differ from what the compiled step calls: "
                                    "use physics='kinematic' or the pymunk version in pyproject.toml")
-            u = self.U.copy()
-            u[b] = addr
-            u.flags.writeable = False
-            self.U = u  # a new array: an address row is never half written, nor written from outside
+            self.physics[b] = phys
+            self._table = PymunkAddressTable(self.physics, self._table)  # a new table: never half written
             self.isc[b, _f.IS_NSET] = phys._n_set
         self.physics[b] = phys
         self.route[b] = 0
@@ -374,7 +373,8 @@ class Core:
                     self.ir_z[b] = self.rng_ir[b].standard_normal((self.n, self.n_sensors))
         obs = np.empty(self._obs_shape, dtype=np.float32)
         rewards = np.empty(self._rew_shape, dtype=np.float64)
-        status, bad = _f.batch_step(actions, obs, rewards, self.F, self.I, self.Bo, self.U, self.C, self.CI)
+        u = PymunkAddressTable.check(self._table, self.physics) if self.pymunk else self._no_addresses
+        status, bad = _f.batch_step(actions, obs, rewards, self.F, self.I, self.Bo, u, self.C, self.CI)
         if status != _f.OK:
             if status == _f.BAD_ACTION:
                 self._raise_bad_action(actions, bad)

@@ -169,3 +169,92 @@ def test_numpy_integers_and_floats_are_accepted_in_configs():
     assert len(env.possible_agents) == 5
     with pytest.raises(TypeError, match="n_robots must be an int"):
         make_config(n_robots=np.float64(5.0))
+
+
+def test_pymunk_addresses_cannot_be_forged_written_or_replaced():
+    """The compiled pymunk step calls C through addresses: none of them can come from an array or attribute a
+    caller changed (each attempt is refused with an error, the process survives, and the env still steps)."""
+    out = _run_isolated("""
+        import numpy as np
+        import pymunk
+        from swarm_relay_env import swarm_relay_v0
+        from swarm_relay_env import fused as f
+        from swarm_relay_env.physics import PymunkAddressTable, pb
+
+        def refused(fn, exc):
+            try:
+                fn()
+            except exc:
+                return 1
+            raise AssertionError(f"not refused: {fn}")
+
+        venv = swarm_relay_v0.vector_env(num_envs=2, n_robots=4, physics="pymunk")
+        other = swarm_relay_v0.vector_env(num_envs=2, n_robots=4, physics="pymunk")
+        venv.reset(seed=0)
+        other.reset(seed=1)
+        core = venv._core
+        act = np.zeros((2, 4, 2), dtype=np.float32)
+        venv.step_arrays(act)
+        table = core._table
+        n = 0
+
+        def write():
+            table.array[0, 0] = 1
+
+        def unlock():
+            table.array.flags.writeable = True
+
+        def set_attr():
+            table.array = np.full((2, 9), 8, dtype=np.uint64)
+
+        n += refused(write, ValueError)
+        n += refused(unlock, ValueError)
+        n += refused(set_attr, AttributeError)
+        for forged in (np.full((2, 9), 8, dtype=np.uint64), other._core._table, None,
+                       PymunkAddressTable([core.physics[1], core.physics[0]])):
+            core._table = forged
+            n += refused(lambda: venv.step_arrays(act), RuntimeError)
+        core._table = table
+        phys0 = core.physics[0]
+        core.physics[0] = other._core.physics[0]
+        n += refused(lambda: venv.step_arrays(act), RuntimeError)
+        core.physics[0] = phys0
+        nset = int(core.isc[0, f.IS_NSET])
+        core.isc[0, f.IS_NSET] = 10**9
+        n += refused(lambda: venv.step_arrays(act), RuntimeError)
+        core.isc[0, f.IS_NSET] = nset
+        body = pymunk.Body(1.0, 1.0)
+        phys0.space.add(body, pymunk.Circle(body, 0.05))  # pymunk would grow records it does not own
+        n += refused(lambda: venv.step_arrays(act), RuntimeError)
+        phys0.space.remove(body, *body.shapes)
+        venv.step_arrays(act)  # everything restored: it steps again
+
+        # a table is derived from the cffi objects themselves, type-checked
+        env = swarm_relay_v0.parallel_env(n_robots=4, physics="pymunk")
+        env.reset(seed=0)
+        phys = env._core.physics[0]
+        saved = phys._calls._set_data
+        phys._calls._set_data = pb.ffi.new("pmBatchedData *")
+        n += refused(lambda: PymunkAddressTable([phys]), TypeError)
+        phys._calls._set_data = 12345
+        n += refused(lambda: PymunkAddressTable([phys]), TypeError)
+        phys._calls._set_data = saved
+        n += refused(lambda: PymunkAddressTable([object()]), TypeError)
+        # the single physics' own step: its table and kernel arguments are checked too
+        wheels = np.zeros((4, 2))
+        phys.step(wheels)
+        saved_table, saved_args = phys._table, phys.kernel_args
+        phys._table = other._core._table
+        n += refused(lambda: phys.step(wheels), RuntimeError)
+        phys._table = saved_table
+        phys.kernel_args = saved_args[:7] + (np.zeros((1, 3)),) + saved_args[8:]
+        n += refused(lambda: phys.step(wheels), RuntimeError)
+        phys.kernel_args = saved_args
+        n += refused(lambda: phys.step(np.zeros((3, 2))), ValueError)
+        n += refused(lambda: phys._iparams.__setitem__(0, 10**6), ValueError)
+        phys.step(wheels)
+        env.step_arrays(np.zeros((4, 2)))
+        print("ok", n)
+    """)
+    assert out.returncode == 0, out.stderr[-3000:]
+    assert out.stdout.split() == ["ok", "17"]
