@@ -10,7 +10,8 @@ arrays of ``env.step_arrays``: observations, flags, inboxes).
   calling it is ``policy(observations, infos) -> actions``, so RL users can evaluate against it directly.
 * :class:`RobotController` + :class:`PerRobot`: write the per-robot logic once; ``PerRobot`` runs one instance per
   robot with its own generator spawned from the episode seed.
-* :func:`register_controller` / :func:`make_controller`: the CLI and the sweep look controllers up by name.
+The registry (:func:`~baselines.controllers.register_controller`, :func:`~baselines.controllers.make_controller`)
+is in :mod:`baselines.controllers`.
 """
 
 from __future__ import annotations
@@ -23,13 +24,9 @@ import numpy as np
 from numpy.typing import NDArray
 
 __all__ = [
-    "CONTROLLERS",
     "PerRobot",
     "RobotController",
     "SwarmController",
-    "controller_names",
-    "make_controller",
-    "register_controller",
     "robot_seed_sequences",
 ]
 
@@ -125,31 +122,3 @@ class PerRobot(SwarmController):
     def act(self, observations: Mapping[str, NDArray[np.float32]], infos: Mapping[str, dict]) -> dict[str, Action]:
         robots = self.robots
         return {a: robots[a].act(o, infos[a]) for a, o in observations.items()}
-
-
-CONTROLLERS: dict[str, Callable[..., SwarmController]] = {}
-
-
-def register_controller(name: str, factory: Callable[..., SwarmController]) -> None:
-    """Make ``name`` usable in ``swarm-relay run --controller NAME`` and in sweeps."""
-    if not name or not all(c.isalnum() or c in "-_" for c in name):
-        raise ValueError(f"controller name {name!r} must be non-empty letters, digits, '-' or '_'")
-    CONTROLLERS[name] = factory
-
-
-def _load_builtin() -> None:
-    # Importing the modules registers them; optional ones (torch) register lazily-failing factories.
-    from . import controllers  # noqa: F401
-
-
-def controller_names() -> list[str]:
-    _load_builtin()
-    return sorted(CONTROLLERS)
-
-
-def make_controller(name: str, **kwargs: Any) -> SwarmController:
-    """Build a registered controller by name; unknown names raise with the list of known ones."""
-    _load_builtin()
-    if name not in CONTROLLERS:
-        raise ValueError(f"unknown controller {name!r}: known controllers are {', '.join(sorted(CONTROLLERS))}")
-    return CONTROLLERS[name](**kwargs)

@@ -14,9 +14,31 @@ from __future__ import annotations
 
 import importlib
 import importlib.util
+from collections.abc import Callable
 from typing import Any
 
-from .base import SwarmController, register_controller
+from .base import SwarmController
+
+CONTROLLERS: dict[str, Callable[..., SwarmController]] = {}
+
+
+def register_controller(name: str, factory: Callable[..., SwarmController]) -> None:
+    """Make ``name`` usable in ``swarm-relay run --controller NAME`` and in sweeps."""
+    if not name or not all(c.isalnum() or c in "-_" for c in name):
+        raise ValueError(f"controller name {name!r} must be non-empty letters, digits, '-' or '_'")
+    CONTROLLERS[name] = factory
+
+
+def controller_names() -> list[str]:
+    return sorted(CONTROLLERS)
+
+
+def make_controller(name: str, **kwargs: Any) -> SwarmController:
+    """Build a registered controller by name; unknown names raise with the list of known ones."""
+    if name not in CONTROLLERS:
+        raise ValueError(f"unknown controller {name!r}: known controllers are {', '.join(sorted(CONTROLLERS))}")
+    return CONTROLLERS[name](**kwargs)
+
 
 _BUILTIN = {
     "random-walk": "baselines.random_walk:RandomWalk",

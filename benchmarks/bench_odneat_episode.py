@@ -119,7 +119,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--json", action="store_true", help="also print the summary as one JSON line")
     args = p.parse_args(argv)
 
-    from baselines.cli import CLIError, parse_set
+    from swarm_relay.cli import CLIError, parse_set
 
     try:
         overrides = parse_set(args.set)  # the CLI's own parser: JSON values, else strings

@@ -31,9 +31,9 @@ from pathlib import Path
 
 
 def _episode_timings(repeats: int) -> list[dict]:
-    from baselines.base import make_controller
+    from baselines import make_controller
     from baselines.evaluate import run_episode
-    from baselines.reference import REFERENCE_SPEED_S
+    from swarm_relay.reference import REFERENCE_SPEED_S
     from swarm_relay_env import make_config
 
     rows = []
@@ -50,8 +50,8 @@ def _episode_timings(repeats: int) -> list[dict]:
 
 
 def _protocol(runs: int, workers: int | None, fidelity: str, controllers: tuple[str, ...] | None = None) -> dict:
-    from baselines.results import read_results
-    from baselines.sweep import SweepSpec, default_workers, run_sweep
+    from swarm_relay.results import read_results
+    from swarm_relay.sweep import SweepSpec, default_workers, run_sweep
 
     spec = SweepSpec(runs=runs, fidelity=fidelity, **({"controllers": controllers} if controllers else {}))
     with tempfile.TemporaryDirectory() as tmp:

@@ -8,7 +8,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 
-from baselines.base import make_controller
+from baselines import make_controller
 from baselines.evaluate import run_episode
 from swarm_relay_env import paper_preset
 

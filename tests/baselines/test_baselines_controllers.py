@@ -8,11 +8,12 @@ from typing import Any
 import numpy as np
 import pytest
 
-from baselines.base import PerRobot, make_controller
+from baselines import make_controller
+from baselines.base import PerRobot
 from baselines.evaluate import run_episode
 from baselines.home_route import HomeRoute, HomeRouteRobot, holds_position
 from baselines.random_walk import DIRECTIONS, PICK_INTERVAL_STEPS, RandomWalk, RandomWalkRobot
-from baselines.sweep import FIDELITY_MODES
+from swarm_relay.sweep import FIDELITY_MODES
 from swarm_relay_env import SwarmRelayEnv, make_config
 
 #: What a robot may read from its own ``infos`` entry (its radio knowledge); 'metrics' is the evaluator's.
@@ -287,7 +288,7 @@ def test_every_builtin_controller_runs_on_the_batch(name: str) -> None:
     episodes as one env at a time."""
     if name == "ppo":
         pytest.importorskip("torch")
-    from baselines.base import make_controller
+    from baselines import make_controller
     from baselines.evaluate import run_episode, run_episodes_batched
     from swarm_relay_env import make_config
 

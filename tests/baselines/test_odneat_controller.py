@@ -12,7 +12,7 @@ import statistics
 import numpy as np
 import pytest
 
-from baselines.base import make_controller
+from baselines import make_controller
 from baselines.evaluate import run_episode
 from baselines.odneat_controller import N_INPUTS, OdneatController
 from odneat import REFERENCE, GenomeMessage, OdneatConfig, load_genome
@@ -191,7 +191,7 @@ def test_save_networks_without_pictures(tmp_path):
 
 
 def test_cli_run_save_networks(tmp_path, capsys):
-    from baselines.cli import main
+    from swarm_relay.cli import main
 
     out = tmp_path / "nets"
     rc = main(["run", "--controller", "odneat", "--arena", "2x5", "--robots", "2", "--seed", "3",

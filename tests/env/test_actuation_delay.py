@@ -131,7 +131,7 @@ def test_zero_delay_keeps_the_version_hash():
     which is then the hash of the config as it was before (every other field)."""
     import dataclasses
 
-    from baselines.results import config_hash, env_version
+    from swarm_relay.results import config_hash, env_version
     from swarm_relay_env import make_config
 
     base = make_config(arena="4x4", n_robots=20)

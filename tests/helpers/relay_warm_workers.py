@@ -3,7 +3,7 @@ worker uses, so that workers forked from the server start at once (tests that st
 
 from __future__ import annotations
 
-from baselines.sweep import SweepSpec, make_tasks, run_task
+from swarm_relay.sweep import SweepSpec, make_tasks, run_task
 
 for _task in make_tasks(SweepSpec(controllers=("home-route", "random-walk"), arenas=("2x5",), robots=(4,), runs=1,
                                   overrides={"max_cycles": 5})):

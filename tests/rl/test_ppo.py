@@ -319,7 +319,7 @@ def test_wrong_observation_layout(good_checkpoint, tmp_path):
 
 # ------------------------------------------------------------------------------------------------ controller
 def test_shipped_policy_runs_by_name():
-    from baselines.base import make_controller
+    from baselines import make_controller
 
     assert ppo.DEFAULT_POLICY.is_file(), "baselines/data/ppo_policy.pt must ship with the package"
     assert ppo.DEFAULT_POLICY.stat().st_size < 1_000_000
@@ -341,7 +341,7 @@ def test_stochastic_controller_is_seeded_by_the_episode():
 
 def test_env_and_other_controllers_never_import_torch():
     code = ("import sys; import swarm_relay_env, baselines.base, baselines.evaluate, baselines.controllers; "
-            "from baselines.base import make_controller, controller_names; controller_names(); "
+            "from baselines import make_controller, controller_names; controller_names(); "
             "make_controller('random-walk'); assert 'torch' not in sys.modules, 'torch imported'")
     subprocess.run([sys.executable, "-c", code], check=True, timeout=120)
 

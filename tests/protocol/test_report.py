@@ -9,8 +9,8 @@ from pathlib import Path
 import pytest
 from relay_testing import record, write_results
 
-from baselines.reference import REFERENCE_TIME, reference_cell, reference_runs, seed_of_run
-from baselines.report import (
+from swarm_relay.reference import REFERENCE_TIME, reference_cell, reference_runs, seed_of_run
+from swarm_relay.report import (
     bounds,
     fidelity_rows,
     median_ci,

@@ -8,7 +8,7 @@ from pathlib import Path
 import pytest
 from relay_testing import record, write_results
 
-from baselines.results import (
+from swarm_relay.results import (
     FORMAT_NAME,
     ResultsFileError,
     ResultsStore,
@@ -144,7 +144,7 @@ def test_code_version_changes_with_the_config_but_not_with_arena_or_group_size()
 
 def test_deeply_nested_results_lines_and_set_values_are_clean_errors(tmp_path: Path) -> None:
     """Nesting deeper than the JSON parser's recursion limit raised RecursionError (hardening #9)."""
-    from baselines.cli import parse_set
+    from swarm_relay.cli import parse_set
 
     deep = "[" * 100_000 + "]" * 100_000
     head = json.dumps({"format": "swarm-relay-results", "version": 1})

@@ -4,7 +4,7 @@
   set of env overrides, :data:`FIDELITY_MODES`), further env overrides and controller options. The default is the
   paper's protocol for the heuristic controllers: random walk and pre-programmed x {2x5, 4x4} x {10, 15, 20} robots
   x 30 runs, run r with seed r + 2 (docs/task.md §5).
-* :func:`run_sweep` skips every run already in the results file (same key, see :mod:`baselines.results`), runs the
+* :func:`run_sweep` skips every run already in the results file (same key, see :mod:`swarm_relay.results`), runs the
   rest in ``spawn`` worker processes (all cores by default; ``workers=1`` runs in-process) or on a Ray cluster
   (``backend='ray'``), and appends each finished run from the parent process, atomically. A killed sweep loses at
   most the runs that were in flight; rerunning the same command resumes it.
@@ -193,7 +193,7 @@ class SweepSpec:
     own arm overrides), e.g. ``{"odneat": {"actuation_delay_steps": 1, "motor_noise_sd": 0.05}}``."""
 
     def __post_init__(self) -> None:
-        from .base import controller_names
+        from baselines import controller_names
 
         object.__setattr__(self, "controllers", _as_tuple(self.controllers, "controllers", str))
         object.__setattr__(self, "arenas", _as_tuple(self.arenas, "arenas", str))
@@ -306,8 +306,8 @@ def _expected_cost(task: Task) -> float:
 
 def run_task(task: Task) -> dict[str, Any]:
     """Run one task and return its results record (executed in a worker)."""
-    from .base import make_controller
-    from .evaluate import run_episode
+    from baselines import make_controller
+    from baselines.evaluate import run_episode
 
     cfg = _task_config(task)
     controller = make_controller(task.controller, **dict(task.controller_options))
@@ -319,8 +319,8 @@ def run_tasks(tasks: Sequence[Task]) -> list[dict[str, Any]]:
     env (``evaluate.run_episodes_batched``) and return their records, in order; the same records as
     :func:`run_task` gives one by one (but ``wall_time_s`` and ``finished``). A controller without
     ``act_arrays`` runs its tasks one by one."""
-    from .base import make_controller
-    from .evaluate import run_episodes_batched
+    from baselines import make_controller
+    from baselines.evaluate import run_episodes_batched
 
     if len(tasks) == 1 or not make_controller(tasks[0].controller, **dict(tasks[0].controller_options)
                                               ).supports_arrays:
@@ -395,7 +395,7 @@ def _batches(tasks: Sequence[Task], size: int) -> list[list[Task]]:
 def check_controllers(spec: SweepSpec, controllers: Iterable[str] | None = None) -> None:
     """Build each controller of the sweep once with its options (before any run starts), so that a bad option is
     one error now, not a failure of every run. SweepError naming the controller, its options and the problem."""
-    from .base import make_controller
+    from baselines import make_controller
 
     for name in spec.controllers if controllers is None else controllers:
         opts = dict(spec.controller_options.get(name, {}))

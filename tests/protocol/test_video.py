@@ -7,7 +7,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from baselines.video import VideoError, open_video
+from swarm_relay.video import VideoError, open_video
 
 
 def _frames() -> list[np.ndarray]:

@@ -1,7 +1,7 @@
 """The reference's numbers as data, for side-by-side reports and fidelity checks (docs/task.md §6).
 
 "Reference" is the seed paper's own Java simulator (JBotEvolver with the paper's extension), re-run on this kind of
-machine. Every one of its runs is shipped with the package (``baselines/data/reference_runs.csv``, 1,021 runs):
+machine. Every one of its runs is shipped with the package (``swarm_relay/data/reference_runs.csv``, 1,021 runs):
 
 * random walk and pre-programmed: 30 runs per cell, run r with seed r + 2; they are bit-exactly reproducible in the
   reference, and these runs equal the paper's own box plots;

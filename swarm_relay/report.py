@@ -356,7 +356,7 @@ def render_markdown(records: Sequence[Mapping[str, Any]], *, sources: Sequence[s
          "budget (censored, as in the paper), so read medians together with the success rate. Quartiles: linear "
          "interpolation (numpy default). Medians come with 95 % percentile-bootstrap confidence intervals "
          f"({CI_RESAMPLES} resamples, seeded). Reference: the paper's own simulator re-run, every run shipped "
-         "with the package (`baselines/data/reference_runs.csv`): 30 runs per cell for random walk and "
+         "with the package (`swarm_relay/data/reference_runs.csv`): 30 runs per cell for random walk and "
          "pre-programmed (seeded, bit-exact with the paper), 60-200 pooled runs per cell for its unseeded odNEAT; "
          "its statistics are computed from those runs exactly as ours."),
         "",

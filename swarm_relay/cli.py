@@ -9,7 +9,7 @@
     swarm-relay reproduce [--out DIR] [--runs N | --full]
     swarm-relay train-ppo ...
 
-Every command accepts ``--fidelity MODE`` (a named set of env overrides; see ``baselines.sweep.FIDELITY_MODES``)
+Every command accepts ``--fidelity MODE`` (a named set of env overrides; see ``swarm_relay.sweep.FIDELITY_MODES``)
 and ``--set key=value`` (any :class:`~swarm_relay_env.RelayConfig` field; values are parsed as JSON, else kept as
 text). Bad input, and files that cannot be written (a read-only directory, a full disk, a file where a directory
 should be), give a one-line error and exit status 2; ``SWARM_RELAY_DEBUG=1`` shows tracebacks instead.
@@ -211,7 +211,7 @@ def _controller_kwargs(args: argparse.Namespace) -> dict[str, Any]:
 
 
 def _make_controller(name: str, kwargs: dict[str, Any]):
-    from .base import controller_names, make_controller
+    from baselines import controller_names, make_controller
 
     known = controller_names()
     if name not in known:
@@ -238,7 +238,8 @@ def _check_cell(arena: str, robots: int) -> None:
 
 
 def cmd_run(args: argparse.Namespace) -> int:
-    from .evaluate import run_episode
+    from baselines.evaluate import run_episode
+
     from .results import code_version
     from .sweep import build_config
 
@@ -384,9 +385,9 @@ def _sweep_settings(args: argparse.Namespace) -> tuple[dict[str, Any], dict[str,
 
 
 def _run_sweep(spec_kwargs: dict[str, Any], opts: dict[str, Any], results: Path, *, progress: bool) -> Any:
+    from baselines import controller_names
     from swarm_relay_env import ARENAS
 
-    from .base import controller_names
     from .sweep import SweepSpec, run_sweep
 
     known = controller_names()
@@ -450,7 +451,7 @@ def cmd_report(args: argparse.Namespace) -> int:
 
 def reproduce_controllers() -> list[str]:
     """random-walk and home-route, plus odneat and ppo where ``make_controller`` can build them here."""
-    from .base import controller_names, make_controller
+    from baselines import controller_names, make_controller
 
     names = [c for c in ("random-walk", "home-route") if c in controller_names()]
     for extra in ("odneat", "ppo"):
@@ -547,5 +548,5 @@ def _main(argv: list[str], debug: bool, clean_errors: tuple[type[BaseException],
         return 2
 
 
-if __name__ == "__main__":  # pragma: no cover - python -m baselines.cli
+if __name__ == "__main__":  # pragma: no cover - python -m swarm_relay.cli
     sys.exit(main())

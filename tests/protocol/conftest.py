@@ -1,4 +1,4 @@
-"""Fixtures of the baselines tests: tiny sweeps. No global seeding.
+"""Fixtures of the protocol tests (swarm_relay: sweeps, results, report, CLI): tiny sweeps. No global seeding.
 
 The record helpers (``record``, ``write_results``) are in ``tests/helpers/relay_testing.py``.
 """

@@ -11,9 +11,9 @@ from pathlib import Path
 import pytest
 from relay_testing import record, write_results
 
-from baselines import cli
-from baselines.cli import main, parse_set
-from baselines.results import read_results
+from swarm_relay import cli
+from swarm_relay.cli import main, parse_set
+from swarm_relay.results import read_results
 
 TINY = ["--arena", "2x5", "--robots", "4", "--set", "max_cycles=30"]
 
@@ -203,7 +203,7 @@ def test_unwritable_results_file_is_one_line(tmp_path: Path, capsys: pytest.Capt
              "--set", "max_cycles=20", "--workers", "1", "--no-progress"]
     rc, _, err = _run(capsys, *sweep, "--results", str(blocker / "r.jsonl"))
     _one_line(rc, err, "a file is in the way")
-    import baselines.results as results_mod
+    import swarm_relay.results as results_mod
 
     real_open = results_mod.os.open
 
@@ -219,7 +219,7 @@ def test_unwritable_results_file_is_one_line(tmp_path: Path, capsys: pytest.Capt
 
 def test_full_disk_during_a_sweep_is_one_line_and_keeps_the_stored_runs(
         tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch) -> None:
-    from baselines.results import ResultsStore
+    from swarm_relay.results import ResultsStore
 
     real_write = ResultsStore._write
     calls = []
@@ -293,7 +293,7 @@ def test_unwritable_video_fails_before_the_episode(tmp_path: Path, capsys: pytes
 
 def test_a_video_that_fails_mid_episode_still_prints_the_metrics(tmp_path: Path, capsys: pytest.CaptureFixture[str],
                                                                  monkeypatch: pytest.MonkeyPatch) -> None:
-    import baselines.video as video_mod
+    import swarm_relay.video as video_mod
 
     real_append = video_mod._GifWriter.append
 

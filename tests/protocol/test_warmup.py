@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import pytest
 
-from baselines import sweep, warmup
-from baselines.sweep import SweepSpec, make_tasks
+from swarm_relay import sweep, warmup
+from swarm_relay.sweep import SweepSpec, make_tasks
 
 
 def test_warm_up_runs_one_short_episode_per_kind(monkeypatch: pytest.MonkeyPatch) -> None:

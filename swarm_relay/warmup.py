@@ -4,7 +4,7 @@ numba compiles a kernel the first time it is called with new argument types and,
 the result to disk. Worker processes are spawned fresh, so on a cold cache each of them compiled every kernel
 itself, all at the same time (the same work once per worker, and racing to write the same cache files).
 :func:`warm_up` runs, in the calling process, one short episode of each kind of task in the sweep (each
-controller with its options and fidelity, through :func:`~baselines.sweep.run_task`, the code path workers use),
+controller with its options and fidelity, through :func:`~swarm_relay.sweep.run_task`, the code path workers use),
 so every kernel those episodes reach is compiled once and cached; the workers then load them from disk. With a
 warm cache it only loads them too (about a second per kind).
 

@@ -12,9 +12,9 @@ from pathlib import Path
 
 import pytest
 
-import baselines.sweep as sweep_mod
-from baselines.results import RunKey, read_results
-from baselines.sweep import SweepError, SweepSpec, load_sweep_toml, make_tasks, run_sweep
+import swarm_relay.sweep as sweep_mod
+from swarm_relay.results import RunKey, read_results
+from swarm_relay.sweep import SweepError, SweepSpec, load_sweep_toml, make_tasks, run_sweep
 
 REPO = Path(__file__).resolve().parents[2]
 
@@ -112,7 +112,7 @@ def test_killed_process_pool_sweep_resumes_and_matches_a_serial_sweep(tmp_path: 
     out = tmp_path / "pool.jsonl"
     args = ["--controllers", "home-route", "--arenas", "2x5", "--robots", "10", "--runs", "6",
             "--set", "max_cycles=800", "--no-progress"]
-    cmd = [sys.executable, "-m", "baselines.cli", "sweep", *args, "--workers", "2", "--results", str(out)]
+    cmd = [sys.executable, "-m", "swarm_relay.cli", "sweep", *args, "--workers", "2", "--results", str(out)]
     log = tmp_path / "sweep.log"
     with log.open("wb") as err:
         proc = subprocess.Popen(cmd, cwd=REPO, stdout=subprocess.DEVNULL, stderr=err, start_new_session=True)

@@ -6,9 +6,9 @@ from pathlib import Path
 
 import pytest
 
-from baselines.cli import CLIError, main, parse_arm_set
-from baselines.results import read_results
-from baselines.sweep import (
+from swarm_relay.cli import CLIError, main, parse_arm_set
+from swarm_relay.results import read_results
+from swarm_relay.sweep import (
     FIDELITY_ARM_OVERRIDES,
     FIDELITY_MODES,
     FIDELITY_NOTES,
