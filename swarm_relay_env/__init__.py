@@ -11,6 +11,7 @@ from . import swarm_relay_v0
 from .comms import HOME, SINK
 from .config import ARENAS, PAPER_ROBOT_COUNTS, RelayConfig, make_config, paper_preset
 from .relay_env import FLAG_NAMES, ArrayStep, SwarmRelayEnv
+from .snapshot import Snapshot
 from .vector import SwarmRelayVectorEnv, VectorStep
 
 __all__ = [
@@ -21,6 +22,7 @@ __all__ = [
     "SINK",
     "ArrayStep",
     "RelayConfig",
+    "Snapshot",
     "SwarmRelayEnv",
     "SwarmRelayVectorEnv",
     "VectorStep",

@@ -18,6 +18,7 @@ from .comms import HOME, SINK, NetworkState
 from .config import RelayConfig, make_config
 from .observations import ObsLayout, layout_for
 from .physics import ArenaPhysics, KinematicPhysics
+from .snapshot import Snapshot
 from .vector import Core, _Guard
 
 __all__ = ["FLAG_NAMES", "HOME", "SINK", "ArrayStep", "SwarmRelayEnv"]
@@ -435,8 +436,15 @@ class SwarmRelayEnv(ParallelEnv):
         if self._renderer is None:
             from .render import Renderer
 
-            self._renderer = Renderer(self._config, human=self.render_mode == "human")
-        return self._renderer.draw(self, show_ir=self.render_ir)
+            self._renderer = Renderer(self._config, human=self.render_mode == "human",
+                                      fps=self.metadata["render_fps"])
+        return self._renderer.draw(self.snapshot(rays=self.render_ir), show_ir=self.render_ir)
+
+    def snapshot(self, *, rays: bool = False) -> Snapshot:
+        """The arena now, as plain read-only data (what :meth:`render` draws); ``rays``: include every IR ray's
+        hit distance."""
+        self._require_reset()
+        return self._core.snapshot(0, rays=rays)
 
     # ------------------------------------------------------------------ copies
     def __getstate__(self) -> dict[str, Any]:

@@ -1,5 +1,6 @@
 """Lazy pygame-ce renderer: arena, Home/Sink with range circles, links, the longest home route, robots, IR rays.
 
+It draws a :class:`~swarm_relay_env.snapshot.Snapshot` (plain data copied out of an env), never the env itself.
 Imported only when an env renders; importing the package never opens a window. ``rgb_array`` draws off-screen.
 """
 
@@ -7,15 +8,12 @@ from __future__ import annotations
 
 import math
 import os
-from typing import TYPE_CHECKING
 
 import numpy as np
 from numpy.typing import NDArray
 
 from .config import IR_DIRECTION_DEG, IR_MOUNT_DEG, RelayConfig
-
-if TYPE_CHECKING:  # pragma: no cover
-    from .relay_env import SwarmRelayEnv
+from .snapshot import Snapshot
 
 __all__ = ["Renderer"]
 
@@ -44,9 +42,10 @@ def _import_pygame():
 
 
 class Renderer:
-    def __init__(self, cfg: RelayConfig, *, human: bool, pixels_per_m: float | None = None) -> None:
+    def __init__(self, cfg: RelayConfig, *, human: bool, pixels_per_m: float | None = None, fps: float = 10) -> None:
         self.cfg = cfg
         self.human = human
+        self.fps = fps
         if not human:
             os.environ.setdefault("SDL_VIDEODRIVER", "dummy")
         os.environ.setdefault("PYGAME_HIDE_SUPPORT_PROMPT", "1")
@@ -75,13 +74,17 @@ class Renderer:
         py = self.margin + (cfg.arena_height_m / 2 - y) * self.scale
         return int(round(px)), int(round(py))
 
-    def draw(self, env: SwarmRelayEnv, *, show_ir: bool = False) -> NDArray[np.uint8] | None:
+    def draw(self, snap: Snapshot, *, show_ir: bool = False) -> NDArray[np.uint8] | None:
+        """Draw ``snap`` (IR rays too if ``show_ir`` and the snapshot has them): an (H, W, 3) image, or None
+        in human mode (shown in the window)."""
         pg = self.pg
         cfg = self.cfg
+        if snap.config != cfg:
+            raise ValueError("this renderer was made for another config than the snapshot's")
         s = self.surface
         s.fill(_BG)
-        poses = env.poses
-        net = env.network
+        poses = snap.poses
+        net = snap.network
         n = cfg.n_robots
         r_px = max(2, int(round(cfg.robot_radius_m * self.scale)))
         comm_px = int(round(cfg.comm_range_m * self.scale))
@@ -108,8 +111,8 @@ class Renderer:
             chain = [home] + [pts[k] for k in net.route[0, best, : length[best]].tolist()] + [pts[best]]
             if len(chain) >= 2:
                 pg.draw.lines(s, _ROUTE, False, chain, 4)
-        if show_ir:
-            rays = env.ray_distances
+        if show_ir and snap.ray_distances is not None:
+            rays = snap.ray_distances
             offs = np.deg2rad((np.arange(cfg.ir_rays_per_sensor) - (cfg.ir_rays_per_sensor - 1) / 2)
                               * cfg.ir_ray_spacing_deg)
             for i in range(n):
@@ -139,11 +142,10 @@ class Renderer:
             dx = 28 if centre[0] < self.width / 2 else -28
             dy = -14 if centre[1] > self.height / 2 else 14
             s.blit(label, label.get_rect(center=(centre[0] + dx, centre[1] + dy)))
-        m = env.metrics
         status = "CONNECTED" if net.connected else "not connected"
-        first = m["first_connection_step"]
-        line1 = f"{cfg.arena_name}  N={n}  step {m['step']}  {status}"
-        line2 = (f"first at step {first}, " if first is not None else "") + f"travelled {m['distance_m']:.0f} m"
+        first = snap.first_connection_step
+        line1 = f"{cfg.arena_name}  N={n}  step {snap.step}  {status}"
+        line2 = (f"first at step {first}, " if first is not None else "") + f"travelled {snap.distance_m:.0f} m"
         s.blit(self.big_font.render(line1, True, _OUTLINE), (self.margin, self.height - 38))
         s.blit(self.font.render(line2, True, _OUTLINE), (self.margin, self.height - 18))
         if self.human:
@@ -151,7 +153,7 @@ class Renderer:
             self.window.blit(s, (0, 0))
             pg.event.pump()
             pg.display.flip()
-            self.clock.tick(env.metadata["render_fps"])
+            self.clock.tick(self.fps)
             return None
         return np.transpose(pg.surfarray.array3d(s), (1, 0, 2)).copy()
 

@@ -65,6 +65,7 @@ from .physics import (
     resolve_overlaps,
 )
 from .sensors import SensorGeometry
+from .snapshot import Snapshot
 
 __all__ = ["Core", "InUseError", "SwarmRelayVectorEnv", "VectorStep"]
 
@@ -429,6 +430,13 @@ class Core:
                 "first_connection_step": isc[:, _f.IS_FIRST], "distance_m": fsc[:, _f.FS_DSUM],
                 "collisions": isc[:, _f.IS_COLL], "episode": self.episodes.copy()}
 
+    def snapshot(self, b: int, *, rays: bool = False) -> Snapshot:
+        """Arena b now, as plain read-only data (what the renderer draws)."""
+        m = self.metrics(b)
+        return Snapshot(config=self.cfg, step=int(m["step"]), poses=self.poses[b], network=self.network(b),
+                        first_connection_step=m["first_connection_step"], distance_m=float(m["distance_m"]),
+                        ray_distances=self.rays[b] if rays else None)
+
     def network(self, b: int) -> NetworkState:
         """Arena b's radio network after its last step: read-only copies (kernels index with these arrays)."""
         p = int(self.isc[b, _f.IS_PARITY])
@@ -743,6 +751,11 @@ class SwarmRelayVectorEnv(gym_vector.VectorEnv):
     def network(self, arena: int) -> NetworkState:
         """Arena ``arena``'s radio network after its last step (read-only copies)."""
         return self._core.network(self._arena_index(arena))
+
+    def snapshot(self, arena: int, *, rays: bool = False) -> Snapshot:
+        """Arena ``arena`` now, as plain read-only data: ``swarm_relay_env.render.Renderer(cfg, human=False)
+        .draw(venv.snapshot(b))`` draws it."""
+        return self._core.snapshot(self._arena_index(arena), rays=rays)
 
     # ------------------------------------------------------------------ copies
     def __getstate__(self) -> dict[str, Any]:
