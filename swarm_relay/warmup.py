@@ -18,11 +18,8 @@ from __future__ import annotations
 
 import dataclasses
 import time
-from collections.abc import Sequence
-from typing import TYPE_CHECKING, Any
-
-if TYPE_CHECKING:
-    from .sweep import Task
+from collections.abc import Callable, Sequence
+from typing import Any
 
 __all__ = ["WARM_UP_STEPS", "warm_up"]
 
@@ -31,20 +28,19 @@ __all__ = ["WARM_UP_STEPS", "warm_up"]
 WARM_UP_STEPS = 400
 
 
-def _kind(task: Task) -> tuple[Any, ...]:
+def _kind(task: Any) -> tuple[Any, ...]:
     """What decides which kernels (and argument types) a task's episode compiles."""
     overrides = tuple((k, v) for k, v in task.overrides if k != "max_cycles")
     return task.controller, task.controller_options, task.fidelity, overrides
 
 
-def warm_up(tasks: Sequence[Task], steps: int = WARM_UP_STEPS) -> float:
-    """Run one episode of at most ``steps`` steps per kind of task in ``tasks`` here; return the seconds taken.
+def warm_up(tasks: Sequence[Any], run_task: Callable[[Any], Any], steps: int = WARM_UP_STEPS) -> float:
+    """Run one episode of at most ``steps`` steps per kind of task in ``tasks`` (:class:`swarm_relay.sweep.Task`)
+    here, through ``run_task`` (the sweep's own: :func:`swarm_relay.sweep.run_task`); return the seconds taken.
 
     The episodes' results are discarded. A task kind whose episode fails is skipped (its workers will report the
     error with the task's label).
     """
-    from .sweep import run_task
-
     t0 = time.perf_counter()
     seen: set[tuple[Any, ...]] = set()
     for task in tasks:

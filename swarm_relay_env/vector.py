@@ -361,6 +361,10 @@ class Core:
         cfg = self.cfg
         if actions is None:
             actions = self._zero_actions
+        elif actions.dtype != _F64:
+            # float32 -> float64 is exact and the kernel reads every action as float64 anyway: one argument type,
+            # so batch_step is compiled once, not once per action dtype (half its cold-start compile time)
+            actions = actions.astype(np.float64)
         isc = self.isc
         if self._noisy:
             if stepping is None:
