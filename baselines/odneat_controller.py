@@ -64,9 +64,9 @@ from odneat import (
 from odneat import compiled as _odneat_compiled
 from odneat import learner as _odneat_learner
 from odneat import network as _odneat_network
-from odneat._cache import depend_on as _depend_on
 from odneat.compiled import BACKENDS, CompiledSwarm, _quiet_step, make_swarm
 from odneat.network import REFERENCE_WHEEL_LIMIT_MPS
+from odneat.numba_cache import depend_on as _depend_on
 from swarm_relay_env import FLAG_NAMES
 from swarm_relay_env.observations import IR_NAMES
 

@@ -39,7 +39,6 @@ from numpy.typing import ArrayLike, NDArray
 from odneat import distance as _distance_module
 from odneat import learner as _learner_module
 from odneat import network as _network_module
-from odneat._cache import depend_on as _depend_on_modules
 from odneat.channel import GenomeMessage
 from odneat.config import OdneatConfig
 from odneat.crossover import crossover
@@ -49,6 +48,7 @@ from odneat.innovation import InnovationCounter, check_io_sizes
 from odneat.learner import FLAG_BROADCAST, FLAG_REPLACE, _apply_energy, _tick
 from odneat.mutation import mutate
 from odneat.network import _forward, compile_genome
+from odneat.numba_cache import depend_on as _depend_on_modules
 from odneat.swarm import OdneatSwarm, SwarmState, check_robot_ids, spawn_generators
 
 __all__ = ["BACKENDS", "CompiledSwarm", "make_swarm"]

@@ -12,21 +12,18 @@ every comparison with it is false) is put in a border cell. The number of cells 
 doubling the cell side, so memory stays O(N) whatever the spread of the robots.
 
 numba caches a compiled function keyed on its own source file only, and the kernels that call these are compiled
-with them inlined: :func:`cache_depends_on_grid` adds this file's content to those kernels' cache stamps so an
-edit here recompiles them.
+with them inlined: :func:`swarm_relay_env.numba_cache.depend_on` adds this file's content to those kernels' cache stamps (in
+the modules that use it) so an edit here recompiles them.
 """
 
 from __future__ import annotations
 
-import hashlib
 import math
-from collections.abc import Iterable
-from pathlib import Path
 
 import numba as nb
 import numpy as np
 
-__all__ = ["build_cells", "cache_depends_on_grid"]
+__all__ = ["build_cells"]
 
 
 @nb.njit(cache=True)
@@ -94,15 +91,3 @@ def build_cells(pos, reach, max_cells):  # pragma: no cover
         g[n + g[f0 + c]] = i
         g[f0 + c] += 1
     return x0, y0, side, ncx, ncy, g
-
-
-def cache_depends_on_grid(dispatchers: Iterable[object]) -> None:
-    """Make numba's on-disk cache of ``dispatchers`` stale whenever this file changes (numba internals; if they
-    differ, caching stays as numba does it)."""
-    extra = hashlib.sha256(Path(__file__).read_bytes()).hexdigest()
-    for fn in dispatchers:
-        try:
-            cache_file = fn._cache._cache_file  # type: ignore[attr-defined]
-            cache_file._source_stamp = (cache_file._source_stamp, extra)
-        except AttributeError:  # pragma: no cover - other numba versions
-            pass

@@ -39,7 +39,9 @@ import numba as nb
 import numpy as np
 from numpy.typing import NDArray
 
-from ._grid import build_cells, cache_depends_on_grid
+from . import _grid
+from ._grid import build_cells
+from .numba_cache import depend_on
 
 __all__ = [
     "HOME",
@@ -419,4 +421,4 @@ def neighbour_lists(adj, dist):  # pragma: no cover
     return ptr, idx, d
 
 
-cache_depends_on_grid((_adjacency, _network_kernel))
+depend_on((_adjacency, _network_kernel), (_grid,))

@@ -17,9 +17,6 @@ buffers with checked sizes.
 """
 from __future__ import annotations
 
-import hashlib
-from pathlib import Path
-
 import numba as nb
 import numpy as np
 
@@ -29,6 +26,7 @@ from . import observations as _observations
 from . import physics as _physics
 from . import sensors as _sensors
 from .comms import HOME, SINK, _network_kernel, fill_neighbours
+from .numba_cache import depend_on
 from .observations import fill_comm_features
 from .physics import _kinematic_kernel, _step_kernel
 from .sensors import _ir_kernel
@@ -464,27 +462,7 @@ def batch_step(actions, obs, rewards, F, I, Bo, U, C, CI):  # pragma: no cover
     return OK, -1
 
 
-def _cache_also_depends_on(dispatchers, modules) -> None:
-    """Make numba's on-disk cache of ``dispatchers`` stale whenever one of ``modules`` changes.
-
-    numba keys a cached function on its own source file only, but these kernels compile in the kernels they call
-    from comms, observations, sensors and physics: without this, editing one of those files would leave the old
-    code running here. The content hash of those files is added to the stamp numba checks (numba internals; if
-    they differ, caching stays as numba does it).
-    """
-    digest = hashlib.sha256()
-    for mod in modules:
-        digest.update(Path(mod.__file__).read_bytes())
-    extra = digest.hexdigest()
-    for fn in dispatchers:
-        try:
-            cache_file = fn._cache._cache_file
-            cache_file._source_stamp = (cache_file._source_stamp, extra)
-        except AttributeError:  # pragma: no cover - other numba versions
-            pass
-
-
-_cache_also_depends_on(
+depend_on(
     (sense_route_observe, batch_step, _arrays_ok),
     (_comms, _grid, _observations, _physics, _sensors),
 )

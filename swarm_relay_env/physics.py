@@ -31,8 +31,10 @@ from numba.core import types as nbt
 from numba.extending import intrinsic
 from numpy.typing import NDArray
 
-from ._grid import build_cells, cache_depends_on_grid
+from . import _grid
+from ._grid import build_cells
 from .config import RelayConfig
+from .numba_cache import depend_on
 
 __all__ = ["ArenaPhysics", "ArenaViews", "KinematicPhysics", "contact_flags", "make_physics", "pymunk_record_layout",
            "resolve_overlaps"]
@@ -837,8 +839,8 @@ class KinematicPhysics(_ArenaState):
         self.finish_step(*_kinematic_kernel(wheels, *self.kernel_args))
 
 
-cache_depends_on_grid((contact_flags, _push_pair, _pass_piece, resolve_overlaps, _post_step, _step_kernel,
-                       _kinematic_kernel))
+depend_on((contact_flags, _push_pair, _pass_piece, resolve_overlaps, _post_step, _step_kernel,
+                       _kinematic_kernel), (_grid,))
 
 
 def make_physics(cfg: RelayConfig, poses: NDArray[np.float64], views: ArenaViews | None = None

@@ -19,8 +19,10 @@ import numba as nb
 import numpy as np
 from numpy.typing import NDArray
 
-from ._grid import build_cells, cache_depends_on_grid
+from . import _grid
+from ._grid import build_cells
 from .config import IR_DIRECTION_DEG, IR_MOUNT_DEG, RelayConfig
+from .numba_cache import depend_on
 
 __all__ = ["SensorGeometry", "ir_readings", "ray_values"]
 
@@ -199,4 +201,4 @@ def ray_values(distance: float, range_m: float) -> float:
     return (range_m - distance) / range_m if distance < range_m else 0.0
 
 
-cache_depends_on_grid((_ir_kernel,))
+depend_on((_ir_kernel,), (_grid,))

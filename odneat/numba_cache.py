@@ -1,7 +1,7 @@
 """numba's on-disk cache keys a compiled function on its own source file only; kernels that compile in functions
 from other modules would keep running old code after those modules change. :func:`depend_on` folds the content of
-those modules into the stamp numba checks. (swarm_relay_env has the same guard for its kernels; the two packages
-do not import each other.)"""
+those modules into the stamp numba checks. (:mod:`swarm_relay_env.numba_cache` is the same guard for the env's
+kernels; the two packages do not import each other.)"""
 
 from __future__ import annotations
 
@@ -10,6 +10,8 @@ from collections.abc import Iterable
 from pathlib import Path
 from types import ModuleType
 from typing import Any
+
+__all__ = ["depend_on"]
 
 
 def depend_on(kernels: Iterable[Any], modules: Iterable[ModuleType]) -> None:
