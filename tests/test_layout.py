@@ -68,3 +68,64 @@ def test_packages_import_in_one_direction(pkg: str) -> None:
         if wrong:
             bad[f.relative_to(ROOT).as_posix()] = sorted(wrong)
     assert not bad, f"{pkg} may import only {sorted(ALLOWED[pkg])}: {bad}"
+
+
+def _module_graph() -> dict[str, set[str]]:
+    mods: dict[str, Path] = {}
+    for pkg in PACKAGES:
+        for f in (ROOT / pkg).rglob("*.py"):
+            name = ".".join(f.relative_to(ROOT).with_suffix("").parts)
+            mods[name.removesuffix(".__init__")] = f
+    graph: dict[str, set[str]] = {m: set() for m in mods}
+    for m, f in mods.items():
+        pkg = m if f.name == "__init__.py" else m.rpartition(".")[0]
+        tree = ast.parse(f.read_text())
+        skip = set()  # imports under ``if TYPE_CHECKING:`` are for type checkers only
+        for node in ast.walk(tree):
+            if isinstance(node, ast.If) and "TYPE_CHECKING" in ast.unparse(node.test):
+                skip.update(id(n) for n in ast.walk(node))
+        for node in ast.walk(tree):
+            if id(node) in skip:
+                continue
+            if isinstance(node, ast.ImportFrom):
+                if node.level:
+                    base = pkg.split(".")[: len(pkg.split(".")) - node.level + 1]
+                    target = ".".join(base + ([node.module] if node.module else []))
+                else:
+                    target = node.module or ""
+                # ``from pkg import module`` imports the module; ``from module import name`` imports the module
+                found = [f"{target}.{a.name}" for a in node.names if f"{target}.{a.name}" in mods]
+                if not found and target in mods:
+                    found = [target]
+            elif isinstance(node, ast.Import):
+                found = [a.name for a in node.names if a.name in mods]
+            else:
+                continue
+            graph[m].update(t for t in found if t != m)
+    return graph
+
+
+def test_no_import_cycles() -> None:
+    graph = _module_graph()
+    cycles = []
+    state: dict[str, int] = {}
+    path: list[str] = []
+
+    def visit(v: str) -> None:
+        state[v] = 1
+        path.append(v)
+        for w in sorted(graph[v]):
+            if state.get(w) == 1:
+                cycles.append(" -> ".join([*path[path.index(w):], w]))
+            elif w not in state:
+                visit(w)
+        path.pop()
+        state[v] = 2
+
+    for v in sorted(graph):
+        if v not in state:
+            visit(v)
+    # a package's __init__ importing its submodules, and submodules importing the package for a public name,
+    # is how Python packages work: only cycles between two submodules count
+    cycles = [c for c in cycles if not any(part in PACKAGES for part in c.split(" -> "))]
+    assert not cycles, "import cycles:\n" + "\n".join(cycles)
