@@ -342,7 +342,19 @@ def _component(ptr, nbr, in_station, reach):  # pragma: no cover
 @nb.njit(cache=True)
 def _network_kernel(pos, station, comm_range, opt_range, mode, route, length, new_route, new_len,
                     adj, dist, in_station, on_longest, in_optimal, reach):  # pragma: no cover
+    return _network_degrees(pos, station, comm_range, opt_range, mode, route, length, new_route, new_len,
+                            adj, dist, in_station, on_longest, in_optimal, reach, np.empty(0, dtype=np.int64))
+
+
+@nb.njit(cache=True)
+def _network_degrees(pos, station, comm_range, opt_range, mode, route, length, new_route, new_len,
+                     adj, dist, in_station, on_longest, in_optimal, reach, degree):  # pragma: no cover
+    """:func:`_network_kernel`, also writing each robot's number of neighbours into ``degree`` when it has N
+    entries (from the neighbour lists: O(N), where counting the dense ``adj`` costs O(N^2))."""
     ptr, nbr, nd = _adjacency(pos, station, comm_range, adj, dist, in_station)
+    if degree.shape[0] == pos.shape[0]:
+        for i in range(pos.shape[0]):
+            degree[i] = ptr[i + 1] - ptr[i]
     for s in range(2):
         if mode == 2:
             _route_bfs(ptr, nbr, in_station[s], new_route[s], new_len[s])
@@ -485,4 +497,4 @@ def neighbour_lists(adj, dist):  # pragma: no cover
     return ptr, idx, d
 
 
-depend_on((_adjacency, _network_kernel), (_grid,))
+depend_on((_adjacency, _network_kernel, _network_degrees), (_grid,))

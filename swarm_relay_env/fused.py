@@ -25,9 +25,9 @@ from . import comms as _comms
 from . import observations as _observations
 from . import physics as _physics
 from . import sensors as _sensors
-from .comms import HOME, SINK, _network_kernel, fill_neighbours
+from .comms import HOME, SINK, _network_degrees, fill_neighbours
 from .numba_cache import depend_on
-from .observations import fill_comm_features
+from .observations import fill_comm_features_degrees
 from .physics import _kinematic_kernel, _step_kernel
 from .sensors import _ir_kernel
 
@@ -84,16 +84,17 @@ def sense_route_observe(
     n = poses.shape[0]
     if do_ir:
         _ir_kernel(poses, mount_cs, ray_cs, radius, ir_range, top_k, half_w, half_h, detect_robots, ir, rays)
-    connected, closest = _network_kernel(
-        poses, station, comm_range, opt_range, mode, prev_route, prev_len, route, length, adj, dist, in_range,
-        on_longest, in_optimal, home_comp,
-    )
     ns = ir.shape[1]
+    degree = np.empty(n if obs.shape[1] > ns else 0, dtype=np.int64)
+    connected, closest = _network_degrees(
+        poses, station, comm_range, opt_range, mode, prev_route, prev_len, route, length, adj, dist, in_range,
+        on_longest, in_optimal, home_comp, degree,
+    )
     for i in range(n):
         for s in range(ns):
             obs[i, s] = ir[i, s]
     if obs.shape[1] > ns:
-        fill_comm_features(obs, ns, in_range, length, adj, on_longest, in_optimal)
+        fill_comm_features_degrees(obs, ns, in_range, length, degree, on_longest, in_optimal)
     n_coll = 0
     for i in range(n):
         flags[0, i] = in_range[0, i]

@@ -29,7 +29,8 @@ import numba as nb
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ["COMM_NAMES", "IR_NAMES", "ObsLayout", "fill_comm_features", "layout_for"]
+__all__ = ["COMM_NAMES", "IR_NAMES", "ObsLayout", "fill_comm_features", "fill_comm_features_degrees",
+           "layout_for"]
 
 IR_NAMES = ("ir_front_left", "ir_front_left_centre", "ir_front_centre", "ir_front_right_centre",
             "ir_front_right", "ir_back_left", "ir_back_right")
@@ -83,11 +84,21 @@ def layout_for(mode: str) -> ObsLayout:
 def fill_comm_features(out, col0, in_range, length, adj, on_longest, in_optimal):  # pragma: no cover
     """Write the 10 radio columns (starting at ``col0``) of every robot into ``out``."""
     n = length.shape[1]
+    degree = np.zeros(n, dtype=np.int64)
     for i in range(n):
-        cnt = 0
         for j in range(n):
             if adj[i, j]:
-                cnt += 1
+                degree[i] += 1
+    fill_comm_features_degrees(out, col0, in_range, length, degree, on_longest, in_optimal)
+
+
+@nb.njit(cache=True)
+def fill_comm_features_degrees(out, col0, in_range, length, degree, on_longest, in_optimal):  # pragma: no cover
+    """:func:`fill_comm_features` with every robot's number of neighbours given (``degree``), as the step has
+    them from its neighbour lists (counting them in the dense ``adj`` reads N^2 entries)."""
+    n = length.shape[1]
+    for i in range(n):
+        cnt = degree[i]
         hh = length[0, i]
         sh = length[1, i]
         out[i, col0 + 0] = 1.0 if in_range[0, i] else 0.0
