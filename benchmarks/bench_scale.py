@@ -1,6 +1,7 @@
 """Cost per robot-step as the swarm grows at constant density, both physics, and where the time goes.
 
 Usage: python benchmarks/bench_scale.py [--robots 20 100 300 1000] [--steps-budget 20000] [--repeats 3]
+                                        [--baseline DIR]
 
 Density is the paper's 4 x 4 m arena with 20 robots (0.8 m^2 per robot): N robots get a square arena of side
 4 sqrt(N / 20) m (28.3 m for 1,000). The paper's initial placement (a 0.6364 m square near Home) holds about 15
@@ -15,7 +16,8 @@ Per N and physics: ``step_arrays`` steps/s and us per robot-step (best of ``--re
 machine load), and the ratio of the per-robot-step cost to N = 20 in the same run. Then the stages alone on the
 final state (best of 5 batches): ``physics`` (the physics' ``step``; for pymunk also ``space`` = pymunk's own
 ``Space.step`` x substeps, its broadphase and solver), ``ir`` (``ir_readings``), ``comms``
-(``compute_network``) and ``obs`` (``fill_comm_features``). Numbers vary with machine load: compare ratios
+(``compute_network``) and ``obs`` (``fill_comm_features_degrees``). ``--baseline DIR``: also the single env
+of another checkout of the package (as in ``bench_vector.py``), alternating with this one in the same run. Numbers vary with machine load: compare ratios
 within one run.
 """
 
@@ -27,10 +29,11 @@ import time
 
 import numpy as np
 from bench_env import _best  # the script's own directory is on sys.path (python benchmarks/...)
+from bench_vector import load_baseline
 
 from swarm_relay_env import swarm_relay_v0
 from swarm_relay_env.comms import NetworkState, compute_network
-from swarm_relay_env.observations import fill_comm_features
+from swarm_relay_env.observations import fill_comm_features_degrees
 from swarm_relay_env.sensors import SensorGeometry, ir_readings
 
 #: m^2 per robot: the paper's 4 x 4 m arena with 20 robots
@@ -56,9 +59,9 @@ def lattice_poses(n: int, side: float, radius: float, seed: int = 0) -> np.ndarr
     return np.column_stack([xy, heading])
 
 
-def make_env(n: int, physics: str, steps: int):
+def make_env(n: int, physics: str, steps: int, v0=swarm_relay_v0):
     side = arena_side(n)
-    env = swarm_relay_v0.parallel_env(n_robots=n, arena_width_m=side, arena_height_m=side, physics=physics,
+    env = v0.parallel_env(n_robots=n, arena_width_m=side, arena_height_m=side, physics=physics,
                                       terminate_on_connection=False, max_cycles=steps + 10_000)
     poses = lattice_poses(n, side, env.config.robot_radius_m)
     return env, poses
@@ -100,8 +103,9 @@ def stages(env, reps: int) -> dict[str, float]:
     out["comms"] = _best(lambda: compute_network(phys.poses, cfg.home_xy, cfg.sink_xy, cfg.comm_range_m,
                                                  cfg.optimal_range_m, cfg.routing, previous=prev, out=res), reps)
     obs = np.empty(env._obs.shape, dtype=np.float32)
-    out["obs"] = _best(lambda: fill_comm_features(obs, 7, res.in_range, res.length, res.adj, res.on_longest,
-                                                  res.in_optimal_range), reps)
+    degree = res.adj.sum(axis=1).astype(np.int64)  # the step has these from its neighbour lists
+    out["obs"] = _best(lambda: fill_comm_features_degrees(obs, 7, res.in_range, res.length, degree,
+                                                          res.on_longest, res.in_optimal_range), reps)
     return out
 
 
@@ -110,17 +114,26 @@ def main() -> None:
     ap.add_argument("--robots", type=int, nargs="+", default=[20, 100, 300, 1000])
     ap.add_argument("--steps-budget", type=int, default=20_000, help="robot-steps per timed run (N x steps)")
     ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--baseline", default=None, help="a directory holding another swarm_relay_env to compare with")
     args = ap.parse_args()
+    base_v0 = load_baseline(args.baseline) if args.baseline else None
     rng = np.random.default_rng(0)
     rows = []
     for n in args.robots:
         steps = max(200, args.steps_budget // n)
         pool = [rng.uniform(-1, 1, (n, 2)) for _ in range(16)]
         envs = {p: make_env(n, p, steps) for p in ("kinematic", "pymunk")}
+        bases = {p: make_env(n, p, steps, base_v0) for p in envs} if base_v0 is not None else {}
         best = dict.fromkeys(envs, float("inf"))
+        best_base = dict.fromkeys(bases, float("inf"))
         for _ in range(args.repeats):
             for p, (env, poses) in envs.items():
                 best[p] = min(best[p], _run(env, poses, pool, steps))
+                if p in bases:
+                    best_base[p] = min(best_base[p], _run(*bases[p], pool, steps))
+        for p, t in best_base.items():
+            print(f"N = {n} {p}: baseline {1e6 / t:,.0f} steps/s, this {1e6 / best[p]:,.0f} (time ratio "
+                  f"{best[p] / t:.3f})")
         st = {p: stages(env, max(20, steps // 10)) for p, (env, _) in envs.items()}
         rows.append((n, best, st))
     base = {p: rows[0][1][p] / rows[0][0] for p in ("kinematic", "pymunk")}
