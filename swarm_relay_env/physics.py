@@ -201,8 +201,9 @@ class PymunkAddressTable:
               ) -> NDArray[np.uint64]:
         """``table.array`` if ``table`` is a table built from exactly ``physics`` (by identity) whose spaces
         hold the bodies they were built with, else ``RuntimeError`` (nothing is called)."""
-        if type(table) is not PymunkAddressTable or len(table.owners) != len(physics) or any(
-                a is not b for a, b in zip(table.owners, physics, strict=True)):
+        # (the owners are ArenaPhysics, which compare by identity; whatever the caller's list holds, the kernel
+        # gets only the addresses of the table's own owners, which it keeps alive)
+        if type(table) is not PymunkAddressTable or table.owners != tuple(physics):
             raise RuntimeError("the pymunk address table does not belong to this env's arenas (an attribute was "
                                "replaced?): nothing was stepped")
         for keep in table._keep:
