@@ -1,8 +1,8 @@
 """odNEAT for the connectivity task, the paper's third arm (docs/task.md §4, docs/odneat_algorithm.md
 decision table).
 
-Every robot runs its own odNEAT learner (:class:`odneat.CompiledSwarm` holds them all in arrays, compiled calls
-for the whole group; ``backend="python"``: the object-based :class:`odneat.OdneatSwarm`, the same run). A robot's network sees the robot's **7 IR readings** (observation columns
+Every robot runs its own odNEAT learner (:class:`odneat.OdneatSwarm` holds them all in arrays, compiled calls for
+the whole group). A robot's network sees the robot's **7 IR readings** (observation columns
 ``swarm_relay_env.observations.IR_NAMES``, in [0, 1]) and drives its **2 wheels**: an output o in [0, 1] becomes the
 wheel fraction ``2 o - 1`` (ours; with ``reference_output_mapping=True``, the reference's ``0.8 o - 0.6`` m/s clamped
 to +-0.2 m/s, divided by the robot's top speed). Genomes travel over the env's broadcast channel (``env.broadcast``,
@@ -61,12 +61,11 @@ from odneat import (
     save_genome,
     to_dot,
 )
-from odneat import compiled as _odneat_compiled
-from odneat import learner as _odneat_learner
+from odneat import kernels as _odneat_kernels
 from odneat import network as _odneat_network
 from odneat._cache import depend_on as _depend_on
-from odneat.compiled import BACKENDS, CompiledSwarm, _quiet_step, make_swarm
 from odneat.network import REFERENCE_WHEEL_LIMIT_MPS
+from odneat.swarm import quiet_cycle
 from swarm_relay_env import FLAG_NAMES
 from swarm_relay_env.observations import IR_NAMES
 
@@ -145,10 +144,11 @@ def _quiet_act(observations, flags, inputs, held, energy, is_delta, gain, offset
                age, cycle, tick_flags, act, pfit, pcnt, e_min, maturation_cycles, sample_every, broadcast_period,
                out, bact, order, bias, ptr, src, weight, n_eval, slope):  # pragma: no cover - compiled
     """A whole control step without received genomes in one call: :func:`_prepare`, the swarm's fused cycle end
-    and networks' step (``odneat.compiled._quiet_step``, arguments ``CompiledSwarm.quiet_args``) and, when that
-    flagged no robot, :func:`_wheel_fractions`. Returns (flagged, held robots); flagged != 0: no network stepped."""
+    and networks' step (:func:`odneat.swarm.quiet_cycle`, arguments :meth:`odneat.OdneatSwarm.quiet_args`) and,
+    when that flagged no robot, :func:`_wheel_fractions`. Returns (flagged, held robots); flagged != 0: no network
+    stepped."""
     _prepare(observations, flags, inputs, held, energy, is_delta)
-    flagged = _quiet_step(energy, is_delta, e_lim, energies, age, cycle, tick_flags, act, pfit, pcnt, e_min,
+    flagged = quiet_cycle(energy, is_delta, e_lim, energies, age, cycle, tick_flags, act, pfit, pcnt, e_min,
                           maturation_cycles, sample_every, broadcast_period, inputs, out, bact, order, bias, ptr,
                           src, weight, n_eval, slope)
     if flagged != 0:
@@ -157,7 +157,7 @@ def _quiet_act(observations, flags, inputs, held, energy, is_delta, gain, offset
 
 
 # the fused kernel compiles in odneat's kernels: its disk cache goes stale when those change
-_depend_on((_quiet_act,), (_odneat_compiled, _odneat_learner, _odneat_network))
+_depend_on((_quiet_act,), (_odneat_kernels, _odneat_network))
 
 _CONFIG_FIELDS = tuple(f.name for f in dataclasses.fields(OdneatConfig))
 
@@ -173,6 +173,9 @@ def _build_config(config: OdneatConfig | str | None, overrides: Mapping[str, Any
         config = PRESETS[config]
     if config is not None and not isinstance(config, OdneatConfig):
         raise TypeError(f"config must be an odneat.OdneatConfig, a preset name or None, got {type(config).__name__}")
+    if "backend" in overrides:
+        raise TypeError("OdneatController got backend=: the option was removed, odNEAT has one implementation "
+                        "(odneat.OdneatSwarm, the compiled kernels); drop it")
     unknown = sorted(set(overrides) - set(_CONFIG_FIELDS))
     if unknown:
         hints = []
@@ -181,7 +184,7 @@ def _build_config(config: OdneatConfig | str | None, overrides: Mapping[str, Any
             hints.append(repr(u) + (f" (did you mean {' or '.join(map(repr, close))}?)" if close else ""))
         raise TypeError(
             f"OdneatController got unknown option(s) {', '.join(hints)}: allowed are config, save_networks, "
-            f"render_networks, backend and the OdneatConfig fields {', '.join(_CONFIG_FIELDS)}"
+            f"render_networks and the OdneatConfig fields {', '.join(_CONFIG_FIELDS)}"
         )
     base = config if config is not None else OdneatConfig()
     return dataclasses.replace(base, **overrides) if overrides else base
@@ -195,9 +198,6 @@ class OdneatController(SwarmController):
             name in :data:`PRESETS` ("reference": :data:`odneat.REFERENCE`, the reference code's quirks).
         save_networks: a directory; every robot's network is written there at the start and end of each episode.
         render_networks: with ``save_networks``, also draw PNG pictures (default True).
-        backend: ``"compiled"`` or ``"auto"`` (default; :class:`odneat.CompiledSwarm`: populations in arrays,
-            compiled reception) or ``"python"`` (:class:`odneat.OdneatSwarm`, the object-based reference
-            implementation). Both give the same episode, bit for bit.
         **overrides: :class:`odneat.OdneatConfig` fields replacing those of ``config`` (e.g. ``p_crossover=0.25``).
     """
 
@@ -210,7 +210,6 @@ class OdneatController(SwarmController):
         save_networks: str | os.PathLike[str] | None = None,
         *,
         render_networks: bool = True,
-        backend: str = "auto",
         **overrides: Any,
     ) -> None:
         self.config = _build_config(config, overrides)
@@ -223,10 +222,7 @@ class OdneatController(SwarmController):
         if not isinstance(render_networks, bool):
             raise TypeError(f"render_networks must be True or False, got {render_networks!r}")
         self.render_networks = render_networks
-        if backend not in BACKENDS:
-            raise ValueError(f"backend={backend!r} is unknown: allowed are {', '.join(map(repr, BACKENDS))}")
-        self.backend = backend
-        self.swarm: OdneatSwarm | CompiledSwarm | None = None
+        self.swarm: OdneatSwarm | None = None
         self._agents: list[str] = []
         self._outbox: dict[str, GenomeMessage] = {}
         self._started = False
@@ -247,13 +243,13 @@ class OdneatController(SwarmController):
             raise ValueError("OdneatController.reset needs at least one agent")
         # The same streams as baselines.base.robot_seed_sequences(seed, N): independent of the env's own.
         root = np.random.SeedSequence(seed, spawn_key=(CONTROLLER_SPAWN_KEY,))
-        self.swarm = make_swarm(len(agents), N_INPUTS, N_OUTPUTS, self.config, root, backend=self.backend)
+        self.swarm = OdneatSwarm(len(agents), N_INPUTS, N_OUTPUTS, self.config, root)
         self._agents = agents
         n = len(agents)
         self._buffers = (np.empty((n, N_INPUTS), dtype=np.float64), np.empty(n, dtype=np.bool_),
                          np.empty(n, dtype=np.float64), np.empty(n, dtype=np.bool_))
-        #: the compiled swarm fuses a cycle without received genomes with the networks' step (quiet_step)
-        self._quiet = hasattr(self.swarm, "quiet_args") and not self.config.reference_output_mapping
+        #: a cycle without received genomes is fused with the networks' step and the wheels (_quiet_act)
+        self._quiet = not self.config.reference_output_mapping
         self._out = np.empty((n, N_OUTPUTS), dtype=np.float64)
         self._outbox = {}
         self._started = False
@@ -342,9 +338,9 @@ class OdneatController(SwarmController):
         inputs, held, energy, is_delta = self._buffers
         swarm = self.swarm
         if inboxes is None and self._started and self._quiet:
-            # no genome arrived: the whole step in one compiled call (CompiledSwarm's quiet cycle)
+            # no genome arrived: the whole step in one compiled call (the swarm's quiet cycle, fused)
             acts = np.empty((n, N_OUTPUTS), dtype=np.float32)
-            a = swarm.quiet_args()  # type: ignore[union-attr]
+            a = swarm.quiet_args()
             flagged, n_held = _quiet_act(observations, flags, inputs, held, energy, is_delta, self._gain,
                                          self._offset, self._clip, acts, *a[:12], self._out, *a[12:])
             if flagged == 0:
@@ -353,8 +349,8 @@ class OdneatController(SwarmController):
                 return acts
             if flagged < 0:  # a NaN energy (cannot come from the energy rule): the swarm words the error
                 swarm.update_energies(energy, is_delta=is_delta)
-            swarm.quiet_flagged(flagged)  # type: ignore[union-attr]
-            self._outbox = self._sent_dict(swarm.finish_flagged())  # type: ignore[union-attr]
+            swarm.quiet_flagged(flagged)
+            self._outbox = self._sent_dict(swarm.finish_flagged())
             return self._actions(swarm.act_all(inputs), held)
         _prepare(observations, flags, inputs, held, energy, is_delta)  # FLAG_NAMES rows 2, 4, 5
         return self._cycle(inputs, held, energy, is_delta, inboxes)

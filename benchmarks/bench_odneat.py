@@ -19,14 +19,14 @@ import time
 
 import numpy as np
 
-from odneat import OdneatConfig, make_swarm
+from odneat import OdneatConfig, OdneatSwarm
 
 BLOCK = 100  # steps per timing block; the median block resists other processes on a busy machine
 
 
-def run(n_steps: int, n_robots: int, seed: int, config: OdneatConfig, backend: str = "compiled") -> dict[str, float]:
+def run(n_steps: int, n_robots: int, seed: int, config: OdneatConfig) -> dict[str, float]:
     """One synthetic episode; returns timings (s) and event counts."""
-    swarm = make_swarm(n_robots, 7, 2, config, seed=seed, backend=backend)
+    swarm = OdneatSwarm(n_robots, 7, 2, config, seed=seed)
     task_rng = np.random.default_rng(seed + 1_000_003)
     inputs = task_rng.random((n_steps, n_robots, 7))
     collide = task_rng.random((n_steps, n_robots)) < 0.002
@@ -82,30 +82,25 @@ def main() -> None:
     parser.add_argument("--robots", type=int, default=20)
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--backends", default="compiled,python",
-                        help="comma-separated odNEAT implementations, run alternately (default compiled,python)")
     args = parser.parse_args()
     cfg = OdneatConfig()
-    backends = [b for b in args.backends.split(",") if b]
     t0 = time.perf_counter()
-    for backend in backends:
-        run(1200, 4, 123, cfg, backend)  # compile (or load cached) numba kernels, past the first replacements
+    run(1200, 4, 123, cfg)  # compile (or load cached) numba kernels, past the first replacements
     print(f"warm-up (numba compile or cache load): {time.perf_counter() - t0:.2f} s")
     for r in range(args.repeats):
-        for backend in backends:
-            res = run(args.steps, args.robots, args.seed + r, cfg, backend)
-            total = res["act_s"] + res["end_s"]
-            us = 1e6 / args.steps
-            print(
-                f"run {r} {backend}: {args.steps} steps x {args.robots} robots: odneat {total:.3f} s "
-                f"({total * us:.1f} us/step: act_all {res['act_s'] * us:.1f}, "
-                f"end_step_all {res['end_s'] * us:.1f}); median-block estimate {res['robust_s']:.3f} s "
-                f"({res['robust_s'] * us:.1f} us/step); whole loop incl. glue: {res['cpu_s']:.3f} s CPU; "
-                f"{res['messages']:.0f} broadcasts, {res['replacements']:.0f} replacements, "
-                f"{res['known']:.0f} known / {res['accepted']:.0f} accepted / "
-                f"{res['rejected_tabu']:.0f} tabu-rejected genomes, "
-                f"mean species {res['species']:.1f}, mean population {res['population']:.1f}"
-            )
+        res = run(args.steps, args.robots, args.seed + r, cfg)
+        total = res["act_s"] + res["end_s"]
+        us = 1e6 / args.steps
+        print(
+            f"run {r}: {args.steps} steps x {args.robots} robots: odneat {total:.3f} s "
+            f"({total * us:.1f} us/step: act_all {res['act_s'] * us:.1f}, "
+            f"end_step_all {res['end_s'] * us:.1f}); median-block estimate {res['robust_s']:.3f} s "
+            f"({res['robust_s'] * us:.1f} us/step); whole loop incl. glue: {res['cpu_s']:.3f} s CPU; "
+            f"{res['messages']:.0f} broadcasts, {res['replacements']:.0f} replacements, "
+            f"{res['known']:.0f} known / {res['accepted']:.0f} accepted / "
+            f"{res['rejected_tabu']:.0f} tabu-rejected genomes, "
+            f"mean species {res['species']:.1f}, mean population {res['population']:.1f}"
+        )
 
 
 if __name__ == "__main__":

@@ -2,13 +2,13 @@
 
     python benchmarks/bench_odneat_episode.py                      # 2x5, 20 robots, 3 repeats
     python benchmarks/bench_odneat_episode.py --arena 4x4 --robots 10 --repeats 5 --steps 10000
-    python benchmarks/bench_odneat_episode.py --compare dicts,python   # same-run ratios of the other variants
+    python benchmarks/bench_odneat_episode.py --compare dicts          # same-run ratio of the dict loop
     python benchmarks/bench_odneat_episode.py --set physics=kinematic  # an env override for every episode
     python benchmarks/bench_odneat_episode.py --compare kinematic      # pymunk and kinematic physics, alternating
 
 The loop is :func:`baselines.evaluate.run_episode`'s (``act_arrays``, broadcast ``outgoing()``,
 ``env.step_arrays``; ``--dicts``: ``act`` and ``env.step`` with the per-agent dicts, the same episode; odNEAT in
-:class:`odneat.CompiledSwarm`, ``--backend python``: the object-based :class:`odneat.OdneatSwarm`) with
+:class:`odneat.OdneatSwarm`) with
 ``terminate_on_connection=False``, so every episode runs the full length, as the reference's timing
 (docs/task.md §7: odNEAT with 20 robots 9.7 s, 1,030 steps/s; 10 robots 5.1 s). "env" is the env step
 (physics, IR, routes, observations, message delivery, and with ``--dicts`` the infos); "controller" is the act
@@ -31,22 +31,22 @@ import os
 import statistics
 import time
 
-#: ``--compare`` variants: (per-agent dict loop, odNEAT backend, env overrides on top of --set)
-VARIANTS = {"arrays": (False, "auto", {}), "dicts": (True, "auto", {}), "python": (False, "python", {}),
-            "kinematic": (False, "auto", {"physics": "kinematic"}), "pymunk": (False, "auto", {"physics": "pymunk"})}
+#: ``--compare`` variants: (per-agent dict loop, env overrides on top of --set)
+VARIANTS = {"arrays": (False, {}), "dicts": (True, {}), "kinematic": (False, {"physics": "kinematic"}),
+            "pymunk": (False, {"physics": "pymunk"})}
 
 
-def plain_episode(arena: str, n_robots: int, steps: int, seed: int, backend: str, overrides: dict) -> float:
+def plain_episode(arena: str, n_robots: int, steps: int, seed: int, overrides: dict) -> float:
     """Wall time of the same episode through run_episode (no per-step clocks)."""
     from baselines.evaluate import run_episode
     from baselines.odneat_controller import OdneatController
     from swarm_relay_env import make_config
 
     cfg = make_config(arena=arena, n_robots=n_robots, max_cycles=steps, terminate_on_connection=False, **overrides)
-    return run_episode(OdneatController(backend=backend), cfg, seed).wall_time_s
+    return run_episode(OdneatController(), cfg, seed).wall_time_s
 
 
-def episode(arena: str, n_robots: int, steps: int, seed: int, dicts: bool = False, backend: str = "auto",
+def episode(arena: str, n_robots: int, steps: int, seed: int, dicts: bool = False,
             overrides: dict | None = None) -> dict[str, float]:
     """One full-length episode; returns the wall/CPU split (seconds) and step counts."""
     from baselines.odneat_controller import OdneatController
@@ -55,7 +55,7 @@ def episode(arena: str, n_robots: int, steps: int, seed: int, dicts: bool = Fals
     cfg = make_config(arena=arena, n_robots=n_robots, max_cycles=steps, terminate_on_connection=False,
                       **(overrides or {}))
     env = SwarmRelayEnv(cfg)
-    ctrl = OdneatController(backend=backend)
+    ctrl = OdneatController()
     clock = time.perf_counter
     wall0, cpu0 = clock(), time.process_time()
     if dicts:
@@ -108,11 +108,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--repeats", type=int, default=3)
     p.add_argument("--seed", type=int, default=2)
     p.add_argument("--dicts", action="store_true", help="drive act/env.step with the per-agent dicts instead")
-    p.add_argument("--backend", default="auto", choices=["auto", "compiled", "python"],
-                   help="odNEAT implementation (OdneatController backend=; auto: compiled)")
     p.add_argument("--compare", default="",
                    help="comma-separated variants also run in every repeat, alternating with the main one, for "
-                        "same-run CPU-time ratios: dicts (the per-agent dict loop), python (backend='python'), "
+                        "same-run CPU-time ratios: dicts (the per-agent dict loop), "
                         "kinematic / pymunk (that physics)")
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                    help="a RelayConfig override for every episode, e.g. --set physics_substeps=2 (repeatable)")
@@ -131,20 +129,19 @@ def main(argv: list[str] | None = None) -> int:
             p.error(f"--compare: unknown variant {v!r} (allowed: {', '.join(k for k in VARIANTS if k != 'arrays')})")
     t0 = time.perf_counter()
     # warm-up: imports and numba caches, past the first replacements (maturation: 500 cycles) and receptions
-    for dicts, backend, extra in [(args.dicts, args.backend, {})] + [VARIANTS[v] for v in compare]:
-        episode(args.arena, args.robots, min(args.steps, 1200), args.seed, dicts, backend, {**overrides, **extra})
+    for dicts, extra in [(args.dicts, {})] + [VARIANTS[v] for v in compare]:
+        episode(args.arena, args.robots, min(args.steps, 1200), args.seed, dicts, {**overrides, **extra})
     print(f"warm-up (imports, numba cache load): {time.perf_counter() - t0:.2f} s")
     rows = []
     ratios: dict[str, list[float]] = {v: [] for v in compare}
     for r in range(args.repeats):
-        row = episode(args.arena, args.robots, args.steps, args.seed + r, args.dicts, args.backend, overrides)
+        row = episode(args.arena, args.robots, args.steps, args.seed + r, args.dicts, overrides)
         if not args.dicts:
-            row["plain_s"] = plain_episode(args.arena, args.robots, args.steps, args.seed + r, args.backend, overrides)
+            row["plain_s"] = plain_episode(args.arena, args.robots, args.steps, args.seed + r, overrides)
         rows.append(row)
         for v in compare:
-            dicts, backend, extra = VARIANTS[v]
-            other = episode(args.arena, args.robots, args.steps, args.seed + r, dicts, backend,
-                            {**overrides, **extra})
+            dicts, extra = VARIANTS[v]
+            other = episode(args.arena, args.robots, args.steps, args.seed + r, dicts, {**overrides, **extra})
             ratios[v].append(other["cpu_s"] / row["cpu_s"])
             print(f"repeat {r}: variant {v}: cpu {other['cpu_s']:.3f} s, env {other['env_s']:.3f} s, controller "
                   f"{other['controller_s']:.3f} s: {ratios[v][-1]:.2f} x the main run")
@@ -159,7 +156,7 @@ def main(argv: list[str] | None = None) -> int:
 
     summary = {
         "arena": args.arena, "n_robots": args.robots, "steps": args.steps, "repeats": args.repeats,
-        "loop": "dicts" if args.dicts else "arrays", "backend": args.backend, "overrides": overrides,
+        "loop": "dicts" if args.dicts else "arrays", "overrides": overrides,
         "wall_s": round(med("wall_s"), 3), "cpu_s": round(med("cpu_s"), 3), "env_s": round(med("env_s"), 3),
         "controller_s": round(med("controller_s"), 3), "controller_share": round(med("controller_share"), 3),
         "env_us_per_step": round(med("env_s") / args.steps * 1e6, 1),

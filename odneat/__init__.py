@@ -27,10 +27,17 @@ new one is checked against the tabu list and inserted, evicting the genome with 
 breeds a new controller from its population: a species by roulette on the scores, parents by two binary
 tournaments, optional crossover, then add-link, add-node and weight mutation. Innovation ids are robot-local
 counters with the robot id packed in (no central database, no wall clock), so a run is reproducible from one
-seed. :class:`OdneatSwarm` runs all robots of a group with one compiled call per cycle; :mod:`odneat.learner`
-documents the exact order of one cycle. :class:`CompiledSwarm` is the same algorithm with every population,
-species and tabu list in arrays and reception, speciation and eviction compiled (bit-identical runs, faster);
-:func:`make_swarm` builds either.
+seed. :mod:`odneat.learner` documents the exact order of one cycle.
+
+Structure
+---------
+There is one implementation. :class:`OdneatSwarm` holds every robot's population, species, tabu list, energy
+and counters in the named arrays of :class:`odneat.state.SwarmArrays` (a row per robot) and runs the event
+logic (speciation, insertion and eviction, the tabu list, receiving genomes, the cycle's end, the broadcast
+draw, parent selection) as the compiled kernels of :mod:`odneat.kernels`, one call for all robots. The readable
+per-robot API is a view onto one row: :class:`OdneatLearner` (alone, a one-robot swarm of its own),
+:class:`Population` and :class:`TabuList` (alone, a one-row state of their own); their queries read the arrays
+and their changes are the same kernels.
 
 Deviation switches
 ------------------
@@ -59,7 +66,6 @@ The preset :data:`REFERENCE` switches the reference behaviour back on.
 from __future__ import annotations
 
 from odneat.channel import GenomeMessage
-from odneat.compiled import CompiledSwarm, make_swarm
 from odneat.config import REFERENCE, OdneatConfig
 from odneat.crossover import crossover
 from odneat.distance import compatibility_distance, compatibility_terms
@@ -71,6 +77,7 @@ from odneat.mutation import add_link, add_node, mutate, mutate_weights
 from odneat.network import CompiledNetwork, Network, NetworkBank, compile_genome, outputs_to_wheel_speeds
 from odneat.population import Population, Species
 from odneat.serialization import GenomeFormatError, genome_from_json, genome_to_json, load_genome, save_genome
+from odneat.state import SwarmArrays
 from odneat.swarm import OdneatSwarm, spawn_generators
 from odneat.tabu import TabuList
 from odneat.viz import DependencyNotInstalled, render, to_dot
@@ -78,7 +85,6 @@ from odneat.viz import DependencyNotInstalled, render, to_dot
 __all__ = [
     "REFERENCE",
     "CompiledNetwork",
-    "CompiledSwarm",
     "DependencyNotInstalled",
     "Genome",
     "GenomeFormatError",
@@ -95,6 +101,7 @@ __all__ = [
     "OdneatSwarm",
     "Population",
     "Species",
+    "SwarmArrays",
     "TabuList",
     "add_link",
     "add_node",
@@ -107,7 +114,6 @@ __all__ = [
     "genome_to_json",
     "initial_genome",
     "load_genome",
-    "make_swarm",
     "mutate",
     "mutate_weights",
     "outputs_to_wheel_speeds",
@@ -116,3 +122,19 @@ __all__ = [
     "spawn_generators",
     "to_dot",
 ]
+
+
+#: names of the two-implementation era, with what replaced them
+_REMOVED = {
+    "CompiledSwarm": "odneat.CompiledSwarm was merged into odneat.OdneatSwarm (odNEAT has one implementation: "
+                     "the compiled kernels on named arrays)",
+    "make_swarm": "odneat.make_swarm was removed: build odneat.OdneatSwarm(n_robots, n_inputs, n_outputs, config, "
+                  "seed) (odNEAT has one implementation; there is no backend to choose)",
+    "BACKENDS": "odneat.BACKENDS was removed: odNEAT has one implementation, odneat.OdneatSwarm",
+}
+
+
+def __getattr__(name: str) -> object:
+    if name in _REMOVED:
+        raise AttributeError(_REMOVED[name])
+    raise AttributeError(f"module 'odneat' has no attribute {name!r}")

@@ -2,8 +2,9 @@
 
 A :class:`Genome` is the structure only: its id ``"<robot>.<k>"`` (docs/odneat_algorithm.md §2.3), node genes
 sorted by id and link genes sorted by innovation. Being immutable it is shared, not copied, between robots and
-messages. What changes while a genome is evaluated (fitness, sample count, last energy, species) lives in an
-:class:`Individual`, owned by exactly one population.
+messages. What changes while a genome is evaluated (fitness, sample count, last energy, species) is a
+population's (its arrays, :mod:`odneat.state`); an :class:`Individual` is that record as a plain object: what
+:meth:`Population.insert <odneat.population.Population.insert>` takes and what a population's queries return.
 """
 
 from __future__ import annotations
@@ -195,6 +196,7 @@ class Individual:
 
     ``fitness`` is the running mean of ``updates_count`` energy samples; ``energy`` the most recent energy
     (for a received genome: the sender's energy when it sent); ``species`` is local and set by the population.
+    A population hands these out as snapshots: the values when it was asked (its species a live view).
     """
 
     genome: Genome
@@ -212,7 +214,7 @@ class Individual:
     def adjusted_fitness(self) -> float:
         """Shared fitness: ``fitness / |species|`` (``fitness`` when not in a species)."""
         s = self.species
-        return self.fitness if s is None else self.fitness / len(s.members)
+        return self.fitness if s is None else self.fitness / len(s)
 
 
 def initial_genome(

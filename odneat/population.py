@@ -11,6 +11,11 @@ eviction, parent selection.
   genome is never evicted; ties go to the first found, in species order then member order.
 * Parents: species by roulette on ``F_S`` (uniform when ``sum_F = 0``), then two independent binary
   tournaments on raw fitness (draws with replacement, ties to the second draw).
+
+:class:`Population` is a view onto one row of a :class:`~odneat.state.SwarmState` (a robot's row in its
+swarm, or a one-row state of its own for ``Population(config)``); the rules above are the kernels of
+:mod:`odneat.kernels`, the same code the swarm runs. Members come out as :class:`~odneat.genome.Individual`
+records read at the time of the call (a snapshot: read again to see later changes); species as live views.
 """
 
 from __future__ import annotations
@@ -19,223 +24,221 @@ from collections.abc import Iterator
 
 import numpy as np
 
+from odneat import kernels as K
 from odneat.config import OdneatConfig
-from odneat.distance import _distance
 from odneat.genome import Genome, Individual
+from odneat.state import SwarmState
 
 __all__ = ["Population", "Species"]
 
 
 class Species:
-    """A species: its local id and its members in insertion order (score cached until a member changes)."""
+    """A species of a :class:`Population` (a live view): its local id and its members in insertion order."""
 
-    __slots__ = ("_score", "members", "species_id")
+    __slots__ = ("_pop", "species_id")
 
-    def __init__(self, species_id: int) -> None:
+    def __init__(self, pop: Population, species_id: int) -> None:
+        self._pop = pop
         self.species_id = species_id
-        self.members: list[Individual] = []
-        self._score: float | None = None
+
+    def _index(self) -> int:
+        a, r = self._pop._state.arrays, self._pop._row
+        hit = np.flatnonzero(a.sp_id[r, : a.n_sp[r]] == self.species_id)
+        if not hit.shape[0]:
+            raise LookupError(f"species {self.species_id} no longer exists (its last member left)")
+        return int(hit[0])
+
+    def _slots(self) -> list[int]:
+        a, r = self._pop._state.arrays, self._pop._row
+        q = self._index()
+        return a.sp_mem[r, q, : a.sp_n[r, q]].tolist()
 
     def __len__(self) -> int:
-        return len(self.members)
+        a, r = self._pop._state.arrays, self._pop._row
+        return int(a.sp_n[r, self._index()])
 
-    def __repr__(self) -> str:
-        return f"Species(id={self.species_id}, size={len(self.members)})"
-
-    def invalidate(self) -> None:
-        """Forget the cached score (call after a member's fitness changed)."""
-        self._score = None
+    @property
+    def members(self) -> list[Individual]:
+        """The members in insertion order."""
+        return [self._pop._individual(s, self) for s in self._slots()]
 
     @property
     def score(self) -> float:
         """Mean adjusted fitness of the members."""
-        s = self._score
-        if s is None:
-            size = len(self.members)
-            total = 0.0
-            for ind in self.members:
-                total += ind.fitness / size
-            s = total / size
-            self._score = s
-        return s
+        a, r = self._pop._state.arrays, self._pop._row
+        return float(K._score(r, self._index(), a.sp_n, a.sp_mem, a.pfit))
+
+    def __repr__(self) -> str:
+        return f"Species(id={self.species_id}, size={len(self)})"
 
 
 class Population:
-    """The internal population of one robot: at most ``config.pop_max`` individuals grouped in species."""
+    """The internal population of one robot: at most ``config.pop_max`` individuals grouped in species.
+
+    ``Population(config)`` is an empty population of its own; a robot's population is
+    :attr:`OdneatLearner.population <odneat.learner.OdneatLearner.population>` or
+    :meth:`OdneatSwarm.population <odneat.swarm.OdneatSwarm.population>`.
+    """
 
     def __init__(self, config: OdneatConfig) -> None:
-        self.config = config
-        self.species: list[Species] = []
-        self._by_id: dict[str, Individual] = {}
-        self._next_species_id = 0
+        if not isinstance(config, OdneatConfig):
+            raise TypeError(f"config must be an OdneatConfig, got {type(config).__name__}")
+        self._bind(SwarmState(1, config), 0)
+
+    @classmethod
+    def view(cls, state: SwarmState, row: int) -> Population:
+        """The population of row ``row`` of ``state``."""
+        pop = cls.__new__(cls)
+        pop._bind(state, row)
+        return pop
+
+    def _bind(self, state: SwarmState, row: int) -> None:
+        self._state = state
+        self._row = row
+        self.config = state.config
+        self._species_views: dict[int, Species] = {}
 
     # --- queries --------------------------------------------------------------------------------------------
     def __len__(self) -> int:
-        return len(self._by_id)
+        return int(self._state.arrays.n_pop[self._row])
 
     def __contains__(self, genome_id: object) -> bool:
-        return genome_id in self._by_id
+        return isinstance(genome_id, str) and self._state.slot_of(self._row, genome_id) >= 0
 
     def __iter__(self) -> Iterator[Individual]:
         """Individuals in species order, then member order."""
         for s in self.species:
             yield from s.members
 
+    def __repr__(self) -> str:
+        return f"Population(size={len(self)}, species={len(self.species)})"
+
+    @property
+    def species(self) -> list[Species]:
+        """The species in creation order."""
+        a, r = self._state.arrays, self._row
+        views = self._species_views
+        out = []
+        for sid in a.sp_id[r, : a.n_sp[r]].tolist():
+            v = views.get(sid)
+            if v is None:
+                v = views[sid] = Species(self, sid)
+            out.append(v)
+        return out
+
     def get(self, genome_id: str) -> Individual | None:
         """The individual holding ``genome_id``, or ``None``."""
-        return self._by_id.get(genome_id)
+        slot = self._state.slot_of(self._row, genome_id)
+        return None if slot < 0 else self._individual(slot)
 
     def contains_topology(self, genome: Genome) -> bool:
         """Whether a member has the same genes as ``genome``, weights ignored (the reference's equality)."""
         key = genome.topology_key
-        return any(ind.genome.topology_key == key for ind in self._by_id.values())
+        return any(ind.genome.topology_key == key for ind in self)
 
     def species_scores(self) -> list[float]:
         """``F_S`` of every species, in creation order."""
-        return [s.score for s in self.species]
+        a, r = self._state.arrays, self._row
+        return [float(K._score(r, q, a.sp_n, a.sp_mem, a.pfit)) for q in range(int(a.n_sp[r]))]
 
     def total_score(self) -> float:
         """``sum_F``, divided by the number of species under ``reference_mean_normalisation``."""
-        total = 0.0
-        for s in self.species:
-            total += s.score
-        if self.config.reference_mean_normalisation and self.species:
-            total /= len(self.species)
-        return total
+        a, r = self._state.arrays, self._row
+        return float(K._total_score(r, a.n_sp, a.sp_n, a.sp_mem, a.pfit, self.config.reference_mean_normalisation))
 
     def species_probabilities(self) -> list[float]:
         """Roulette probability of each species: ``F_S / sum_F`` (uniform when ``sum_F`` is 0)."""
         scores = self.species_scores()
-        total = sum(scores)
+        a, r = self._state.arrays, self._row
+        total = float(K._total_score(r, a.n_sp, a.sp_n, a.sp_mem, a.pfit, False))
         if total <= 0.0:
             return [1.0 / len(scores)] * len(scores)
         return [f / total for f in scores]
 
     def broadcast_probability(self, genome_id: str) -> float:
         """``min(1, F_S / sum_F)`` for the species of ``genome_id`` (0 when ``sum_F`` is 0)."""
-        ind = self._by_id[genome_id]
-        total = self.total_score()
-        if total <= 0.0 or ind.species is None:
-            return 0.0
-        return min(1.0, ind.species.score / total)
-
-    # --- changes --------------------------------------------------------------------------------------------
-    def add_sample(self, ind: Individual, energy: float) -> None:
-        """One fitness sample: ``n += 1``, ``fitness += (energy - fitness) / n`` (a running mean)."""
-        n = ind.updates_count + 1
-        ind.updates_count = n
-        ind.fitness += (energy - ind.fitness) / n
-        if ind.species is not None:
-            ind.species._score = None
-
-    def _speciate(self, ind: Individual, rng: np.random.Generator) -> Species:
-        cfg = self.config
-        if cfg.single_species and self.species:
-            return self.species[0]
-        if not cfg.single_species:
-            a = ind.genome.link_matrix()
-            for s in self.species:
-                members = s.members
-                rep = members[0] if len(members) == 1 else members[int(rng.integers(len(members)))]
-                d = _distance(
-                    a,
-                    rep.genome.link_matrix(),
-                    cfg.c_excess,
-                    cfg.c_disjoint,
-                    cfg.c_weight,
-                    cfg.reference_nan_distance,
-                )
-                if d < cfg.compat_threshold:
-                    return s
-        s = Species(self._next_species_id)
-        self._next_species_id += 1
-        self.species.append(s)
-        return s
-
-    def _add(self, ind: Individual, rng: np.random.Generator) -> None:
-        if ind.genome_id in self._by_id:
-            raise ValueError(f"genome {ind.genome_id} is already in the population")
-        s = self._speciate(ind, rng)
-        s.members.append(ind)
-        s._score = None
-        ind.species = s
-        self._by_id[ind.genome_id] = ind
-
-    def remove(self, genome_id: str) -> Individual:
-        """Take ``genome_id`` out of the population (deleting its species if it empties)."""
-        ind = self._by_id.pop(genome_id)
-        s = ind.species
-        assert s is not None
-        s.members.remove(ind)
-        s._score = None
-        if not s.members:
-            self.species.remove(s)
-        ind.species = None
-        return ind
+        a, r = self._state.arrays, self._row
+        return float(K._broadcast_p(r, self._slot(genome_id), a.pspid, a.sp_id, a.sp_n, a.sp_mem, a.n_sp, a.pfit,
+                                    self.config.reference_mean_normalisation))
 
     def worst(self, protect: str | None) -> Individual | None:
         """The member with the lowest adjusted fitness other than ``protect`` (first found on ties)."""
-        worst: Individual | None = None
-        worst_adj = 0.0
-        for s in self.species:
-            size = len(s.members)
-            for ind in s.members:
-                if ind.genome.genome_id == protect:
-                    continue
-                adj = ind.fitness / size
-                if worst is None or adj < worst_adj:
-                    worst, worst_adj = ind, adj
-        return worst
+        a, r = self._state.arrays, self._row
+        s = int(K._worst(r, self._protect(protect), a.pfit, a.sp_n, a.sp_mem, a.n_sp))
+        return None if s < 0 else self._individual(s)
 
+    # --- changes --------------------------------------------------------------------------------------------
     def insert(self, ind: Individual, rng: np.random.Generator, protect: str | None) -> Individual | None:
-        """Speciate and add ``ind``, keeping at most ``pop_max`` members; returns the evicted individual.
+        """Speciate and add ``ind`` (its genome, fitness, sample count and energy), keeping at most ``pop_max``
+        members; returns the evicted individual (as it was when evicted) or ``None``.
 
         The individual with id ``protect`` (the active genome) is never evicted. With the default order the
         evicted one may be ``ind`` itself.
         """
-        cap = self.config.pop_max
-        evicted: Individual | None = None
-        if self.config.jbot_eviction_order and len(self._by_id) >= cap:
-            evicted = self.worst(protect)
-            if evicted is not None:
-                self.remove(evicted.genome_id)
-        self._add(ind, rng)
-        if len(self._by_id) > cap:  # the default order, or nothing but the protected genome was evictable
-            evicted = self.worst(protect)
-            if evicted is not None:
-                self.remove(evicted.genome_id)
-        return evicted
+        if not isinstance(ind, Individual):
+            raise TypeError(f"insert takes an Individual, got {type(ind).__name__}")
+        if not isinstance(rng, np.random.Generator):
+            raise TypeError(f"rng must be a numpy.random.Generator, got {type(rng).__name__}")
+        if ind.genome_id in self:
+            raise ValueError(f"genome {ind.genome_id} is already in the population")
+        st, r = self._state, self._row
+        protect_slot = self._protect(protect)
+        slot = st.new_slot(r, ind.genome, float(ind.fitness), int(ind.updates_count), float(ind.energy))
+        a = st.arrays
+        evicted = int(K._insert(r, slot, protect_slot, rng, a.pid, a.pfit, a.pspid, a.plinks, a.pnl, a.sp_id, a.sp_n,
+                                a.sp_mem, a.n_sp, a.next_sp, a.n_pop, a.ip, a.fp))
+        return None if evicted < 0 else self._individual(evicted, None)
+
+    def remove(self, genome_id: str) -> Individual:
+        """Take ``genome_id`` out of the population (deleting its species if it empties); returns its record."""
+        slot = self._slot(genome_id)
+        a, r = self._state.arrays, self._row
+        if slot == a.act[r]:
+            raise ValueError(f"genome {genome_id} is the active genome: it cannot be removed")
+        K._remove(r, slot, a.pid, a.pspid, a.sp_id, a.sp_n, a.sp_mem, a.n_sp, a.n_pop)
+        return self._individual(slot, None)
 
     # --- selection ------------------------------------------------------------------------------------------
     def choose_species(self, rng: np.random.Generator) -> Species:
         """Roulette over the species scores (one species: no draw; ``sum_F = 0``: uniform)."""
-        species = self.species
-        if not species:
+        a, r = self._state.arrays, self._row
+        if a.n_sp[r] == 0:
             raise ValueError("the population is empty")
-        if len(species) == 1:
-            return species[0]
-        scores = self.species_scores()
-        total = self.total_score()
-        if total <= 0.0:
-            return species[int(rng.integers(len(species)))]
-        u = rng.random() * total
-        acc = 0.0
-        for s, f in zip(species, scores):
-            acc += f
-            if u < acc:
-                return s
-        return species[-1]
-
-    @staticmethod
-    def tournament(members: list[Individual], rng: np.random.Generator) -> Individual:
-        """Binary tournament on raw fitness: two uniform draws with replacement, ties to the second."""
-        a = members[int(rng.integers(len(members)))]
-        b = members[int(rng.integers(len(members)))]
-        return a if a.fitness > b.fitness else b
+        q = int(K._choose_species(r, rng, a.pfit, a.sp_n, a.sp_mem, a.n_sp, self.config.reference_mean_normalisation))
+        return self.species[q]
 
     def select_parents(self, rng: np.random.Generator) -> list[Individual]:
         """One parent (a one-member species) or two tournament winners (possibly the same individual)."""
-        s = self.choose_species(rng)
-        if len(s.members) == 1:
-            return [s.members[0]]
-        return [self.tournament(s.members, rng), self.tournament(s.members, rng)]
+        return [self._individual(s) for s in self._select_slots(rng)]
+
+    # --- internals ------------------------------------------------------------------------------------------
+    def _select_slots(self, rng: np.random.Generator) -> list[int]:
+        a, r = self._state.arrays, self._row
+        if a.n_sp[r] == 0:
+            raise ValueError("the population is empty")
+        out = np.empty(2, dtype=np.int64)
+        k = K._select_parents(r, rng, a.pfit, a.sp_n, a.sp_mem, a.n_sp, self.config.reference_mean_normalisation, out)
+        return out[:k].tolist()
+
+    def _slot(self, genome_id: str) -> int:
+        slot = self._state.slot_of(self._row, genome_id)
+        if slot < 0:
+            raise KeyError(f"genome {genome_id!r} is not in the population")
+        return slot
+
+    def _protect(self, protect: str | None) -> int:
+        return -1 if protect is None else self._state.slot_of(self._row, protect)
+
+    def _individual(self, slot: int, species: Species | None | bool = True) -> Individual:
+        """The record in ``slot``; ``species`` True: the slot's species (looked up), else as given."""
+        st, r = self._state, self._row
+        a = st.arrays
+        if species is True:
+            sid = int(a.pspid[r, slot])
+            species = self._species_views.get(sid)
+            if species is None:
+                species = self._species_views[sid] = Species(self, sid)
+        active = slot == a.act[r] and a.pid[r, slot] >= 0
+        energy = float(a.energy[r] if active else a.pen[r, slot])
+        return Individual(st.slot_genome(r, slot), float(a.pfit[r, slot]), int(a.pcnt[r, slot]), energy,
+                          species=species)  # type: ignore[arg-type]

@@ -11,80 +11,88 @@ refreshed. Entries expire lazily, by stamps instead of per-cycle timers (the sam
   entry is dropped once ``tabu_expiry`` received genomes in a row did not match it.
 
 At most ``tabu_capacity`` entries are kept; inserting beyond that drops the oldest-stamped entries first.
+
+:class:`TabuList` is a view onto one row of a :class:`~odneat.state.SwarmState` (a robot's, or a one-row state
+of its own for ``TabuList(config)``); the rules above are the kernels of :mod:`odneat.kernels`, the ones the
+swarm runs when it receives genomes.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
 
+from odneat import kernels as K
 from odneat.config import OdneatConfig
-from odneat.distance import _distance
 from odneat.genome import Genome
+from odneat.state import SwarmState
 
 __all__ = ["TabuEntry", "TabuList"]
 
 
 @dataclass(slots=True)
 class TabuEntry:
-    """A tabu genome and the clock value of its last insertion or match."""
+    """A tabu genome and the clock value of its last insertion or match (a snapshot)."""
 
     genome: Genome
     stamp: int
 
 
 class TabuList:
-    """One robot's tabu list; ``now`` is the learner's cycle or received-genome clock (see the module doc)."""
+    """One robot's tabu list; ``now`` is the robot's cycle or received-genome clock (see the module doc)."""
 
     def __init__(self, config: OdneatConfig) -> None:
+        if not isinstance(config, OdneatConfig):
+            raise TypeError(f"config must be an OdneatConfig, got {type(config).__name__}")
+        self._state = SwarmState(1, config)
+        self._row = 0
         self.config = config
-        self.entries: list[TabuEntry] = []
+
+    @classmethod
+    def view(cls, state: SwarmState, row: int) -> TabuList:
+        """The tabu list of row ``row`` of ``state``."""
+        tabu = cls.__new__(cls)
+        tabu._state, tabu._row, tabu.config = state, row, state.config
+        return tabu
 
     def __len__(self) -> int:
-        return len(self.entries)
+        return int(self._state.arrays.n_tb[self._row])
 
-    def _alive(self, entry: TabuEntry, now: int) -> bool:
-        return now - entry.stamp <= self.config.tabu_expiry
+    def __repr__(self) -> str:
+        return f"TabuList(entries={len(self)})"
 
-    def purge(self, now: int) -> None:
-        """Drop the expired entries."""
-        self.entries = [e for e in self.entries if self._alive(e, now)]
-
-    def add(self, genome: Genome, now: int) -> None:
-        """Insert ``genome`` stamped ``now``, dropping expired and (beyond capacity) the oldest entries."""
-        self.purge(now)
-        self.entries.append(TabuEntry(genome, now))
-        excess = len(self.entries) - self.config.tabu_capacity
-        if excess > 0:
-            oldest = sorted(range(len(self.entries)), key=lambda k: (self.entries[k].stamp, k))[:excess]
-            drop = set(oldest)
-            self.entries = [e for k, e in enumerate(self.entries) if k not in drop]
-
-    def find_similar(self, genome: Genome, now: int) -> TabuEntry | None:
-        """The first live entry closer than ``tabu_threshold`` to ``genome``, or ``None``."""
-        entries = self.entries
-        if not entries:
-            return None
-        cfg = self.config
-        a = genome.link_matrix()
-        oldest = now - cfg.tabu_expiry  # alive: now - stamp <= tabu_expiry (as _alive)
-        ce, cd, cw, nan_mode, threshold = (
-            cfg.c_excess, cfg.c_disjoint, cfg.c_weight, cfg.reference_nan_distance, cfg.tabu_threshold
-        )
-        for entry in entries:
-            if entry.stamp < oldest:
-                continue
-            if _distance(a, entry.genome.link_matrix(), ce, cd, cw, nan_mode) < threshold:
-                return entry
-        return None
-
-    def check(self, genome: Genome, now: int) -> bool:
-        """Whether ``genome`` is rejected; a matching entry is refreshed (stamped ``now``)."""
-        entry = self.find_similar(genome, now)
-        if entry is None:
-            return False
-        entry.stamp = now
-        return True
+    @property
+    def entries(self) -> list[TabuEntry]:
+        """The entries in insertion order (expired ones included until the next purge)."""
+        st, r = self._state, self._row
+        a = st.arrays
+        return [TabuEntry(st.genomes[int(a.tb_key[r, t])], int(a.tb_stamp[r, t])) for t in range(int(a.n_tb[r]))]
 
     def live_entries(self, now: int) -> list[TabuEntry]:
         """The entries that have not expired at ``now``."""
-        return [e for e in self.entries if self._alive(e, now)]
+        return [e for e in self.entries if now - e.stamp <= self.config.tabu_expiry]
+
+    def purge(self, now: int) -> None:
+        """Drop the expired entries."""
+        a = self._state.arrays
+        K._tabu_purge(self._row, int(now), a.tb_key, a.tb_links, a.tb_nl, a.tb_stamp, a.n_tb, a.ip)
+
+    def add(self, genome: Genome, now: int) -> None:
+        """Insert ``genome`` stamped ``now``, dropping expired and (beyond capacity) the oldest entries."""
+        st = self._state
+        links = genome.link_matrix()
+        st.fit_links(links.shape[0])
+        a = st.arrays
+        K._tabu_add(self._row, st.key(genome), links, links.shape[0], int(now), a.tb_key, a.tb_links, a.tb_nl,
+                    a.tb_stamp, a.n_tb, a.ip)
+
+    def find_similar(self, genome: Genome, now: int) -> TabuEntry | None:
+        """The first live entry closer than ``tabu_threshold`` to ``genome``, or ``None``."""
+        a, r = self._state.arrays, self._row
+        t = int(K._tabu_find(r, genome.link_matrix(), int(now), a.tb_links, a.tb_nl, a.tb_stamp, a.n_tb, a.ip, a.fp))
+        return None if t < 0 else TabuEntry(self._state.genomes[int(a.tb_key[r, t])], int(a.tb_stamp[r, t]))
+
+    def check(self, genome: Genome, now: int) -> bool:
+        """Whether ``genome`` is rejected; a matching entry is refreshed (stamped ``now``)."""
+        a, r = self._state.arrays, self._row
+        return bool(K._tabu_check(r, genome.link_matrix(), int(now), a.tb_links, a.tb_nl, a.tb_stamp, a.n_tb, a.ip,
+                                  a.fp))

@@ -8,6 +8,7 @@ import copy
 import dataclasses
 import json
 import statistics
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -293,22 +294,27 @@ def test_act_arrays_refuses_arrays_the_compiled_step_cannot_read(obs, flags, exc
         with pytest.raises(exc, match=match):
             c.act_arrays(obs, flags, None if quiet else [[] for _ in range(4)])
 
+#: episodes recorded while odNEAT had two implementations (object-based and compiled), which gave them bit for bit:
+#: the result and the network index of a 1,500-step 2x5 episode with 20 robots, seed 4, per preset
+RECORDED = Path(__file__).with_name("data") / "odneat_episodes_recorded.json"
+
+
 @pytest.mark.parametrize("preset", ["default", "reference"])
-def test_python_and_compiled_backends_give_the_same_episode(tmp_path, preset):
+def test_episodes_match_the_ones_recorded_before_the_implementations_were_merged(tmp_path, preset):
     cfg = make_config(arena="2x5", n_robots=20, max_cycles=1500, terminate_on_connection=False)
-    runs = {}
-    for backend in ("python", "compiled"):
-        ctrl = OdneatController(preset, backend=backend, save_networks=tmp_path / backend, render_networks=False)
-        res = run_episode(ctrl, cfg, 4).to_dict()
-        res.pop("wall_time_s")
-        res["extra"].pop("networks_dir")
-        runs[backend] = (res, json.loads((tmp_path / backend / "networks.json").read_text()))
-    assert runs["python"] == runs["compiled"]
-    assert runs["python"][0]["extra"]["genomes_accepted"] > 0
-    auto, ref = _controller(), _controller(config="reference", backend="python")
-    assert type(auto.swarm).__name__ == "CompiledSwarm" and type(ref.swarm).__name__ == "OdneatSwarm"
-    with pytest.raises(ValueError, match="backend='numba' is unknown"):
-        OdneatController(backend="numba")
+    ctrl = OdneatController(preset, save_networks=tmp_path, render_networks=False)
+    res = run_episode(ctrl, cfg, 4).to_dict()
+    res.pop("wall_time_s")
+    res["extra"].pop("networks_dir")
+    got = json.loads(json.dumps({"result": res, "networks": json.loads((tmp_path / "networks.json").read_text())}))
+    assert got == json.loads(RECORDED.read_text())[preset]
+    assert got["result"]["extra"]["genomes_accepted"] > 0 and got["result"]["extra"]["replacements"] > 0
+
+
+def test_the_removed_backend_option_says_so():
+    with pytest.raises(TypeError, match="backend=: the option was removed, odNEAT has one implementation"):
+        OdneatController(backend="python")
+    assert type(_controller().swarm).__name__ == "OdneatSwarm"
 
 
 def test_act_arrays_reads_the_envs_inboxes_like_lists_and_skips_foreign_packets():

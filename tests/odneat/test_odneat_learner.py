@@ -186,7 +186,9 @@ def test_a_known_non_active_genome_gets_a_sample() -> None:
     rec = le.population.get("9.1")
     assert rec is not None and (rec.fitness, rec.updates_count) == (0.4, 7)  # sender's record kept
     le.end_step([message(g, energy=0.8)])
-    assert (rec.updates_count, rec.fitness) == (8, 0.4 + (0.8 - 0.4) / 8)
+    assert (rec.updates_count, rec.fitness) == (7, 0.4)  # a record is a snapshot ...
+    rec = le.population.get("9.1")  # ... read it again to see the new sample
+    assert rec is not None and (rec.updates_count, rec.fitness) == (8, 0.4 + (0.8 - 0.4) / 8)
     assert le.stats["genomes_accepted"] == 1 and le.stats["genomes_known"] == 1
 
 

@@ -110,22 +110,23 @@ def test_roulette_with_zero_scores_is_uniform() -> None:
     )
 
 
-class ScriptedRng:
-    """Returns the given integers in order (to drive a tournament by hand)."""
-
-    def __init__(self, ints: list[int]) -> None:
-        self.ints = list(ints)
-
-    def integers(self, n: int) -> int:
-        return self.ints.pop(0)
-
-
 def test_binary_tournament_on_raw_fitness_ties_to_the_second_draw() -> None:
-    members = [ind("a", 0.0, 1.0), ind("b", 0.0, 2.0), ind("c", 0.0, 2.0)]
-    assert Population.tournament(members, ScriptedRng([0, 1])).genome_id == "b"  # type: ignore[arg-type]
-    assert Population.tournament(members, ScriptedRng([1, 0])).genome_id == "b"  # type: ignore[arg-type]
-    assert Population.tournament(members, ScriptedRng([1, 2])).genome_id == "c"  # type: ignore[arg-type]
-    assert Population.tournament(members, ScriptedRng([2, 1])).genome_id == "b"  # type: ignore[arg-type]
+    # one species of three: a (1.0), b (2.0), c (2.0); each tournament draws two members with replacement and
+    # keeps the fitter, the second on ties: the winners follow from the generator's draws, computed here by hand
+    pop = filled(OdneatConfig(), [("a", 0.0, 1.0), ("b", 0.0, 2.0), ("c", 0.0, 2.0)])
+    fitness = {"a": 1.0, "b": 2.0, "c": 2.0}
+    names = ["a", "b", "c"]
+    seen_ties = 0
+    for seed in range(40):
+        draws = np.random.default_rng(seed)
+        want = []
+        for _ in range(2):
+            x, y = names[int(draws.integers(0, 3))], names[int(draws.integers(0, 3))]
+            want.append(x if fitness[x] > fitness[y] else y)
+            seen_ties += fitness[x] == fitness[y] and x != y
+        got = [p.genome_id for p in pop.select_parents(np.random.default_rng(seed))]  # one species: no roulette draw
+        assert got == want, seed
+    assert seen_ties > 0  # the tie rule was exercised
 
 
 def test_one_member_species_gives_one_parent() -> None:

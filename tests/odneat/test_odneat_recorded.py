@@ -24,11 +24,7 @@ from typing import Any
 import numpy as np
 import pytest
 
-import odneat
-from odneat import REFERENCE, GenomeMessage, OdneatConfig, OdneatLearner, spawn_generators
-
-#: the swarm under test (recorded with the compiled swarm, proven equal to the object-based one)
-OdneatSwarm = odneat.CompiledSwarm
+from odneat import REFERENCE, GenomeMessage, OdneatConfig, OdneatLearner, OdneatSwarm, spawn_generators
 
 DATA = Path(__file__).with_name("data") / "odneat_recorded.json"
 
