@@ -63,8 +63,8 @@ from odneat import (
 )
 from odneat import kernels as _odneat_kernels
 from odneat import network as _odneat_network
-from odneat._cache import depend_on as _depend_on
 from odneat.network import REFERENCE_WHEEL_LIMIT_MPS
+from odneat.numba_cache import depend_on as _depend_on
 from odneat.swarm import quiet_cycle
 from swarm_relay_env import FLAG_NAMES
 from swarm_relay_env.observations import IR_NAMES

@@ -30,9 +30,9 @@ from numba.typed import List
 
 from odneat import distance as _distance_module
 from odneat import network as _network_module
-from odneat._cache import depend_on as _depend_on_modules
 from odneat.distance import _distance
 from odneat.network import _forward
+from odneat.numba_cache import depend_on as _depend_on_modules
 
 __all__ = ["COUNTERS", "FLAG_BROADCAST", "FLAG_REPLACE", "quiet_cycle"]
 

@@ -65,6 +65,7 @@ from .physics import (
     resolve_overlaps,
 )
 from .sensors import SensorGeometry
+from .snapshot import Snapshot
 
 __all__ = ["Core", "InUseError", "SwarmRelayVectorEnv", "VectorStep"]
 
@@ -360,6 +361,10 @@ class Core:
         cfg = self.cfg
         if actions is None:
             actions = self._zero_actions
+        elif actions.dtype != _F64:
+            # float32 -> float64 is exact and the kernel reads every action as float64 anyway: one argument type,
+            # so batch_step is compiled once, not once per action dtype (half its cold-start compile time)
+            actions = actions.astype(np.float64)
         isc = self.isc
         if self._noisy:
             if stepping is None:
@@ -428,6 +433,13 @@ class Core:
         return {"step": isc[:, _f.IS_STEP], "connected": isc[:, _f.IS_CONNECTED] != 0,
                 "first_connection_step": isc[:, _f.IS_FIRST], "distance_m": fsc[:, _f.FS_DSUM],
                 "collisions": isc[:, _f.IS_COLL], "episode": self.episodes.copy()}
+
+    def snapshot(self, b: int, *, rays: bool = False) -> Snapshot:
+        """Arena b now, as plain read-only data (what the renderer draws)."""
+        m = self.metrics(b)
+        return Snapshot(config=self.cfg, step=int(m["step"]), poses=self.poses[b], network=self.network(b),
+                        first_connection_step=m["first_connection_step"], distance_m=float(m["distance_m"]),
+                        ray_distances=self.rays[b] if rays else None)
 
     def network(self, b: int) -> NetworkState:
         """Arena b's radio network after its last step: read-only copies (kernels index with these arrays)."""
@@ -743,6 +755,11 @@ class SwarmRelayVectorEnv(gym_vector.VectorEnv):
     def network(self, arena: int) -> NetworkState:
         """Arena ``arena``'s radio network after its last step (read-only copies)."""
         return self._core.network(self._arena_index(arena))
+
+    def snapshot(self, arena: int, *, rays: bool = False) -> Snapshot:
+        """Arena ``arena`` now, as plain read-only data: ``swarm_relay_env.render.Renderer(cfg, human=False)
+        .draw(venv.snapshot(b))`` draws it."""
+        return self._core.snapshot(self._arena_index(arena), rays=rays)
 
     # ------------------------------------------------------------------ copies
     def __getstate__(self) -> dict[str, Any]:
