@@ -129,3 +129,16 @@ def test_no_import_cycles() -> None:
     # is how Python packages work: only cycles between two submodules count
     cycles = [c for c in cycles if not any(part in PACKAGES for part in c.split(" -> "))]
     assert not cycles, "import cycles:\n" + "\n".join(cycles)
+def test_no_private_names_across_packages() -> None:
+    bad = []
+    for pkg in PACKAGES:
+        for f in (ROOT / pkg).rglob("*.py"):
+            for node in ast.walk(ast.parse(f.read_text())):
+                if isinstance(node, ast.ImportFrom) and node.level == 0 and node.module:
+                    top = node.module.split(".")[0]
+                    if top in PACKAGES and top != pkg:
+                        parts = node.module.split(".")[1:] + [a.name for a in node.names]
+                        if any(p.startswith("_") and not p.endswith("__") for p in parts):
+                            bad.append(f"{f.relative_to(ROOT)}: from {node.module} import "
+                                       f"{', '.join(a.name for a in node.names)}")
+    assert not bad, "private names imported from another package:\n" + "\n".join(bad)
