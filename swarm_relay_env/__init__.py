@@ -11,6 +11,7 @@ from . import swarm_relay_v0
 from .comms import HOME, SINK
 from .config import ARENAS, PAPER_ROBOT_COUNTS, RelayConfig, make_config, paper_preset
 from .relay_env import FLAG_NAMES, ArrayStep, SwarmRelayEnv
+from .scenarios import SCENARIOS, Scenario, scenario_config
 from .vector import SwarmRelayVectorEnv, VectorStep
 
 __all__ = [
@@ -18,9 +19,11 @@ __all__ = [
     "FLAG_NAMES",
     "HOME",
     "PAPER_ROBOT_COUNTS",
+    "SCENARIOS",
     "SINK",
     "ArrayStep",
     "RelayConfig",
+    "Scenario",
     "SwarmRelayEnv",
     "SwarmRelayVectorEnv",
     "VectorStep",
@@ -28,6 +31,7 @@ __all__ = [
     "make_config",
     "paper_preset",
     "register_envs",
+    "scenario_config",
     "swarm_relay_v0",
 ]
 __version__ = "0.1.0"

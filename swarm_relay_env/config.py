@@ -130,7 +130,18 @@ class RelayConfig:
     reward_time: float = 0.0
     """Penalty paid by every robot every step (0 by default; success bonus and discounting already favour speed)."""
     terminate_on_connection: bool = True
-    """All agents terminate at the first fully connected step."""
+    """All agents terminate at the first fully connected step. False: the episode runs ``max_cycles`` steps (the
+    maintenance task: connect, then keep the chain; see ``track_maintenance``)."""
+
+    # --- maintenance metrics (ours; docs/scenarios.md) ----------------------------------------------------------
+    track_maintenance: bool = False
+    """Keep the maintenance metrics of each episode (``env.maintenance``; swarm_relay_env.maintenance): fraction
+    of steps connected after the first connection, disconnections and their length, repair times after faults,
+    relays in use against ``min_relays``, algebraic connectivity and cut vertices of the chain. Off by default
+    (it costs Python work every step)."""
+    maintenance_sample_steps: int = 10
+    """With ``track_maintenance``: the chain's algebraic connectivity, cut vertices and relays in use are sampled
+    at every step whose number is a multiple of this (the connection bookkeeping runs every step)."""
 
     def __post_init__(self) -> None:
         _check_number(self, "arena_width_m", lo=0.5, hi=100.0)
@@ -168,6 +179,8 @@ class RelayConfig:
             _check_number(self, name, lo=-1e6, hi=1e6, lo_inclusive=True)
         _check_number(self, "reward_shaping_gamma", lo=0.0, hi=1.0, lo_inclusive=True, hi_inclusive=True)
         _check_bool(self, "terminate_on_connection")
+        _check_bool(self, "track_maintenance")
+        _check_int(self, "maintenance_sample_steps", lo=1, hi=10_000_000)
         if self.robot_radius_m * 2.0 >= min(self.arena_width_m, self.arena_height_m):
             raise ValueError(
                 f"robot_radius_m={self.robot_radius_m} does not fit an arena of "

@@ -18,6 +18,7 @@ from .comms import HOME, SINK, NetworkState
 from .config import RelayConfig, make_config
 from .observations import ObsLayout, layout_for
 from .physics import ArenaPhysics, KinematicPhysics
+from .scenarios import scenario_config
 from .vector import Core, _Guard
 
 __all__ = ["FLAG_NAMES", "HOME", "SINK", "ArrayStep", "SwarmRelayEnv"]
@@ -71,11 +72,11 @@ class SwarmRelayEnv(ParallelEnv):
 
     def __init__(
         self, config: RelayConfig | None = None, *, render_mode: str | None = None, arena: str | None = None,
-        n_robots: int | None = None, render_ir: bool = False, **overrides: Any,
+        n_robots: int | None = None, render_ir: bool = False, scenario: str | None = None, **overrides: Any,
     ) -> None:
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode={render_mode!r} is unknown: allowed values are None, 'human', 'rgb_array'")
-        cfg = make_config(config, arena=arena, n_robots=n_robots, **overrides)
+        cfg = _build_config(config, scenario, arena, n_robots, overrides)
         self._config: RelayConfig = cfg
         self.render_mode = render_mode
         self.render_ir = bool(render_ir)
@@ -162,6 +163,17 @@ class SwarmRelayEnv(ParallelEnv):
         ``collisions``)."""
         self._require_reset()
         return self._core.metrics(0)
+
+    @property
+    def maintenance(self) -> dict[str, Any]:
+        """The episode's maintenance metrics so far (``track_maintenance=True``; a new dict, keys in
+        :mod:`swarm_relay_env.maintenance`)."""
+        self._require_reset()
+        maint = self._core.maint
+        if maint is None:
+            raise RuntimeError("maintenance metrics are off: build the env with track_maintenance=True (or a "
+                               "maintenance scenario, e.g. scenario='maintenance-4x4')")
+        return maint.summary(0)
 
     @property
     def _physics(self) -> ArenaPhysics | KinematicPhysics | None:
@@ -464,6 +476,14 @@ class SwarmRelayEnv(ParallelEnv):
         if self._renderer is not None:
             self._renderer.close()
             self._renderer = None
+
+
+def _build_config(config: RelayConfig | None, scenario: str | None, arena: str | None, n_robots: int | None,
+                  overrides: dict[str, Any]) -> RelayConfig:
+    """The env's config: a scenario's (``swarm_relay_env.scenarios``) or ``config``'s, with the overrides on top."""
+    if scenario is not None:
+        return scenario_config(scenario, config=config, arena=arena, n_robots=n_robots, **overrides)
+    return make_config(config, arena=arena, n_robots=n_robots, **overrides)
 
 
 #: the arenas a single env's step runs

@@ -53,6 +53,7 @@ from . import fused as _f
 from .channel import Inboxes
 from .comms import ROUTING_CODES, NetworkState
 from .config import RelayConfig, make_config
+from .maintenance import MaintenanceTracker
 from .observations import layout_for
 from .physics import (
     KINEMATIC_PASSES,
@@ -209,6 +210,11 @@ class Core:
         self.physics: list[ArenaPhysics | KinematicPhysics | None] = [None] * b_
         self.outbox: list[list[tuple[int, Any]]] = [[] for _ in range(b_)]
         self.episodes = np.zeros(b_, dtype=np.int64)
+        #: the maintenance metrics (``track_maintenance``), fed after every compiled step
+        self.maint: MaintenanceTracker | None = None
+        if cfg.track_maintenance:
+            self.maint = MaintenanceTracker(b_, sample_steps=cfg.maintenance_sample_steps, min_relays=cfg.min_relays,
+                                            stations_linked=cfg.home_sink_distance_m <= cfg.comm_range_m)
 
     def _bind_views(self) -> None:
         """numpy views of the buffers' fields, shape (B, ...), for the Python side."""
@@ -385,7 +391,22 @@ class Core:
                     self._after_physics(stepping)
             else:
                 self._after_physics(stepping)
+        if self.maint is not None:
+            self._track(stepping)
         return obs, rewards
+
+    def _track(self, stepping: Sequence[int] | None) -> None:
+        """Feed the maintenance tracker the call's arenas: reset ones start over, stepped ones add a step."""
+        maint = self.maint
+        assert maint is not None
+        isc = self.isc
+        modes = isc[:, _f.IS_MODE]
+        for b in range(self.num_envs):
+            if modes[b] == _f.MODE_RESET:
+                maint.reset(b)
+            elif modes[b] == _f.MODE_STEP:
+                maint.update(b, int(isc[b, _f.IS_STEP]), bool(isc[b, _f.IS_CONNECTED]), self.adj[b],
+                             self.in_range[b])
 
     def _after_physics(self, stepping: Sequence[int] | None) -> None:
         """What the compiled step leaves to Python: corrected poses pushed back into pymunk
@@ -477,15 +498,16 @@ class Core:
                             "env and reset it with the same seed")
         state = {k: v for k, v in self.__dict__.items()
                  if k in ("cfg", "num_envs", "seed_seqs", "rng_place", "rng_motor", "rng_ir", "rng_chan", "outbox",
-                          "episodes")}
+                          "episodes", "maint")}
         state["buffers"] = (self.F.copy(), self.I.copy(), self.Bo.copy())
         state["has_physics"] = [p is not None for p in self.physics]
         return state
 
     def __setstate__(self, state: dict[str, Any]) -> None:
         self.__init__(state["cfg"], state["num_envs"])  # type: ignore[misc]
-        for k in ("seed_seqs", "rng_place", "rng_motor", "rng_ir", "rng_chan", "outbox", "episodes"):
-            setattr(self, k, state[k])
+        for k in ("seed_seqs", "rng_place", "rng_motor", "rng_ir", "rng_chan", "outbox", "episodes", "maint"):
+            if k in state:
+                setattr(self, k, state[k])
         for b, has in enumerate(state["has_physics"]):
             if has:
                 self.physics[b] = make_physics(self.cfg, self.poses[b], self.arena_views(b))
@@ -544,21 +566,27 @@ class SwarmRelayVectorEnv(gym_vector.VectorEnv):
 
     Args:
         num_envs: B, the number of arenas (>= 1).
-        config, arena, n_robots, **overrides: the scenario, as for ``swarm_relay_v0.parallel_env``.
+        config, arena, n_robots, scenario, **overrides: the scenario, as for ``swarm_relay_v0.parallel_env``.
         autoreset_mode: ``"next_step"`` (default; Gymnasium's ``AutoresetMode.NEXT_STEP``) or ``"disabled"``.
     """
 
     metadata: ClassVar[dict[str, Any]] = {"autoreset_mode": gym_vector.AutoresetMode.NEXT_STEP, "render_modes": []}
 
     def __init__(self, num_envs: int = 1, config: RelayConfig | None = None, *, arena: str | None = None,
-                 n_robots: int | None = None, autoreset_mode: str = "next_step", **overrides: Any) -> None:
+                 n_robots: int | None = None, autoreset_mode: str = "next_step", scenario: str | None = None,
+                 **overrides: Any) -> None:
         if isinstance(num_envs, (bool, np.bool_)) or not isinstance(num_envs, (int, np.integer)) or not (
                 1 <= num_envs <= 1_000_000):
             raise ValueError(f"num_envs must be an int in [1, 1000000], got {num_envs!r}")
         modes = {"next_step": gym_vector.AutoresetMode.NEXT_STEP, "disabled": gym_vector.AutoresetMode.DISABLED}
         if autoreset_mode not in modes:
             raise ValueError(f"autoreset_mode={autoreset_mode!r} is unknown: allowed are 'next_step', 'disabled'")
-        cfg = make_config(config, arena=arena, n_robots=n_robots, **overrides)
+        if scenario is not None:
+            from .scenarios import scenario_config
+
+            cfg = scenario_config(scenario, config=config, arena=arena, n_robots=n_robots, **overrides)
+        else:
+            cfg = make_config(config, arena=arena, n_robots=n_robots, **overrides)
         self._config = cfg
         self.num_envs = b_ = int(num_envs)
         self.autoreset_mode = autoreset_mode
@@ -734,6 +762,16 @@ class SwarmRelayVectorEnv(gym_vector.VectorEnv):
     def metrics(self) -> dict[str, NDArray[Any]]:
         """Every arena's episode metrics so far as (B,) arrays (copies)."""
         return self._core.metrics_arrays()
+
+    def maintenance(self, arena: int) -> dict[str, Any]:
+        """Arena ``arena``'s maintenance metrics of its current (or just finished) episode
+        (``track_maintenance=True``; :mod:`swarm_relay_env.maintenance`)."""
+        b = self._arena_index(arena)
+        maint = self._core.maint
+        if maint is None:
+            raise RuntimeError("maintenance metrics are off: build the env with track_maintenance=True (or a "
+                               "maintenance scenario, e.g. scenario='maintenance-4x4')")
+        return maint.summary(b)
 
     @property
     def poses(self) -> NDArray[np.float64]:

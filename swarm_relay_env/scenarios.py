@@ -1,0 +1,101 @@
+"""Named scenarios: a scenario is a set of :class:`~swarm_relay_env.config.RelayConfig` overrides with a name and
+a description (docs/scenarios.md has the picture and the results of every built-in controller for each).
+
+>>> from swarm_relay_env import swarm_relay_v0
+>>> env = swarm_relay_v0.parallel_env(scenario="paper-2x5")            # the paper's 2 x 5 m arena, 20 robots
+>>> env = swarm_relay_v0.parallel_env(scenario="maintenance-4x4", n_robots=15)   # overrides go on top
+
+``swarm-relay scenarios`` lists them (one line each: the name, then what it is); ``swarm-relay run --scenario NAME``
+and ``swarm-relay sweep --scenario NAME`` run them. A scenario's overrides are applied first, then ``arena``,
+``n_robots`` and field overrides given by the caller (so ``n_robots=10`` on top of a scenario is allowed).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from types import MappingProxyType
+from typing import Any
+
+from .config import RelayConfig, make_config
+
+__all__ = ["SCENARIOS", "Scenario", "scenario_config", "scenario_names"]
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """One named scenario."""
+
+    name: str
+    """Its name (lower case, words joined by '-')."""
+    summary: str
+    """One line: what it is (``swarm-relay scenarios`` prints it after the name)."""
+    overrides: Mapping[str, Any] = field(default_factory=dict)
+    """RelayConfig fields it sets (everything else stays at the default)."""
+    description: str = ""
+    """A paragraph for docs/scenarios.md: what it tests and why."""
+
+    def config(self, **overrides: Any) -> RelayConfig:
+        """Its RelayConfig, with ``overrides`` (``arena``, ``n_robots`` or any field) on top."""
+        return make_config(make_config(**dict(self.overrides)), **overrides)
+
+
+def _paper(arena: str) -> dict[str, Any]:
+    w, h = {"2x5": (2.0, 5.0), "4x4": (4.0, 4.0)}[arena]
+    return {"arena_width_m": w, "arena_height_m": h, "n_robots": 20}
+
+
+_BUILT_IN = (
+    Scenario(
+        "paper-2x5", "the paper's 2 x 5 m arena, 20 robots, success = the first connected step",
+        _paper("2x5"),
+        "The seed paper's first arena (docs/task.md §1): Home and Sink at opposite corners 5.39 m apart, at least "
+        "5 relays needed; the episode ends at the first step the radio graph connects them."),
+    Scenario(
+        "paper-4x4", "the paper's 4 x 4 m arena, 20 robots, success = the first connected step",
+        _paper("4x4"),
+        "The seed paper's second arena (the env's default): Home and Sink 5.66 m apart, at least 5 relays."),
+    Scenario(
+        "maintenance-4x4", "the 4 x 4 m arena for 3,000 steps: first connection, then keeping the chain "
+        "(maintenance metrics)",
+        {**_paper("4x4"), "terminate_on_connection": False, "max_cycles": 3000, "track_maintenance": True},
+        "The paper's 4x4 task without the early end: the episode runs its full 3,000 steps (300 s) and reports, "
+        "besides the time to the first connection, how well the chain is kept afterwards (fraction of steps "
+        "connected, disconnections and their length, relays in use against the minimum, algebraic connectivity "
+        "and cut vertices of the chain; swarm_relay_env.maintenance)."),
+)
+
+#: The built-in scenarios by name (read-only).
+SCENARIOS: Mapping[str, Scenario] = MappingProxyType({s.name: s for s in _BUILT_IN})
+
+
+def scenario_names() -> list[str]:
+    """The scenario names, in registry order."""
+    return list(SCENARIOS)
+
+
+def get_scenario(name: str) -> Scenario:
+    """The scenario called ``name``; an unknown name raises ``ValueError`` listing the known ones."""
+    if not isinstance(name, str):
+        raise TypeError(f"scenario must be a scenario name (str), got {type(name).__name__} {name!r}")
+    try:
+        return SCENARIOS[name]
+    except KeyError:
+        import difflib
+
+        close = difflib.get_close_matches(name, list(SCENARIOS), n=1)
+        hint = f" (did you mean {close[0]!r}?)" if close else ""
+        raise ValueError(f"scenario={name!r} is unknown{hint}: allowed values are "
+                         f"{', '.join(repr(s) for s in SCENARIOS)} (swarm-relay scenarios lists them)") from None
+
+
+def scenario_config(name: str, *, config: RelayConfig | None = None, **overrides: Any) -> RelayConfig:
+    """The RelayConfig of scenario ``name`` with ``overrides`` (``arena``, ``n_robots``, fields) on top.
+
+    ``config`` must be None: a scenario and a full config are two answers to the same question (a ``ValueError``
+    says so)."""
+    sc = get_scenario(name)
+    if config is not None:
+        raise ValueError(f"give either scenario={name!r} or config=..., not both (a scenario is a config: add "
+                         "field overrides by name instead)")
+    return sc.config(**overrides)
