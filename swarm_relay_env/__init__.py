@@ -12,6 +12,7 @@ from .comms import HOME, SINK
 from .config import ARENAS, PAPER_ROBOT_COUNTS, RelayConfig, make_config, paper_preset
 from .relay_env import FLAG_NAMES, ArrayStep, SwarmRelayEnv
 from .scenarios import SCENARIOS, Scenario, scenario_config
+from .snapshot import Snapshot
 from .vector import SwarmRelayVectorEnv, VectorStep
 
 __all__ = [
@@ -24,6 +25,7 @@ __all__ = [
     "ArrayStep",
     "RelayConfig",
     "Scenario",
+    "Snapshot",
     "SwarmRelayEnv",
     "SwarmRelayVectorEnv",
     "VectorStep",
