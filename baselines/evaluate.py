@@ -34,6 +34,8 @@ class EpisodeResult:
     """Robot-steps that ended in contact with a wall or another robot."""
     wall_time_s: float
     extra: dict[str, Any] = field(default_factory=dict)
+    maintenance: dict[str, Any] | None = None
+    """The episode's maintenance metrics (``track_maintenance=True``; ``swarm_relay_env.maintenance``), else None."""
 
     def to_dict(self) -> dict[str, Any]:
         return asdict(self)
@@ -105,6 +107,7 @@ def run_episode(
         collisions=int(m["collisions"]),
         wall_time_s=time.perf_counter() - t0,
         extra=controller.summary(),
+        maintenance=env.maintenance if env.config.track_maintenance else None,
     )
 
 
@@ -181,6 +184,7 @@ def run_episodes_batched(
                     time_to_connectivity=first_step if first_step >= 0 else int(config.max_cycles),
                     steps=steps[b], distance_m=float(m["distance_m"][b]), collisions=int(m["collisions"][b]),
                     wall_time_s=time.perf_counter() - t_start[b], extra=c.summary(),
+                    maintenance=venv.maintenance(b) if config.track_maintenance else None,
                 )
                 ctrls[b] = None
                 if next_task < len(seeds):

@@ -6,6 +6,7 @@
     swarm-relay sweep [--controllers random-walk,home-route] [--arenas 2x5,4x4] [--robots 10,15,20] [--runs 30]
                       [--config sweep.toml] [--results results.jsonl] [--workers N] [--backend ray --address A]
     swarm-relay report RESULTS [RESULTS ...] [--out DIR]
+    swarm-relay scenarios                              (the named scenarios; run/sweep --scenario NAME)
     swarm-relay reproduce [--out DIR] [--runs N | --full]
     swarm-relay train-ppo ...
 
@@ -135,8 +136,10 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("run", help="run one episode and print its metrics")
     p.add_argument("--controller", default="home-route", help="controller name (default home-route)")
-    p.add_argument("--arena", default="4x4", help="arena preset: 2x5 or 4x4 (default 4x4)")
-    p.add_argument("--robots", type=int, default=20, help="number of robots (default 20)")
+    p.add_argument("--arena", default=None, help="arena preset: 2x5 or 4x4 (default 4x4; a scenario's own arena)")
+    p.add_argument("--robots", type=int, default=None, help="number of robots (default 20; a scenario's own)")
+    p.add_argument("--scenario", default=None, metavar="NAME",
+                   help="start from a named scenario (swarm-relay scenarios lists them)")
     p.add_argument("--seed", type=_nonneg_int("--seed"), default=2, help="episode seed (default 2 = the paper's run 0)")
     p.add_argument("--render", choices=["human"], default=None, help="show the episode in a window (real time)")
     p.add_argument("--video", type=Path, default=None, metavar="PATH",
@@ -159,9 +162,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--first-run", type=_nonneg_int("--first-run"), default=None,
                    help="first run index (default 0; run r uses seed r + 2)")
     p.add_argument("--results", type=Path, default=None, help=f"results file (default {DEFAULT_RESULTS})")
+    p.add_argument("--scenario", default=None, metavar="NAME",
+                   help="every cell starts from this scenario (its arena and group size unless --robots)")
     _add_pool_options(p)
     _add_env_options(p)
     _add_arm_option(p)
+
+    sub.add_parser("scenarios", help="list the named scenarios (name, then what it is)")
 
     p = sub.add_parser("report", help="tables, Welch t-tests and box plots of results files")
     p.add_argument("results", nargs="+", type=Path, help="results file(s) written by 'swarm-relay sweep'")
@@ -243,12 +250,29 @@ def cmd_run(args: argparse.Namespace) -> int:
     from .results import code_version
     from .sweep import build_config
 
-    _check_cell(args.arena, args.robots)
+    if args.scenario is not None:
+        from .sweep import scenario_arena
+
+        _check_scenario(args.scenario)
+        own = scenario_arena(args.scenario)
+        if args.arena is not None and args.arena != own:
+            raise CLIError(f"scenario {args.scenario!r} has its own arena ({own}): leave --arena out")
+        args.arena = own
+        if args.robots is None:
+            from swarm_relay_env import scenario_config
+
+            args.robots = scenario_config(args.scenario).n_robots
+        if args.robots < 1:
+            raise CLIError(f"--robots must be >= 1, got {args.robots}")
+    else:
+        args.arena = "4x4" if args.arena is None else args.arena
+        args.robots = 20 if args.robots is None else args.robots
+        _check_cell(args.arena, args.robots)
     if args.render and args.video:
         raise CLIError("--render human and --video cannot be combined: pick one")
     fidelity = args.fidelity or "default"
     cfg = build_config(args.arena, args.robots, fidelity=fidelity, overrides=parse_set(args.set),
-                       controller=args.controller)
+                       controller=args.controller, scenario=args.scenario)
     controller = _make_controller(args.controller, _controller_kwargs(args))
     on_step = None
     render_mode = None
@@ -288,16 +312,24 @@ def cmd_run(args: argparse.Namespace) -> int:
                 video_error.append(_describe_error(exc))
                 video.discard()
     out = result.to_dict()
+    if out.get("maintenance") is None:
+        out.pop("maintenance", None)  # only runs that track it have the field (as the results records)
+    if args.scenario is not None:
+        out["scenario"] = args.scenario
     out["fidelity"] = fidelity
     out["code_version"] = code_version(cfg, fidelity=fidelity, controller_options=_controller_kwargs(args))
     if args.video is not None and not video_error:
         out["video"] = str(args.video)
     status = "connected" if result.connected else f"never connected (censored at {cfg.max_cycles})"
-    print(f"{args.controller} on {args.arena} with {args.robots} robots, seed {args.seed} ({fidelity} fidelity):")
+    where = f"scenario {args.scenario} ({args.arena})" if args.scenario else args.arena
+    print(f"{args.controller} on {where} with {args.robots} robots, seed {args.seed} ({fidelity} fidelity):")
     print(f"  time to connectivity: {result.time_to_connectivity} steps ({status})")
     print(f"  distance travelled:   {result.distance_m:.2f} m")
     print(f"  collisions:           {result.collisions} robot-steps")
     print(f"  wall time:            {result.wall_time_s:.2f} s for {result.steps} steps")
+    if result.maintenance is not None:
+        for line in _maintenance_lines(result.maintenance):
+            print(line)
     if video is not None and not video_error:
         print(f"  video:                {args.video} ({video.frames} frames)")
     scalars = {k: v for k, v in result.extra.items() if isinstance(v, (int, float, str)) and not isinstance(v, bool)}
@@ -311,6 +343,47 @@ def cmd_run(args: argparse.Namespace) -> int:
     if video_error:
         raise CLIError(f"the video {str(args.video)!r} could not be written ({video_error[0]}); "
                        "the episode's metrics above are complete")
+    return 0
+
+
+def _maintenance_lines(m: dict[str, Any]) -> list[str]:
+    """The maintenance metrics of ``run`` as text lines."""
+    def f(x: Any, digits: int = 2) -> str:
+        return "-" if x is None else (f"{x:.{digits}f}" if isinstance(x, float) else str(x))
+
+    out = ["  maintenance:"]
+    if m["first_connection_step"] is None:
+        return [*out, "    never connected"]
+    out += [
+        f"    connected after the first connection: {100 * m['connected_fraction']:.1f} % of steps",
+        f"    disconnections:       {m['disconnections']} (mean {f(m['mean_disconnection_steps'], 1)} steps"
+        + (", still disconnected at the end)" if m["disconnected_at_end"] else ")"),
+        (f"    failures:             {m['failures']} ({m['breaking_failures']} broke the chain; mean repair "
+        f"{f(m['mean_repair_steps'], 1)} steps)"),
+        f"    relays in use:        {f(m['relays_in_use_mean'], 2)} (minimum {m['min_relays']})",
+        (f"    Fiedler value:        mean {f(m['fiedler_mean'], 4)}, min {f(m['fiedler_min'], 4)} "
+        f"({len(m['samples'])} samples)"),
+        f"    cut vertices:         mean {f(m['cut_vertices_mean'], 2)}",
+    ]
+    return out
+
+
+def _check_scenario(name: str) -> None:
+    from swarm_relay_env.scenarios import get_scenario
+
+    try:
+        get_scenario(name)
+    except ValueError as exc:
+        raise CLIError(str(exc)) from None
+
+
+def cmd_scenarios(args: argparse.Namespace) -> int:
+    """One line per scenario: its name, then what it is."""
+    from swarm_relay_env.scenarios import SCENARIOS
+
+    width = max(len(n) for n in SCENARIOS)
+    for name, sc in SCENARIOS.items():
+        print(f"{name:<{width}}  {sc.summary}")
     return 0
 
 
@@ -363,7 +436,7 @@ def _sweep_settings(args: argparse.Namespace) -> tuple[dict[str, Any], dict[str,
             if k in data:
                 opts[k] = data.pop(k)
         spec.update(data)
-    for name in ("controllers", "arenas", "robots", "runs", "first_run", "fidelity"):
+    for name in ("controllers", "arenas", "robots", "runs", "first_run", "fidelity", "scenario"):
         v = getattr(args, name, None)
         if v is not None:
             spec[name] = v
@@ -394,8 +467,10 @@ def _run_sweep(spec_kwargs: dict[str, Any], opts: dict[str, Any], results: Path,
     for c in spec_kwargs.get("controllers", ()):
         if c not in known:
             raise CLIError(f"unknown controller {c!r}: known controllers are {', '.join(known)}")
+    if spec_kwargs.get("scenario") is not None:
+        _check_scenario(spec_kwargs["scenario"])
     for a in spec_kwargs.get("arenas", ()):
-        if a not in ARENAS:
+        if a not in ARENAS and spec_kwargs.get("scenario") is None:
             raise CLIError(f"unknown arena {a!r}: allowed values are {', '.join(ARENAS)}")
     for n in spec_kwargs.get("robots", ()):
         if isinstance(n, int) and n < 1:
@@ -524,7 +599,8 @@ def _main(argv: list[str], debug: bool, clean_errors: tuple[type[BaseException],
 
             if args.fidelity not in FIDELITY_MODES:
                 raise CLIError(f"unknown fidelity mode {args.fidelity!r}: allowed values are {', '.join(FIDELITY_MODES)}")
-        handler = {"run": cmd_run, "sweep": cmd_sweep, "report": cmd_report, "reproduce": cmd_reproduce}[args.command]
+        handler = {"run": cmd_run, "sweep": cmd_sweep, "report": cmd_report, "reproduce": cmd_reproduce,
+                   "scenarios": cmd_scenarios}[args.command]
         return handler(args)
     except clean_errors as exc:
         if debug:

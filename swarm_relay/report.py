@@ -35,7 +35,7 @@ from typing import Any
 
 import numpy as np
 
-from swarm_relay_env import make_config
+from swarm_relay_env import ARENAS, make_config
 
 from .reference import CONTROLLER_LABELS, PAPER_WELCH_P, ReferenceCell, reference_cell, reference_runs
 from .results import load_many
@@ -201,8 +201,13 @@ def reference_tests(records: Sequence[Mapping[str, Any]]) -> list[MannWhitneyRes
 
 
 def bounds(arena: str, n_robots: int) -> tuple[int, int]:
-    """(minimum relays, kinematic floor in steps) of a configuration, from the env's config."""
-    cfg = make_config(arena=arena, n_robots=n_robots)
+    """(minimum relays, kinematic floor in steps) of a configuration, from the env's config (an arena preset, or a
+    scenario's arena named ``WxH`` in metres)."""
+    if arena in ARENAS:
+        cfg = make_config(arena=arena, n_robots=n_robots)
+    else:
+        w, _, h = arena.partition("x")
+        cfg = make_config(arena_width_m=float(w), arena_height_m=float(h), n_robots=n_robots)
     return cfg.min_relays, cfg.kinematic_floor_steps
 
 
@@ -224,7 +229,15 @@ def _variant_labels(records: Sequence[Mapping[str, Any]]) -> dict[tuple[str, str
     by_fid: dict[str, list[str]] = {}
     for fid, ver in pairs:
         by_fid.setdefault(fid, []).append(ver)
-    return {(fid, ver): fid if len(by_fid[fid]) == 1 else f"{fid} @ {ver}" for fid, ver in pairs}
+    scen: dict[tuple[str, str], set[str]] = {}
+    for r in records:
+        scen.setdefault((r["fidelity"], _env_v(r)), set()).add(r.get("scenario") or "")
+    out = {}
+    for fid, ver in pairs:
+        label = fid if len(by_fid[fid]) == 1 else f"{fid} @ {ver}"
+        names = sorted(n for n in scen[(fid, ver)] if n)
+        out[(fid, ver)] = f"{label} (scenario {', '.join(names)})" if names else label
+    return out
 
 
 def _group(records: Sequence[Mapping[str, Any]]) -> dict[tuple[str, str, int, str], list[Mapping[str, Any]]]:
@@ -389,6 +402,7 @@ def render_markdown(records: Sequence[Mapping[str, Any]], *, sources: Sequence[s
                     f"{_mqq(s.distance_median, s.distance_q1, s.distance_q3, 1)} | {_f(s.distance_mean, 1)} | "
                     f"{_f(s.collisions_mean, 1)} |")
             lines.append("")
+            lines += _maintenance_table(records, variant, arena, n)
             conf_tests = [t for t in tests if (t.variant, t.arena, t.n_robots) == (variant, arena, n)]
             if conf_tests:
                 lines += ["Welch two-sample t-tests:", "",
@@ -401,6 +415,50 @@ def render_markdown(records: Sequence[Mapping[str, Any]], *, sources: Sequence[s
     if figures:
         lines += ["## Figures", ""] + [f"![{Path(f).stem}]({f})" for f in figures] + [""]
     return "\n".join(lines)
+
+
+def _mean_of(rs: Sequence[Mapping[str, Any]], key: str) -> float:
+    """Mean of a maintenance metric over the runs that have it (nan: none)."""
+    xs = [r["maintenance"][key] for r in rs if r["maintenance"].get(key) is not None]
+    return float(np.mean(xs)) if xs else math.nan
+
+
+def _maintenance_table(records: Sequence[Mapping[str, Any]], variant: str, arena: str, n: int) -> list[str]:
+    """The maintenance metrics of a configuration's runs that tracked them (swarm_relay_env.maintenance), one row
+    per controller: means over the runs that connected (connected fraction, disconnections, ...)."""
+    labels = _variant_labels(records)
+    rs = [r for r in records if r.get("maintenance") and labels[(r["fidelity"], _env_v(r))] == variant
+          and r["arena"] == arena and int(r["n_robots"]) == n]
+    if not rs:
+        return []
+    lines = [("Maintenance (means over the runs that connected; the chain's measures are sampled, see "
+              "`swarm_relay_env.maintenance`):"), "",
+             ("| controller | runs connected | connected after first (%) | disconnections | mean break (steps) "
+              "| failures (broke chain) | mean repair (steps) | unrepaired | relays in use (min) | Fiedler mean "
+              "| Fiedler min | cut vertices |"),
+             "|---|---|---|---|---|---|---|---|---|---|---|---|"]
+    by_c: dict[str, list[Mapping[str, Any]]] = {}
+    for r in rs:
+        by_c.setdefault(_controller_key(r), []).append(r)
+    for c in sorted(by_c, key=_controller_sort_key):
+        runs = by_c[c]
+        ok = [r for r in runs if r["maintenance"]["first_connection_step"] is not None]
+        k_min = runs[0]["maintenance"]["min_relays"]
+        if not ok:
+            lines.append(f"| {_label(c)} | 0/{len(runs)} | - | - | - | - | - | - | - ({k_min}) | - | - | - |")
+            continue
+
+        def tot(key: str, rows: Sequence[Mapping[str, Any]] = ok) -> int:
+            return sum(int(r["maintenance"].get(key) or 0) for r in rows)
+
+        lines.append(
+            f"| {_label(c)} | {len(ok)}/{len(runs)} | {_f(100 * _mean_of(ok, 'connected_fraction'), 1)} | "
+            f"{_f(_mean_of(ok, 'disconnections'), 1)} | {_f(_mean_of(ok, 'mean_disconnection_steps'), 1)} | "
+            f"{tot('failures')} ({tot('breaking_failures')}) | {_f(_mean_of(ok, 'mean_repair_steps'), 1)} | "
+            f"{tot('unrepaired_failures')} | {_f(_mean_of(ok, 'relays_in_use_mean'), 1)} ({k_min}) | "
+            f"{_f(_mean_of(ok, 'fiedler_mean'), 4)} | {_f(_mean_of(ok, 'fiedler_min'), 4)} | "
+            f"{_f(_mean_of(ok, 'cut_vertices_mean'), 1)} |")
+    return [*lines, ""]
 
 
 def _mci(median: float, lo: float, hi: float) -> str:

@@ -28,6 +28,7 @@ from pathlib import Path
 from typing import Any
 
 from swarm_relay_env import ARENAS, PAPER_ROBOT_COUNTS, RelayConfig, make_config
+from swarm_relay_env.scenarios import get_scenario, scenario_config
 
 from .reference import REFERENCE_RUNS, reference_cell, seed_of_run
 from .results import ResultsStore, RunKey, code_version, env_version
@@ -135,12 +136,24 @@ def arm_overrides_of(fidelity: str, arm_overrides: Mapping[str, Mapping[str, Any
             **dict((arm_overrides or {}).get(controller, {}))}
 
 
+def scenario_arena(scenario: str) -> str:
+    """The arena name (``RelayConfig.arena_name``) of a scenario: the one arena its cells can have."""
+    return scenario_config(scenario).arena_name
+
+
 def build_config(arena: str, n_robots: int, *, fidelity: str = "default",
                  overrides: Mapping[str, Any] | None = None, controller: str | None = None,
-                 arm_overrides: Mapping[str, Mapping[str, Any]] | None = None) -> RelayConfig:
-    """The env config of one cell: the paper preset, then the fidelity mode, then explicit overrides, then (with
-    ``controller``) the overrides of that controller's arm (the fidelity mode's, then ``arm_overrides``)."""
-    if arena not in ARENAS:
+                 arm_overrides: Mapping[str, Mapping[str, Any]] | None = None,
+                 scenario: str | None = None) -> RelayConfig:
+    """The env config of one cell: the paper preset (or the ``scenario``'s config, whose arena ``arena`` must
+    name), then the fidelity mode, then explicit overrides, then (with ``controller``) the overrides of that
+    controller's arm (the fidelity mode's, then ``arm_overrides``)."""
+    if scenario is not None:
+        own = scenario_arena(scenario)
+        if arena != own:
+            raise ValueError(f"scenario {scenario!r} has the arena {own!r}, not {arena!r} (leave the arenas out "
+                             "with a scenario)")
+    elif arena not in ARENAS:
         raise ValueError(f"arena {arena!r} is unknown: allowed values are {', '.join(map(repr, ARENAS))}")
     if isinstance(n_robots, bool) or not isinstance(n_robots, int) or n_robots < 1:
         raise ValueError(f"the number of robots must be an integer >= 1, got {n_robots!r}")
@@ -150,6 +163,8 @@ def build_config(arena: str, n_robots: int, *, fidelity: str = "default",
     for k in ("arena_width_m", "arena_height_m", "n_robots"):
         if k in merged:
             raise ValueError(f"{k} cannot be overridden in a sweep: use the arena and robots settings")
+    if scenario is not None:
+        return scenario_config(scenario, n_robots=n_robots, **merged)
     return make_config(arena=arena, n_robots=n_robots, **merged)
 
 
@@ -176,8 +191,13 @@ class SweepSpec:
 
     controllers: tuple[str, ...] = DEFAULT_CONTROLLERS
     """Registered controller names (``swarm-relay run --help`` lists them)."""
-    arenas: tuple[str, ...] = ("2x5", "4x4")
-    robots: tuple[int, ...] = PAPER_ROBOT_COUNTS
+    arenas: tuple[str, ...] = None  # type: ignore[assignment]
+    """Arena presets (default 2x5, 4x4); with a ``scenario``, its arena (the default; no other is allowed)."""
+    robots: tuple[int, ...] = None  # type: ignore[assignment]
+    """Group sizes (default 10, 15, 20; with a ``scenario``, its own group size)."""
+    scenario: str | None = None
+    """A scenario name (``swarm_relay_env.scenarios``): every cell starts from its config instead of the paper
+    preset (the fidelity mode and overrides go on top)."""
     runs: int = REFERENCE_RUNS
     """Runs per cell; run r uses seed r + 2."""
     first_run: int = 0
@@ -195,6 +215,16 @@ class SweepSpec:
     def __post_init__(self) -> None:
         from baselines import controller_names
 
+        if self.scenario is not None:
+            get_scenario(self.scenario)  # an unknown name raises with the known ones
+            if self.arenas is None:
+                object.__setattr__(self, "arenas", (scenario_arena(self.scenario),))
+            if self.robots is None:
+                object.__setattr__(self, "robots", (scenario_config(self.scenario).n_robots,))
+        if self.arenas is None:
+            object.__setattr__(self, "arenas", ("2x5", "4x4"))
+        if self.robots is None:
+            object.__setattr__(self, "robots", PAPER_ROBOT_COUNTS)
         object.__setattr__(self, "controllers", _as_tuple(self.controllers, "controllers", str))
         object.__setattr__(self, "arenas", _as_tuple(self.arenas, "arenas", str))
         object.__setattr__(self, "robots", _as_tuple(self.robots, "robots", int))
@@ -203,7 +233,11 @@ class SweepSpec:
             if c not in known:
                 raise ValueError(f"unknown controller {c!r}: known controllers are {', '.join(known)}")
         for a in self.arenas:
-            if a not in ARENAS:
+            if self.scenario is not None:
+                if a != scenario_arena(self.scenario):
+                    raise ValueError(f"scenario {self.scenario!r} has the arena "
+                                     f"{scenario_arena(self.scenario)!r}, not {a!r}: leave the arenas out")
+            elif a not in ARENAS:
                 raise ValueError(f"arena {a!r} is unknown: allowed values are {', '.join(map(repr, ARENAS))}")
         for n in self.robots:
             if n < 1:
@@ -229,14 +263,14 @@ class SweepSpec:
             for n in self.robots:
                 for c in self.controllers:
                     build_config(a, n, fidelity=self.fidelity, overrides=self.overrides, controller=c,
-                                 arm_overrides=self.arm_overrides)
+                                 arm_overrides=self.arm_overrides, scenario=self.scenario)
 
     @property
     def n_runs(self) -> int:
         return len(self.controllers) * len(self.arenas) * len(self.robots) * self.runs
 
     def describe(self) -> str:
-        return (f"{', '.join(self.controllers)} x arenas {', '.join(self.arenas)} x robots "
+        return ((f"scenario {self.scenario!r}: " if self.scenario else "") + f"{', '.join(self.controllers)} x arenas {', '.join(self.arenas)} x robots "
                 f"{', '.join(map(str, self.robots))} x {self.runs} runs (seeds {seed_of_run(self.first_run)}.."
                 f"{seed_of_run(self.first_run + self.runs - 1)}), fidelity {self.fidelity!r}"
                 + (f", overrides {dict(self.overrides)}" if self.overrides else "")
@@ -264,6 +298,8 @@ class Task:
     env_version: str
     arm_overrides: tuple[tuple[str, Any], ...] = ()
     """This arm's own env overrides (applied after ``overrides``)."""
+    scenario: str | None = None
+    """The scenario the cell starts from (None: the paper preset of ``arena``)."""
 
     @property
     def key(self) -> RunKey:
@@ -284,20 +320,23 @@ def make_tasks(spec: SweepSpec) -> list[Task]:
         for a in spec.arenas:
             for n in spec.robots:
                 cfg = build_config(a, n, fidelity=spec.fidelity, overrides=spec.overrides, controller=c,
-                                   arm_overrides=spec.arm_overrides)
+                                   arm_overrides=spec.arm_overrides, scenario=spec.scenario)
                 version = code_version(cfg, fidelity=spec.fidelity, controller_options=opts)
                 # the arms of one sweep share an env version (what the report compares across controllers):
                 # the config before any arm's own overrides, and those overrides of every arm
-                base = build_config(a, n, fidelity=spec.fidelity, overrides=spec.overrides)
+                base = build_config(a, n, fidelity=spec.fidelity, overrides=spec.overrides, scenario=spec.scenario)
                 env_v = env_version(base, fidelity=spec.fidelity, arms=arms)
                 for r in range(spec.first_run, spec.first_run + spec.runs):
                     tasks.append(Task(c, a, n, r, seed_of_run(r), spec.fidelity, overrides,
-                                      tuple(sorted(opts.items())), version, env_v, arm))
+                                      tuple(sorted(opts.items())), version, env_v, arm, spec.scenario))
     return tasks
 
 
 def _expected_cost(task: Task) -> float:
     """A rough relative cost: expected steps (reference median, else half the budget) x per-step cost."""
+    if task.scenario is not None:  # a scenario's episodes may run their full length (the maintenance task)
+        cfg = _task_config(task)
+        return (cfg.max_cycles if not cfg.terminate_on_connection else cfg.max_cycles / 2) * (task.n_robots + 10)
     cfg_max = dict(task.overrides).get("max_cycles", 10_000)
     ref = reference_cell(task.arena, task.n_robots, task.controller)
     steps = min(cfg_max, ref.median if ref is not None else cfg_max / 2)
@@ -334,11 +373,16 @@ def run_tasks(tasks: Sequence[Task]) -> list[dict[str, Any]]:
 
 def _task_config(task: Task) -> RelayConfig:
     return build_config(task.arena, task.n_robots, fidelity=task.fidelity,
-                        overrides={**dict(task.overrides), **dict(task.arm_overrides)})
+                        overrides={**dict(task.overrides), **dict(task.arm_overrides)}, scenario=task.scenario)
 
 
 def _record(task: Task, cfg: RelayConfig, res: Any) -> dict[str, Any]:
     arm = {"arm_overrides": dict(task.arm_overrides)} if task.arm_overrides else {}
+    # fields only some runs have (absent otherwise: the records of plain runs are as they always were)
+    if task.scenario is not None:
+        arm["scenario"] = task.scenario
+    if res.maintenance is not None:
+        arm["maintenance"] = maintenance_record(res.maintenance)
     return {
         "controller": task.controller,
         "arena": task.arena,
@@ -363,6 +407,21 @@ def _record(task: Task, cfg: RelayConfig, res: Any) -> dict[str, Any]:
     }
 
 
+#: the maintenance metrics a results record keeps (the scalars of ``env.maintenance``; not its samples)
+MAINTENANCE_RECORD_KEYS = (
+    "first_connection_step", "connected_fraction", "disconnections", "mean_disconnection_steps",
+    "disconnected_at_end", "failures", "breaking_failures", "mean_repair_steps", "min_relays",
+    "relays_in_use_mean", "fiedler_mean", "fiedler_min", "cut_vertices_mean",
+)
+
+
+def maintenance_record(m: Mapping[str, Any]) -> dict[str, Any]:
+    """The scalars of an episode's maintenance metrics for a results record (the repair count too)."""
+    out = {k: m[k] for k in MAINTENANCE_RECORD_KEYS}
+    out["unrepaired_failures"] = sum(r is None for r in m["repair_steps"])
+    return out
+
+
 #: runs of one cell a worker steps together on one batched env (``run_tasks``): the batch amortises the
 #: per-step Python work of env and controllers (benchmarks/bench_vector.py); small, so that an interrupted sweep
 #: loses few runs and the workers stay balanced. A batch whose worker dies is run again run by run. Only
@@ -379,10 +438,9 @@ def _batches(tasks: Sequence[Task], size: int) -> list[list[Task]]:
     order: list[list[Task]] = []
     for t in tasks:
         key = (t.controller, t.arena, t.n_robots, t.fidelity, t.overrides, t.arm_overrides, t.controller_options,
-               t.code_version)
+               t.code_version, t.scenario)
         if key not in sizes:
-            cfg = build_config(t.arena, t.n_robots, fidelity=t.fidelity,
-                               overrides={**dict(t.overrides), **dict(t.arm_overrides)})
+            cfg = _task_config(t)
             sizes[key] = size if cfg.physics == "kinematic" else 1
         chunks = groups.setdefault(key, [])
         if not chunks or len(chunks[-1]) >= sizes[key]:
@@ -743,7 +801,7 @@ def _progress_bar(total: int, skipped: int, *, enabled: bool):
 
 # ---------------------------------------------------------------------------------------------------- TOML files
 _TOML_KEYS = {"controllers", "arenas", "robots", "runs", "first_run", "fidelity", "env", "arm_env", "controller",
-              "workers", "results", "backend", "address"}
+              "workers", "results", "backend", "address", "scenario"}
 
 
 def load_sweep_toml(path: str | os.PathLike[str]) -> dict[str, Any]:
@@ -762,6 +820,8 @@ def load_sweep_toml(path: str | os.PathLike[str]) -> dict[str, Any]:
         pick_interval_steps = 100
         [arm_env.odneat]        # RelayConfig overrides for one controller's arm only
         actuation_delay_steps = 1
+
+    ``scenario = "maintenance-4x4"`` starts every cell from that scenario (``swarm-relay scenarios``).
     """
     try:
         import tomllib
@@ -779,7 +839,8 @@ def load_sweep_toml(path: str | os.PathLike[str]) -> dict[str, Any]:
     if unknown:
         raise ValueError(f"{p}: unknown key(s) {', '.join(unknown)}: allowed are {', '.join(sorted(_TOML_KEYS))}")
     out: dict[str, Any] = {k: data[k] for k in ("controllers", "arenas", "robots", "runs", "first_run", "fidelity",
-                                                 "workers", "results", "backend", "address") if k in data}
+                                                 "workers", "results", "backend", "address", "scenario")
+                           if k in data}
     if "env" in data:
         if not isinstance(data["env"], dict):
             raise ValueError(f"{p}: [env] must be a table of RelayConfig fields")

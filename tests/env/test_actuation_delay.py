@@ -136,7 +136,9 @@ def test_zero_delay_keeps_the_version_hash():
 
     base = make_config(arena="4x4", n_robots=20)
     old = dataclasses.asdict(base)
-    for k in ("arena_width_m", "arena_height_m", "n_robots", "actuation_delay_steps"):
+    from swarm_relay.results import _FIELDS_ADDED_LATER
+
+    for k in ("arena_width_m", "arena_height_m", "n_robots", *_FIELDS_ADDED_LATER):
         del old[k]
     assert env_version(base, fidelity="default").endswith("+" + config_hash({"env": old, "fidelity": "default"}))
     delayed = make_config(arena="4x4", n_robots=20, actuation_delay_steps=1)
