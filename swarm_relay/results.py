@@ -113,8 +113,11 @@ def config_hash(payload: Mapping[str, Any]) -> str:
 
 #: RelayConfig fields added after results files existed, with the value that behaves as before their time: they
 #: are left out of the version hash at that value, so the records of earlier runs keep their keys (and resume).
-_FIELDS_ADDED_LATER: dict[str, Any] = {"actuation_delay_steps": 0, "track_maintenance": False,
-                                       "maintenance_sample_steps": 10}
+_FIELDS_ADDED_LATER: dict[str, Any] = {
+    "actuation_delay_steps": 0, "track_maintenance": False, "maintenance_sample_steps": 10, "fault_kind": "none",
+    "fault_count": 0, "fault_at_step": None, "fault_after_connection_steps": None, "fault_interval_steps": 0,
+    "fault_hazard": 0.0, "fault_targets": "any",
+}
 
 
 def _env_payload(env_config: Any, fidelity: str) -> dict[str, Any]:

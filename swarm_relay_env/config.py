@@ -38,6 +38,7 @@ _ROUTING_MODES = ("propagate", "sequential", "exact")
 _OBS_MODES = ("ir", "ir+comm")
 _WALL_MODES = ("slide", "reference", "reference-overlap")
 _PHYSICS = ("pymunk", "kinematic")
+_FAULT_KINDS = ("none", "robot", "radio", "wheel")
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -143,6 +144,24 @@ class RelayConfig:
     """With ``track_maintenance``: the chain's algebraic connectivity, cut vertices and relays in use are sampled
     at every step whose number is a multiple of this (the connection bookkeeping runs every step)."""
 
+    # --- faults (ours; swarm_relay_env.faults) ---------------------------------------------------------------------
+    fault_kind: str = "none"
+    """'none' (default), 'robot' (the robot stops and its radio goes silent), 'radio' (only the radio goes silent)
+    or 'wheel' (one wheel, drawn, is stuck at 0). When and which: the other ``fault_*`` fields."""
+    fault_count: int = 0
+    """Robots that fail, on the schedule of ``fault_at_step`` or ``fault_after_connection_steps``."""
+    fault_at_step: int | None = None
+    """The k-th of ``fault_count`` failures happens at step ``fault_at_step + k * fault_interval_steps``."""
+    fault_after_connection_steps: int | None = None
+    """The k-th failure happens at step ``first connection + this + k * fault_interval_steps`` (never, in an
+    episode that does not connect)."""
+    fault_interval_steps: int = 0
+    """Steps between scheduled failures (0: all at once)."""
+    fault_hazard: float = 0.0
+    """Instead of a count: at every step each healthy robot fails with this probability."""
+    fault_targets: str = "any"
+    """'any' healthy robot, or 'chain': one on a shortest Home-Sink path (else in Home's component)."""
+
     def __post_init__(self) -> None:
         _check_number(self, "arena_width_m", lo=0.5, hi=100.0)
         _check_number(self, "arena_height_m", lo=0.5, hi=100.0)
@@ -181,6 +200,7 @@ class RelayConfig:
         _check_bool(self, "terminate_on_connection")
         _check_bool(self, "track_maintenance")
         _check_int(self, "maintenance_sample_steps", lo=1, hi=10_000_000)
+        self._check_faults()
         if self.robot_radius_m * 2.0 >= min(self.arena_width_m, self.arena_height_m):
             raise ValueError(
                 f"robot_radius_m={self.robot_radius_m} does not fit an arena of "
@@ -195,6 +215,32 @@ class RelayConfig:
             )
         if self.n_robots * math.pi * self.robot_radius_m**2 > 0.6 * self.arena_width_m * self.arena_height_m:
             raise ValueError(f"n_robots={self.n_robots} robots of radius {self.robot_radius_m} m do not fit the arena")
+
+    def _check_faults(self) -> None:
+        _check_choice(self, "fault_kind", _FAULT_KINDS)
+        _check_int(self, "fault_count", lo=0, hi=self.n_robots)
+        for name in ("fault_at_step", "fault_after_connection_steps"):
+            if getattr(self, name) is not None:
+                _check_int(self, name, lo=1, hi=10_000_000)
+        _check_int(self, "fault_interval_steps", lo=0, hi=10_000_000)
+        _check_number(self, "fault_hazard", lo=0.0, hi=1.0, lo_inclusive=True)
+        _check_choice(self, "fault_targets", ("any", "chain"))
+        timed = (self.fault_at_step is not None) + (self.fault_after_connection_steps is not None)
+        if self.fault_kind == "none":
+            if self.fault_count or timed or self.fault_hazard or self.fault_interval_steps \
+                    or self.fault_targets != "any":
+                raise ValueError("RelayConfig: fault_count, fault_at_step, fault_after_connection_steps, "
+                                 "fault_interval_steps, fault_hazard and fault_targets need a fault_kind ('robot', "
+                                 "'radio' or 'wheel'); fault_kind is 'none'")
+            return
+        if self.fault_hazard > 0.0:
+            if self.fault_count or timed or self.fault_interval_steps:
+                raise ValueError("RelayConfig: give either fault_hazard (a per-step probability) or fault_count with "
+                                 "fault_at_step / fault_after_connection_steps, not both")
+            return
+        if self.fault_count < 1 or timed != 1:
+            raise ValueError(f"RelayConfig.fault_kind={self.fault_kind!r} needs fault_hazard > 0, or fault_count >= 1 "
+                             "with exactly one of fault_at_step and fault_after_connection_steps")
 
     # --- derived values ---------------------------------------------------------------------------------------
     @property

@@ -25,10 +25,12 @@ import numpy as np
 
 from . import _grid
 from . import comms as _comms
+from . import faults as _faults
 from . import observations as _observations
 from . import physics as _physics
 from . import sensors as _sensors
 from .comms import HOME, SINK, _network_kernel, fill_neighbours
+from .faults import apply_wheel_faults, has_silent, silenced_poses
 from .observations import fill_comm_features
 from .physics import _kinematic_kernel, _step_kernel
 from .sensors import _ir_kernel
@@ -166,12 +168,12 @@ def sense_route_observe(
 (F_POSES, F_START, F_DISTANCE, F_IR, F_RAYS, F_DIST, F_WHEELS, F_MOTOR_Z, F_IR_Z, F_DBUF, F_QUEUE, F_REC,
  F_SETREC, F_SC) = range(14)
 #: ``I`` fields: routes (parity, station, N, N), route lengths (parity, station, N), the infos' int buffer, the
-#: int scalars (``IS_*``)
-I_ROUTE, I_LENGTH, I_IBUF, I_SC = range(4)
+#: int scalars (``IS_*``), the robots' fault codes (N,) (``faults.FAULT_NAMES``)
+I_ROUTE, I_LENGTH, I_IBUF, I_SC, I_FAULT = range(5)
 #: ``Bo`` fields: adjacency (N, N), in station range (2, N), on the longest route (2, N), in optimal range,
 #: Home's component, contacts (wall, robot) (2, N), the flags (8, N) of :data:`relay_env.FLAG_NAMES`
 B_ADJ, B_IN_RANGE, B_ON_LONGEST, B_IN_OPTIMAL, B_HOME_COMP, B_CONTACTS, B_FLAGS = range(7)
-N_F_FIELDS, N_I_FIELDS, N_B_FIELDS = 14, 4, 7
+N_F_FIELDS, N_I_FIELDS, N_B_FIELDS = 14, 5, 7
 #: where in ``CI`` the offsets start (each list ends with the row length), and pymunk's record layout
 CI_FOFF = 21
 CI_IOFF = CI_FOFF + N_F_FIELDS + 1
@@ -190,10 +192,11 @@ N_FS = 6
 #: int scalars of an arena: step, first connected step (-1: none), collisions, clamps, which route buffer is the
 #: current one, the last step's collided robots / neighbour entries / info ints, terminated, truncated, poses
 #: changed after the physics (pymunk must be told), connected, next slot of the delay queue, what the next
-#: ``batch_step`` does with the arena (``MODE_*``), whether it fills the infos' buffers, pymunk's set-array count
+#: ``batch_step`` does with the arena (``MODE_*``), whether it fills the infos' buffers, pymunk's set-array count,
+#: the number of failed robots (0: the fault codes are not looked at)
 (IS_STEP, IS_FIRST, IS_COLL, IS_CLAMPED, IS_PARITY, IS_NCOLL, IS_NNB, IS_NINTS, IS_TERM, IS_TRUNC, IS_FIX,
- IS_CONNECTED, IS_QPOS, IS_MODE, IS_INFOS, IS_NSET) = range(16)
-N_IS = 16
+ IS_CONNECTED, IS_QPOS, IS_MODE, IS_INFOS, IS_NSET, IS_NFAULT) = range(17)
+N_IS = 17
 #: what ``batch_step`` does with an arena: leave it as it is, step it, sense it after a reset
 MODE_SKIP, MODE_STEP, MODE_RESET = 0, 1, 2
 #: ``batch_step``'s status codes
@@ -320,6 +323,7 @@ def batch_step(actions, obs, rewards, F, I, Bo, U, C, CI):  # pragma: no cover
     route_all = _c5(I, io[I_ROUTE], nb_, 2, 2, n, n)
     length_all = _c4(I, io[I_LENGTH], nb_, 2, 2, n)
     ibuf_all = _c2(I, io[I_IBUF], nb_, CI[CI_IBUF])
+    fault_all = _c2(I, io[I_FAULT], nb_, n)
     adj_all = _c3(Bo, bo[B_ADJ], nb_, n, n)
     in_range_all = _c3(Bo, bo[B_IN_RANGE], nb_, 2, n)
     on_longest_all = _c3(Bo, bo[B_ON_LONGEST], nb_, 2, n)
@@ -385,6 +389,8 @@ def batch_step(actions, obs, rewards, F, I, Bo, U, C, CI):  # pragma: no cover
                     for c in range(2):
                         w = wheels[i, c] * (1.0 + motor_sd * mz[i, c])
                         wheels[i, c] = -max_speed if w < -max_speed else (max_speed if w > max_speed else w)  # noqa: FURB136
+            if isc[IS_NFAULT] > 0:  # failed robots and stuck wheels (swarm_relay_env.faults)
+                apply_wheel_faults(fault_all[b], wheels)
             start = start_all[b]
             if CI[CI_PHYS] == 1:
                 pen, n_out, fix, dist_sum = _step_kernel(
@@ -424,8 +430,14 @@ def batch_step(actions, obs, rewards, F, I, Bo, U, C, CI):  # pragma: no cover
             ibuf, dbuf = no_ints, no_floats
         adj, dist, in_range, on_longest = adj_all[b], dist_all[b], in_range_all[b], on_longest_all[b]
         in_optimal, home_comp = in_optimal_all[b], home_comp_all[b]
+        net_poses = poses
+        if isc[IS_NFAULT] > 0 and has_silent(fault_all[b]):  # silent radios: IR on the true poses, the network
+            if do_ir:                                          # on poses where silent robots are NaN
+                _ir_kernel(poses, mount_cs, ray_cs, radius, ir_range, CI[CI_TOPK], half_w, half_h, detect, ir, rays)
+                do_ir = False
+            net_poses = silenced_poses(poses, fault_all[b])
         connected, closest, n_coll, n_nb, n_ints = sense_route_observe(
-            poses, mount_cs, ray_cs, radius, ir_range, CI[CI_TOPK], half_w, half_h, detect, do_ir, ir, rays,
+            net_poses, mount_cs, ray_cs, radius, ir_range, CI[CI_TOPK], half_w, half_h, detect, do_ir, ir, rays,
             station, C[C_COMM], C[C_OPT], CI[CI_ROUTING], route[1 - p], length[1 - p], route[p], length[p],
             adj, dist, in_range, on_longest, in_optimal, home_comp, contacts, mode == MODE_STEP, flags, ibuf, dbuf,
             obs[b])
@@ -486,5 +498,5 @@ def _cache_also_depends_on(dispatchers, modules) -> None:
 
 _cache_also_depends_on(
     (sense_route_observe, batch_step, _arrays_ok),
-    (_comms, _grid, _observations, _physics, _sensors),
+    (_comms, _faults, _grid, _observations, _physics, _sensors),
 )

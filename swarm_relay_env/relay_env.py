@@ -166,6 +166,14 @@ class SwarmRelayEnv(ParallelEnv):
         return self._core.metrics(0)
 
     @property
+    def faults(self) -> NDArray[np.int64]:
+        """(N,) every robot's fault code (``swarm_relay_env.faults.FAULT_NAMES``; 0: healthy), a copy. Global view
+        for analysis and pictures: controllers must not read it (a real robot learns of a failure only by no
+        longer hearing its neighbour)."""
+        self._require_reset()
+        return self._core.fault[0].copy()
+
+    @property
     def maintenance(self) -> dict[str, Any]:
         """The episode's maintenance metrics so far (``track_maintenance=True``; a new dict, keys in
         :mod:`swarm_relay_env.maintenance`)."""

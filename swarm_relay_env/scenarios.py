@@ -63,6 +63,22 @@ _BUILT_IN = (
         "besides the time to the first connection, how well the chain is kept afterwards (fraction of steps "
         "connected, disconnections and their length, relays in use against the minimum, algebraic connectivity "
         "and cut vertices of the chain; swarm_relay_env.maintenance)."),
+    Scenario(
+        "failures-4x4", "maintenance-4x4 where 30 % of the robots (6 of 20) fail 100 steps after the first "
+        "connection",
+        {**_paper("4x4"), "terminate_on_connection": False, "max_cycles": 3000, "track_maintenance": True,
+         "fault_kind": "robot", "fault_count": 6, "fault_after_connection_steps": 100},
+        "Robot failures (swarm_relay_env.faults): 10 s after the chain first connects, 6 robots drawn at random "
+        "stop and fall silent at once. Does the swarm repair the chain, and how fast (repair time, connected "
+        "fraction)?"),
+    Scenario(
+        "chain-failures-4x4", "maintenance-4x4 where a chain robot fails every 200 steps after the first "
+        "connection (6 in all)",
+        {**_paper("4x4"), "terminate_on_connection": False, "max_cycles": 3000, "track_maintenance": True,
+         "fault_kind": "robot", "fault_count": 6, "fault_after_connection_steps": 100, "fault_interval_steps": 200,
+         "fault_targets": "chain"},
+        "Targeted failures: from 10 s after the first connection, every 20 s one robot on a shortest Home-Sink "
+        "path stops and falls silent, so each failure breaks the chain unless the swarm keeps spare links."),
 )
 
 #: The built-in scenarios by name (read-only).

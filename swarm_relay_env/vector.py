@@ -53,6 +53,7 @@ from . import fused as _f
 from .channel import Inboxes
 from .comms import ROUTING_CODES, NetworkState
 from .config import RelayConfig, make_config
+from .faults import FAULT_RADIO, FAULT_ROBOT, FaultInjector
 from .maintenance import MaintenanceTracker
 from .observations import layout_for
 from .physics import (
@@ -130,7 +131,7 @@ class Core:
         ibuf = _f.int_buffer_size(n)
         f_sizes = [n * 3, n * 3, n, n * s, n * s * k, n * n, n * 2, n * 2, n * s, max(n * (n - 1), 1), delay * n * 2,
                    (nrec + 1) * stride, nrec * sstride, _f.N_FS]
-        i_sizes = [2 * 2 * n * n, 2 * 2 * n, ibuf, _f.N_IS]
+        i_sizes = [2 * 2 * n * n, 2 * 2 * n, ibuf, _f.N_IS, n]
         b_sizes = [n * n, 2 * n, 2 * n, n, n, 2 * n, 8 * n]
         # field-major: a field holds every arena's values one after the other (fused.batch_step)
         fo, io, bo = (np.concatenate([[0], np.cumsum(np.array(x, dtype=np.int64) * b_)]).astype(np.int64)
@@ -208,6 +209,10 @@ class Core:
         self.rng_motor: list[np.random.Generator | None] = [None] * b_
         self.rng_ir: list[np.random.Generator | None] = [None] * b_
         self.rng_chan: list[np.random.Generator | None] = [None] * b_
+        #: faults (``fault_kind``): who fails when, drawn from each arena's own fault generator
+        self.faults: FaultInjector | None = FaultInjector(cfg, b_) if cfg.fault_kind != "none" else None
+        self.rng_fault: list[np.random.Generator | None] = [None] * b_
+        self._stations_linked = cfg.home_sink_distance_m <= cfg.comm_range_m
         self.physics: list[ArenaPhysics | KinematicPhysics | None] = [None] * b_
         self.outbox: list[list[tuple[int, Any]]] = [[] for _ in range(b_)]
         self.episodes = np.zeros(b_, dtype=np.int64)
@@ -246,6 +251,7 @@ class Core:
         self.length = iv(_f.I_LENGTH, 2, 2, n)
         self.ibuf = iv(_f.I_IBUF, int(self.CI[_f.CI_IBUF]))
         self.isc = iv(_f.I_SC, _f.N_IS)
+        self.fault = iv(_f.I_FAULT, n)
         self.adj = bv(_f.B_ADJ, n, n)
         self.in_range = bv(_f.B_IN_RANGE, 2, n)
         self.on_longest = bv(_f.B_ON_LONGEST, 2, n)
@@ -278,7 +284,11 @@ class Core:
             self.seed_seqs[b] = np.random.SeedSequence(int(seed))
         elif self.seed_seqs[b] is None:
             self.seed_seqs[b] = np.random.SeedSequence()  # fresh OS entropy; never global numpy state
-        place, motor, irn, chan = self.seed_seqs[b].spawn(4)
+        if self.faults is not None:  # a fifth stream (only then: the spawn count of fault-free envs is as before)
+            place, motor, irn, chan, fault = self.seed_seqs[b].spawn(5)
+            self.rng_fault[b] = np.random.default_rng(fault)
+        else:
+            place, motor, irn, chan = self.seed_seqs[b].spawn(4)
         self.rng_place[b] = np.random.default_rng(place)
         self.rng_motor[b] = np.random.default_rng(motor)
         self.rng_ir[b] = np.random.default_rng(irn)
@@ -346,6 +356,9 @@ class Core:
         isc[_f.IS_NSET] = nset
         isc[_f.IS_FIRST] = -1
         isc[_f.IS_MODE] = _f.MODE_RESET
+        self.fault[b] = 0
+        if self.faults is not None:
+            self.faults.reset(b)
         isc[_f.IS_INFOS] = infos
         self.fsc[b] = 0.0
         if self.delay:
@@ -383,6 +396,8 @@ class Core:
                     self.motor_z[b] = self.rng_motor[b].standard_normal((self.n, 2))
                 if cfg.ir_noise_sd > 0.0:
                     self.ir_z[b] = self.rng_ir[b].standard_normal((self.n, self.n_sensors))
+        if self.faults is not None:
+            self._inject_faults(actions, stepping)
         obs = np.empty(self._obs_shape, dtype=np.float32)
         rewards = np.empty(self._rew_shape, dtype=np.float64)
         status, bad = _f.batch_step(actions, obs, rewards, self.F, self.I, self.Bo, self.U, self.C, self.CI)
@@ -399,6 +414,26 @@ class Core:
         if self.maint is not None:
             self._track(stepping)
         return obs, rewards
+
+    def _inject_faults(self, actions: NDArray[np.float64], stepping: Sequence[int] | None) -> None:
+        """Draw the failures of the coming step of every stepping arena (after its actions are found finite:
+        a refused step changes nothing) into the fault codes the compiled step applies."""
+        faults = self.faults
+        assert faults is not None
+        isc = self.isc
+        if stepping is None:
+            stepping = np.flatnonzero(isc[:, _f.IS_MODE] == _f.MODE_STEP).tolist()
+        for b in stepping:
+            if not np.isfinite(actions[b]).all():
+                self._raise_bad_action(actions, b)
+        for b in stepping:
+            failed = faults.before_step(b, int(isc[b, _f.IS_STEP]) + 1, int(isc[b, _f.IS_FIRST]), self.fault[b],
+                                        self.rng_fault[b], self.adj[b], self.in_range[b], self.home_comp[b],
+                                        self._stations_linked)
+            if failed:
+                isc[b, _f.IS_NFAULT] = int(np.count_nonzero(self.fault[b]))
+                if self.maint is not None:
+                    self.maint.note_failure(b)
 
     def _track(self, stepping: Sequence[int] | None) -> None:
         """Feed the maintenance tracker the call's arenas: reset ones start over, stepped ones add a step."""
@@ -497,6 +532,10 @@ class Core:
             d = np.hypot(pos[None, :, 0] - pos[senders, 0][:, None], pos[None, :, 1] - pos[senders, 1][:, None])
             received = d <= rng_range
         received[np.arange(m), senders] = False
+        if self.faults is not None and self.isc[b, _f.IS_NFAULT] > 0:  # silent radios neither send nor receive
+            silent = np.isin(self.fault[b], (FAULT_ROBOT, FAULT_RADIO))
+            received[:, silent] = False
+            received[silent[senders]] = False
         if cfg.broadcast_loss > 0.0:
             # one draw per (message, robot), message by message, as the channel has always drawn them
             received &= self.rng_chan[b].random((m, n)) >= cfg.broadcast_loss
@@ -510,14 +549,15 @@ class Core:
                             "env and reset it with the same seed")
         state = {k: v for k, v in self.__dict__.items()
                  if k in ("cfg", "num_envs", "seed_seqs", "rng_place", "rng_motor", "rng_ir", "rng_chan", "outbox",
-                          "episodes", "maint")}
+                          "episodes", "maint", "faults", "rng_fault")}
         state["buffers"] = (self.F.copy(), self.I.copy(), self.Bo.copy())
         state["has_physics"] = [p is not None for p in self.physics]
         return state
 
     def __setstate__(self, state: dict[str, Any]) -> None:
         self.__init__(state["cfg"], state["num_envs"])  # type: ignore[misc]
-        for k in ("seed_seqs", "rng_place", "rng_motor", "rng_ir", "rng_chan", "outbox", "episodes", "maint"):
+        for k in ("seed_seqs", "rng_place", "rng_motor", "rng_ir", "rng_chan", "outbox", "episodes", "maint", "faults",
+                  "rng_fault"):
             if k in state:
                 setattr(self, k, state[k])
         for b, has in enumerate(state["has_physics"]):
@@ -774,6 +814,12 @@ class SwarmRelayVectorEnv(gym_vector.VectorEnv):
     def metrics(self) -> dict[str, NDArray[Any]]:
         """Every arena's episode metrics so far as (B,) arrays (copies)."""
         return self._core.metrics_arrays()
+
+    @property
+    def faults(self) -> NDArray[np.int64]:
+        """(B, N) every robot's fault code (``swarm_relay_env.faults.FAULT_NAMES``; 0: healthy), a copy. Global
+        view for analysis: controllers must not read it."""
+        return self._core.fault.copy()
 
     def maintenance(self, arena: int) -> dict[str, Any]:
         """Arena ``arena``'s maintenance metrics of its current (or just finished) episode
