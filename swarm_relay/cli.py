@@ -358,7 +358,7 @@ def _maintenance_lines(m: dict[str, Any]) -> list[str]:
         f"    connected after the first connection: {100 * m['connected_fraction']:.1f} % of steps",
         f"    disconnections:       {m['disconnections']} (mean {f(m['mean_disconnection_steps'], 1)} steps"
         + (", still disconnected at the end)" if m["disconnected_at_end"] else ")"),
-        (f"    failures:             {m['failures']} ({m['breaking_failures']} broke the chain; mean repair "
+        (f"    fault events:         {m['failures']} ({m['breaking_failures']} broke the chain; mean repair "
         f"{f(m['mean_repair_steps'], 1)} steps)"),
         f"    relays in use:        {f(m['relays_in_use_mean'], 2)} (minimum {m['min_relays']})",
         (f"    Fiedler value:        mean {f(m['fiedler_mean'], 4)}, min {f(m['fiedler_min'], 4)} "

@@ -434,7 +434,7 @@ def _maintenance_table(records: Sequence[Mapping[str, Any]], variant: str, arena
     lines = [("Maintenance (means over the runs that connected; the chain's measures are sampled, see "
               "`swarm_relay_env.maintenance`):"), "",
              ("| controller | runs connected | connected after first (%) | disconnections | mean break (steps) "
-              "| failures (broke chain) | mean repair (steps) | unrepaired | relays in use (min) | Fiedler mean "
+              "| fault events (broke chain) | mean repair (steps) | unrepaired | relays in use (min) | Fiedler mean "
               "| Fiedler min | cut vertices |"),
              "|---|---|---|---|---|---|---|---|---|---|---|---|"]
     by_c: dict[str, list[Mapping[str, Any]]] = {}

@@ -27,6 +27,7 @@ _ROBOT = (235, 235, 235)
 _ROBOT_ON_ROUTE = (150, 190, 255)
 _OUTLINE = (30, 30, 30)
 _RAY = (255, 140, 0)
+_FAILED = (110, 110, 110)
 
 
 def _import_pygame():
@@ -127,11 +128,20 @@ class Renderer:
                         end = (ox + d * math.cos(a), oy + d * math.sin(a))
                         pg.draw.line(s, _RAY if hit else (235, 215, 180), self.to_px(ox, oy), self.to_px(*end), 1)
         on_route = net.on_longest[0]
+        faults = snap.faults
         for i in range(n):
             x, y, h = poses[i]
             colour = _ROBOT_ON_ROUTE if on_route[i] else _ROBOT
+            failed = faults is not None and faults[i] != 0
+            if failed:  # swarm_relay_env.faults: a failed robot / radio / wheel, dark with a red cross
+                colour = _FAILED
             pg.draw.circle(s, colour, pts[i], r_px)
             pg.draw.circle(s, _OUTLINE, pts[i], r_px, 1)
+            if failed:
+                d = max(1, int(r_px * 0.6))
+                cx, cy = pts[i]
+                pg.draw.line(s, _SINK, (cx - d, cy - d), (cx + d, cy + d), 2)
+                pg.draw.line(s, _SINK, (cx - d, cy + d), (cx + d, cy - d), 2)
             tip = self.to_px(x + cfg.robot_radius_m * math.cos(h), y + cfg.robot_radius_m * math.sin(h))
             pg.draw.line(s, _OUTLINE, pts[i], tip, 2)
             label = self.font.render(str(i), True, _OUTLINE)

@@ -37,6 +37,8 @@ class Snapshot:
     """Distance travelled by all robots so far."""
     ray_distances: NDArray[np.float64] | None = None
     """(N, 7, rays) hit distance of every IR ray (capped at the IR range), or None if not taken."""
+    faults: NDArray[np.int64] | None = None
+    """(N,) every robot's fault code (``swarm_relay_env.faults.FAULT_NAMES``), or None (an env without faults)."""
 
     def __post_init__(self) -> None:
         for name in ("poses", "ray_distances"):
@@ -48,3 +50,9 @@ class Snapshot:
         n = self.config.n_robots
         if self.poses.shape != (n, 3):
             raise ValueError(f"Snapshot.poses must have shape ({n}, 3) for {n} robots, got {self.poses.shape}")
+        if self.faults is not None:
+            f = np.array(self.faults, dtype=np.int64)
+            if f.shape != (n,):
+                raise ValueError(f"Snapshot.faults must have shape ({n},) for {n} robots, got {f.shape}")
+            f.flags.writeable = False
+            object.__setattr__(self, "faults", f)

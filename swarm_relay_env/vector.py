@@ -495,7 +495,8 @@ class Core:
         m = self.metrics(b)
         return Snapshot(config=self.cfg, step=int(m["step"]), poses=self.poses[b], network=self.network(b),
                         first_connection_step=m["first_connection_step"], distance_m=float(m["distance_m"]),
-                        ray_distances=self.rays[b] if rays else None)
+                        ray_distances=self.rays[b] if rays else None,
+                        faults=self.fault[b] if self.faults is not None else None)
 
     def network(self, b: int) -> NetworkState:
         """Arena b's radio network after its last step: read-only copies (kernels index with these arrays)."""

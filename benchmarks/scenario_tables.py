@@ -1,0 +1,161 @@
+"""docs/scenarios.md: every named scenario with a rendered picture and the results of every built-in controller.
+
+Usage: python benchmarks/scenario_tables.py [--runs 10] [--workers 2] [--results results/scenarios.jsonl]
+                                            [--doc docs/scenarios.md] [--scenarios a,b] [--controllers a,b]
+
+Runs ``swarm-relay sweep --scenario NAME`` for each scenario (runs 0..runs-1, seeds 2.., the controllers that can
+be built here), all into one resumable results file, renders one frame of a ``home-route`` episode (seed 2) per
+scenario into ``docs/img/scenario_<name>.png``, and writes the page from the records. Rerunning it resumes the
+sweeps and rewrites the page.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def picture(name: str, path: Path) -> str:
+    """A frame of home-route (seed 2) on the scenario: for a maintenance scenario the last step, else the first
+    connected step (or the last). Returns a caption."""
+    import imageio.v3 as iio
+
+    from baselines import make_controller
+    from baselines.evaluate import run_episode
+    from swarm_relay_env import SwarmRelayEnv, scenario_config
+
+    cfg = scenario_config(name)
+    env = SwarmRelayEnv(cfg, render_mode="rgb_array")
+    frame: list[np.ndarray] = []
+
+    def on_step(e: SwarmRelayEnv) -> None:
+        if not e.agents:
+            frame[:] = [e.render()]
+
+    r = run_episode(make_controller("home-route"), cfg, 2, env=env, on_step=on_step)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    iio.imwrite(path, frame[0])
+    end = "the last step" if not cfg.terminate_on_connection else (
+        "the first connected step" if r.connected else "the last step (never connected)")
+    return f"home-route, seed 2, at {end} (step {r.steps})"
+
+
+def _q(xs: list[float]) -> str:
+    if not xs:
+        return "-"
+    q1, m, q3 = np.percentile(np.array(xs, dtype=float), [25, 50, 75])
+    return f"{m:.0f} [{q1:.0f}, {q3:.0f}]"
+
+
+def _mean(xs: list) -> str:
+    xs = [x for x in xs if x is not None]
+    return "-" if not xs else f"{float(np.mean(xs)):.{2 if max(map(abs, xs)) < 1 else 1}f}"
+
+
+def table(records: list[dict], tracked: bool) -> list[str]:
+    from swarm_relay.report import _controller_sort_key, _label
+
+    by: dict[str, list[dict]] = {}
+    for r in records:
+        by.setdefault(r["controller"], []).append(r)
+    head = "| controller | runs | connected | first connection, steps: median [Q1, Q3] |"
+    rule = "|---|---|---|---|"
+    if tracked:
+        head += (" connected after first (%) | breaks | mean break (steps) | fault events (broke chain) | "
+                 "mean repair (steps) | unrepaired | relays in use | Fiedler mean | cut vertices |")
+        rule += "---|---|---|---|---|---|---|---|---|"
+    out = [head, rule]
+    for c in sorted(by, key=_controller_sort_key):
+        rs = by[c]
+        ok = [r for r in rs if r["connected"]]
+        row = f"| {_label(c)} | {len(rs)} | {len(ok)} | {_q([r['time_to_connectivity'] for r in ok])} |"
+        if tracked:
+            ms = [r["maintenance"] for r in ok]
+            frac = [100 * m["connected_fraction"] for m in ms]
+            row += (f" {_mean(frac)} | {_mean([m['disconnections'] for m in ms])} | "
+                    f"{_mean([m['mean_disconnection_steps'] for m in ms])} | "
+                    f"{sum(m['failures'] for m in ms)} ({sum(m['breaking_failures'] for m in ms)}) | "
+                    f"{_mean([m['mean_repair_steps'] for m in ms])} | {sum(m['unrepaired_failures'] for m in ms)} | "
+                    f"{_mean([m['relays_in_use_mean'] for m in ms])} | {_mean([m['fiedler_mean'] for m in ms])} | "
+                    f"{_mean([m['cut_vertices_mean'] for m in ms])} |")
+        out.append(row)
+    return out
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--runs", type=int, default=10)
+    ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--results", type=Path, default=ROOT / "results" / "scenarios.jsonl")
+    ap.add_argument("--doc", type=Path, default=ROOT / "docs" / "scenarios.md")
+    ap.add_argument("--scenarios", default=None, help="comma-separated (default: all)")
+    ap.add_argument("--controllers", default=None, help="comma-separated (default: every one buildable here)")
+    args = ap.parse_args(argv)
+
+    from swarm_relay.cli import reproduce_controllers
+    from swarm_relay.results import read_results
+    from swarm_relay.sweep import SweepSpec, make_tasks, run_sweep
+    from swarm_relay_env import SCENARIOS, scenario_config
+
+    names = args.scenarios.split(",") if args.scenarios else list(SCENARIOS)
+    controllers = tuple(args.controllers.split(",")) if args.controllers else tuple(reproduce_controllers())
+    versions: dict[str, set[str]] = {}
+    for name in names:
+        spec = SweepSpec(scenario=name, controllers=controllers, runs=args.runs)
+        print(f"{name}: {spec.describe()}", file=sys.stderr)
+        run_sweep(spec, args.results, workers=args.workers, progress=False)
+        versions[name] = {t.code_version for t in make_tasks(spec)}
+    records = read_results(args.results).records
+    lines = [
+        "# Scenarios",
+        "",
+        ("Named scenarios (`swarm_relay_env.scenarios`; `swarm-relay scenarios` lists them): each is a set of "
+        "`RelayConfig` overrides. Use one with `swarm_relay_v0.parallel_env(scenario=NAME)`, "
+        "`vector_env(B, scenario=NAME)`, `swarm-relay run --scenario NAME` or `swarm-relay sweep --scenario NAME`; "
+        "field overrides go on top (`parallel_env(scenario=NAME, n_robots=10)`)."),
+        "",
+        ("The maintenance scenarios run a fixed number of steps (`terminate_on_connection=False`) and report the "
+        "maintenance metrics (`track_maintenance=True`; definitions and sampling in `swarm_relay_env.maintenance`, "
+        "faults in `swarm_relay_env.faults`). The tables below are means over the runs that connected at least once; "
+        "*breaks* counts the times the chain broke after its first connection, *fault events* the steps at which "
+        "robots failed, *relays in use* the robots on a shortest Home-Sink path (at least the minimum k*), the Fiedler "
+        "value the algebraic connectivity of the chain (0 while disconnected), *cut vertices* the robots whose loss "
+        "would disconnect Home from Sink."),
+        "",
+        (f"Each table: {args.runs} runs per controller (run r has seed r + 2), as defined (no fidelity mode; "
+        f"`physics='pymunk'`), produced by `python benchmarks/scenario_tables.py --runs {args.runs}` on a shared "
+        "2-core machine. Ten runs give a rough picture, not a claim: rerun with more for one."),
+        "",
+    ]
+    for name in names:
+        sc = SCENARIOS[name]
+        cfg = scenario_config(name)
+        img = args.doc.parent / "img" / f"scenario_{name}.png"
+        caption = picture(name, img)
+        rs = [r for r in records if r.get("scenario") == name and r["code_version"] in versions[name]]
+        k_min, floor = cfg.min_relays, cfg.kinematic_floor_steps
+        over = ", ".join(f"`{k}={v!r}`" for k, v in sc.overrides.items())
+        lines += [
+            f"## `{name}`", "", sc.description, "", f"Overrides: {over}.", "",
+            f"![{name}](img/{img.name})", "", f"*{caption}.*", "",
+            (f"Bounds: at least k* = {k_min} relays (ceil(D / r) - 1 for D = {cfg.home_sink_distance_m:.2f} m, "
+             f"r = {cfg.comm_range_m:g} m); kinematic floor {floor} steps to the first connection (the farthest "
+             "relay covers D - r at 0.2 m/s)."
+             + (f" Episode length {cfg.max_cycles} steps." if not cfg.terminate_on_connection else
+                f" Step budget {cfg.max_cycles}; a run that never connects is counted as not connected.")),
+            "",
+        ]
+        lines += table(rs, cfg.track_maintenance)
+        lines.append("")
+    args.doc.write_text("\n".join(lines).rstrip() + "\n")
+    print(f"wrote {args.doc}", file=sys.stderr)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
