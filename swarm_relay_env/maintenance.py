@@ -68,67 +68,108 @@ def station_graph(adj: NDArray[np.bool_], in_range: NDArray[np.bool_], stations_
     return g
 
 
-def _reach(g: NDArray[np.bool_], start: int, removed: int = -1) -> NDArray[np.bool_]:
-    """Nodes reachable from ``start`` in ``g`` without node ``removed``."""
-    seen = np.zeros(g.shape[0], dtype=np.bool_)
-    seen[start] = True
-    frontier = seen.copy()
-    while frontier.any():
-        nxt = g[frontier].any(axis=0) & ~seen
-        if removed >= 0:
-            nxt[removed] = False
-        seen |= nxt
+def _lists(g: NDArray[np.bool_]) -> list[list[int]]:
+    """Adjacency lists of ``g`` (neighbours in increasing order)."""
+    rows, cols = np.nonzero(g)
+    out: list[list[int]] = [[] for _ in range(g.shape[0])]
+    for i, j in zip(rows.tolist(), cols.tolist()):
+        out[i].append(j)
+    return out
+
+
+def _bfs(nbrs: list[list[int]], src: int) -> list[int]:
+    """BFS parents from ``src`` (-1: unreached; ``src`` its own parent); ties to the lowest node number."""
+    parent = [-1] * len(nbrs)
+    parent[src] = src
+    frontier = [src]
+    while frontier:
+        nxt = []
+        for u in frontier:
+            for v in nbrs[u]:
+                if parent[v] < 0:
+                    parent[v] = u
+                    nxt.append(v)
         frontier = nxt
-    return seen
+    return parent
 
 
 def fiedler_value(g: NDArray[np.bool_]) -> float:
     """Algebraic connectivity of the undirected graph ``g`` (a symmetric bool matrix, diagonal ignored): the second
     smallest eigenvalue of its Laplacian D - A; 0 for a disconnected graph, 0 for fewer than two nodes."""
-    a = np.asarray(g, dtype=np.float64).copy()
-    if a.ndim != 2 or a.shape[0] != a.shape[1]:
-        raise ValueError(f"the graph must be a square adjacency matrix, got shape {a.shape}")
-    if not np.array_equal(a, a.T):
+    b = np.asarray(g, dtype=np.bool_)
+    if b.ndim != 2 or b.shape[0] != b.shape[1]:
+        raise ValueError(f"the graph must be a square adjacency matrix, got shape {b.shape}")
+    if not np.array_equal(b, b.T):
         raise ValueError("the graph must be undirected (a symmetric adjacency matrix)")
-    n = a.shape[0]
+    n = b.shape[0]
     if n < 2:
         return 0.0
-    np.fill_diagonal(a, 0.0)
-    lap = np.diag(a.sum(axis=1)) - a
+    lap = -b.astype(np.float64)
+    idx = np.arange(n)
+    lap[idx, idx] = 0.0
+    lap[idx, idx] = -lap.sum(axis=1)
     ev = np.linalg.eigvalsh(lap)
     return max(0.0, float(ev[1]))  # eigenvalues come sorted; clip rounding below 0 of a disconnected graph
 
 
-def _shortest_path(g: NDArray[np.bool_], src: int, dst: int) -> list[int] | None:
-    """A shortest path src -> dst by BFS (ties to the lowest node number), or None."""
-    n = g.shape[0]
-    parent = np.full(n, -1, dtype=np.int64)
-    parent[src] = src
-    frontier = [src]
-    while frontier and parent[dst] < 0:
-        nxt = []
-        for u in frontier:
-            for v in np.flatnonzero(g[u]).tolist():
-                if parent[v] < 0:
-                    parent[v] = u
-                    nxt.append(v)
-        frontier = nxt
+def _path(parent: list[int], dst: int) -> list[int] | None:
     if parent[dst] < 0:
         return None
     path = [dst]
-    while path[-1] != src:
-        path.append(int(parent[path[-1]]))
+    while parent[path[-1]] != path[-1]:
+        path.append(parent[path[-1]])
     return path[::-1]
+
+
+def _shortest_path(g: NDArray[np.bool_], src: int, dst: int) -> list[int] | None:
+    """A shortest path src -> dst by BFS (ties to the lowest node number), or None."""
+    return _path(_bfs(_lists(g), src), dst)
+
+
+def _separators(nbrs: list[list[int]]) -> list[int]:
+    """Nodes whose removal disconnects node 0 (Home) from node 1 (Sink), ascending; [] when they are not
+    connected or are neighbours. One depth-first search from Home (Tarjan's low points): a node v separates them
+    iff Sink lies in the DFS subtree of a child c of v with low[c] >= disc[v]."""
+    n = len(nbrs)
+    disc = [-1] * n
+    low = [0] * n
+    parent = [-1] * n
+    disc[0] = low[0] = 0
+    t = 1
+    stack = [(0, 0)]  # (node, index of the next neighbour to look at)
+    while stack:
+        u, k = stack[-1]
+        if k < len(nbrs[u]):
+            stack[-1] = (u, k + 1)
+            v = nbrs[u][k]
+            if disc[v] < 0:
+                parent[v] = u
+                disc[v] = low[v] = t
+                t += 1
+                stack.append((v, 0))
+            elif v != parent[u]:
+                low[u] = min(low[u], disc[v])
+        else:
+            stack.pop()
+            if stack:
+                p = stack[-1][0]
+                low[p] = min(low[p], low[u])
+    if disc[1] < 0:
+        return []
+    out = []
+    c = 1
+    v = parent[1]
+    while v > 0:  # the tree path Sink -> ... -> Home, Home itself excluded
+        if low[c] >= disc[v]:
+            out.append(v)
+        c, v = v, parent[v]
+    return sorted(out)
 
 
 def cut_vertices(g: NDArray[np.bool_]) -> list[int]:
     """Robots (node numbers - 2, ascending) whose removal disconnects Home (node 0) from Sink (node 1) in the
     station graph ``g``; empty when they are not connected (or are linked directly)."""
-    path = _shortest_path(g, 0, 1)
-    if path is None:
-        return []
-    # a separating robot lies on every Home-Sink path, so on this one: test only those
-    return sorted(v - 2 for v in path[1:-1] if not _reach(g, 0, removed=v)[1])
+    return [v - 2 for v in _separators(_lists(g))]
 
 
 class ChainSample(NamedTuple):
@@ -143,12 +184,14 @@ class ChainSample(NamedTuple):
 
 def chain_sample(g: NDArray[np.bool_]) -> ChainSample:
     """The measures of the station graph ``g`` (see the module docstring)."""
-    path = _shortest_path(g, 0, 1)
+    nbrs = _lists(g)
+    parent = _bfs(nbrs, 0)
+    path = _path(parent, 1)
     if path is None:
         return ChainSample(False, 0.0, [], -1)
-    comp = np.flatnonzero(_reach(g, 0))
+    comp = np.flatnonzero(np.array(parent) >= 0)
     lam = fiedler_value(g[np.ix_(comp, comp)])
-    return ChainSample(True, lam, cut_vertices(g), len(path) - 2)
+    return ChainSample(True, lam, [v - 2 for v in _separators(nbrs)], len(path) - 2)
 
 
 class _Arena:
