@@ -59,7 +59,9 @@ communication graph connects Home and Sink. Otherwise every agent is truncated a
 
 Arguments
 ---------
-``parallel_env(config=None, *, render_mode=None, arena=None, n_robots=None, render_ir=False, **overrides)``:
+``parallel_env(config=None, *, render_mode=None, arena=None, n_robots=None, render_ir=False, scenario=None,
+**overrides)``: ``scenario`` names a set of overrides (:mod:`swarm_relay_env.scenarios`; the other arguments go on
+top of it);
 ``arena`` is "2x5" or "4x4" (the paper's presets), ``n_robots`` any count (the paper: 10, 15, 20), and every field
 of :class:`~swarm_relay_env.config.RelayConfig` may be overridden by name. A misspelt name or invalid value raises
 at once, naming the field and what is allowed. Default: the paper's 4x4 arena with 20 robots.

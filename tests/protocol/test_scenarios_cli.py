@@ -101,3 +101,15 @@ def test_default_runs_keep_their_version_and_records() -> None:
     assert spec.arenas == ("4x4",) and spec.robots == (20,)
     assert [t.key for t in make_tasks(spec)] == [t.key for t in make_tasks(plain)]
     assert SweepSpec().arenas == ("2x5", "4x4")
+
+
+def test_a_sweep_file_can_name_a_scenario(tmp_path: Path) -> None:
+    from swarm_relay.sweep import load_sweep_toml
+
+    toml = tmp_path / "s.toml"
+    toml.write_text('scenario = "failures-4x4"\ncontrollers = ["home-route"]\nruns = 1\n')
+    spec = SweepSpec(**load_sweep_toml(toml))
+    assert spec.scenario == "failures-4x4" and spec.arenas == ("4x4",) and spec.robots == (20,)
+    (task,) = make_tasks(spec)
+    assert task.scenario == "failures-4x4"
+    assert build_config("4x4", 20, scenario="failures-4x4").fault_count == 6
