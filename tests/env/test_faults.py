@@ -165,3 +165,19 @@ def test_a_copy_carries_the_fault_state():
     np.testing.assert_array_equal(env.faults, twin.faults)
     np.testing.assert_array_equal(env.poses, twin.poses)
     assert env.maintenance == twin.maintenance
+
+
+def test_pictures_show_failed_robots():
+    import dataclasses
+
+    env = chain_env(fault_kind="robot", fault_count=1, fault_at_step=1, render_mode="rgb_array")
+    env.step_arrays(np.zeros((8, 2)))
+    snap = env.snapshot()
+    np.testing.assert_array_equal(snap.faults, env.faults)
+    assert not snap.faults.flags.writeable
+    with pytest.raises(ValueError, match=r"Snapshot.faults must have shape \(8,\)"):
+        dataclasses.replace(snap, faults=np.zeros(3, dtype=np.int64))
+    img = env.render()
+    healthy = env._renderer.draw(dataclasses.replace(snap, faults=np.zeros(8, dtype=np.int64)))
+    assert img.shape == healthy.shape and (img != healthy).any()  # the failed robot is drawn differently
+    assert chain_env().snapshot().faults is None
