@@ -11,6 +11,7 @@ from . import swarm_relay_v0
 from .comms import HOME, SINK
 from .config import ARENAS, PAPER_ROBOT_COUNTS, RelayConfig, make_config, paper_preset
 from .relay_env import FLAG_NAMES, ArrayStep, SwarmRelayEnv
+from .scenarios import SCENARIOS, Scenario, scenario_config
 from .snapshot import Snapshot
 from .vector import SwarmRelayVectorEnv, VectorStep
 
@@ -19,9 +20,11 @@ __all__ = [
     "FLAG_NAMES",
     "HOME",
     "PAPER_ROBOT_COUNTS",
+    "SCENARIOS",
     "SINK",
     "ArrayStep",
     "RelayConfig",
+    "Scenario",
     "Snapshot",
     "SwarmRelayEnv",
     "SwarmRelayVectorEnv",
@@ -30,6 +33,7 @@ __all__ = [
     "make_config",
     "paper_preset",
     "register_envs",
+    "scenario_config",
     "swarm_relay_v0",
 ]
 __version__ = "0.1.0"
