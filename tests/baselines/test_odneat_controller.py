@@ -306,6 +306,7 @@ def test_episodes_match_the_ones_recorded_before_the_implementations_were_merged
     res = run_episode(ctrl, cfg, 4).to_dict()
     res.pop("wall_time_s")
     res["extra"].pop("networks_dir")
+    res.pop("maintenance")  # the maintenance metrics of episodes that go on after connecting: added after recording
     got = json.loads(json.dumps({"result": res, "networks": json.loads((tmp_path / "networks.json").read_text())}))
     assert got == json.loads(RECORDED.read_text())[preset]
     assert got["result"]["extra"]["genomes_accepted"] > 0 and got["result"]["extra"]["replacements"] > 0
