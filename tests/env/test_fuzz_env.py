@@ -42,8 +42,30 @@ configs = st.fixed_dictionaries({
     "broadcast_range_m": st.sampled_from([None, 0.5]),
     "ir_detects_robots": st.booleans(),
     "comm_range_m": st.sampled_from([1.0, 2.5]),
-}).map(lambda c: c if c["physics"] == "kinematic" or c["wall_contact"] != "reference-overlap"
-       else {**c, "wall_contact": "reference"})  # 'reference-overlap' is a kinematic mode
+    "track_maintenance": st.booleans(),
+    "faults": st.sampled_from(["none", "scheduled", "after-connection", "hazard"]),
+    "fault_kind": st.sampled_from(["robot", "radio", "wheel"]),
+    "fault_targets": st.sampled_from(["any", "chain"]),
+    "fault_count": st.integers(1, 10),
+    "fault_at": st.integers(1, 20),
+}).map(lambda c: _valid(c))
+
+
+def _valid(c):
+    """The drawn dictionary as valid config fields (combinations the config refuses are mapped to valid ones)."""
+    c = dict(c)
+    if c["physics"] == "pymunk" and c["wall_contact"] == "reference-overlap":
+        c["wall_contact"] = "reference"  # 'reference-overlap' is a kinematic mode
+    faults, kind, targets = c.pop("faults"), c.pop("fault_kind"), c.pop("fault_targets")
+    count, at = min(c.pop("fault_count"), int(c["n_robots"])), c.pop("fault_at")
+    if faults == "scheduled":
+        c.update(fault_kind=kind, fault_targets=targets, fault_count=count, fault_at_step=at,
+                 fault_interval_steps=at % 3)
+    elif faults == "after-connection":
+        c.update(fault_kind=kind, fault_targets=targets, fault_count=count, fault_after_connection_steps=at)
+    elif faults == "hazard":
+        c.update(fault_kind=kind, fault_targets=targets, fault_hazard=0.2)
+    return c
 
 _DTYPES = ["f2", "f4", "f8", ">f4", ">f8", "i1", "i8", ">i4", "u1", "?", "c8", "O", "U3"]
 _VALUES = st.sampled_from([0.0, 0.5, -1.0, 1.0, 7.5, -1e30, 1e300, np.nan, np.inf, -np.inf])
