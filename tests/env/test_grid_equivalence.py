@@ -399,7 +399,7 @@ def _poses(xy, rng):
 
 
 @pytest.mark.parametrize("routing", list(ROUTING_CODES))
-@pytest.mark.parametrize("n", [1, 2, 7, 60, 250])
+@pytest.mark.parametrize("n", [1, 2, 7, 48, 49, 60, 64, 65, 250])  # both sides of the all-pairs and bit-set limits
 def test_network_equals_dense_kernel(routing, n):
     rng = np.random.default_rng(n)
     side = 4.0 * math.sqrt(max(n, 20) / 20.0)
