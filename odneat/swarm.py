@@ -62,6 +62,12 @@ def check_robot_ids(n_robots: int, robot_ids: Sequence[int] | None) -> list[int]
     return ids
 
 
+def _read_only(a: NDArray[Any]) -> NDArray[Any]:
+    v = a.view()
+    v.flags.writeable = False
+    return v
+
+
 class OdneatSwarm:
     """One odNEAT learner per robot, in arrays, stepped together (see the module docstring).
 
@@ -242,16 +248,18 @@ class OdneatSwarm:
     def quiet_args(self) -> tuple:
         """The arguments of :func:`odneat.kernels.quiet_cycle` but the first two (energies, mask) and the inputs
         and outputs in the middle, as one tuple: ``args[:12]`` come before the inputs, ``args[12:]`` after the
-        outputs (cached; rebuilt when the network bank reallocates). For a caller that fuses more work into one
-        compiled call: ``flagged = quiet_cycle(values, is_delta, *args[:12], inputs, out, *args[12:])`` on
+        outputs (cached; rebuilt when the network bank reallocates; the arrays the kernel indexes with are
+        read-only views). For a caller that fuses more work into one compiled call: ``flagged = quiet_cycle(values, is_delta, *args[:12], inputs, out, *args[12:])`` on
         C-contiguous float64 ``(n_robots,)``, bool ``(n_robots,)``, float64 ``(n_robots, n_inputs)`` and
         ``(n_robots, n_outputs)`` arrays (the kernel does not check them), then :meth:`quiet_flagged`."""
         bank = self._bank
         if self._quiet_cache is None or self._quiet_cache[0] != bank.generation:
             a = self._a
+            ro = _read_only  # what the kernel indexes with: it only reads those
             self._quiet_cache = (bank.generation, (
-                a.e_lim, a.energy, a.age, a.cycle, a.flags, a.act, a.pfit, a.pcnt, *self._tick_args,
-                bank.act, bank.order, bank.bias, bank.ptr, bank.src, bank.weight, bank.n_eval, bank.slope))
+                ro(a.e_lim), a.energy, a.age, a.cycle, a.flags, ro(a.act), a.pfit, a.pcnt, *self._tick_args,
+                bank.act, ro(bank.order), ro(bank.bias), ro(bank.ptr), ro(bank.src), ro(bank.weight), ro(bank.n_eval),
+                bank.slope))
         return self._quiet_cache[1]
 
     def quiet_flagged(self, flagged: int) -> None:
