@@ -306,9 +306,13 @@ def test_episodes_match_the_ones_recorded_before_the_implementations_were_merged
     res = run_episode(ctrl, cfg, 4).to_dict()
     res.pop("wall_time_s")
     res["extra"].pop("networks_dir")
-    got = json.loads(json.dumps({"result": res, "networks": json.loads((tmp_path / "networks.json").read_text())}))
-    assert got == json.loads(RECORDED.read_text())[preset]
-    assert got["result"]["extra"]["genomes_accepted"] > 0 and got["result"]["extra"]["replacements"] > 0
+    got = json.loads(json.dumps(res))
+    want = json.loads(RECORDED.read_text())[preset]
+    # every recorded field, equal (fields added to results since the recording are not part of it)
+    assert set(want["result"]) <= set(got), sorted(set(want["result"]) - set(got))
+    assert {k: got[k] for k in want["result"]} == want["result"]
+    assert json.loads((tmp_path / "networks.json").read_text()) == want["networks"]
+    assert got["extra"]["genomes_accepted"] > 0 and got["extra"]["replacements"] > 0
 
 
 def test_the_removed_backend_option_says_so():
