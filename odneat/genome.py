@@ -213,8 +213,8 @@ class Individual:
     @property
     def adjusted_fitness(self) -> float:
         """Shared fitness: ``fitness / |species|`` (``fitness`` when not in a species)."""
-        s = self.species
-        return self.fitness if s is None else self.fitness / len(s)
+        n = 0 if self.species is None else len(self.species)
+        return self.fitness if n == 0 else self.fitness / n
 
 
 def initial_genome(

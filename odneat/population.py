@@ -33,7 +33,8 @@ __all__ = ["Population", "Species"]
 
 
 class Species:
-    """A species of a :class:`Population` (a live view): its local id and its members in insertion order."""
+    """A species of a :class:`Population` (a live view): its local id and its members in insertion order. A species
+    that no longer exists (its last member left) has no members, size 0 and score 0."""
 
     __slots__ = ("_pop", "species_id")
 
@@ -42,20 +43,20 @@ class Species:
         self.species_id = species_id
 
     def _index(self) -> int:
+        """The species' index in creation order, -1 if it no longer exists."""
         a, r = self._pop._state.arrays, self._pop._row
         hit = np.flatnonzero(a.sp_id[r, : a.n_sp[r]] == self.species_id)
-        if not hit.shape[0]:
-            raise LookupError(f"species {self.species_id} no longer exists (its last member left)")
-        return int(hit[0])
+        return int(hit[0]) if hit.shape[0] else -1
 
     def _slots(self) -> list[int]:
         a, r = self._pop._state.arrays, self._pop._row
         q = self._index()
-        return a.sp_mem[r, q, : a.sp_n[r, q]].tolist()
+        return [] if q < 0 else a.sp_mem[r, q, : a.sp_n[r, q]].tolist()
 
     def __len__(self) -> int:
         a, r = self._pop._state.arrays, self._pop._row
-        return int(a.sp_n[r, self._index()])
+        q = self._index()
+        return 0 if q < 0 else int(a.sp_n[r, q])
 
     @property
     def members(self) -> list[Individual]:
@@ -66,7 +67,8 @@ class Species:
     def score(self) -> float:
         """Mean adjusted fitness of the members."""
         a, r = self._pop._state.arrays, self._pop._row
-        return float(K._score(r, self._index(), a.sp_n, a.sp_mem, a.pfit))
+        q = self._index()
+        return 0.0 if q < 0 else float(K._score(r, q, a.sp_n, a.sp_mem, a.pfit))
 
     def __repr__(self) -> str:
         return f"Species(id={self.species_id}, size={len(self)})"

@@ -140,3 +140,16 @@ def test_duplicate_ids_are_refused() -> None:
     pop = filled(OdneatConfig(), [("a", 0.0, 1.0)])
     with pytest.raises(ValueError, match="already in the population"):
         pop.insert(ind("a", 0.0, 1.0), np.random.default_rng(0), protect=None)
+
+
+def test_records_are_snapshots_and_species_live_views() -> None:
+    pop = filled(OdneatConfig(), [("a", 0.0, 1.0), ("b", 10.0, 2.0)])
+    b = pop.get("b")
+    assert b is not None and b.species is pop.species[1] and len(b.species) == 1 and b.adjusted_fitness == 2.0
+    removed = pop.remove("b")
+    assert (removed.genome_id, removed.fitness, removed.species) == ("b", 2.0, None)
+    # b's species is gone: the old record's view of it is empty, and its adjusted fitness its raw fitness
+    assert len(b.species) == 0 and b.species.members == [] and b.species.score == 0.0 and b.adjusted_fitness == 2.0
+    assert "b" not in pop and pop.get("b") is None and [s.species_id for s in pop.species] == [0]
+    with pytest.raises(KeyError, match="not in the population"):
+        pop.remove("b")
