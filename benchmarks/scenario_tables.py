@@ -21,8 +21,9 @@ ROOT = Path(__file__).resolve().parents[1]
 
 
 def picture(name: str, path: Path) -> str:
-    """A frame of home-route (seed 2) on the scenario: for a maintenance scenario the last step, else the first
-    connected step (or the last). Returns a caption."""
+    """A frame of home-route on the scenario, from the first of seeds 2..11 whose run connects (else seed 2): for
+    a scenario that ends at the first connection that step; with faults 200 steps after the (first) failure, so
+    the failed robots show; else the last step. Returns a caption."""
     import imageio.v3 as iio
 
     from baselines import make_controller
@@ -30,19 +31,27 @@ def picture(name: str, path: Path) -> str:
     from swarm_relay_env import SwarmRelayEnv, scenario_config
 
     cfg = scenario_config(name)
-    env = SwarmRelayEnv(cfg, render_mode="rgb_array")
-    frame: list[np.ndarray] = []
+    delay = cfg.fault_after_connection_steps or 0
+    for seed in range(2, 12):
+        env = SwarmRelayEnv(cfg, render_mode="rgb_array")
+        frame: list[tuple[int, np.ndarray, int]] = []
 
-    def on_step(e: SwarmRelayEnv) -> None:
-        if not e.agents:
-            frame[:] = [e.render()]
+        def on_step(e: SwarmRelayEnv, frame: list = frame) -> None:
+            first = e.metrics["first_connection_step"]
+            at = None if first is None or cfg.fault_kind == "none" else first + delay + 200
+            if (at is not None and e.step_count == at) or (not e.agents and not frame):
+                failed = int(np.count_nonzero(e.faults)) if cfg.fault_kind != "none" else 0
+                frame.append((e.step_count, e.render(), failed))
 
-    r = run_episode(make_controller("home-route"), cfg, 2, env=env, on_step=on_step)
+        r = run_episode(make_controller("home-route"), cfg, seed, env=env, on_step=on_step)
+        if r.connected:
+            break
     path.parent.mkdir(parents=True, exist_ok=True)
-    iio.imwrite(path, frame[0])
-    end = "the last step" if not cfg.terminate_on_connection else (
-        "the first connected step" if r.connected else "the last step (never connected)")
-    return f"home-route, seed 2, at {end} (step {r.steps})"
+    step, img, failed = frame[0]
+    iio.imwrite(path, img)
+    what = "the first connected step" if cfg.terminate_on_connection and r.connected else (
+        "the last step" if step == r.steps else f"200 steps after the first failure, {failed} robots failed by then")
+    return f"home-route, seed {seed}, at {what} (step {step}; first connection at step {r.time_to_connectivity})"
 
 
 def _q(xs: list[float]) -> str:

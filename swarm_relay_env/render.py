@@ -156,6 +156,8 @@ class Renderer:
         first = snap.first_connection_step
         line1 = f"{cfg.arena_name}  N={n}  step {snap.step}  {status}"
         line2 = (f"first at step {first}, " if first is not None else "") + f"travelled {snap.distance_m:.0f} m"
+        if faults is not None and faults.any():
+            line2 += f", {int(np.count_nonzero(faults))} failed"
         s.blit(self.big_font.render(line1, True, _OUTLINE), (self.margin, self.height - 38))
         s.blit(self.font.render(line2, True, _OUTLINE), (self.margin, self.height - 18))
         if self.human:
