@@ -5,7 +5,8 @@ Usage: python benchmarks/bench_scenarios.py [--steps 2000] [--robots 20] [--repe
 Each variant runs ``--steps`` ``env.step_arrays`` calls with random actions (a new draw every 100 steps) after 200
 warm-up steps, ``terminate_on_connection=False``; variants alternate, ``us/step`` is the best of ``--repeats``.
 Variants: ``default``; ``track_maintenance`` (sampling every 10 steps, the default); ``faults`` (6 robots fail,
-kind 'robot', at step 1, so every step pays for the silent radios); both physics. Random actions rarely connect
+kind 'robot', at step 1, so every step pays for the silent radios); ``hazard`` (``fault_hazard=1e-4``: a draw per
+robot every step, few failures); both physics. Random actions rarely connect
 the chain, so the maintenance cost measured is its bookkeeping; a connected sample costs a few hundred
 microseconds more every 10th step (an eigenvalue problem of the chain's size), measured separately as
 ``fiedler sample``. Compare as ratios within one run (the machine is shared).
@@ -25,6 +26,7 @@ VARIANTS = {
     "default": {},
     "track_maintenance": {"track_maintenance": True},
     "faults": {"fault_kind": "robot", "fault_count": 6, "fault_at_step": 1},
+    "hazard": {"fault_kind": "robot", "fault_hazard": 1e-4},
 }
 
 

@@ -109,6 +109,10 @@ class FaultInjector:
             return self.count - k if step == base else 0
         return 1 if step == base + k * self.interval else 0
 
+    def draws(self, b: int, step: int, first: int) -> bool:
+        """Whether arena b's ``step`` draws anything (a hazard draws every step; a schedule only when one is due)."""
+        return self.hazard > 0.0 or self._due(b, step, first) > 0
+
     def _candidates(self, codes: NDArray[np.int64], adj: NDArray[np.bool_], in_range: NDArray[np.bool_],
                     home_comp: NDArray[np.bool_], stations_linked: bool) -> NDArray[np.int64]:
         healthy = codes == FAULT_NONE
@@ -132,8 +136,10 @@ class FaultInjector:
         failed: list[int] = []
         if self.hazard > 0.0:
             u = rng.random(codes.shape[0])  # one draw per robot per step, whatever its state
-            cand = self._candidates(codes, adj, in_range, home_comp, stations_linked)
-            failed = [int(i) for i in cand if u[i] < self.hazard]
+            hit = u < self.hazard
+            if hit.any():  # only then who is exposed matters (no draw depends on it)
+                cand = self._candidates(codes, adj, in_range, home_comp, stations_linked)
+                failed = [int(i) for i in cand if hit[i]]
         else:
             due = self._due(b, step, first)
             for _ in range(due):

@@ -423,10 +423,11 @@ class Core:
         isc = self.isc
         if stepping is None:
             stepping = np.flatnonzero(isc[:, _f.IS_MODE] == _f.MODE_STEP).tolist()
-        for b in stepping:
+        due = [b for b in stepping if faults.draws(b, int(isc[b, _f.IS_STEP]) + 1, int(isc[b, _f.IS_FIRST]))]
+        for b in due:
             if not np.isfinite(actions[b]).all():
                 self._raise_bad_action(actions, b)
-        for b in stepping:
+        for b in due:
             failed = faults.before_step(b, int(isc[b, _f.IS_STEP]) + 1, int(isc[b, _f.IS_FIRST]), self.fault[b],
                                         self.rng_fault[b], self.adj[b], self.in_range[b], self.home_comp[b],
                                         self._stations_linked)
