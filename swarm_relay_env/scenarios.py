@@ -19,7 +19,7 @@ from typing import Any
 
 from .config import RelayConfig, make_config
 
-__all__ = ["SCENARIOS", "Scenario", "scenario_config", "scenario_names"]
+__all__ = ["SCENARIOS", "Scenario", "get_scenario", "scenario_config", "scenario_names"]
 
 
 @dataclass(frozen=True)

@@ -30,6 +30,9 @@ rewards) until ``reset(seed=..., options={"reset_mask": mask})`` resets it.
 Arena b seeded with ``s_b`` runs exactly the episodes a single env reset with ``seed=s_b`` runs (and, after an
 autoreset, those of its later ``reset()`` calls without a seed), bit for bit, both physics; tested.
 
+**Scenarios** (``scenario=NAME``, :mod:`swarm_relay_env.scenarios`): ``maintenance(b)`` is arena b's maintenance
+metrics (``track_maintenance=True``), ``faults`` every robot's fault code (``fault_kind``), both global views.
+
 **Channel**: ``broadcast(b, agent, payload)`` queues a message in arena b, delivered at the next step into arena b's
 inboxes only (each arena has its own channel generator), so B swarms of channel-using controllers run side by side.
 
