@@ -30,6 +30,9 @@ rewards) until ``reset(seed=..., options={"reset_mask": mask})`` resets it.
 Arena b seeded with ``s_b`` runs exactly the episodes a single env reset with ``seed=s_b`` runs (and, after an
 autoreset, those of its later ``reset()`` calls without a seed), bit for bit, both physics; tested.
 
+**Scenarios** (``scenario=NAME``, :mod:`swarm_relay_env.scenarios`): ``maintenance(b)`` is arena b's maintenance
+metrics (``track_maintenance=True``), ``faults`` every robot's fault code (``fault_kind``), both global views.
+
 **Channel**: ``broadcast(b, agent, payload)`` queues a message in arena b, delivered at the next step into arena b's
 inboxes only (each arena has its own channel generator), so B swarms of channel-using controllers run side by side.
 
@@ -423,10 +426,11 @@ class Core:
         isc = self.isc
         if stepping is None:
             stepping = np.flatnonzero(isc[:, _f.IS_MODE] == _f.MODE_STEP).tolist()
-        for b in stepping:
+        due = [b for b in stepping if faults.draws(b, int(isc[b, _f.IS_STEP]) + 1, int(isc[b, _f.IS_FIRST]))]
+        for b in due:
             if not np.isfinite(actions[b]).all():
                 self._raise_bad_action(actions, b)
-        for b in stepping:
+        for b in due:
             failed = faults.before_step(b, int(isc[b, _f.IS_STEP]) + 1, int(isc[b, _f.IS_FIRST]), self.fault[b],
                                         self.rng_fault[b], self.adj[b], self.in_range[b], self.home_comp[b],
                                         self._stations_linked)
