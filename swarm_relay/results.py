@@ -116,7 +116,7 @@ def config_hash(payload: Mapping[str, Any]) -> str:
 _FIELDS_ADDED_LATER: dict[str, Any] = {
     "actuation_delay_steps": 0, "track_maintenance": False, "maintenance_sample_steps": 10, "fault_kind": "none",
     "fault_count": 0, "fault_at_step": None, "fault_after_connection_steps": None, "fault_interval_steps": 0,
-    "fault_hazard": 0.0, "fault_targets": "any",
+    "fault_hazard": 0.0, "fault_targets": "any", "obstacles": (), "obstacle_thickness_m": 0.04,
 }
 
 
@@ -125,7 +125,8 @@ def _env_payload(env_config: Any, fidelity: str) -> dict[str, Any]:
     for k in ("arena_width_m", "arena_height_m", "n_robots"):
         cfg.pop(k, None)
     for k, old in _FIELDS_ADDED_LATER.items():
-        if k in cfg and cfg[k] == old:
+        if k in cfg and (cfg[k] == old or (isinstance(old, tuple) and isinstance(cfg[k], list) and not cfg[k]
+                                           and not old)):  # () read back from JSON is []
             del cfg[k]
     return {"env": cfg, "fidelity": fidelity}
 

@@ -162,6 +162,14 @@ class RelayConfig:
     fault_targets: str = "any"
     """'any' healthy robot, or 'chain': one on a shortest Home-Sink path (else in Home's component)."""
 
+    # --- obstacles (ours; swarm_relay_env.obstacles, docs/scenarios.md) -------------------------------------------
+    obstacles: tuple[tuple[float, float, float, float], ...] = ()
+    """Static interior walls, each a segment (x0, y0, x1, y1) in arena coordinates (metres, origin at the arena's
+    centre), both end points inside the arena; a rectangle is its 4 sides (``obstacles.rectangle``). IR senses
+    them, both physics collide with them, the placement avoids them. Empty (default): the paper's empty arena."""
+    obstacle_thickness_m: float = 0.04
+    """Thickness of every interior wall (the wall is every point within half of it from its segment)."""
+
     def __post_init__(self) -> None:
         _check_number(self, "arena_width_m", lo=0.5, hi=100.0)
         _check_number(self, "arena_height_m", lo=0.5, hi=100.0)
@@ -201,6 +209,7 @@ class RelayConfig:
         _check_bool(self, "track_maintenance")
         _check_int(self, "maintenance_sample_steps", lo=1, hi=10_000_000)
         self._check_faults()
+        self._check_obstacles()
         if self.robot_radius_m * 2.0 >= min(self.arena_width_m, self.arena_height_m):
             raise ValueError(
                 f"robot_radius_m={self.robot_radius_m} does not fit an arena of "
@@ -241,6 +250,13 @@ class RelayConfig:
         if self.fault_count < 1 or timed != 1:
             raise ValueError(f"RelayConfig.fault_kind={self.fault_kind!r} needs fault_hazard > 0, or fault_count >= 1 "
                              "with exactly one of fault_at_step and fault_after_connection_steps")
+
+    def _check_obstacles(self) -> None:
+        from .obstacles import check_obstacles
+
+        _check_number(self, "obstacle_thickness_m", lo=1e-3, hi=1.0)
+        obst = check_obstacles(self.obstacles, half_w=self.arena_width_m / 2.0, half_h=self.arena_height_m / 2.0)
+        object.__setattr__(self, "obstacles", obst)
 
     # --- derived values ---------------------------------------------------------------------------------------
     @property

@@ -24,6 +24,7 @@ from . import _grid
 from . import comms as _comms
 from . import faults as _faults
 from . import observations as _observations
+from . import obstacles as _obstacles
 from . import physics as _physics
 from . import sensors as _sensors
 from .comms import HOME, SINK, _network_degrees, fill_neighbours
@@ -70,7 +71,7 @@ def int_buffer_size(n: int) -> int:
 def sense_route_observe(
     poses, mount_cs, ray_cs, radius, ir_range, top_k, half_w, half_h, detect_robots, do_ir, ir, rays,
     station, comm_range, opt_range, mode, prev_route, prev_len, route, length, adj, dist, in_range, on_longest,
-    in_optimal, home_comp, contacts, use_contacts, flags, ibuf, dbuf, obs,
+    in_optimal, home_comp, contacts, use_contacts, flags, ibuf, dbuf, obs, segs,
 ):  # pragma: no cover
     """IR readings (if ``do_ir``), the network, the observations and the arrays the infos are built from.
 
@@ -81,11 +82,12 @@ def sense_route_observe(
     every robot's home route and sink route as tuples would hold them (station marker first; nothing when there is
     no route), then the N + 1 neighbour pointers, then the 2 N + 1 route pointers (robot i: home route
     ``[rp[2i], rp[2i+1])``, sink route ``[rp[2i+1], rp[2i+2])``); all pointers index ``ibuf`` itself. An empty
-    ``ibuf`` skips all of that (``n_nb`` and ``n_ints`` 0): ``env.step_arrays`` builds no infos.
+    ``ibuf`` skips all of that (``n_nb`` and ``n_ints`` 0): ``env.step_arrays`` builds no infos. ``segs``: the
+    interior walls (obstacles.obstacle_array) the IR rays can hit.
     """
     n = poses.shape[0]
     if do_ir:
-        _ir_kernel(poses, mount_cs, ray_cs, radius, ir_range, top_k, half_w, half_h, detect_robots, ir, rays)
+        _ir_kernel(poses, mount_cs, ray_cs, radius, ir_range, top_k, half_w, half_h, detect_robots, ir, rays, segs)
     ns = ir.shape[1]
     degree = np.empty(n if obs.shape[1] > ns else 0, dtype=np.int64)
     connected, closest = _network_degrees(
@@ -180,9 +182,10 @@ CI_FOFF = 21
 CI_IOFF = CI_FOFF + N_F_FIELDS + 1
 CI_BOFF = CI_IOFF + N_I_FIELDS + 1
 CI_IPARAMS = CI_BOFF + N_B_FIELDS + 1
-CI_SIZE = CI_IPARAMS + 7
+CI_NOBST = CI_IPARAMS + 7  # interior walls (obstacles): their rows of 5 follow pymunk's clamp limits in ``C``
+CI_SIZE = CI_NOBST + 1
 #: ``C``: the float constants of the env, then mount_cs (S, 2), ray_cs (S, K, 2), the stations (2, 2), pymunk's
-#: fparams (5) and clamp limits (4)
+#: fparams (5) and clamp limits (4), then ``CI[CI_NOBST]`` interior walls (M, 5) (obstacles.obstacle_array)
 (C_RADIUS, C_IR_RANGE, C_HALF_W, C_HALF_H, C_COMM, C_OPT, C_DT, C_AXLE, C_MAX_SPEED, C_MOTOR_SD, C_IR_SD, C_SPAN,
  C_SHAPING, C_GAMMA, C_SUCCESS, C_TIME, C_COLLISION, C_H) = range(18)
 C_ARRAYS = 18
@@ -253,7 +256,7 @@ def _arrays_ok(actions, obs, rewards, F, I, Bo, U, C, CI):  # pragma: no cover
         return False
     if rewards.shape[0] != nb_ or rewards.shape[1] != n:
         return False
-    if C.shape[0] < C_ARRAYS + 2 * s + 2 * s * k + 4 + 5 + 4:
+    if CI[CI_NOBST] < 0 or C.shape[0] < C_ARRAYS + 2 * s + 2 * s * k + 4 + 5 + 4 + 5 * CI[CI_NOBST]:
         return False
     if CI[CI_PHYS] == 1:  # pymunk: its records hold n bodies, at the offsets iparams names
         ip = CI[CI_IPARAMS:CI_IPARAMS + 7]
@@ -353,6 +356,7 @@ def batch_step(actions, obs, rewards, F, I, Bo, U, C, CI):  # pragma: no cover
     ca += 4
     fparams = C[ca:ca + 5]
     lims = C[ca + 5:ca + 9]
+    segs = C[ca + 9:ca + 9 + 5 * CI[CI_NOBST]].reshape((CI[CI_NOBST], 5))
     iparams = CI[CI_IPARAMS:CI_IPARAMS + 7]
     radius, ir_range, half_w, half_h = C[C_RADIUS], C[C_IR_RANGE], C[C_HALF_W], C[C_HALF_H]
     max_speed, motor_sd, ir_sd = C[C_MAX_SPEED], C[C_MOTOR_SD], C[C_IR_SD]
@@ -398,11 +402,11 @@ def batch_step(actions, obs, rewards, F, I, Bo, U, C, CI):  # pragma: no cover
             if CI[CI_PHYS] == 1:
                 pen, n_out, fix, dist_sum = _step_kernel(
                     wheels, U[b], isc[IS_NSET], C[C_H], CI[CI_SUBSTEPS], rec_all[b], fparams, iparams,
-                    set_rec_all[b], poses, start, reference, radius, half_w, half_h, lims, contacts, distance)
+                    set_rec_all[b], poses, start, reference, radius, half_w, half_h, lims, contacts, distance, segs)
             else:
                 pen, n_out, fix, dist_sum = _kinematic_kernel(
                     wheels, C[C_DT], C[C_AXLE], radius, half_w, half_h, wall_code, CI[CI_PASSES], poses, start,
-                    contacts, distance)
+                    contacts, distance, segs)
             # the physics' book-keeping (physics._ArenaState.finish_step; Python's max)
             fsc[FS_DSUM] = dist_sum
             if pen > fsc[FS_MAXPEN]:  # noqa: PLR1730 - exactly Python's max
@@ -413,7 +417,8 @@ def batch_step(actions, obs, rewards, F, I, Bo, U, C, CI):  # pragma: no cover
         rays = rays_all[b]
         do_ir = CI[CI_IR_NOISE] == 0
         if not do_ir:  # the readings, then their noise, before the network (as the staged step)
-            _ir_kernel(poses, mount_cs, ray_cs, radius, ir_range, CI[CI_TOPK], half_w, half_h, detect, ir, rays)
+            _ir_kernel(poses, mount_cs, ray_cs, radius, ir_range, CI[CI_TOPK], half_w, half_h, detect, ir, rays,
+                       segs)
             iz = iz_all[b]
             for i in range(n):
                 for c in range(s):
@@ -436,14 +441,15 @@ def batch_step(actions, obs, rewards, F, I, Bo, U, C, CI):  # pragma: no cover
         net_poses = poses
         if isc[IS_NFAULT] > 0 and has_silent(fault_all[b]):  # silent radios: IR on the true poses, the network
             if do_ir:                                          # on poses where silent robots are NaN
-                _ir_kernel(poses, mount_cs, ray_cs, radius, ir_range, CI[CI_TOPK], half_w, half_h, detect, ir, rays)
+                _ir_kernel(poses, mount_cs, ray_cs, radius, ir_range, CI[CI_TOPK], half_w, half_h, detect, ir, rays,
+                       segs)
                 do_ir = False
             net_poses = silenced_poses(poses, fault_all[b])
         connected, closest, n_coll, n_nb, n_ints = sense_route_observe(
             net_poses, mount_cs, ray_cs, radius, ir_range, CI[CI_TOPK], half_w, half_h, detect, do_ir, ir, rays,
             station, C[C_COMM], C[C_OPT], CI[CI_ROUTING], route[1 - p], length[1 - p], route[p], length[p],
             adj, dist, in_range, on_longest, in_optimal, home_comp, contacts, mode == MODE_STEP, flags, ibuf, dbuf,
-            obs[b])
+            obs[b], segs)
         isc[IS_PARITY] = p
         isc[IS_NCOLL], isc[IS_NNB], isc[IS_NINTS] = n_coll, n_nb, n_ints
         isc[IS_CONNECTED] = 1 if connected else 0
@@ -481,5 +487,5 @@ def batch_step(actions, obs, rewards, F, I, Bo, U, C, CI):  # pragma: no cover
 
 depend_on(
     (sense_route_observe, batch_step, _arrays_ok),
-    (_comms, _faults, _grid, _observations, _physics, _sensors),
+    (_comms, _faults, _grid, _obstacles, _observations, _physics, _sensors),
 )

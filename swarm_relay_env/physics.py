@@ -33,9 +33,11 @@ from numba.extending import intrinsic
 from numpy.typing import NDArray
 
 from . import _grid
+from . import obstacles as _obstacles
 from ._grid import build_cells
 from .config import RelayConfig
 from .numba_cache import depend_on
+from .obstacles import obstacle_array, obstacle_contacts, push_out_of_obstacles, undo_obstacle_moves
 
 __all__ = ["ArenaPhysics", "ArenaViews", "KinematicPhysics", "PymunkAddressTable", "contact_flags", "make_physics",
            "pymunk_record_layout", "resolve_overlaps"]
@@ -393,13 +395,14 @@ def _pre_step(rec, fparams, iparams, wheels, out, poses, start):  # pragma: no c
 
 @nb.njit(cache=True)
 def _post_step(rec, iparams, poses, start, reference, radius, half_w, half_h, lims, contacts,
-               distance):  # pragma: no cover
+               distance, segs):  # pragma: no cover
     """Everything after the substeps, in the order ArenaPhysics.step documents.
 
     Reads the poses from the batch records, sets the contact flags, undoes wall-contact translations
     (``reference``), measures the wall penetration, clamps, and adds each robot's travelled distance to
     ``distance``. ``lims`` = (lim_x, lim_y, clamp_x, clamp_y). Returns (penetration, clamped count, poses changed,
-    ``distance.sum()`` (0.0 for more than ``_SUM_BLOCK`` robots: ``finish_step`` asks numpy then)).
+    ``distance.sum()`` (0.0 for more than ``_SUM_BLOCK`` robots: ``finish_step`` asks numpy then)). ``segs``: the
+    interior walls (obstacles.obstacle_array; touching one is a wall contact).
     """
     n = iparams[0]
     ang = iparams[1]
@@ -411,6 +414,8 @@ def _post_step(rec, iparams, poses, start, reference, radius, half_w, half_h, li
         contacts[0, i] = False
         contacts[1, i] = False
     contact_flags(poses, radius, half_w, half_h, _CONTACT_TOL, contacts[0], contacts[1])
+    if segs.shape[0] > 0:
+        obstacle_contacts(poses, radius, segs, _CONTACT_TOL, contacts[0])
     fix = False
     if reference:
         any_wall = False
@@ -457,7 +462,7 @@ def _post_step(rec, iparams, poses, start, reference, radius, half_w, half_h, li
 
 @nb.njit(cache=True)
 def _step_kernel(wheels, addr, n_set, h, substeps, rec, fparams, iparams, set_rec, poses, start, reference,
-                 radius, half_w, half_h, lims, contacts, distance):  # pragma: no cover
+                 radius, half_w, half_h, lims, contacts, distance, segs):  # pragma: no cover
     """A whole control step in one compiled call: ``_pre_step``, the same pymunk C calls as
     ``_BatchCalls.set_and_step`` and ``_BatchCalls.get`` (through the addresses ``addr``), ``_post_step``."""
     _pre_step(rec, fparams, iparams, wheels, set_rec, poses, start)
@@ -469,7 +474,8 @@ def _step_kernel(wheels, addr, n_set, h, substeps, rec, fparams, iparams, set_re
         _c_space_step(space_step, space, h)  # Chipmunk clears forces after every step: set them again
     _c_store_int(addr[8], 0)
     _c_each_body(each_body, space, addr[6], addr[7])
-    return _post_step(rec, iparams, poses, start, reference, radius, half_w, half_h, lims, contacts, distance)
+    return _post_step(rec, iparams, poses, start, reference, radius, half_w, half_h, lims, contacts, distance,
+                      segs)
 
 
 @nb.njit(cache=True)
@@ -684,6 +690,8 @@ class _ArenaState:
         self._fs[:] = 0.0
         self._clamped = views.clamped
         self._clamped[:] = 0
+        #: the interior walls (obstacles.obstacle_array: read-only (M, 5))
+        self._segs = obstacle_array(cfg)
 
     @property
     def clamped_total(self) -> int:
@@ -729,6 +737,11 @@ class ArenaPhysics(_ArenaState):
         for a, b in (((-big, -hh - t), (big, -hh - t)), ((-big, hh + t), (big, hh + t)),
                      ((-hw - t, -big), (-hw - t, big)), ((hw + t, -big), (hw + t, big))):
             seg = pymunk.Segment(space.static_body, a, b, t)
+            seg.friction = 0.0
+            seg.elasticity = 0.0
+            space.add(seg)
+        for x0, y0, x1, y1, ht in self._segs:  # interior walls: static segments like the arena's walls
+            seg = pymunk.Segment(space.static_body, (float(x0), float(y0)), (float(x1), float(y1)), float(ht))
             seg.friction = 0.0
             seg.elasticity = 0.0
             space.add(seg)
@@ -792,7 +805,7 @@ class ArenaPhysics(_ArenaState):
             self.kernel_args = (
                 self._n_set, self.h, self._substeps, self._rec, self._fparams,
                 self._iparams, self._set_rec, self.poses, self._start, self._reference, self.radius, self.half_w,
-                self.half_h, self._lims, self.contacts, self.distance,
+                self.half_h, self._lims, self.contacts, self.distance, self._segs,
             )
             self._table = PymunkAddressTable([self])
         self._read()
@@ -852,13 +865,13 @@ class ArenaPhysics(_ArenaState):
             calls.get()
             self.finish_step(*_post_step(self._rec, self._iparams, self.poses, self._start, self._reference,
                                          self.radius, self.half_w, self.half_h, self._lims, self.contacts,
-                                         self.distance))
+                                         self.distance, self._segs))
 
     def _check_kernel_args(self) -> None:
         """``kernel_args`` are still the ones built at construction (the kernel indexes those arrays with the
         sizes pymunk's records were laid out for)."""
         ka = self.kernel_args
-        ok = (type(ka) is tuple and len(ka) == 16 and ka[0] == self._n_set and ka[3] is self._rec
+        ok = (type(ka) is tuple and len(ka) == 17 and ka[16] is self._segs and ka[0] == self._n_set and ka[3] is self._rec
               and ka[4] is self._fparams and ka[5] is self._iparams and ka[6] is self._set_rec
               and ka[13] is self._lims and _state_arrays_ok(self, ka[7], ka[8], ka[14], ka[15]))
         nrec, stride, sstride = pymunk_record_layout(self.n)
@@ -903,7 +916,7 @@ KINEMATIC_PASSES = 10
 
 @nb.njit(cache=True)
 def _kinematic_kernel(wheels, dt, axle, radius, half_w, half_h, reference, max_passes, poses, start, contacts,
-                      distance):  # pragma: no cover
+                      distance, segs):  # pragma: no cover
     """One control step of ``physics='kinematic'``; returns what ``_post_step`` returns.
 
     In order: every robot moves along the arc its wheel speeds drive for ``dt`` (exact for constant speeds: the
@@ -913,7 +926,10 @@ def _kinematic_kernel(wheels, dt, axle, radius, half_w, half_h, reference, max_p
     overlap the wall (its centre beyond the boundary), else it is clamped onto the boundary (it slides along it);
     overlapping robots are pushed apart by half the overlap each (``resolve_overlaps``: up to ``max_passes``
     passes in id order, clamped into the arena after each pass); contact flags on the final poses (OR the wall
-    contacts of the move); travelled distance added to ``distance``.
+    contacts of the move); travelled distance added to ``distance``. Interior walls ``segs``
+    (obstacles.obstacle_array; none: nothing of this is done): after the moves, with ``reference`` 1 / 2 the
+    translation of a robot that touches / would overlap one is undone, then every robot still overlapping one is
+    pushed out along its normal, and again after the robots are pushed apart; touching one is a wall contact.
     """
     n = poses.shape[0]
     lim_x = half_w - radius
@@ -949,7 +965,14 @@ def _kinematic_kernel(wheels, dt, axle, radius, half_w, half_h, reference, max_p
                 y = y0
         poses[i, 0] = min(max(x, -lim_x), lim_x)
         poses[i, 1] = min(max(y, -lim_y), lim_y)
+    if segs.shape[0] > 0:
+        if reference != 0:
+            undo_obstacle_moves(poses, start, radius, segs, _CONTACT_TOL if reference == 1 else 0.0)
+        push_out_of_obstacles(poses, radius, segs, half_w, half_h)
     resolve_overlaps(poses, radius, half_w, half_h, max_passes)
+    if segs.shape[0] > 0:
+        push_out_of_obstacles(poses, radius, segs, half_w, half_h)
+        obstacle_contacts(poses, radius, segs, _CONTACT_TOL, contacts[0])
     contact_flags(poses, radius, half_w, half_h, _CONTACT_TOL, contacts[0], contacts[1])
     pen = -math.inf
     for i in range(n):
@@ -975,19 +998,20 @@ class KinematicPhysics(_ArenaState):
         #: the arguments of ``_kinematic_kernel`` after the wheel speeds
         self.kernel_args = (float(cfg.dt_s), float(cfg.wheel_axle_m), self.radius, self.half_w, self.half_h,
                             WALL_CODES[cfg.wall_contact], KINEMATIC_PASSES, self.poses, self._start,
-                            self.contacts, self.distance)
+                            self.contacts, self.distance, self._segs)
 
     def step(self, wheel_mps: NDArray[np.float64]) -> None:
         """Advance one control step with wheel speeds (N, 2) in m/s (left, right), already limited."""
         wheels = _checked_wheels(wheel_mps, self.n)
         ka = self.kernel_args
-        if not (type(ka) is tuple and len(ka) == 11 and _state_arrays_ok(self, ka[7], ka[8], ka[9], ka[10])):
+        if not (type(ka) is tuple and len(ka) == 12 and _state_arrays_ok(self, ka[7], ka[8], ka[9], ka[10])
+                and ka[11] is self._segs):
             raise RuntimeError("KinematicPhysics.kernel_args were replaced: build a new physics")
         self.finish_step(*_kinematic_kernel(wheels, *ka))
 
 
 depend_on((contact_flags, _push_pair, _pass_piece, resolve_overlaps, _post_step, _step_kernel,
-                       _kinematic_kernel), (_grid,))
+                       _kinematic_kernel), (_grid, _obstacles))
 
 
 def make_physics(cfg: RelayConfig, poses: NDArray[np.float64], views: ArenaViews | None = None

@@ -99,6 +99,9 @@ class Renderer:
             pg.draw.circle(s, colour, centre, comm_px, 1)
             s.set_clip(clip)
         pg.draw.rect(s, _WALL, arena, 3)
+        wall_px = max(2, int(round(cfg.obstacle_thickness_m * self.scale)))
+        for x0, y0, x1, y1 in cfg.obstacles:  # interior walls
+            pg.draw.line(s, _WALL, self.to_px(x0, y0), self.to_px(x1, y1), wall_px)
         pts = [self.to_px(poses[i, 0], poses[i, 1]) for i in range(n)]
         adj = net.adj
         for i in range(n):

@@ -7,7 +7,9 @@ Each of the 7 sensors sits on the rim (radius r) at a mount angle and looks alon
 distance d < range from the mount point has value (range - d) / range, else 0. The reading is the mean of the
 ``top_k`` largest ray values, so it lies in [0, 1].
 
-Walls are the four sides of the free area [-W/2, W/2] x [-H/2, H/2]. Home and Sink are not obstacles.
+Walls are the four sides of the free area [-W/2, W/2] x [-H/2, H/2] and the interior walls
+(``RelayConfig.obstacles``: a ray hits one where it enters its capsule, swarm_relay_env.obstacles). Home and
+Sink are not obstacles.
 Pure functions over numpy arrays (numba-compiled); no pymunk here.
 """
 
@@ -20,9 +22,11 @@ import numpy as np
 from numpy.typing import NDArray
 
 from . import _grid
+from . import obstacles as _obstacles
 from ._grid import build_cells
 from .config import IR_DIRECTION_DEG, IR_MOUNT_DEG, RelayConfig
 from .numba_cache import depend_on
+from .obstacles import obstacle_array, point_segment, ray_capsule
 
 __all__ = ["SensorGeometry", "ir_readings", "ray_values"]
 
@@ -42,6 +46,8 @@ class SensorGeometry:
         self.half_w = cfg.arena_width_m / 2.0
         self.half_h = cfg.arena_height_m / 2.0
         self.detect_robots = bool(cfg.ir_detects_robots)
+        #: the interior walls (obstacles.obstacle_array, read-only)
+        self.segs = obstacle_array(cfg)
         self.mount_cs = np.stack([np.cos(self.mount_rad), np.sin(self.mount_rad)], axis=1)
         ang = self.direction_rad[:, None] + offsets[None, :]
         self.ray_cs = np.ascontiguousarray(np.stack([np.cos(ang), np.sin(ang)], axis=2))
@@ -52,9 +58,9 @@ class SensorGeometry:
 
 
 @nb.njit(cache=True, fastmath=False)
-def _ray_hit(ox, oy, dx, dy, half_w, half_h, poses, cand, m, radius, max_d):  # pragma: no cover
+def _ray_hit(ox, oy, dx, dy, half_w, half_h, poses, cand, m, radius, max_d, segs):  # pragma: no cover
     """Distance along the unit ray (ox, oy) + t (dx, dy) to the nearest obstacle, or max_d if none nearer: the
-    walls and the robots ``cand[:m]``."""
+    walls, the robots ``cand[:m]`` and the interior walls ``segs`` (obstacles.obstacle_array)."""
     best = max_d
     # Walls: the ray starts inside (or on the boundary of) the free area, so exactly one wall per axis faces it.
     if dx > 1e-12:
@@ -93,12 +99,17 @@ def _ray_hit(ox, oy, dx, dy, half_w, half_h, poses, cand, m, radius, max_d):  # 
             t = proj - math.sqrt(r2 - perp2)
         if 0.0 <= t < best:
             best = t
+    for q in range(segs.shape[0]):
+        t = ray_capsule(ox, oy, dx, dy, segs[q])
+        if t < best:
+            best = t
     return best
 
 
 @nb.njit(cache=True)
-def _ir_kernel(poses, mount_cs, ray_cs, radius, rng_m, top_k, half_w, half_h, detect_robots, out, rays):
-    """mount_cs: (S, 2) cos/sin of mount angles; ray_cs: (S, K, 2) cos/sin of every ray's angle (robot frame).
+def _ir_kernel(poses, mount_cs, ray_cs, radius, rng_m, top_k, half_w, half_h, detect_robots, out, rays, segs):
+    """mount_cs: (S, 2) cos/sin of mount angles; ray_cs: (S, K, 2) cos/sin of every ray's angle (robot frame);
+    segs: the (M, 5) interior walls (``obstacles.obstacle_array``; M = 0: none, nothing more is computed).
 
     With ``detect_robots``, a ray can only hit a robot whose centre lies within ``range + 2 r`` of the sensing
     robot's centre (the mount point is on its rim, the hit within ``range`` of it, on the other disc): those are
@@ -120,7 +131,13 @@ def _ir_kernel(poses, mount_cs, ray_cs, radius, rng_m, top_k, half_w, half_h, de
     for i in range(n):
         x = poses[i, 0]
         y = poses[i, 1]
-        if not detect_robots and (half_w - abs(x)) > reach and (half_h - abs(y)) > reach:
+        near = False  # an interior wall within reach of a sensor: no shortcut below
+        for q in range(segs.shape[0]):
+            dq, _, _ = point_segment(x, y, segs[q])
+            if dq - segs[q, 4] <= reach:
+                near = True
+                break
+        if not detect_robots and not near and (half_w - abs(x)) > reach and (half_h - abs(y)) > reach:
             # no wall within reach of any sensor: every ray misses (the common case, and the cheap one)
             for s in range(ns):
                 out[i, s] = 0.0
@@ -142,7 +159,7 @@ def _ir_kernel(poses, mount_cs, ray_cs, radius, rng_m, top_k, half_w, half_h, de
             ms = mount_cs[s, 1] * ch + mount_cs[s, 0] * sh
             ox = x + radius * mc
             oy = y + radius * ms
-            if not detect_robots and (half_w - abs(ox)) > far and (half_h - abs(oy)) > far:
+            if not detect_robots and not near and (half_w - abs(ox)) > far and (half_h - abs(oy)) > far:
                 # every wall is farther than the range from this mount point: every ray misses, exactly as
                 # _ray_hit would find (a wall's t is its distance over |direction| <= 1, so t > range)
                 out[i, s] = 0.0
@@ -152,7 +169,7 @@ def _ir_kernel(poses, mount_cs, ray_cs, radius, rng_m, top_k, half_w, half_h, de
             for k in range(nr):
                 dx = ray_cs[s, k, 0] * ch - ray_cs[s, k, 1] * sh
                 dy = ray_cs[s, k, 1] * ch + ray_cs[s, k, 0] * sh
-                d = _ray_hit(ox, oy, dx, dy, half_w, half_h, poses, cand, m, radius, rng_m)
+                d = _ray_hit(ox, oy, dx, dy, half_w, half_h, poses, cand, m, radius, rng_m, segs)
                 v = (rng_m - d) / rng_m if d < rng_m else 0.0
                 vals[k] = v
                 rays[i, s, k] = d
@@ -192,6 +209,7 @@ def ir_readings(
     _ir_kernel(
         np.ascontiguousarray(poses, dtype=np.float64), geom.mount_cs, geom.ray_cs,
         geom.radius, geom.range, geom.top_k, geom.half_w, geom.half_h, geom.detect_robots, out, rays_out,
+        geom.segs,
     )
     return out
 
@@ -201,4 +219,4 @@ def ray_values(distance: float, range_m: float) -> float:
     return (range_m - distance) / range_m if distance < range_m else 0.0
 
 
-depend_on((_ir_kernel,), (_grid,))
+depend_on((_ir_kernel, _ray_hit), (_grid, _obstacles))

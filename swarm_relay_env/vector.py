@@ -125,6 +125,8 @@ class Core:
         self.num_envs = b_ = int(num_envs)
         n = self.n = cfg.n_robots
         geom = SensorGeometry(cfg)
+        #: the interior walls (obstacles.obstacle_array, read-only)
+        self.segs = geom.segs
         s = self.n_sensors = geom.n_sensors
         k = cfg.ir_rays_per_sensor
         self.layout = layout_for(cfg.observation_mode)
@@ -164,6 +166,7 @@ class Core:
         ci[_f.CI_MOTOR_NOISE] = cfg.motor_noise_sd > 0.0
         ci[_f.CI_IR_NOISE] = cfg.ir_noise_sd > 0.0
         ci[_f.CI_B] = b_
+        ci[_f.CI_NOBST] = geom.segs.shape[0]
         ci[_f.CI_FOFF:_f.CI_FOFF + len(fo)] = fo
         ci[_f.CI_IOFF:_f.CI_IOFF + len(io)] = io
         ci[_f.CI_BOFF:_f.CI_BOFF + len(bo)] = bo
@@ -196,7 +199,7 @@ class Core:
                 lay[pb.BodyFields.ANGULAR_VELOCITY][0], slay[pb.BodyFields.FORCE][0], slay[pb.BodyFields.TORQUE][0]]
         self.C = np.concatenate([np.array(consts), geom.mount_cs.reshape(-1), geom.ray_cs.reshape(-1),
                                  np.array([cfg.home_xy, cfg.sink_xy], dtype=np.float64).reshape(-1),
-                                 fparams, lims, np.zeros(9 - len(fparams) - len(lims))])
+                                 fparams, lims, np.zeros(9 - len(fparams) - len(lims)), geom.segs.reshape(-1)])
         self.CI = ci
         self.C.flags.writeable = False
         self.CI.flags.writeable = False
@@ -324,6 +327,9 @@ class Core:
             if (d < 2 * r - 1e-9).any():
                 i, j = np.argwhere(d < 2 * r - 1e-9)[0]
                 raise ValueError(f"options['poses']: robots {i} and {j} overlap (centres {d[i, j]:.4f} m apart)")
+            bad = _on_obstacles(p, r, self.segs)
+            if bad:
+                raise ValueError(f"options['poses']: robots {bad} overlap an interior wall (RelayConfig.obstacles)")
             return p
         rng = self.rng_place[b]
         assert rng is not None
@@ -335,7 +341,33 @@ class Core:
         p[:, 1] = -hh + cfg.placement_offset_m + u[:, 1] * cfg.placement_span_m
         p[:, 2] = (u[:, 2] * 2.0 - 1.0) * math.pi
         resolve_overlaps(p, r, hw, hh, 10_000)  # ours: deterministic pushing apart, no initial overlap
+        if self.segs.shape[0]:
+            self._place_off_obstacles(p, rng)
         return p
+
+    def _place_off_obstacles(self, p: NDArray[np.float64], rng: np.random.Generator) -> None:
+        """Interior walls (ours): robots placed on a wall are drawn again in the placement square (their x, y
+        only, from the same generator), and the group pushed apart again, until none overlaps a wall or another
+        robot; ``ValueError`` if 200 rounds do not manage (the walls leave too little room in the square)."""
+        cfg = self.cfg
+        hw, hh, r = cfg.arena_width_m / 2, cfg.arena_height_m / 2, cfg.robot_radius_m
+        for _ in range(200):
+            bad = _on_obstacles(p, r, self.segs, margin=1e-6)
+            if not bad:
+                d = np.hypot(p[:, None, 0] - p[None, :, 0], p[:, None, 1] - p[None, :, 1])
+                d[np.diag_indices(self.n)] = np.inf
+                if not (d < 2 * r - 1e-9).any():
+                    return
+                bad = sorted(set(np.argwhere(d < 2 * r - 1e-9).ravel().tolist()))
+            u = rng.random((len(bad), 2))
+            p[bad, 0] = -hw + cfg.placement_offset_m + u[:, 0] * cfg.placement_span_m
+            p[bad, 1] = -hh + cfg.placement_offset_m + u[:, 1] * cfg.placement_span_m
+            resolve_overlaps(p, r, hw, hh, 10_000)
+        raise ValueError(
+            f"cannot place {self.n} robots of radius {r:g} m in the placement square (x, y from "
+            f"{-hw + cfg.placement_offset_m:g}, {-hh + cfg.placement_offset_m:g}, side {cfg.placement_span_m:g} m) "
+            f"without overlapping an interior wall: robots {bad} are still on a wall after 200 draws. Move the "
+            "walls (RelayConfig.obstacles), the square (placement_offset_m, placement_span_m) or use fewer robots")
 
     def place_arena(self, b: int, poses: NDArray[np.float64], infos: bool) -> None:
         """A new episode in arena b from ``poses``: a new physics and zeroed state; the next :meth:`run` senses
@@ -595,6 +627,18 @@ class VectorStep(NamedTuple):
     these rows belong to: 0 for arena b's first, counting every reset)."""
     reset: NDArray[np.bool_]
     """``(B,)``: arena b was reset by this call (autoreset, or ``reset``): its rows start a new episode."""
+
+
+def _on_obstacles(p: NDArray[np.float64], r: float, segs: NDArray[np.float64], margin: float = 0.0) -> list[int]:
+    """The robots (centres ``p[:, :2]``, radius ``r``) that overlap an interior wall of ``segs`` (M, 5)."""
+    if segs.shape[0] == 0:
+        return []
+    a, b = segs[None, :, 0:2], segs[None, :, 2:4]
+    e = b - a
+    u = np.clip(np.sum((p[:, None, :2] - a) * e, axis=2) / np.sum(e * e, axis=2), 0.0, 1.0)
+    c = a + u[:, :, None] * e
+    d = np.hypot(p[:, None, 0] - c[:, :, 0], p[:, None, 1] - c[:, :, 1])
+    return np.flatnonzero((d < r + segs[None, :, 4] + margin).any(axis=1)).tolist()
 
 
 def _arena_seeds(seed: Any, num_envs: int) -> list[int | None]:

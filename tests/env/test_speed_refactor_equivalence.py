@@ -248,7 +248,7 @@ def test_ir_kernel_equals_ray_by_ray(detect_robots):
                     dy = geom.ray_cs[s, k, 1] * ch + geom.ray_cs[s, k, 0] * sh
                     others = np.array([j for j in range(12) if j != i and detect_robots], dtype=np.int64)
                     d = _ray_hit(ox, oy, dx, dy, geom.half_w, geom.half_h, poses, others, len(others),
-                                 geom.radius, geom.range)
+                                 geom.radius, geom.range, geom.segs)
                     assert rays[i, s, k] == d
                     vals.append((geom.range - d) / geom.range if d < geom.range else 0.0)
                 top = sorted(vals, reverse=True)[: geom.top_k]
@@ -295,7 +295,7 @@ def test_sense_route_observe_equals_building_blocks(routing, mode):
             geom.detect_robots, True, ir_b, rays_b, station, float(cfg.comm_range_m), float(cfg.optimal_range_m),
             code, prev_b.route, prev_b.length, net_b.route, net_b.length, net_b.adj, net_b.dist, net_b.in_range,
             net_b.on_longest, net_b.in_optimal_range, net_b.home_component, contacts, True, flags, ibuf, dbuf,
-            obs_b,
+            obs_b, geom.segs,
         )
         assert ir_b.tobytes() == ir_a.tobytes() and obs_b.tobytes() == obs_a.tobytes()
         assert (bool(connected), float(closest)) == (net_a.connected, net_a.closest_to_sink_m)
