@@ -6,7 +6,8 @@ Each variant runs ``--steps`` ``env.step_arrays`` calls with random actions (a n
 warm-up steps, ``terminate_on_connection=False``; variants alternate, ``us/step`` is the best of ``--repeats``.
 Variants: ``default``; ``track_maintenance`` (sampling every 10 steps, the default); ``faults`` (6 robots fail,
 kind 'robot', at step 1, so every step pays for the silent radios); ``hazard`` (``fault_hazard=1e-4``: a draw per
-robot every step, few failures); both physics. Random actions rarely connect
+robot every step, few failures); ``walls`` (6 interior walls: the room-door map's two and a box), ``walls+radio``
+(the same with ``radio_blocked_by_walls``); both physics. Random actions rarely connect
 the chain, so the maintenance cost measured is its bookkeeping; a connected sample costs a few hundred
 microseconds more every 10th step (an eigenvalue problem of the chain's size), measured separately as
 ``fiedler sample``. Compare as ratios within one run (the machine is shared).
@@ -21,12 +22,18 @@ import numpy as np
 
 from swarm_relay_env import swarm_relay_v0
 from swarm_relay_env.maintenance import chain_sample, station_graph
+from swarm_relay_env.maps import load_map
+from swarm_relay_env.obstacles import rectangle
 
 VARIANTS = {
     "default": {},
     "track_maintenance": {"track_maintenance": True},
     "faults": {"fault_kind": "robot", "fault_count": 6, "fault_at_step": 1},
     "hazard": {"fault_kind": "robot", "fault_hazard": 1e-4},
+    # the room-door map's two walls (the arena stays the default 4 x 4 m) and a box: 6 interior walls
+    "walls": {"obstacles": (*load_map("room-door")["obstacles"], *rectangle(0.8, -1.2, 1.4, -0.6))},
+    "walls+radio": {"obstacles": (*load_map("room-door")["obstacles"], *rectangle(0.8, -1.2, 1.4, -0.6)),
+                    "radio_blocked_by_walls": True},
 }
 
 

@@ -54,6 +54,46 @@ def picture(name: str, path: Path) -> str:
     return f"home-route, seed {seed}, at {what} (step {step}; first connection at step {r.time_to_connectivity})"
 
 
+#: the page's section on interior walls and map files (this script writes the whole page)
+MAP_SECTION = [
+    "## Obstacles and map files",
+    "",
+    ("Interior walls are `RelayConfig.obstacles`: segments `(x0, y0, x1, y1)` in arena coordinates (metres, origin "
+     "at the arena's centre), all `obstacle_thickness_m` thick (default 0.04 m; a wall is every point within half "
+     "of it from its segment); `swarm_relay_env.obstacles.rectangle(x0, y0, x1, y1)` gives a rectangle's four "
+     "sides. Every end point must lie inside the arena; an empty tuple (the default) is the paper's empty arena and "
+     "costs nothing. The IR rays hit a wall where they enter it, as they hit the arena's walls; "
+     "`physics='kinematic'` pushes a robot out of a wall along its normal (with `wall_contact='reference'` / "
+     "`'reference-overlap'` the step's translation is undone first), `physics='pymunk'` has each wall as a static "
+     "segment (friction and elasticity 0, as the arena's walls); touching a wall is a wall contact; the placement "
+     "draws robots that land on a wall again (an error says so when the walls leave no room); the renderer draws "
+     "them. `radio_blocked_by_walls=True` cuts every radio link (robot-robot, or robot to Home / Sink) whose "
+     "straight line crosses a wall's centre line (line of sight)."),
+    "",
+    ("A **map file** describes an arena in a few lines (`swarm_relay_env.maps`; "
+     "`parallel_env(map=NAME_OR_PATH)`, `make_config(map=...)`; field overrides go on top). One statement per "
+     "line, `#` starts a comment, numbers in metres, coordinates measured from the Home corner (x to the right, "
+     "y up; Home is (0, 0), Sink the opposite corner (W, H), as in every arena of the env):"),
+    "",
+    "| statement | meaning |",
+    "|---|---|",
+    "| `arena W H` | the arena's size (once, before any wall) |",
+    "| `wall X0 Y0 X1 Y1` | an interior wall from (X0, Y0) to (X1, Y1) |",
+    "| `rect X0 Y0 X1 Y1` | the four sides of the rectangle with those corners |",
+    "| `thickness T` | the walls' thickness (`obstacle_thickness_m`) |",
+    "| `placement OFFSET SPAN` | the robots' starting square (`placement_offset_m`, `placement_span_m`) |",
+    "",
+    ("An error names the file and the line (`MapError`, a `ValueError`), e.g. `maze.map, line 4: 'wall' takes 4 "
+     "numbers, got 3`. Shipped maps (`swarm_relay_env/maps/`): `corridor-1x10`, `l-corridor`, `room-door`, `maze` "
+     "(the scenarios of the same names). The maze, for example:"),
+    "",
+    "```",
+    *(ROOT / "swarm_relay_env" / "maps" / "maze.map").read_text().rstrip().splitlines(),
+    "```",
+    "",
+]
+
+
 def _q(xs: list[float]) -> str:
     if not xs:
         return "-"
@@ -140,6 +180,7 @@ def main(argv: list[str] | None = None) -> int:
         f"`physics='pymunk'`), produced by `python benchmarks/scenario_tables.py --runs {args.runs}` on a shared "
         "2-core machine. Ten runs give a rough picture, not a claim: rerun with more for one."),
         "",
+        *MAP_SECTION,
     ]
     for name in names:
         sc = SCENARIOS[name]
@@ -148,7 +189,8 @@ def main(argv: list[str] | None = None) -> int:
         caption = picture(name, img)
         rs = [r for r in records if r.get("scenario") == name and r["code_version"] in versions[name]]
         k_min, floor = cfg.min_relays, cfg.kinematic_floor_steps
-        over = ", ".join(f"`{k}={v!r}`" for k, v in sc.overrides.items())
+        over = ", ".join(f"`{k}={v!r}`" if k != "obstacles" else f"`obstacles=` {len(v)} walls"
+                         for k, v in sc.overrides.items())
         lines += [
             f"## `{name}`", "", sc.description, "", f"Overrides: {over}.", "",
             f"![{name}](img/{img.name})", "", f"*{caption}.*", "",

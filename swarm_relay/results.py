@@ -117,6 +117,7 @@ _FIELDS_ADDED_LATER: dict[str, Any] = {
     "actuation_delay_steps": 0, "track_maintenance": False, "maintenance_sample_steps": 10, "fault_kind": "none",
     "fault_count": 0, "fault_at_step": None, "fault_after_connection_steps": None, "fault_interval_steps": 0,
     "fault_hazard": 0.0, "fault_targets": "any", "obstacles": (), "obstacle_thickness_m": 0.04,
+    "radio_blocked_by_walls": False,
 }
 
 

@@ -40,8 +40,10 @@ import numpy as np
 from numpy.typing import NDArray
 
 from . import _grid
+from . import obstacles as _obstacles
 from ._grid import build_cells
 from .numba_cache import depend_on
+from .obstacles import NO_OBSTACLES, block_links
 
 __all__ = [
     "HOME",
@@ -341,17 +343,21 @@ def _component(ptr, nbr, in_station, reach):  # pragma: no cover
 
 @nb.njit(cache=True)
 def _network_kernel(pos, station, comm_range, opt_range, mode, route, length, new_route, new_len,
-                    adj, dist, in_station, on_longest, in_optimal, reach):  # pragma: no cover
+                    adj, dist, in_station, on_longest, in_optimal, reach, walls):  # pragma: no cover
     return _network_degrees(pos, station, comm_range, opt_range, mode, route, length, new_route, new_len,
-                            adj, dist, in_station, on_longest, in_optimal, reach, np.empty(0, dtype=np.int64))
+                            adj, dist, in_station, on_longest, in_optimal, reach, np.empty(0, dtype=np.int64),
+                            walls)
 
 
 @nb.njit(cache=True)
 def _network_degrees(pos, station, comm_range, opt_range, mode, route, length, new_route, new_len,
-                     adj, dist, in_station, on_longest, in_optimal, reach, degree):  # pragma: no cover
+                     adj, dist, in_station, on_longest, in_optimal, reach, degree, walls):  # pragma: no cover
     """:func:`_network_kernel`, also writing each robot's number of neighbours into ``degree`` when it has N
-    entries (from the neighbour lists: O(N), where counting the dense ``adj`` costs O(N^2))."""
+    entries (from the neighbour lists: O(N), where counting the dense ``adj`` costs O(N^2)). ``walls``: the
+    interior walls that block links (``radio_blocked_by_walls``; (0, 5): none, nothing is tested)."""
     ptr, nbr, nd = _adjacency(pos, station, comm_range, adj, dist, in_station)
+    if walls.shape[0] > 0:
+        ptr, nbr, nd = block_links(pos, station, walls, ptr, nbr, nd, adj, dist, in_station)
     if degree.shape[0] == pos.shape[0]:
         for i in range(pos.shape[0]):
             degree[i] = ptr[i + 1] - ptr[i]
@@ -426,6 +432,15 @@ def route_tuple(route: NDArray[np.int64], length: int, station: int) -> tuple[in
     return (station, *route[:length].tolist())
 
 
+def _checked_walls(walls: object) -> NDArray[np.float64]:
+    """``walls`` as a read-only (M, 5) float64 array (the kernel indexes its rows), or ``ValueError``."""
+    a = np.array(walls, dtype=np.float64)
+    if a.ndim != 2 or a.shape[1] != 5 or not np.isfinite(a).all():
+        raise ValueError(f"walls must be a finite (M, 5) array (x0, y0, x1, y1, half thickness), got shape {a.shape}")
+    a.flags.writeable = False
+    return a
+
+
 def compute_network(
     positions: NDArray[np.float64],
     home_xy: tuple[float, float],
@@ -435,8 +450,10 @@ def compute_network(
     routing: str = "exact",
     previous: NetworkState | None = None,
     out: NetworkState | None = None,
+    walls: NDArray[np.float64] | None = None,
 ) -> NetworkState:
-    """The network state for robot centres ``positions`` (N, 2); ``previous`` feeds the propagating modes."""
+    """The network state for robot centres ``positions`` (N, 2); ``previous`` feeds the propagating modes;
+    ``walls`` (M, 5) (``obstacles.obstacle_array``) block the links they cross (``radio_blocked_by_walls``)."""
     if routing not in ROUTING_CODES:
         raise ValueError(f"routing={routing!r} is unknown: allowed values are {', '.join(map(repr, ROUTING_CODES))}")
     pos = np.ascontiguousarray(positions[:, :2], dtype=np.float64)
@@ -447,7 +464,7 @@ def compute_network(
     connected, closest = _network_kernel(
         pos, station, float(comm_range), float(optimal_range), ROUTING_CODES[routing], prev.route, prev.length,
         res.route, res.length, res.adj, res.dist, res.in_range, res.on_longest, res.in_optimal_range,
-        res.home_component,
+        res.home_component, NO_OBSTACLES if walls is None else _checked_walls(walls),
     )
     res.connected = bool(connected)
     res.closest_to_sink_m = float(closest)
@@ -497,4 +514,4 @@ def neighbour_lists(adj, dist):  # pragma: no cover
     return ptr, idx, d
 
 
-depend_on((_adjacency, _network_kernel, _network_degrees), (_grid,))
+depend_on((_adjacency, _network_kernel, _network_degrees), (_grid, _obstacles))

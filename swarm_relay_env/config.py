@@ -169,6 +169,9 @@ class RelayConfig:
     them, both physics collide with them, the placement avoids them. Empty (default): the paper's empty arena."""
     obstacle_thickness_m: float = 0.04
     """Thickness of every interior wall (the wall is every point within half of it from its segment)."""
+    radio_blocked_by_walls: bool = False
+    """Line of sight: a radio link (robot-robot, or robot-station) whose straight line crosses an interior wall is
+    cut. False (default): walls are transparent to the radio, as the arena's walls."""
 
     def __post_init__(self) -> None:
         _check_number(self, "arena_width_m", lo=0.5, hi=100.0)
@@ -255,6 +258,7 @@ class RelayConfig:
         from .obstacles import check_obstacles
 
         _check_number(self, "obstacle_thickness_m", lo=1e-3, hi=1.0)
+        _check_bool(self, "radio_blocked_by_walls")
         obst = check_obstacles(self.obstacles, half_w=self.arena_width_m / 2.0, half_h=self.arena_height_m / 2.0)
         object.__setattr__(self, "obstacles", obst)
 
@@ -359,9 +363,12 @@ def paper_preset(arena: str = "4x4", n_robots: int = 20) -> RelayConfig:
 
 
 def make_config(
-    config: RelayConfig | None = None, *, arena: str | None = None, n_robots: int | None = None, **overrides: Any
+    config: RelayConfig | None = None, *, arena: str | None = None, n_robots: int | None = None,
+    map: str | None = None, **overrides: Any,
 ) -> RelayConfig:
-    """Build a config from an optional base, an optional arena preset name, and field overrides.
+    """Build a config from an optional base, an optional arena preset name, an optional map (a shipped map's name
+    or a map file's path: its arena size, interior walls and placement, swarm_relay_env.maps), and field
+    overrides (applied last).
 
     Unknown field names raise ``TypeError`` listing the close matches and the allowed names.
     """
@@ -374,7 +381,7 @@ def make_config(
             close = difflib.get_close_matches(u, sorted(_FIELDS), n=2)
             hints.append(f"{u!r}" + (f" (did you mean {' or '.join(repr(c) for c in close)}?)" if close else ""))
         raise TypeError(
-            f"unknown swarm_relay_v0 argument(s): {', '.join(hints)}. Allowed: arena, n_robots, config, "
+            f"unknown swarm_relay_v0 argument(s): {', '.join(hints)}. Allowed: arena, map, n_robots, config, "
             f"{', '.join(sorted(_FIELDS))}"
         )
     if config is not None and not isinstance(config, RelayConfig):
@@ -385,6 +392,12 @@ def make_config(
             raise ValueError(f"arena={arena!r} is unknown: allowed values are {', '.join(repr(a) for a in ARENAS)}")
         w, h = ARENAS[arena]
         overrides = {"arena_width_m": w, "arena_height_m": h, **overrides}
+    if map is not None:
+        if arena is not None:
+            raise ValueError("give either arena=... or map=..., not both (a map sets the arena's size)")
+        from .maps import load_map
+
+        overrides = {**load_map(map), **overrides}
     if n_robots is not None:
         overrides["n_robots"] = n_robots
     return dataclasses.replace(base, **overrides) if overrides else base

@@ -71,7 +71,7 @@ def int_buffer_size(n: int) -> int:
 def sense_route_observe(
     poses, mount_cs, ray_cs, radius, ir_range, top_k, half_w, half_h, detect_robots, do_ir, ir, rays,
     station, comm_range, opt_range, mode, prev_route, prev_len, route, length, adj, dist, in_range, on_longest,
-    in_optimal, home_comp, contacts, use_contacts, flags, ibuf, dbuf, obs, segs,
+    in_optimal, home_comp, contacts, use_contacts, flags, ibuf, dbuf, obs, segs, radio_walls,
 ):  # pragma: no cover
     """IR readings (if ``do_ir``), the network, the observations and the arrays the infos are built from.
 
@@ -83,7 +83,8 @@ def sense_route_observe(
     no route), then the N + 1 neighbour pointers, then the 2 N + 1 route pointers (robot i: home route
     ``[rp[2i], rp[2i+1])``, sink route ``[rp[2i+1], rp[2i+2])``); all pointers index ``ibuf`` itself. An empty
     ``ibuf`` skips all of that (``n_nb`` and ``n_ints`` 0): ``env.step_arrays`` builds no infos. ``segs``: the
-    interior walls (obstacles.obstacle_array) the IR rays can hit.
+    interior walls (obstacles.obstacle_array) the IR rays can hit; ``radio_walls``: those that block radio links
+    (``segs`` with ``radio_blocked_by_walls``, else none).
     """
     n = poses.shape[0]
     if do_ir:
@@ -92,7 +93,7 @@ def sense_route_observe(
     degree = np.empty(n if obs.shape[1] > ns else 0, dtype=np.int64)
     connected, closest = _network_degrees(
         poses, station, comm_range, opt_range, mode, prev_route, prev_len, route, length, adj, dist, in_range,
-        on_longest, in_optimal, home_comp, degree,
+        on_longest, in_optimal, home_comp, degree, radio_walls,
     )
     for i in range(n):
         for s in range(ns):
@@ -183,7 +184,8 @@ CI_IOFF = CI_FOFF + N_F_FIELDS + 1
 CI_BOFF = CI_IOFF + N_I_FIELDS + 1
 CI_IPARAMS = CI_BOFF + N_B_FIELDS + 1
 CI_NOBST = CI_IPARAMS + 7  # interior walls (obstacles): their rows of 5 follow pymunk's clamp limits in ``C``
-CI_SIZE = CI_NOBST + 1
+CI_RADIO_WALLS = CI_NOBST + 1  # whether the walls block radio links (radio_blocked_by_walls)
+CI_SIZE = CI_RADIO_WALLS + 1
 #: ``C``: the float constants of the env, then mount_cs (S, 2), ray_cs (S, K, 2), the stations (2, 2), pymunk's
 #: fparams (5) and clamp limits (4), then ``CI[CI_NOBST]`` interior walls (M, 5) (obstacles.obstacle_array)
 (C_RADIUS, C_IR_RANGE, C_HALF_W, C_HALF_H, C_COMM, C_OPT, C_DT, C_AXLE, C_MAX_SPEED, C_MOTOR_SD, C_IR_SD, C_SPAN,
@@ -357,6 +359,8 @@ def batch_step(actions, obs, rewards, F, I, Bo, U, C, CI):  # pragma: no cover
     fparams = C[ca:ca + 5]
     lims = C[ca + 5:ca + 9]
     segs = C[ca + 9:ca + 9 + 5 * CI[CI_NOBST]].reshape((CI[CI_NOBST], 5))
+    m_radio = CI[CI_NOBST] if CI[CI_RADIO_WALLS] != 0 else 0
+    radio_walls = C[ca + 9:ca + 9 + 5 * m_radio].reshape((m_radio, 5))  # the walls links are tested against
     iparams = CI[CI_IPARAMS:CI_IPARAMS + 7]
     radius, ir_range, half_w, half_h = C[C_RADIUS], C[C_IR_RANGE], C[C_HALF_W], C[C_HALF_H]
     max_speed, motor_sd, ir_sd = C[C_MAX_SPEED], C[C_MOTOR_SD], C[C_IR_SD]
@@ -449,7 +453,7 @@ def batch_step(actions, obs, rewards, F, I, Bo, U, C, CI):  # pragma: no cover
             net_poses, mount_cs, ray_cs, radius, ir_range, CI[CI_TOPK], half_w, half_h, detect, do_ir, ir, rays,
             station, C[C_COMM], C[C_OPT], CI[CI_ROUTING], route[1 - p], length[1 - p], route[p], length[p],
             adj, dist, in_range, on_longest, in_optimal, home_comp, contacts, mode == MODE_STEP, flags, ibuf, dbuf,
-            obs[b], segs)
+            obs[b], segs, radio_walls)
         isc[IS_PARITY] = p
         isc[IS_NCOLL], isc[IS_NNB], isc[IS_NINTS] = n_coll, n_nb, n_ints
         isc[IS_CONNECTED] = 1 if connected else 0

@@ -15,6 +15,8 @@ over walls empty, so the kernels compute exactly what they compute without walls
 * ``physics='pymunk'``: each wall is a static ``pymunk.Segment`` of radius half the thickness (friction and
   elasticity 0, as the arena walls).
 * Contacts: a robot within 1 mm of a wall is in wall contact (:func:`obstacle_contacts`).
+* Radio (``RelayConfig.radio_blocked_by_walls``): a link whose straight line (centre to centre, or centre to the
+  station's corner point) crosses a wall's centre line is removed (:func:`block_links`).
 """
 
 from __future__ import annotations
@@ -27,7 +29,7 @@ import numba as nb
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ["NO_OBSTACLES", "obstacle_array", "obstacle_contacts", "point_segment", "push_out_of_obstacles",
+__all__ = ["NO_OBSTACLES", "block_links", "obstacle_array", "obstacle_contacts", "point_segment", "push_out_of_obstacles",
            "ray_capsule", "rectangle", "segment_blocked"]
 
 #: the (0, 5) wall array of an arena without interior walls (read-only)
@@ -231,3 +233,34 @@ def segment_blocked(ax, ay, bx, by, segs):  # pragma: no cover
         if 0.0 <= t <= 1.0 and 0.0 <= u <= 1.0:
             return True
     return False
+
+
+@nb.njit(cache=True)
+def block_links(pos, station, segs, ptr, nbr, nd, adj, dist, in_station):  # pragma: no cover
+    """``radio_blocked_by_walls``: remove from the radio graph every link whose line of sight crosses a wall of
+    ``segs`` (robot-robot links from the CSR lists ``ptr``/``nbr``/``nd``, compacted in place, and from
+    ``adj``/``dist``; robot-station links from ``in_station``). A pair is tested once, lower id first, so the
+    graph stays symmetric. Returns the compacted ``(ptr, nbr, nd)``."""
+    n = pos.shape[0]
+    for s in range(2):
+        for i in range(n):
+            if in_station[s, i] and segment_blocked(station[s, 0], station[s, 1], pos[i, 0], pos[i, 1], segs):
+                in_station[s, i] = False
+    q = 0
+    start = ptr[0]
+    for i in range(n):
+        end = ptr[i + 1]
+        for k in range(start, end):
+            j = nbr[k]
+            lo = min(j, i)
+            hi = max(i, j)
+            if segment_blocked(pos[lo, 0], pos[lo, 1], pos[hi, 0], pos[hi, 1], segs):
+                adj[i, j] = False
+                dist[i, j] = 0.0
+            else:
+                nbr[q] = j
+                nd[q] = nd[k]
+                q += 1
+        start = end
+        ptr[i + 1] = q
+    return ptr, nbr[:q], nd[:q]

@@ -18,6 +18,7 @@ from types import MappingProxyType
 from typing import Any
 
 from .config import RelayConfig, make_config
+from .maps import load_map
 
 __all__ = ["SCENARIOS", "Scenario", "get_scenario", "scenario_config", "scenario_names"]
 
@@ -79,6 +80,27 @@ _BUILT_IN = (
          "fault_targets": "chain"},
         "Targeted failures: from 10 s after the first connection, every 20 s one robot on a shortest Home-Sink "
         "path stops and falls silent, so each failure breaks the chain unless the swarm keeps spare links."),
+    Scenario(
+        "corridor-1x10", "a 1 x 10 m corridor, 15 robots: Home and Sink 10.05 m apart, at least 10 relays",
+        {**load_map("corridor-1x10"), "n_robots": 15, "max_cycles": 3000},
+        "A long thin arena (map corridor-1x10): the robots start at one end and must string out along the "
+        "whole corridor; the chain needs 10 of the 15 robots, in a line, with nowhere to spread sideways."),
+    Scenario(
+        "l-corridor", "an L-shaped corridor 1 m wide in the 4 x 4 m arena, walls block the radio, 20 robots",
+        {**load_map("l-corridor"), "n_robots": 20, "max_cycles": 3000, "radio_blocked_by_walls": True},
+        "The direct line from Home to Sink is walled off (map l-corridor, radio_blocked_by_walls): the chain "
+        "must follow the corridor along the bottom and up the right side, about 7 m, and turn its corner."),
+    Scenario(
+        "room-door", "two rooms joined by a 0.8 m door, walls block the radio, 20 robots",
+        {**load_map("room-door"), "n_robots": 20, "max_cycles": 3000, "radio_blocked_by_walls": True},
+        "Home's room and Sink's room are separated by a wall with one door in the middle (map room-door, "
+        "radio_blocked_by_walls): the chain has to pass through the door, a bottleneck for robots and radio."),
+    Scenario(
+        "maze", "a small serpentine maze (four 1 m corridors) in the 4 x 4 m arena, walls block the radio, "
+        "20 robots",
+        {**load_map("maze"), "n_robots": 20, "max_cycles": 3000, "radio_blocked_by_walls": True},
+        "Three inner walls make a serpentine of four corridors (map maze, radio_blocked_by_walls): the path from "
+        "Home to Sink is about 11 m with three hairpin turns, and every turn costs relays in line of sight."),
 )
 
 #: The built-in scenarios by name (read-only).

@@ -167,6 +167,7 @@ class Core:
         ci[_f.CI_IR_NOISE] = cfg.ir_noise_sd > 0.0
         ci[_f.CI_B] = b_
         ci[_f.CI_NOBST] = geom.segs.shape[0]
+        ci[_f.CI_RADIO_WALLS] = cfg.radio_blocked_by_walls
         ci[_f.CI_FOFF:_f.CI_FOFF + len(fo)] = fo
         ci[_f.CI_IOFF:_f.CI_IOFF + len(io)] = io
         ci[_f.CI_BOFF:_f.CI_BOFF + len(bo)] = bo

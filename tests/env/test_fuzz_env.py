@@ -48,6 +48,10 @@ configs = st.fixed_dictionaries({
     "fault_targets": st.sampled_from(["any", "chain"]),
     "fault_count": st.integers(1, 10),
     "fault_at": st.integers(1, 20),
+    # interior walls that fit both arenas and miss the placement square
+    "obstacles": st.sampled_from([(), ((-0.9, 0.0, 0.3, 0.0),), ((-0.9, 0.0, 0.3, 0.0), (0.5, 0.5, 0.5, 1.5),
+                                                                (0.5, 1.5, -0.5, 1.5))]),
+    "radio_blocked_by_walls": st.booleans(),
 }).map(lambda c: _valid(c))
 
 

@@ -174,3 +174,81 @@ def test_render_draws_walls():
     assert len(xs) > 50
     # the difference is a vertical line at x = 0.2 m (to the right of the arena's centre)
     assert xs.max() - xs.min() < 10 and abs(xs.mean() - frames[0].shape[1] / 2) > 5
+
+
+def test_a_link_behind_a_wall_is_blocked():
+    from swarm_relay_env.comms import compute_network
+
+    # two robots 0.6 m apart on either side of the wall at x = 0.2, a third beside the first, and Home at the
+    # corner (-2, -2)
+    pos = np.array([[0.0, 0.0], [0.5, 0.0], [-0.5, 0.0], [-1.4, -1.4]])
+    walls = obstacle_array(RelayConfig(obstacles=WALL))
+    free = compute_network(pos, (-2.0, -2.0), (2.0, 2.0), walls=None)
+    cut = compute_network(pos, (-2.0, -2.0), (2.0, 2.0), walls=walls)
+    assert free.adj[0, 1] and free.adj[1, 0]
+    assert not cut.adj[0, 1] and not cut.adj[1, 0] and cut.dist[0, 1] == 0.0
+    assert cut.adj[0, 2] and cut.adj[2, 0]  # the same side: kept
+    assert (cut.adj == cut.adj.T).all()
+    # robot-station links: a wall between Home and robot 3 cuts it
+    home_wall = obstacle_array(RelayConfig(obstacles=((-1.9, -1.5, -1.5, -1.9),)))
+    assert compute_network(pos, (-2.0, -2.0), (2.0, 2.0)).in_range[0, 3]
+    assert not compute_network(pos, (-2.0, -2.0), (2.0, 2.0), walls=home_wall).in_range[0, 3]
+
+
+def test_the_env_cuts_links_only_with_radio_blocked_by_walls():
+    poses = [[0.0, 0.0, 0.0], [0.5, 0.0, 0.0], [-0.5, 0.0, 0.0]]
+    for blocked in (False, True):
+        env = swarm_relay_v0.parallel_env(n_robots=3, physics="kinematic", obstacles=WALL,
+                                          radio_blocked_by_walls=blocked)
+        _, infos = env.reset(seed=0, options={"poses": poses})
+        ids = infos["thymio_0"]["neighbours"]  # robot ids
+        assert (1 in ids) is (not blocked) and 2 in ids
+        assert env.network.adj[0, 1] is not blocked
+
+
+def test_map_files(tmp_path):
+    from swarm_relay_env.maps import MapError, load_map, map_names, parse_map
+
+    assert map_names() == ["corridor-1x10", "l-corridor", "maze", "room-door"]
+    ov = parse_map("# a room\narena 4 2  # W H\nthickness 0.05\nwall 1 0 1 1.5\nrect 3 1 3.5 1.5\nplacement 0.1 0.5\n")
+    assert ov["arena_width_m"] == 4.0 and ov["arena_height_m"] == 2.0 and ov["obstacle_thickness_m"] == 0.05
+    # map coordinates are from the Home corner; the config's from the arena's centre
+    assert ov["obstacles"][0] == (-1.0, -1.0, -1.0, 0.5) and len(ov["obstacles"]) == 5
+    assert (ov["placement_offset_m"], ov["placement_span_m"]) == (0.1, 0.5)
+    cfg = RelayConfig(**ov)
+    assert cfg.obstacles[0] == (-1.0, -1.0, -1.0, 0.5)
+    bad = tmp_path / "bad.map"
+    for text, match in (("arena 4 4\nwall 1 2 3\n", r"bad.map, line 2: 'wall' takes 4 numbers"),
+                        ("arena 4 4\n\n# x\nwal 1 2 3 4\n", r"bad.map, line 4: unknown statement 'wal'"),
+                        ("wall 1 1 2 2\narena 4 4\n", r"bad.map, line 1: 'wall' before 'arena"),
+                        ("arena 4 4\nwall 1 1 5 1\n", r"bad.map, line 2: the point \(5, 1\) is outside"),
+                        ("arena 4 x\n", r"bad.map, line 1: 'arena' takes 2 numbers"),
+                        ("# nothing\n", r"bad.map: no 'arena W H' line")):
+        bad.write_text(text)
+        with pytest.raises(MapError, match=match):
+            load_map(bad)
+    with pytest.raises(MapError, match="neither a shipped map"):
+        load_map("no-such-map")
+    good = tmp_path / "good.map"
+    good.write_text("arena 2 5\nwall 1 2 1 3\n")
+    env = swarm_relay_v0.parallel_env(map=str(good), n_robots=5, physics="kinematic")
+    assert env.config.arena_width_m == 2.0 and env.config.obstacles == ((0.0, -0.5, 0.0, 0.5),)
+    with pytest.raises(ValueError, match="either arena"):
+        swarm_relay_v0.parallel_env(map="maze", arena="2x5")
+
+
+def test_map_scenarios():
+    from swarm_relay_env.scenarios import get_scenario
+
+    cor = get_scenario("corridor-1x10").config()
+    assert (cor.arena_width_m, cor.arena_height_m) == (1.0, 10.0) and cor.min_relays >= 9 and cor.n_robots > 10
+    for name in ("l-corridor", "room-door", "maze"):
+        cfg = get_scenario(name).config()
+        assert cfg.obstacles and cfg.radio_blocked_by_walls
+    env = swarm_relay_v0.parallel_env(scenario="maze", physics="kinematic")
+    env.reset(seed=0)
+    segs = obstacle_array(env.config)
+    p = env.poses
+    for x0, y0, x1, y1, ht in segs:  # the maze's walls are vertical
+        near = (np.abs(p[:, 0] - x0) < R + ht) & (p[:, 1] >= min(y0, y1) - R - ht) & (p[:, 1] <= max(y0, y1) + R + ht)
+        assert not near.any()
