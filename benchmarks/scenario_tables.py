@@ -6,7 +6,7 @@ Usage: python benchmarks/scenario_tables.py [--runs 10] [--workers 2] [--results
 Runs ``swarm-relay sweep --scenario NAME`` for each scenario (runs 0..runs-1, seeds 2.., the controllers that can
 be built here), all into one resumable results file, renders one frame of a ``home-route`` episode (seed 2) per
 scenario into ``docs/img/scenario_<name>.png``, and writes the page from the records. Rerunning it resumes the
-sweeps and rewrites the page.
+sweeps and rewrites the page; with ``--scenarios`` only those sections are rewritten (the others are kept).
 """
 
 from __future__ import annotations
@@ -51,7 +51,8 @@ def picture(name: str, path: Path) -> str:
     iio.imwrite(path, img)
     what = "the first connected step" if cfg.terminate_on_connection and r.connected else (
         "the last step" if step == r.steps else f"200 steps after the first failure, {failed} robots failed by then")
-    return f"home-route, seed {seed}, at {what} (step {step}; first connection at step {r.time_to_connectivity})"
+    first = f"first connection at step {r.time_to_connectivity}" if r.connected else "never connected"
+    return f"home-route, seed {seed}, at {what} (step {step}; {first})"
 
 
 #: the page's section on interior walls and map files (this script writes the whole page)
@@ -182,7 +183,21 @@ def main(argv: list[str] | None = None) -> int:
         "",
         *MAP_SECTION,
     ]
+    # with --scenarios, the other scenarios' sections of the existing page are kept as they are
+    kept: dict[str, list[str]] = {}
+    if args.scenarios and args.doc.exists():
+        cur = None
+        for line in args.doc.read_text().splitlines():
+            if line.startswith("## `"):
+                cur = line[4:line.index("`", 4)]
+                kept[cur] = []
+            elif line.startswith("## "):
+                cur = None
+            if cur is not None:
+                kept[cur].append(line)
+    sections: dict[str, list[str]] = {}
     for name in names:
+        sections[name] = section = []
         sc = SCENARIOS[name]
         cfg = scenario_config(name)
         img = args.doc.parent / "img" / f"scenario_{name}.png"
@@ -191,18 +206,25 @@ def main(argv: list[str] | None = None) -> int:
         k_min, floor = cfg.min_relays, cfg.kinematic_floor_steps
         over = ", ".join(f"`{k}={v!r}`" if k != "obstacles" else f"`obstacles=` {len(v)} walls"
                          for k, v in sc.overrides.items())
-        lines += [
+        section += [
             f"## `{name}`", "", sc.description, "", f"Overrides: {over}.", "",
             f"![{name}](img/{img.name})", "", f"*{caption}.*", "",
             (f"Bounds: at least k* = {k_min} relays (ceil(D / r) - 1 for D = {cfg.home_sink_distance_m:.2f} m, "
              f"r = {cfg.comm_range_m:g} m); kinematic floor {floor} steps to the first connection (the farthest "
              "relay covers D - r at 0.2 m/s)."
+             + (" Both are straight-line bounds: the walls block the radio here, so the real minimum is larger."
+                if cfg.obstacles and cfg.radio_blocked_by_walls else "")
              + (f" Episode length {cfg.max_cycles} steps." if not cfg.terminate_on_connection else
                 f" Step budget {cfg.max_cycles}; a run that never connects is counted as not connected.")),
             "",
         ]
-        lines += table(rs, cfg.track_maintenance)
-        lines.append("")
+        section += table(rs, cfg.track_maintenance)
+        section.append("")
+    for name in SCENARIOS:
+        if name in sections:
+            lines += sections[name]
+        elif name in kept:
+            lines += [*kept[name], ""] if kept[name][-1] else kept[name]
     args.doc.write_text("\n".join(lines).rstrip() + "\n")
     print(f"wrote {args.doc}", file=sys.stderr)
     return 0
