@@ -58,9 +58,9 @@ class SensorGeometry:
 
 
 @nb.njit(cache=True, fastmath=False)
-def _ray_hit(ox, oy, dx, dy, half_w, half_h, poses, cand, m, radius, max_d, segs):  # pragma: no cover
+def _ray_hit(ox, oy, dx, dy, half_w, half_h, poses, cand, m, radius, max_d):  # pragma: no cover
     """Distance along the unit ray (ox, oy) + t (dx, dy) to the nearest obstacle, or max_d if none nearer: the
-    walls, the robots ``cand[:m]`` and the interior walls ``segs`` (obstacles.obstacle_array)."""
+    walls and the robots ``cand[:m]`` (interior walls: :func:`_ray_walls`)."""
     best = max_d
     # Walls: the ray starts inside (or on the boundary of) the free area, so exactly one wall per axis faces it.
     if dx > 1e-12:
@@ -99,11 +99,28 @@ def _ray_hit(ox, oy, dx, dy, half_w, half_h, poses, cand, m, radius, max_d, segs
             t = proj - math.sqrt(r2 - perp2)
         if 0.0 <= t < best:
             best = t
+    return best
+
+
+@nb.njit(cache=True)
+def _ray_walls(ox, oy, dx, dy, segs, best):  # pragma: no cover
+    """``min(best, distance to the nearest interior wall of segs along the ray)`` (obstacles.ray_capsule). A
+    separate function, called only when there are walls, so the wall-free kernel is compiled as before."""
     for q in range(segs.shape[0]):
         t = ray_capsule(ox, oy, dx, dy, segs[q])
         if t < best:
             best = t
     return best
+
+
+@nb.njit(cache=True)
+def _near_walls(x, y, segs, reach):  # pragma: no cover
+    """Whether an interior wall of ``segs`` comes within ``reach`` of the point (x, y)."""
+    for q in range(segs.shape[0]):
+        dq, _, _ = point_segment(x, y, segs[q])
+        if dq - segs[q, 4] <= reach:
+            return True
+    return False
 
 
 @nb.njit(cache=True)
@@ -119,6 +136,7 @@ def _ir_kernel(poses, mount_cs, ray_cs, radius, rng_m, top_k, half_w, half_h, de
     n = poses.shape[0]
     ns = mount_cs.shape[0]
     nr = ray_cs.shape[1]
+    n_walls = segs.shape[0]
     vals = np.empty(nr)
     reach = radius + rng_m + 1e-9
     far = rng_m + 1e-9
@@ -131,12 +149,7 @@ def _ir_kernel(poses, mount_cs, ray_cs, radius, rng_m, top_k, half_w, half_h, de
     for i in range(n):
         x = poses[i, 0]
         y = poses[i, 1]
-        near = False  # an interior wall within reach of a sensor: no shortcut below
-        for q in range(segs.shape[0]):
-            dq, _, _ = point_segment(x, y, segs[q])
-            if dq - segs[q, 4] <= reach:
-                near = True
-                break
+        near = n_walls > 0 and _near_walls(x, y, segs, reach)  # a wall within reach of a sensor: no shortcut
         if not detect_robots and not near and (half_w - abs(x)) > reach and (half_h - abs(y)) > reach:
             # no wall within reach of any sensor: every ray misses (the common case, and the cheap one)
             for s in range(ns):
@@ -169,7 +182,9 @@ def _ir_kernel(poses, mount_cs, ray_cs, radius, rng_m, top_k, half_w, half_h, de
             for k in range(nr):
                 dx = ray_cs[s, k, 0] * ch - ray_cs[s, k, 1] * sh
                 dy = ray_cs[s, k, 1] * ch + ray_cs[s, k, 0] * sh
-                d = _ray_hit(ox, oy, dx, dy, half_w, half_h, poses, cand, m, radius, rng_m, segs)
+                d = _ray_hit(ox, oy, dx, dy, half_w, half_h, poses, cand, m, radius, rng_m)
+                if near:
+                    d = _ray_walls(ox, oy, dx, dy, segs, d)
                 v = (rng_m - d) / rng_m if d < rng_m else 0.0
                 vals[k] = v
                 rays[i, s, k] = d
@@ -219,4 +234,4 @@ def ray_values(distance: float, range_m: float) -> float:
     return (range_m - distance) / range_m if distance < range_m else 0.0
 
 
-depend_on((_ir_kernel, _ray_hit), (_grid, _obstacles))
+depend_on((_ir_kernel, _ray_walls, _near_walls), (_grid, _obstacles))

@@ -64,7 +64,9 @@ Arguments
 top of it);
 ``arena`` is "2x5" or "4x4" (the paper's presets), ``n_robots`` any count (the paper: 10, 15, 20), and every field
 of :class:`~swarm_relay_env.config.RelayConfig` may be overridden by name. A misspelt name or invalid value raises
-at once, naming the field and what is allowed. Default: the paper's 4x4 arena with 20 robots.
+at once, naming the field and what is allowed. Default: the paper's 4x4 arena with 20 robots. ``map`` (instead of
+``arena``) names a shipped map or a map file's path: its size, interior walls (``obstacles``) and placement
+(:mod:`swarm_relay_env.maps`; docs/scenarios.md).
 
 The unwrapped env also exposes ``config``, ``poses`` ((N, 3) x, y, heading), ``network``, ``ir``, ``state()`` /
 ``state_space`` (for centralised critics), and ``broadcast(agent, payload)`` (the message channel). Controllers

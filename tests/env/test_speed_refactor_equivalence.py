@@ -248,7 +248,7 @@ def test_ir_kernel_equals_ray_by_ray(detect_robots):
                     dy = geom.ray_cs[s, k, 1] * ch + geom.ray_cs[s, k, 0] * sh
                     others = np.array([j for j in range(12) if j != i and detect_robots], dtype=np.int64)
                     d = _ray_hit(ox, oy, dx, dy, geom.half_w, geom.half_h, poses, others, len(others),
-                                 geom.radius, geom.range, geom.segs)
+                                 geom.radius, geom.range)
                     assert rays[i, s, k] == d
                     vals.append((geom.range - d) / geom.range if d < geom.range else 0.0)
                 top = sorted(vals, reverse=True)[: geom.top_k]
