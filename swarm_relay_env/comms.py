@@ -357,7 +357,7 @@ def _network_degrees(pos, station, comm_range, opt_range, mode, route, length, n
     interior walls that block links (``radio_blocked_by_walls``; (0, 5): none, nothing is tested)."""
     ptr, nbr, nd = _adjacency(pos, station, comm_range, adj, dist, in_station)
     if walls.shape[0] > 0:
-        ptr, nbr, nd = block_links(pos, station, walls, ptr, nbr, nd, adj, dist, in_station)
+        block_links(pos, station, walls, ptr, nbr, nd, adj, dist, in_station)  # in place: same array types
     if degree.shape[0] == pos.shape[0]:
         for i in range(pos.shape[0]):
             degree[i] = ptr[i + 1] - ptr[i]

@@ -240,7 +240,8 @@ def block_links(pos, station, segs, ptr, nbr, nd, adj, dist, in_station):  # pra
     """``radio_blocked_by_walls``: remove from the radio graph every link whose line of sight crosses a wall of
     ``segs`` (robot-robot links from the CSR lists ``ptr``/``nbr``/``nd``, compacted in place, and from
     ``adj``/``dist``; robot-station links from ``in_station``). A pair is tested once, lower id first, so the
-    graph stays symmetric. Returns the compacted ``(ptr, nbr, nd)``."""
+    graph stays symmetric. The lists are compacted in place: entries past ``ptr[n]`` are left over (readers index
+    through ``ptr``). Returns the number of links kept."""
     n = pos.shape[0]
     for s in range(2):
         for i in range(n):
@@ -263,4 +264,4 @@ def block_links(pos, station, segs, ptr, nbr, nd, adj, dist, in_station):  # pra
                 q += 1
         start = end
         ptr[i + 1] = q
-    return ptr, nbr[:q], nd[:q]
+    return q

@@ -172,7 +172,8 @@ def _ir_kernel(poses, mount_cs, ray_cs, radius, rng_m, top_k, half_w, half_h, de
             ms = mount_cs[s, 1] * ch + mount_cs[s, 0] * sh
             ox = x + radius * mc
             oy = y + radius * ms
-            if not detect_robots and not near and (half_w - abs(ox)) > far and (half_h - abs(oy)) > far:
+            near_s = near and _near_walls(ox, oy, segs, far)  # a wall within range of this sensor
+            if not detect_robots and not near_s and (half_w - abs(ox)) > far and (half_h - abs(oy)) > far:
                 # every wall is farther than the range from this mount point: every ray misses, exactly as
                 # _ray_hit would find (a wall's t is its distance over |direction| <= 1, so t > range)
                 out[i, s] = 0.0
@@ -183,7 +184,7 @@ def _ir_kernel(poses, mount_cs, ray_cs, radius, rng_m, top_k, half_w, half_h, de
                 dx = ray_cs[s, k, 0] * ch - ray_cs[s, k, 1] * sh
                 dy = ray_cs[s, k, 1] * ch + ray_cs[s, k, 0] * sh
                 d = _ray_hit(ox, oy, dx, dy, half_w, half_h, poses, cand, m, radius, rng_m)
-                if near:
+                if near_s:
                     d = _ray_walls(ox, oy, dx, dy, segs, d)
                 v = (rng_m - d) / rng_m if d < rng_m else 0.0
                 vals[k] = v
