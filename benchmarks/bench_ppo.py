@@ -1,4 +1,4 @@
-"""PPO training throughput: the batched env (``baselines/ppo.py`` now) against the sub-process vector env it
+"""PPO training throughput: the batched env (``baselines/ppo/`` now) against the sub-process vector env it
 replaced (``VecRelay``, read from git), in the same run, on the same env code.
 
 The old path is ``baselines/ppo.py`` of ``--base`` (default: the parent of the commit that removed ``VecRelay``),
@@ -62,6 +62,7 @@ def old_tree(base: str, where: Path) -> Path:
     src = _git("show", f"{base}:baselines/ppo.py")
     if "class VecRelay" not in src:
         raise SystemExit(f"baselines/ppo.py of {base} has no VecRelay: pass the commit before it was removed")
+    shutil.rmtree(pkg / "ppo", ignore_errors=True)  # the package this tree has instead: it would shadow ppo.py
     (pkg / "ppo.py").write_text(src)
     return where
 

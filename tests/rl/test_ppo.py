@@ -354,7 +354,8 @@ def test_missing_torch_names_the_extra():
 
 
 def test_shaping_discount_reaches_the_env_config():
-    from baselines.ppo import PPOConfig, _env_config
+    from baselines.ppo import PPOConfig
+    from baselines.ppo.envs import _env_config
 
     assert _env_config("2x5:4", PPOConfig()).reward_shaping_gamma == PPOConfig().gamma  # invariant shaping
     assert _env_config("2x5:4", PPOConfig(reward_shaping_gamma=1.0)).reward_shaping_gamma == 1.0
@@ -367,7 +368,7 @@ def test_shaping_discount_reaches_the_env_config():
 def test_individual_reward_adds_each_robots_own_progress(tiny_config):
     """reward_individual: robot i's reward gains w * (phi_i' - phi_i), phi_i = its reach toward Sink while it is
     connected to Home (0 otherwise); checked against a recomputation from poses and the network."""
-    from baselines.ppo import _Envs
+    from baselines.ppo.envs import _Envs
 
     cfg = tiny_config(reward_individual=5.0, action_repeat=1, num_envs=1, scenarios=("2x5:4",))
     plain = _Envs(dataclasses.replace(cfg, reward_individual=0.0))
@@ -436,14 +437,16 @@ def test_batched_copies_step_as_single_envs(tiny_config, monkeypatch):
     """_Envs (the copies of a scenario as arenas of one batched env) against single envs stepped one by one:
     observations, critic features, decision rewards, episode ends inside a held decision (terminations: a radio
     range that connects within a few steps), truncations, episode records and resets, bit for bit."""
-    orig = ppo._env_config
+    from baselines.ppo import envs as ppo_envs
+
+    orig = ppo_envs._env_config
 
     def env_config(spec, cfg):  # a long radio range: Home and Sink connect after some steps
         return dataclasses.replace(orig(spec, cfg), comm_range_m=3.85 if spec.startswith("2x5") else 4.2)
 
-    monkeypatch.setattr(ppo, "_env_config", env_config)
+    monkeypatch.setattr(ppo_envs, "_env_config", env_config)
     cfg = tiny_config(num_envs=5, scenarios=("2x5:6", "4x4:3"), action_repeat=3, max_cycles=30, seed=11)
-    envs = ppo._Envs(cfg)
+    envs = ppo_envs._Envs(cfg)
     specs = [cfg.scenarios[i % 2] for i in range(5)]
     ref = [_OneCopy(env_config(s, cfg), cfg.seed, i, 3, cfg.gamma) for i, s in enumerate(specs)]
     o = envs.offsets

@@ -1,0 +1,256 @@
+"""The env plumbing of :mod:`baselines.ppo.ppo`: scenarios, the training env configs, the critic's features and
+the env copies stepped in lock-step by the batched env.
+
+``num_envs`` env copies, cycled over ``scenarios`` (e.g. the paper's six), are stepped in the learner's process by
+the batched env (``swarm_relay_v0.vector_env``: the copies of one scenario are the arenas of one
+``SwarmRelayVectorEnv``, so a vector step is one compiled call per scenario). Each copy keeps its scenario; a copy's
+k-th episode uses the seed ``SeedSequence([seed, copy, k])``. The copies step bit for bit as the earlier
+sub-process vector env (one ``SwarmRelayEnv`` per copy) did (tested against single envs and recorded curves).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Sequence
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from swarm_relay_env import RelayConfig, SwarmRelayVectorEnv, paper_preset
+from swarm_relay_env.adapters import arena_states
+from swarm_relay_env.observations import layout_for
+
+if TYPE_CHECKING:
+    from .ppo import PPOConfig
+
+__all__ = ["CRITIC_FEATURE_NAMES", "PAPER_SCENARIOS", "critic_feature_names", "critic_features", "parse_scenario"]
+
+#: The paper's six configurations as "arena:robots".
+PAPER_SCENARIOS: tuple[str, ...] = ("2x5:10", "2x5:15", "2x5:20", "4x4:10", "4x4:15", "4x4:20")
+
+
+def parse_scenario(spec: str) -> tuple[str, int]:
+    """'4x4:20' -> ('4x4', 20)."""
+    arena, sep, n = str(spec).partition(":")
+    if not sep or not n.isdigit() or arena not in ("2x5", "4x4") or int(n) < 1:
+        raise ValueError(f"scenario {spec!r} is invalid: write 'arena:robots' with arena '2x5' or '4x4', e.g. '4x4:20'")
+    return arena, int(n)
+
+
+def _env_config(spec: str, cfg: PPOConfig) -> RelayConfig:
+    arena, n = parse_scenario(spec)
+    return dataclasses.replace(
+        paper_preset(arena, n), max_cycles=cfg.max_cycles, observation_mode=cfg.observation_mode,
+        reward_success=cfg.reward_success, reward_shaping=cfg.reward_shaping,
+        reward_shaping_gamma=cfg.gamma if cfg.reward_shaping_gamma is None else cfg.reward_shaping_gamma,
+        reward_collision=cfg.reward_collision,
+    )
+
+
+# ============================================================================================ critic features
+_POSE_NAMES = ("x", "y", "cos_heading", "sin_heading")
+
+
+def critic_feature_names(obs_names: Sequence[str]) -> tuple[str, ...]:
+    """The critic's input columns for actor observations ``obs_names``."""
+    per = (*_POSE_NAMES, *obs_names)
+    return (*(f"own_{p}" for p in per), *(f"mean_{p}" for p in per), *(f"max_{p}" for p in per),
+            "arena_aspect", "robots_over_20")
+
+
+#: What the critic sees per robot (mode "ir+comm"): pooled from ``env.state()``, so it is the same size for any N.
+CRITIC_FEATURE_NAMES: tuple[str, ...] = critic_feature_names(layout_for("ir+comm").names)
+
+
+def critic_features(state: NDArray[np.float32], n: int, obs_dim: int, env_config: RelayConfig) -> NDArray[np.float32]:
+    """(N, F) critic inputs from ``env.state()`` (per robot: x/(W/2), y/(H/2), cos h, sin h, then observations)."""
+    pose = state[: 4 * n].reshape(n, 4)
+    obs = state[4 * n:].reshape(n, obs_dim)
+    per = np.concatenate([pose, obs], axis=1)
+    w, h = env_config.arena_width_m, env_config.arena_height_m
+    pooled = np.concatenate([per.mean(axis=0), per.max(axis=0), [w / (w + h), n / 20.0]]).astype(np.float32)
+    return np.concatenate([per, np.broadcast_to(pooled, (n, pooled.size))], axis=1).astype(np.float32)
+
+
+# ================================================================================================ vector env
+def _critic_features_batch(states: NDArray[np.float32], n: int, obs_dim: int,
+                           env_config: RelayConfig) -> NDArray[np.float32]:
+    """:func:`critic_features` of B arenas at once: ``(B, S)`` states (``adapters.arena_states``, row b = arena
+    b's ``env.state()``) -> ``(B, N, F)``, bit for bit what :func:`critic_features` gives on each row."""
+    b_ = states.shape[0]
+    per = np.concatenate([states[:, : 4 * n].reshape(b_, n, 4), states[:, 4 * n:].reshape(b_, n, obs_dim)], axis=2)
+    w, h = env_config.arena_width_m, env_config.arena_height_m
+    extra = np.broadcast_to(np.array([w / (w + h), n / 20.0]).astype(np.float32), (b_, 2))
+    pooled = np.concatenate([per.mean(axis=1), per.max(axis=1), extra], axis=1)
+    return np.concatenate([per, np.broadcast_to(pooled[:, None, :], (b_, n, pooled.shape[1]))], axis=2)
+
+
+class _Scenario:
+    """The env copies of one scenario: one batched env (``swarm_relay_v0.vector_env``, no autoreset) whose arena
+    b is env copy ``copies[b]``; ``rows`` are those copies' robot rows in the learner's batch."""
+
+    def __init__(self, spec: str, env_config: RelayConfig, copies: list[int], rows: NDArray[np.int64]) -> None:
+        self.spec = spec
+        self.config = env_config
+        self.copies = copies
+        self.rows = rows
+        #: ``rows`` as a slice when they are contiguous (one copy, or consecutive copies)
+        self.rows_slice = (slice(int(rows[0]), int(rows[-1]) + 1) if np.array_equal(rows, np.arange(rows[0],
+                           rows[-1] + 1)) else None)
+        self.n = env_config.n_robots
+        self.venv = SwarmRelayVectorEnv(len(copies), config=env_config, autoreset_mode="disabled")
+        c = env_config
+        self._sink = np.asarray(c.sink_xy, dtype=np.float64)
+        self._span = float(np.hypot(*(self._sink - np.asarray(c.home_xy)))) - c.comm_range_m
+
+    def potential(self, arenas: Sequence[int]) -> NDArray[np.float64]:
+        """phi_i of ``PPOConfig.reward_individual`` for the given arenas, ``(len(arenas), N)``: how far robot i,
+        if connected to Home, reaches toward Sink."""
+        c = self.config
+        poses = self.venv.poses
+        out = np.zeros((len(arenas), self.n))
+        for j, b in enumerate(arenas):
+            d = np.hypot(*(poses[b, :, :2] - self._sink).T)
+            out[j] = self.venv.network(b).home_component * np.clip(1.0 - (d - c.comm_range_m) / self._span, 0.0, 1.0)
+        return out
+
+    def cfeat(self, obs: NDArray[np.float32]) -> NDArray[np.float32]:
+        return _critic_features_batch(arena_states(self.venv, obs), self.n, obs.shape[2], self.config)
+
+
+class _Envs:
+    """``num_envs`` env copies stepped in lock-step in this process; the robots of all copies, in copy order, are
+    the R rows of the learner's batch.
+
+    Copy i plays ``scenarios[i % len(scenarios)]``; the copies of one scenario are the arenas of one batched env
+    (:class:`~swarm_relay_env.vector.SwarmRelayVectorEnv`), so a vector step is one compiled call per scenario.
+    Copy i's k-th episode is seeded with ``SeedSequence([seed, i, k])`` (the batched env's arena b seeded with s
+    runs exactly the episode of a single env reset with seed s).
+    """
+
+    def __init__(self, cfg: PPOConfig, episodes_started: Sequence[int] | None = None) -> None:
+        specs = [cfg.scenarios[i % len(cfg.scenarios)] for i in range(cfg.num_envs)]
+        eps = list(episodes_started) if episodes_started is not None else [0] * cfg.num_envs
+        if len(eps) != cfg.num_envs:
+            raise ValueError(f"checkpoint has episode counters for {len(eps)} env copies, config has {cfg.num_envs}")
+        self.specs = specs
+        self.robots = [parse_scenario(s)[1] for s in specs]
+        #: Episodes started per copy.
+        self.episodes = [int(e) for e in eps]
+        self.offsets = np.concatenate([[0], np.cumsum(self.robots)]).astype(np.int64)
+        self.num_robots = int(self.offsets[-1])
+        self.seed, self.repeat, self.gamma, self.w_ind = cfg.seed, cfg.action_repeat, cfg.gamma, cfg.reward_individual
+        self.groups: list[_Scenario] = []
+        for spec in dict.fromkeys(specs):
+            copies = [i for i, s in enumerate(specs) if s == spec]
+            rows = np.concatenate([np.arange(self.offsets[i], self.offsets[i + 1]) for i in copies])
+            self.groups.append(_Scenario(spec, _env_config(spec, cfg), copies, rows))
+        #: per scenario: the return (mean over robots) of each arena's episode so far
+        self.ep_return = [np.zeros(len(g.copies)) for g in self.groups]
+        self.phi = [np.zeros((len(g.copies), g.n)) for g in self.groups]
+
+    def _episode_seed(self, copy: int) -> int:
+        return int(np.random.SeedSequence([self.seed, copy, self.episodes[copy]]).generate_state(1)[0])
+
+    def _reset(self, g: _Scenario, arenas: list[int]) -> tuple[NDArray[np.float32], NDArray[np.float32]]:
+        """New episodes in ``arenas`` of ``g`` (each with its copy's next episode seed); observations and critic
+        features of every arena of ``g``."""
+        gi = self.groups.index(g)
+        seeds: list[int | None] = [None] * len(g.copies)
+        mask = np.zeros(len(g.copies), dtype=np.bool_)
+        for b in arenas:
+            i = g.copies[b]
+            seeds[b] = self._episode_seed(i)
+            self.episodes[i] += 1
+            self.ep_return[gi][b] = 0.0
+            mask[b] = True
+        obs = g.venv.reset_arrays(seed=seeds, options={"reset_mask": mask}).observations
+        if self.w_ind:
+            self.phi[gi][arenas] = g.potential(arenas)
+        return obs, g.cfeat(obs)
+
+    def reset(self) -> tuple[NDArray[np.float32], NDArray[np.float32]]:
+        obs = np.empty((self.num_robots, self.groups[0].venv.layout.size), dtype=np.float32)
+        cfeat: NDArray[np.float32] | None = None
+        for g in self.groups:
+            o, c = self._reset(g, list(range(len(g.copies))))
+            if cfeat is None:
+                cfeat = np.empty((self.num_robots, c.shape[2]), dtype=np.float32)
+            rows = g.rows_slice if g.rows_slice is not None else g.rows
+            obs[rows], cfeat[rows] = o.reshape(-1, o.shape[2]), c.reshape(-1, c.shape[2])
+        assert cfeat is not None
+        return obs, cfeat
+
+    def step(self, actions: NDArray[np.float32]) -> dict[str, Any]:
+        """Hold ``actions`` (R, 2) for ``action_repeat`` env steps (fewer for a copy whose episode ends); a copy's
+        reward of the decision is sum_i gamma^i r_i over its steps. Copies whose episode ended are reset."""
+        obs_out = np.empty((self.num_robots, self.groups[0].venv.layout.size), dtype=np.float32)
+        cfeat_out: NDArray[np.float32] | None = None
+        reward = np.empty(self.num_robots, dtype=np.float32)
+        ended_rows = np.zeros(self.num_robots, dtype=np.bool_)
+        trunc_rows: list[tuple[slice, NDArray[np.float32]]] = []
+        episodes: list[tuple[int, dict[str, Any]]] = []
+        for gi, g in enumerate(self.groups):
+            b_ = len(g.copies)
+            rows = g.rows_slice if g.rows_slice is not None else g.rows
+            act = np.ascontiguousarray(actions[rows].reshape(b_, g.n, 2))
+            r = np.zeros((b_, g.n), dtype=np.float64)
+            ended = np.zeros(b_, dtype=np.bool_)
+            trunc = np.zeros(b_, dtype=np.bool_)
+            ep_ret = self.ep_return[gi]
+            for i in range(self.repeat):
+                st = g.venv.step_arrays(act)
+                ri = st.rewards
+                any_ended = bool(ended.any())
+                if self.w_ind:
+                    live = np.flatnonzero(~ended).tolist()
+                    phi = g.potential(live)
+                    ri = ri.copy()
+                    ri[live] += self.w_ind * (phi - self.phi[gi][live])
+                    self.phi[gi][live] = phi
+                if any_ended:  # arenas whose episode ended earlier in this decision: no more reward
+                    live_now = ~ended
+                    r[live_now] += self.gamma**i * ri[live_now]
+                    ep_ret[live_now] += ri[live_now].mean(axis=1)
+                else:
+                    r += self.gamma**i * ri
+                    ep_ret += ri.mean(axis=1)
+                end = st.terminated | st.truncated
+                if end.any():
+                    trunc |= st.truncated & ~st.terminated
+                    ended |= end
+                    if ended.all():
+                        break
+            obs = st.observations
+            reward[rows] = r.astype(np.float32).reshape(-1)
+            done = np.flatnonzero(ended).tolist()
+            if done:
+                m = g.venv.metrics
+                final_cfeat = g.cfeat(obs)
+                for b in done:
+                    i = g.copies[b]
+                    sl = slice(int(self.offsets[i]), int(self.offsets[i + 1]))
+                    ended_rows[sl] = True
+                    first = int(m["first_connection_step"][b])
+                    episodes.append((i, {"scenario": g.spec, "connected": first >= 0,
+                                         "time": first if first >= 0 else int(g.config.max_cycles),
+                                         "return": float(ep_ret[b])}))
+                    if trunc[b]:
+                        trunc_rows.append((sl, final_cfeat[b]))
+                obs, cfeat = self._reset(g, done)
+            else:
+                cfeat = g.cfeat(obs)
+            if cfeat_out is None:
+                cfeat_out = np.empty((self.num_robots, cfeat.shape[2]), dtype=np.float32)
+            obs_out[rows] = obs.reshape(-1, obs.shape[2])
+            cfeat_out[rows] = cfeat.reshape(-1, cfeat.shape[2])
+        # copy order, as the learner's rows
+        trunc_rows.sort(key=lambda t: t[0].start)
+        episodes.sort(key=lambda e: e[0])
+        return {"obs": obs_out, "cfeat": cfeat_out, "reward": reward, "ended": ended_rows, "truncated": trunc_rows,
+                "episodes": [e for _, e in episodes]}
+
+    def close(self) -> None:
+        for g in self.groups:
+            g.venv.close()

@@ -1,0 +1,579 @@
+"""Parameter-shared PPO for ``swarm_relay_v0``: one actor and one critic shared by every robot.
+
+Read it top to bottom, CleanRL-style: the config (:class:`PPOConfig`), the networks (:class:`Actor`,
+:class:`Critic`), then :func:`train`. The plumbing lives beside it: the env copies and the critic's features in
+:mod:`baselines.ppo.envs`, the checkpoint format in :mod:`baselines.ppo.checkpoint`, the controller that runs a
+trained actor (:class:`~baselines.ppo.controller.PPOController`) in :mod:`baselines.ppo.controller`.
+
+Algorithm
+---------
+PPO with the clipped surrogate objective (Schulman et al. 2017, "Proximal Policy Optimization Algorithms",
+eq. 7), generalised advantage estimation (Schulman et al. 2016, "High-Dimensional Continuous Control Using
+Generalized Advantage Estimation", eq. 16), and the implementation details listed by Huang et al. 2022 ("The 37
+Implementation Details of Proximal Policy Optimization"): orthogonal initialisation, Adam with eps 1e-5, linear
+learning-rate annealing, per-minibatch advantage normalisation, clipped value loss, global gradient clipping.
+
+Multi-agent set-up (the "MAPPO" recipe of Yu et al. 2022, "The Surprising Effectiveness of PPO in Cooperative
+Multi-Agent Games"): every robot of every env copy is one sample stream; all share
+
+* the **actor**: an MLP on the robot's own observation (17 floats, mode ``"ir+comm"``) giving the mean of a
+  diagonal Gaussian over the two wheel fractions (a state-independent log-std); the env clips to [-1, 1];
+* the **critic** (training only): an MLP on ``CRITIC_FEATURE_NAMES``: the robot's own pose and observation plus
+  the mean and max over all robots of (pose, observation), pooled from ``env.state()`` so one critic serves 10, 15
+  or 20 robots. The controller never uses it: acting stays decentralised.
+
+Episodes that hit ``max_cycles`` are *truncated*: their last reward is bootstrapped with ``gamma * V(final)``;
+episodes that connect Home and Sink *terminate* (value 0).
+
+Vectorisation: ``num_envs`` env copies, cycled over ``scenarios`` (e.g. the paper's six), stepped in this
+process by the batched env (:mod:`baselines.ppo.envs`). A copy's k-th episode uses the seed
+``SeedSequence([seed, copy, k])``, so one ``seed`` reproduces the whole run on CPU (``torch_threads=1`` by default
+for the same reason). The curve is bit-identical to the one the earlier sub-process vector env (one
+``SwarmRelayEnv`` per copy) gave for the same config (tested against curves it recorded).
+
+Randomness: one ``torch.Generator`` seeded from ``seed`` initialises the networks, samples actions and shuffles
+minibatches; nothing touches torch's or numpy's global RNG.
+
+Checkpoints (:mod:`baselines.ppo.checkpoint`) hold the weights, the optimiser and RNG state, the global step and
+the env episode counters. Resuming restarts each env copy at a fresh episode (the partial episodes in flight when
+the checkpoint was written are dropped; every completed update is kept).
+"""
+
+from __future__ import annotations
+
+import copy
+import csv
+import dataclasses
+import math
+import time
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+try:
+    import torch
+    from torch import nn
+except ImportError as exc:  # pragma: no cover - exercised only without torch
+    raise ImportError(
+        "baselines.ppo needs PyTorch, which is not installed: pip install \"swarm-relay[rl]\""
+    ) from exc
+
+from swarm_relay_env import paper_preset
+from swarm_relay_env.observations import layout_for
+
+from .checkpoint import CheckpointError, _arch, _load_state, _policy_payload, load_checkpoint, save_checkpoint
+from .envs import PAPER_SCENARIOS, _Envs, parse_scenario
+
+__all__ = ["CURVE_FIELDS", "EVAL_FIELDS", "TIMING_FIELDS", "Actor", "Critic", "PPOConfig", "TrainResult",
+           "evaluate_policy", "train"]
+
+
+# ======================================================================================================== config
+@dataclass(frozen=True, kw_only=True)
+class PPOConfig:
+    """Every knob of a training run; one line of help per field (``swarm-relay train-ppo --help`` shows them)."""
+
+    # --- run
+    seed: int = 1
+    """Seeds the networks, action sampling, minibatch order and every env episode."""
+    total_steps: int = 400_000
+    """Environment steps to train for, summed over env copies (one step moves every robot of one copy). The
+    default (with the learning rate annealed to 0 over it) is the run that produced the shipped policy; longer
+    runs did not do better here (docs/rl.md)."""
+    time_budget_s: float | None = None
+    """Stop (and checkpoint) once training has run this long in wall time, counting the time before a resume;
+    None = no limit."""
+    out_dir: str = "runs/ppo"
+    """Where checkpoints (checkpoint.pt, final.pt), progress.csv and TensorBoard files go."""
+    resume: str | None = None
+    """Continue from this checkpoint (its optimiser state, RNG state, global step and episode counters)."""
+    checkpoint_interval: int = 20
+    """Write ``out_dir/checkpoint.pt`` every this many updates (and at the end)."""
+    torch_threads: int = 1
+    """Threads for torch in the learner (a run is bit-reproducible for a given count; 1 gives the curves of earlier
+    versions)."""
+
+    # --- environments
+    scenarios: tuple[str, ...] = PAPER_SCENARIOS
+    """Training scenarios "arena:robots"; env copy i uses scenarios[i % len(scenarios)]."""
+    num_envs: int = 6
+    """Env copies stepped in lock-step."""
+    max_cycles: int = 2_000
+    """Training episode cap in steps (the paper's episodes are 10,000; shorter ones give more episodes)."""
+    action_repeat: int = 4
+    """Env steps per policy decision (the controller holds each action this long too); max_cycles must be a
+    multiple of it."""
+    reward_success: float = 10.0
+    """Env reward: team bonus at the first connected step (the env's default)."""
+    reward_shaping: float = 10.0
+    """Env reward: weight of the connectivity-progress shaping (env default 1)."""
+    reward_shaping_gamma: float | None = None
+    """Env reward: the shaping's discount; None = PPO's ``gamma`` (policy-invariant shaping, the shipped policy's
+    recipe); 1 (the env default) pays the plain progress difference phi' - phi."""
+    reward_individual: float = 0.0
+    """Training-only per-robot shaping (ours, not the env's reward): each robot also gets this weight times the change
+    of its own potential, phi_i = [i is connected to Home] * clip(1 - (d(i, Sink) - R) / (D - R), 0, 1), computed
+    from the env's network and poses like the critic's state (the actor still sees only its observation)."""
+    reward_collision: float = 0.002
+    """Env reward: per-robot penalty for each step ending in contact (env default 0.01, which teaches spinning in
+    place: no contact, no progress)."""
+
+    # --- PPO
+    num_steps: int = 128
+    """Rollout length per env copy per update, in decisions (``num_steps * action_repeat`` env steps)."""
+    learning_rate: float = 1e-3
+    anneal_lr: bool = True
+    """Anneal the learning rate linearly to 0 over ``total_steps``."""
+    gamma: float = 0.995
+    """Discount per 0.1 s env step (horizon about 200 steps = 20 s); a decision of ``action_repeat`` steps is
+    discounted by ``gamma ** action_repeat``."""
+    gae_lambda: float = 0.95
+    update_epochs: int = 4
+    num_minibatches: int = 4
+    clip_coef: float = 0.2
+    clip_vloss: bool = True
+    ent_coef: float = 0.001
+    vf_coef: float = 0.5
+    max_grad_norm: float = 0.5
+    target_kl: float | None = None
+    """Stop an update's epochs early once the approximate KL exceeds this; None = never."""
+
+    # --- networks
+    actor_hidden: tuple[int, ...] = (64, 64)
+    critic_hidden: tuple[int, ...] = (128, 128)
+    init_log_std: float = -0.5
+    """Initial log standard deviation of the action Gaussian (std 0.61)."""
+    init_forward: float = 0.5
+    """Initial mean action of both wheels (a prior: drive forward at this fraction of full speed; 0 = none)."""
+    observation_mode: str = "ir+comm"
+    """The env's observation mode the actor reads."""
+
+    # --- periodic evaluation (the paper's metric: time to full connectivity)
+    eval_interval: int = 40
+    """Evaluate the deterministic policy every this many updates (0 = never)."""
+    eval_scenarios: tuple[str, ...] = PAPER_SCENARIOS
+    eval_seeds: int = 1
+    """Seeds per scenario, 2, 3, ... (the paper's run r uses seed r + 2)."""
+    eval_max_cycles: int = 10_000
+    """Episode cap for evaluation (the paper: 10,000)."""
+
+    def __post_init__(self) -> None:
+        _positive_int(self, "total_steps", "num_envs", "max_cycles", "action_repeat", "num_steps", "update_epochs",
+                      "num_minibatches", "checkpoint_interval", "torch_threads", "eval_seeds", "eval_max_cycles")
+        for name in ("eval_interval", "seed"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, int) or v < 0:
+                raise ValueError(f"PPOConfig.{name} must be an int >= 0, got {v!r}")
+        if self.reward_shaping_gamma is not None and not 0.0 <= self.reward_shaping_gamma <= 1.0:
+            raise ValueError(f"PPOConfig.reward_shaping_gamma={self.reward_shaping_gamma!r} must lie in [0, 1] or be None")
+        for name in ("gamma", "gae_lambda"):
+            v = getattr(self, name)
+            if not 0.0 <= v <= 1.0:
+                raise ValueError(f"PPOConfig.{name}={v!r} must lie in [0, 1]")
+        for name in ("learning_rate", "clip_coef", "max_grad_norm"):
+            if not getattr(self, name) > 0.0:
+                raise ValueError(f"PPOConfig.{name}={getattr(self, name)!r} must be > 0")
+        if self.time_budget_s is not None and not self.time_budget_s > 0:
+            raise ValueError(f"PPOConfig.time_budget_s={self.time_budget_s!r} must be > 0 or None")
+        for name in ("scenarios", "eval_scenarios"):
+            scen = getattr(self, name)
+            if not isinstance(scen, tuple) or not scen:
+                raise ValueError(f"PPOConfig.{name} must be a non-empty tuple of 'arena:robots', got {scen!r}")
+            for s in scen:
+                parse_scenario(s)
+        for name in ("actor_hidden", "critic_hidden"):
+            h = getattr(self, name)
+            if not isinstance(h, tuple) or not h or not all(isinstance(x, int) and x > 0 for x in h):
+                raise ValueError(f"PPOConfig.{name} must be a non-empty tuple of positive ints, got {h!r}")
+        layout_for(self.observation_mode)  # raises on an unknown mode
+        if self.max_cycles % self.action_repeat:
+            raise ValueError(f"PPOConfig.max_cycles={self.max_cycles} must be a multiple of "
+                             f"action_repeat={self.action_repeat} (truncation then falls on a decision boundary)")
+        if self.batch_size < self.num_minibatches:
+            raise ValueError(f"PPOConfig: batch of {self.batch_size} robot-steps cannot be split into "
+                             f"num_minibatches={self.num_minibatches}")
+
+    @property
+    def robots_per_step(self) -> int:
+        """Robot-transitions collected per vector step (sum of the copies' robot counts)."""
+        return sum(parse_scenario(self.scenarios[i % len(self.scenarios)])[1] for i in range(self.num_envs))
+
+    @property
+    def batch_size(self) -> int:
+        """Robot-transitions per update."""
+        return self.num_steps * self.robots_per_step
+
+    @property
+    def env_steps_per_update(self) -> int:
+        return self.num_steps * self.num_envs * self.action_repeat
+
+    @property
+    def num_updates(self) -> int:
+        return max(1, math.ceil(self.total_steps / self.env_steps_per_update))
+
+    def to_dict(self) -> dict[str, Any]:
+        return {f.name: (list(v) if isinstance(v := getattr(self, f.name), tuple) else v)
+                for f in dataclasses.fields(self)}
+
+    @classmethod
+    def from_dict(cls, d: Mapping[str, Any], **overrides: Any) -> PPOConfig:
+        """Rebuild a config (e.g. the one stored in a checkpoint); unknown keys raise. ``num_workers`` (the
+        sub-process count of earlier versions, which stepped the copies in worker processes) is dropped: the
+        batched env steps every copy in this process."""
+        names = {f.name for f in dataclasses.fields(cls)}
+        merged = {k: v for k, v in {**d, **overrides}.items() if k not in _RETIRED_FIELDS}
+        unknown = sorted(set(merged) - names)
+        if unknown:
+            raise ValueError(f"unknown PPOConfig field(s) {unknown}: known fields are {sorted(names)}")
+        kw = {k: tuple(v) if isinstance(v, list) else v for k, v in merged.items()}
+        return cls(**kw)
+
+
+#: Fields of earlier versions' configs that :meth:`PPOConfig.from_dict` drops (they no longer mean anything).
+_RETIRED_FIELDS = ("num_workers",)
+
+
+def _positive_int(cfg: PPOConfig, *names: str) -> None:
+    for name in names:
+        v = getattr(cfg, name)
+        if isinstance(v, bool) or not isinstance(v, int) or v < 1:
+            raise ValueError(f"PPOConfig.{name} must be an int >= 1, got {v!r}")
+
+
+# ================================================================================================== networks
+def _linear(n_in: int, n_out: int, gain: float, gen: torch.Generator) -> nn.Linear:
+    """A Linear layer with orthogonal weights drawn from ``gen`` and zero bias (no global RNG touched)."""
+    layer = torch.nn.utils.skip_init(nn.Linear, n_in, n_out)
+    nn.init.orthogonal_(layer.weight, gain, generator=gen)
+    nn.init.zeros_(layer.bias)
+    return layer
+
+
+def _mlp(n_in: int, hidden: Sequence[int], n_out: int, out_gain: float, gen: torch.Generator) -> nn.Sequential:
+    layers: list[nn.Module] = []
+    for h in hidden:
+        layers += [_linear(n_in, h, math.sqrt(2.0), gen), nn.Tanh()]
+        n_in = h
+    layers.append(_linear(n_in, n_out, out_gain, gen))
+    return nn.Sequential(*layers)
+
+
+class Actor(nn.Module):
+    """Shared policy: own observation -> mean of a diagonal Gaussian over (left, right) wheel fractions."""
+
+    def __init__(self, obs_dim: int, hidden: Sequence[int], init_log_std: float, gen: torch.Generator,
+                 init_forward: float = 0.0) -> None:
+        super().__init__()
+        self.mean = _mlp(obs_dim, hidden, 2, 0.01, gen)
+        with torch.no_grad():
+            self.mean[-1].bias.fill_(float(init_forward))
+        self.log_std = nn.Parameter(torch.full((2,), float(init_log_std)))
+
+    def forward(self, obs: torch.Tensor) -> torch.Tensor:
+        return self.mean(obs)
+
+    def log_prob_entropy(self, obs: torch.Tensor, action: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        mu = self.mean(obs)
+        log_std = self.log_std.expand_as(mu)
+        logp = (-0.5 * ((action - mu) / log_std.exp()) ** 2 - log_std - 0.5 * math.log(2 * math.pi)).sum(-1)
+        entropy = (0.5 + 0.5 * math.log(2 * math.pi) + log_std).sum(-1)
+        return logp, entropy
+
+    def sample(self, obs: torch.Tensor, gen: torch.Generator) -> tuple[torch.Tensor, torch.Tensor]:
+        mu = self.mean(obs)
+        std = self.log_std.exp().expand_as(mu)
+        action = mu + std * torch.randn(mu.shape, generator=gen)
+        logp, _ = self.log_prob_entropy(obs, action)
+        return action, logp
+
+
+class Critic(nn.Module):
+    """Shared value function on the pooled critic features."""
+
+    def __init__(self, feat_dim: int, hidden: Sequence[int], gen: torch.Generator) -> None:
+        super().__init__()
+        self.v = _mlp(feat_dim, hidden, 1, 1.0, gen)
+
+    def forward(self, feats: torch.Tensor) -> torch.Tensor:
+        return self.v(feats).squeeze(-1)
+
+
+# ================================================================================================== training
+@dataclass
+class TrainResult:
+    """What :func:`train` returns."""
+
+    checkpoint: Path
+    """The final checkpoint (``out_dir/final.pt``)."""
+    global_step: int
+    updates: int
+    wall_time_s: float
+    stopped_by: str
+    """'steps' (reached total_steps) or 'time' (time_budget_s ran out)."""
+    curve: list[dict[str, Any]] = field(default_factory=list)
+    """One row per update (the rows of ``progress.csv``)."""
+    evaluations: list[dict[str, Any]] = field(default_factory=list)
+    """One row per periodic evaluation (the rows of ``eval.csv``)."""
+
+
+CURVE_FIELDS = ("update", "global_step", "robot_steps", "episodes", "success_rate", "episode_time", "episode_return",
+                "reward_mean", "value_loss", "policy_loss", "entropy", "approx_kl", "clipfrac", "explained_var",
+                "learning_rate", "action_std", "wall_time_s", "steps_per_s", "rollout_s", "update_s")
+EVAL_FIELDS = ("update", "global_step", "scenario", "episodes", "connected", "median_time", "mean_time",
+               "wall_time_s")
+#: Columns that depend on the machine's speed, not on the seed.
+TIMING_FIELDS = ("wall_time_s", "steps_per_s", "rollout_s", "update_s")
+
+
+class _CsvLog:
+    """A CSV file of rows; on resume, rows after the checkpoint's update are dropped (they will be redone)."""
+
+    def __init__(self, path: Path, fields: Sequence[str], resume_update: int | None) -> None:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        kept: list[dict[str, str]] = []
+        if resume_update is not None and path.exists():
+            with open(path, newline="") as f:
+                kept = [r for r in csv.DictReader(f) if r.get("update", "").isdigit()
+                        and int(r["update"]) <= resume_update]
+        self._f = open(path, "w", newline="")  # noqa: SIM115 - held open for the run, closed by close()
+        self._w = csv.DictWriter(self._f, fieldnames=list(fields), extrasaction="ignore")
+        self._w.writeheader()
+        for r in kept:
+            self._w.writerow(r)
+
+    def write(self, row: Mapping[str, Any]) -> None:
+        self._w.writerow(row)
+        self._f.flush()
+
+    def close(self) -> None:
+        self._f.close()
+
+
+def evaluate_policy(
+    actor: Actor, cfg: PPOConfig, *, scenarios: Sequence[str] | None = None, seeds: Sequence[int] | None = None,
+    max_cycles: int | None = None,
+) -> list[dict[str, Any]]:
+    """Time to full connectivity of the deterministic policy per scenario (seeds 2, 3, ... by default)."""
+    from ..evaluate import run_episode
+    from .controller import PPOController
+
+    ctrl = PPOController._from_actor(actor, layout_for(cfg.observation_mode).names, cfg.action_repeat)
+    rows = []
+    for spec in scenarios or cfg.eval_scenarios:
+        arena, n = parse_scenario(spec)
+        env_cfg = dataclasses.replace(paper_preset(arena, n), max_cycles=max_cycles or cfg.eval_max_cycles,
+                                      observation_mode=cfg.observation_mode)
+        t0 = time.perf_counter()
+        res = [run_episode(ctrl, env_cfg, s) for s in (seeds or range(2, 2 + cfg.eval_seeds))]
+        times = [r.time_to_connectivity for r in res]
+        rows.append({"scenario": spec, "episodes": len(res), "connected": sum(r.connected for r in res),
+                     "median_time": float(np.median(times)), "mean_time": float(np.mean(times)),
+                     "wall_time_s": round(time.perf_counter() - t0, 3)})
+    return rows
+
+
+def train(config: PPOConfig, *, on_update: Callable[[dict[str, Any]], None] | None = None,
+          on_eval: Callable[[list[dict[str, Any]]], None] | None = None) -> TrainResult:
+    """Train (or resume) a parameter-shared PPO policy; write checkpoints and CSV logs under ``config.out_dir``.
+
+    ``on_update(row)`` is called after every update with the ``progress.csv`` row; ``on_eval(rows)`` after every
+    periodic evaluation. A ``KeyboardInterrupt`` writes ``checkpoint.pt`` (the last completed update) and is
+    re-raised, so ``resume=out_dir/checkpoint.pt`` continues the run.
+    """
+    cfg = config
+    t_start = time.perf_counter()
+    threads_before = torch.get_num_threads()
+    torch.set_num_threads(cfg.torch_threads)
+    out = Path(cfg.out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    layout = layout_for(cfg.observation_mode)
+    arch = _arch(cfg)
+
+    # --- 1. networks, optimiser and the one generator -----------------------------------------------------------
+    gen = torch.Generator().manual_seed(cfg.seed)
+    actor = Actor(arch["obs_dim"], cfg.actor_hidden, cfg.init_log_std, gen, cfg.init_forward)
+    critic = Critic(arch["critic_dim"], cfg.critic_hidden, gen)
+    params = [*actor.parameters(), *critic.parameters()]
+    optimizer = torch.optim.Adam(params, lr=cfg.learning_rate, eps=1e-5)
+    global_step, update, wall_before, episodes_started = 0, 0, 0.0, None
+    if cfg.resume is not None:
+        ck = load_checkpoint(cfg.resume, require_training_state=True, expect_obs_names=layout.names)
+        if ck["arch"] != arch:
+            diff = {k: (ck["arch"].get(k), arch[k]) for k in arch if ck["arch"].get(k) != arch[k]}
+            raise CheckpointError(f"{cfg.resume!r} has a different architecture than the config "
+                                  f"(checkpoint, config): {diff}")
+        _load_state(actor, ck["actor"], "actor", cfg.resume)
+        _load_state(critic, ck["critic"], "critic", cfg.resume)
+        try:
+            optimizer.load_state_dict(ck["optimizer"])
+        except (ValueError, KeyError, RuntimeError) as exc:
+            raise CheckpointError(f"{cfg.resume!r}: optimiser state does not fit the networks: {exc}") from None
+        gen.set_state(ck["torch_rng"])
+        global_step, update = int(ck["global_step"]), int(ck["update"])
+        wall_before = float(ck.get("wall_time_s", 0.0))
+        episodes_started = ck["env_episodes"]
+
+    def checkpoint_payload() -> dict[str, Any]:
+        payload = _policy_payload(cfg, actor)
+        payload.update({
+            "critic": {k: v.detach().clone() for k, v in critic.state_dict().items()},
+            "optimizer": copy.deepcopy(optimizer.state_dict()), "torch_rng": gen.get_state(),
+            "global_step": global_step, "update": update, "env_episodes": list(envs.episodes),
+            "config": cfg.to_dict(),
+            "wall_time_s": wall_before + time.perf_counter() - t_start,
+        })
+        return payload
+
+    # --- 2. environments and rollout storage --------------------------------------------------------------------
+    envs = _Envs(cfg, episodes_started)
+    T, R = cfg.num_steps, envs.num_robots
+    gamma = cfg.gamma**cfg.action_repeat  # discount per decision
+    obs_buf = torch.zeros((T, R, arch["obs_dim"]))
+    cfeat_buf = torch.zeros((T, R, arch["critic_dim"]))
+    act_buf = torch.zeros((T, R, 2))
+    logp_buf = torch.zeros((T, R))
+    rew_buf = torch.zeros((T, R))
+    ended_buf = torch.zeros((T, R))
+    val_buf = torch.zeros((T, R))
+    resume_update = update if cfg.resume is not None else None
+    progress = _CsvLog(out / "progress.csv", CURVE_FIELDS, resume_update)
+    eval_log = _CsvLog(out / "eval.csv", EVAL_FIELDS, resume_update)
+    curve: list[dict[str, Any]] = []
+    evaluations: list[dict[str, Any]] = []
+    stopped_by = "steps"
+    last_good: dict[str, Any] | None = None
+    try:
+        next_obs_np, next_cfeat_np = envs.reset()
+        next_obs, next_cfeat = torch.from_numpy(next_obs_np), torch.from_numpy(next_cfeat_np)
+        while update < cfg.num_updates:
+            if cfg.time_budget_s is not None and wall_before + time.perf_counter() - t_start >= cfg.time_budget_s:
+                stopped_by = "time"
+                break
+            t_update = time.perf_counter()
+            if cfg.anneal_lr:
+                optimizer.param_groups[0]["lr"] = cfg.learning_rate * (1.0 - update / cfg.num_updates)
+
+            # --- 3. rollout: every robot of every copy acts from its own observation --------------------------
+            finished: list[dict[str, Any]] = []
+            for t in range(T):
+                with torch.no_grad():
+                    action, logp = actor.sample(next_obs, gen)
+                    value = critic(next_cfeat)
+                obs_buf[t], cfeat_buf[t], act_buf[t], logp_buf[t], val_buf[t] = (
+                    next_obs, next_cfeat, action, logp, value)
+                res = envs.step(action.numpy())
+                reward = torch.from_numpy(res["reward"])
+                # Truncated episodes (max_cycles) did not end in the MDP: bootstrap their last reward with V(final).
+                for sl, final_cfeat in res["truncated"]:
+                    with torch.no_grad():
+                        reward[sl] += gamma * critic(torch.from_numpy(final_cfeat))
+                rew_buf[t] = reward
+                ended_buf[t] = torch.from_numpy(res["ended"].astype(np.float32))
+                next_obs, next_cfeat = torch.from_numpy(res["obs"]), torch.from_numpy(res["cfeat"])
+                finished += res["episodes"]
+            global_step += cfg.env_steps_per_update
+            t_rollout = time.perf_counter() - t_update
+
+            # --- 4. GAE over decisions: A_t = delta_t + g * lambda * (1 - ended_t) * A_{t+1}, g = gamma^repeat ----
+            with torch.no_grad():
+                next_value = critic(next_cfeat)
+                adv = torch.zeros((T, R))
+                last = torch.zeros(R)
+                for t in reversed(range(T)):
+                    v_next = next_value if t == T - 1 else val_buf[t + 1]
+                    live = 1.0 - ended_buf[t]
+                    delta = rew_buf[t] + gamma * v_next * live - val_buf[t]
+                    last = delta + gamma * cfg.gae_lambda * live * last
+                    adv[t] = last
+                returns = adv + val_buf
+
+            # --- 5. PPO update over minibatches of robot-steps -------------------------------------------------
+            b_obs, b_cfeat = obs_buf.reshape(T * R, -1), cfeat_buf.reshape(T * R, -1)
+            b_act, b_logp = act_buf.reshape(T * R, 2), logp_buf.reshape(-1)
+            b_adv, b_ret, b_val = adv.reshape(-1), returns.reshape(-1), val_buf.reshape(-1)
+            n = T * R
+            mb = n // cfg.num_minibatches
+            clipfracs, approx_kl = [], torch.tensor(0.0)
+            pg_loss = v_loss = entropy = torch.tensor(0.0)
+            for _epoch in range(cfg.update_epochs):
+                perm = torch.randperm(n, generator=gen)
+                for start in range(0, mb * cfg.num_minibatches, mb):
+                    idx = perm[start:start + mb]
+                    new_logp, ent = actor.log_prob_entropy(b_obs[idx], b_act[idx])
+                    log_ratio = new_logp - b_logp[idx]
+                    ratio = log_ratio.exp()
+                    with torch.no_grad():
+                        approx_kl = ((ratio - 1) - log_ratio).mean()  # Schulman's low-variance KL estimator
+                        clipfracs.append(((ratio - 1.0).abs() > cfg.clip_coef).float().mean().item())
+                    a = b_adv[idx]
+                    a = (a - a.mean()) / (a.std() + 1e-8)
+                    pg_loss = torch.max(-a * ratio, -a * ratio.clamp(1 - cfg.clip_coef, 1 + cfg.clip_coef)).mean()
+                    new_v = critic(b_cfeat[idx])
+                    if cfg.clip_vloss:
+                        v_clipped = b_val[idx] + (new_v - b_val[idx]).clamp(-cfg.clip_coef, cfg.clip_coef)
+                        v_loss = 0.5 * torch.max((new_v - b_ret[idx]) ** 2, (v_clipped - b_ret[idx]) ** 2).mean()
+                    else:
+                        v_loss = 0.5 * ((new_v - b_ret[idx]) ** 2).mean()
+                    entropy = ent.mean()
+                    loss = pg_loss - cfg.ent_coef * entropy + cfg.vf_coef * v_loss
+                    optimizer.zero_grad()
+                    loss.backward()
+                    nn.utils.clip_grad_norm_(params, cfg.max_grad_norm)
+                    optimizer.step()
+                if cfg.target_kl is not None and approx_kl.item() > cfg.target_kl:
+                    break
+            update += 1
+
+            # --- 6. logging, evaluation, checkpoints ----------------------------------------------------------
+            var_y = b_ret.var()
+            explained = float("nan") if var_y == 0 else float(1 - (b_ret - b_val).var() / var_y)
+            elapsed = wall_before + time.perf_counter() - t_start
+            row = {
+                "update": update, "global_step": global_step, "robot_steps": update * T * R,
+                "episodes": len(finished),
+                "success_rate": _mean([e["connected"] for e in finished]),
+                "episode_time": _mean([e["time"] for e in finished]),
+                "episode_return": _mean([e["return"] for e in finished]),
+                "reward_mean": rew_buf.mean().item(), "value_loss": v_loss.item(), "policy_loss": pg_loss.item(),
+                "entropy": entropy.item(), "approx_kl": approx_kl.item(), "clipfrac": _mean(clipfracs),
+                "explained_var": explained, "learning_rate": optimizer.param_groups[0]["lr"],
+                "action_std": actor.log_std.exp().mean().item(), "wall_time_s": round(elapsed, 3),
+                "steps_per_s": round(cfg.env_steps_per_update / max(time.perf_counter() - t_update, 1e-9), 1),
+                "rollout_s": round(t_rollout, 3), "update_s": round(time.perf_counter() - t_update - t_rollout, 3),
+            }
+            progress.write(row)
+            curve.append(row)
+            last_good = checkpoint_payload()  # what an interrupt from here on saves
+            if on_update is not None:
+                on_update(row)
+            if cfg.eval_interval and (update % cfg.eval_interval == 0 or update == cfg.num_updates):
+                rows = [{"update": update, "global_step": global_step, **r} for r in evaluate_policy(actor, cfg)]
+                for r in rows:
+                    eval_log.write(r)
+                evaluations += rows
+                if on_eval is not None:
+                    on_eval(rows)
+            if update % cfg.checkpoint_interval == 0:
+                save_checkpoint(out / "checkpoint.pt", last_good)
+        final = checkpoint_payload()
+    except KeyboardInterrupt:
+        # The weights may be half-way through an update: save the snapshot of the last completed one.
+        save_checkpoint(out / "checkpoint.pt", last_good if last_good is not None else checkpoint_payload())
+        raise
+    finally:
+        envs.close()
+        progress.close()
+        eval_log.close()
+        torch.set_num_threads(threads_before)
+    save_checkpoint(out / "checkpoint.pt", final)
+    path = save_checkpoint(out / "final.pt", final)
+    return TrainResult(checkpoint=path, global_step=global_step, updates=update,
+                       wall_time_s=wall_before + time.perf_counter() - t_start, stopped_by=stopped_by,
+                       curve=curve, evaluations=evaluations)
+
+
+def _mean(xs: Sequence[float]) -> float:
+    return float(np.mean(xs)) if len(xs) else float("nan")
