@@ -7,6 +7,7 @@ random-walk    baselines.random_walk.RandomWalk       docs/task.md §4: a new di
 home-route     baselines.home_route.HomeRoute         docs/task.md §4: pre-programmed "longest home route"
 odneat         baselines.odneat_controller.Odneat...  odNEAT per robot, genomes over the env channel
 ppo            baselines.ppo.PPOController            parameter-shared PPO policy (needs the rl extra)
+wall-chain     baselines.wall_chain.WallChain         ours: a relay along the walls (the PPO recipe's teacher)
 =============  =====================================  ===============================================
 """
 
@@ -23,6 +24,7 @@ _BUILTIN = {
     "home-route": "baselines.home_route:HomeRoute",
     "odneat": "baselines.odneat_controller:OdneatController",
     "ppo": "baselines.ppo:PPOController",
+    "wall-chain": "baselines.wall_chain:WallChain",
 }
 
 

@@ -208,7 +208,8 @@ def cli_main(argv: Sequence[str] | None = None) -> int:
     print(f"trained {result.updates} updates, {result.global_step} env steps in {result.wall_time_s:.0f} s "
           f"(stopped by {result.stopped_by}); checkpoint {result.checkpoint}")
     if ns.export:
-        out = ppo.export_policy(result.checkpoint, ns.export, trained_by="swarm-relay train-ppo",
+        src = result.best_checkpoint or result.checkpoint  # the best periodic evaluation's policy, else the last
+        out = ppo.export_policy(src, ns.export, trained_by="swarm-relay train-ppo",
                                 argv=list(argv) if argv is not None else sys.argv[1:])
         print(f"policy exported to {out}")
     return 0

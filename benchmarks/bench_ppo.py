@@ -31,9 +31,11 @@ ROOT = Path(__file__).resolve().parents[1]
 TIMING = ("wall_time_s", "steps_per_s", "rollout_s", "update_s")
 
 RUNNER = r"""
-import json, sys, time
+import dataclasses, json, sys, time
 from baselines import ppo
 kw = json.loads(sys.argv[1])
+# this tree's recipe defaults changed after VecRelay went: both paths train the recipe of its time
+kw = {**getattr(ppo, "LEGACY_RECIPE", {}), **kw}
 if __name__ == "__main__":
     t = time.perf_counter()
     r = ppo.train(ppo.PPOConfig(**kw))

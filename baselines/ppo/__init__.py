@@ -33,24 +33,29 @@ from .checkpoint import (
 from .controller import DEFAULT_POLICY, PPOController
 from .envs import CRITIC_FEATURE_NAMES, PAPER_SCENARIOS, critic_features, parse_scenario
 from .ppo import (
+    BC_TEACHERS,
     CURVE_FIELDS,
     EVAL_FIELDS,
+    LEGACY_RECIPE,
     TIMING_FIELDS,
     Actor,
     Critic,
     PPOConfig,
     TrainResult,
+    eval_score,
     evaluate_policy,
     train,
 )
 
 __all__ = [
+    "BC_TEACHERS",
     "CRITIC_FEATURE_NAMES",
     "CURVE_FIELDS",
     "DEFAULT_POLICY",
     "EVAL_FIELDS",
     "FORMAT",
     "FORMAT_VERSION",
+    "LEGACY_RECIPE",
     "MAX_CHECKPOINT_LAYERS",
     "MAX_CHECKPOINT_PARAMS",
     "MAX_CHECKPOINT_WIDTH",
@@ -63,6 +68,7 @@ __all__ = [
     "PPOController",
     "TrainResult",
     "critic_features",
+    "eval_score",
     "evaluate_policy",
     "export_policy",
     "load_checkpoint",

@@ -27,15 +27,18 @@ except ImportError as exc:  # pragma: no cover - exercised only without torch
 
 from swarm_relay_env.observations import layout_for
 
-from .envs import critic_feature_names
+from .envs import ACTOR_EXTRA_INPUTS, actor_input_names, critic_feature_names
 
 if TYPE_CHECKING:
     from .ppo import Actor, PPOConfig
 
-__all__ = ["FORMAT", "FORMAT_VERSION", "CheckpointError", "export_policy", "load_checkpoint", "save_checkpoint"]
+__all__ = ["FORMAT", "FORMAT_VERSION", "CheckpointError", "actor_in_dim", "export_policy", "load_checkpoint",
+           "save_checkpoint"]
 
 FORMAT = "swarm-relay-ppo"
-FORMAT_VERSION = 1
+#: 2: the architecture names the actor's inputs beside the observation (``arch["actor_inputs"]``; version-1 files
+#: have none and still load).
+FORMAT_VERSION = 2
 
 
 class CheckpointError(ValueError):
@@ -46,7 +49,13 @@ def _arch(cfg: PPOConfig) -> dict[str, Any]:
     obs_dim = layout_for(cfg.observation_mode).size
     return {"obs_dim": obs_dim, "action_dim": 2, "actor_hidden": list(cfg.actor_hidden),
             "critic_dim": len(critic_feature_names(layout_for(cfg.observation_mode).names)),
-            "critic_hidden": list(cfg.critic_hidden), "activation": "tanh", "action_repeat": cfg.action_repeat}
+            "critic_hidden": list(cfg.critic_hidden), "activation": "tanh", "action_repeat": cfg.action_repeat,
+            "actor_inputs": list(cfg.actor_inputs)}
+
+
+def actor_in_dim(arch: dict[str, Any]) -> int:
+    """The actor's input width: the observation, then the columns of ``arch["actor_inputs"]``."""
+    return len(actor_input_names(range(arch["obs_dim"]), arch.get("actor_inputs", [])))
 
 
 def save_checkpoint(path: str | os.PathLike[str], payload: dict[str, Any]) -> Path:
@@ -104,6 +113,12 @@ def load_checkpoint(
         raise CheckpointError(f"{str(path)!r}: unsupported architecture action_dim={arch['action_dim']}, "
                               f"activation={arch['activation']!r}, action_repeat={arch['action_repeat']!r} (this code "
                               "builds action_dim=2, tanh, action_repeat >= 1)")
+    arch.setdefault("actor_inputs", [])  # version 1: none
+    extra = arch["actor_inputs"]
+    if (not isinstance(extra, list) or not all(isinstance(e, str) and e in ACTOR_EXTRA_INPUTS for e in extra)
+            or len(set(extra)) != len(extra)):
+        raise CheckpointError(f"{str(path)!r}: architecture actor_inputs={extra!r} must be a list of distinct names "
+                              f"among {list(ACTOR_EXTRA_INPUTS)}")
     _check_arch_sizes(path, arch)
     layout = ck["obs_layout"]
     if (not isinstance(layout, dict) or not isinstance(layout.get("names"), (list, tuple))
@@ -176,7 +191,7 @@ def _mlp_shapes(prefix: str, n_in: int, hidden: Sequence[int], n_out: int) -> di
 
 
 def _actor_shapes(arch: dict[str, Any]) -> dict[str, tuple[int, ...]]:
-    return {**_mlp_shapes("mean", arch["obs_dim"], arch["actor_hidden"], 2), "log_std": (2,)}
+    return {**_mlp_shapes("mean", actor_in_dim(arch), arch["actor_hidden"], 2), "log_std": (2,)}
 
 
 def _critic_shapes(arch: dict[str, Any]) -> dict[str, tuple[int, ...]]:

@@ -1,7 +1,9 @@
 """``PPOController``: a trained shared actor as a :class:`~baselines.base.SwarmController` (``--controller ppo``).
 
-Every robot's action comes from its own observation through one batched forward pass per decision; a decision is
-held for the policy's ``action_repeat`` env steps, as in training.
+Every robot's action comes from its own inputs (its observation, and the extra inputs the policy was trained with:
+its bump flag, its previous decision) through one batched forward pass per decision, in numpy (the actor's weights
+copied out of torch once: a forward pass over 20 robots costs a few microseconds, no torch call per step); a
+decision is held for the policy's ``action_repeat`` env steps, as in training.
 """
 
 from __future__ import annotations
@@ -24,7 +26,8 @@ except ImportError as exc:  # pragma: no cover - exercised only without torch
 from swarm_relay_env.observations import layout_for
 
 from ..base import SwarmController, robot_seed_sequences
-from .checkpoint import CheckpointError, _layout_mismatch, _load_state, load_checkpoint
+from .checkpoint import CheckpointError, _layout_mismatch, _load_state, actor_in_dim, load_checkpoint
+from .envs import COLLIDED_ROW, actor_input_names, actor_inputs
 from .ppo import Actor
 
 __all__ = ["DEFAULT_POLICY", "PPOController"]
@@ -35,48 +38,80 @@ DEFAULT_POLICY = Path(__file__).resolve().parent.parent / "data" / "ppo_policy.p
 
 def _build_actor(ck: dict[str, Any], path: Any) -> Actor:
     arch = ck["arch"]
-    actor = Actor(arch["obs_dim"], arch["actor_hidden"], 0.0, torch.Generator().manual_seed(0))
+    actor = Actor(actor_in_dim(arch), arch["actor_hidden"], 0.0, torch.Generator().manual_seed(0))
     _load_state(actor, ck["actor"], "actor", path)
     return actor
 
 
+class _NumpyActor:
+    """The actor's mean network as float32 numpy arrays: ``tanh`` hidden layers, a linear output."""
+
+    def __init__(self, actor: Actor) -> None:
+        layers = [m for m in actor.mean if isinstance(m, torch.nn.Linear)]
+        self.weights = [np.ascontiguousarray(m.weight.detach().numpy().T, dtype=np.float32) for m in layers]
+        self.biases = [m.bias.detach().numpy().astype(np.float32) for m in layers]
+        self.std = np.exp(actor.log_std.detach().numpy()).astype(np.float32)
+
+    def mean(self, x: NDArray[np.float32]) -> NDArray[np.float32]:
+        last = len(self.weights) - 1
+        for k, (w, b) in enumerate(zip(self.weights, self.biases)):
+            x = x @ w
+            x += b
+            if k < last:
+                np.tanh(x, out=x)
+        return x
+
+
 class PPOController(SwarmController):
-    """Runs a trained shared actor on every robot's own observation (one batched forward pass per step).
+    """Runs a trained shared actor on every robot's own inputs (one batched numpy forward pass per decision).
 
     Args:
         checkpoint: a checkpoint or policy file from :func:`train`; None = the policy shipped with the package.
         deterministic: act with the Gaussian's mean (clipped to [-1, 1]); False samples, seeded by the episode.
+            None (default): what the policy file records (``PPOConfig.eval_deterministic`` of its training), else
+            True.
     """
 
     name = "ppo"
 
-    def __init__(self, checkpoint: str | os.PathLike[str] | None = None, deterministic: bool = True) -> None:
-        if not isinstance(deterministic, bool):
-            raise TypeError(f"deterministic must be True or False, got {deterministic!r}")
+    def __init__(self, checkpoint: str | os.PathLike[str] | None = None, deterministic: bool | None = None) -> None:
+        if deterministic is not None and not isinstance(deterministic, bool):
+            raise TypeError(f"deterministic must be True, False or None, got {deterministic!r}")
         path = Path(checkpoint) if checkpoint is not None else DEFAULT_POLICY
         if checkpoint is None and not path.is_file():
             raise FileNotFoundError(f"the shipped PPO policy {str(path)!r} is missing from this installation; "
                                     "pass checkpoint=PATH (swarm-relay run --controller ppo --checkpoint PATH)")
         ck = load_checkpoint(path)
-        self._init(_build_actor(ck, path), ck["obs_layout"]["names"], deterministic, path, ck["arch"]["action_repeat"])
+        if deterministic is None:
+            stored = ck.get("config", {}).get("eval_deterministic", True) if isinstance(ck.get("config"), dict) \
+                else True
+            deterministic = stored if isinstance(stored, bool) else True
+        self._init(_build_actor(ck, path), ck["obs_layout"]["names"], deterministic, path, ck["arch"]["action_repeat"],
+                   tuple(ck["arch"]["actor_inputs"]))
 
     @classmethod
     def _from_actor(cls, actor: Actor, obs_names: Sequence[str], action_repeat: int,
-                    deterministic: bool = True) -> PPOController:
+                    deterministic: bool = True, extra_inputs: Sequence[str] = ()) -> PPOController:
         self = cls.__new__(cls)
-        self._init(actor, obs_names, deterministic, "<in-memory actor>", action_repeat)
+        self._init(actor, obs_names, deterministic, "<in-memory actor>", action_repeat, tuple(extra_inputs))
         return self
 
-    def _init(self, actor: Actor, obs_names: Sequence[str], deterministic: bool, source: Any, repeat: int) -> None:
+    def _init(self, actor: Actor, obs_names: Sequence[str], deterministic: bool, source: Any, repeat: int,
+              extra: tuple[str, ...]) -> None:
         self.actor = actor.eval()
+        self._np = _NumpyActor(actor)
         self.obs_names = tuple(obs_names)
+        #: the actor's extra inputs (``PPOConfig.actor_inputs``) and all its input columns
+        self.extra_inputs = extra
+        self.input_names = actor_input_names(self.obs_names, extra)
         self.deterministic = deterministic
         self.source = str(source)
         #: Env steps each decision is held for (as in training). Every robot counts its own steps.
         self.action_repeat = int(repeat)
-        self._gen = torch.Generator()
+        self._rng = np.random.default_rng(0)
         self._held: dict[str, Any] = {}
         self._held_rows: NDArray[np.float32] | None = None
+        self._prev: dict[str, NDArray[np.float32]] = {}
         self._t = 0
 
     def reset(self, agents: Sequence[str], seed: int | None, env_config: Any) -> None:
@@ -86,9 +121,10 @@ class PPOController(SwarmController):
             if names != list(self.obs_names):
                 raise CheckpointError(_layout_mismatch(self.source, list(self.obs_names), names))
         ss = robot_seed_sequences(seed, 1)[0]  # the controllers' streams, independent of the env's for this seed
-        self._gen.manual_seed(int(ss.generate_state(1, dtype=np.uint64)[0] >> np.uint64(1)))
+        self._rng = np.random.default_rng(ss)
         self._held, self._t = {}, 0
-        self._held_rows: NDArray[np.float32] | None = None
+        self._held_rows = None
+        self._prev = {}
 
     def act(self, observations: Mapping[str, NDArray[np.float32]], infos: Mapping[str, dict]) -> dict[str, Any]:
         agents = list(observations)
@@ -97,36 +133,45 @@ class PPOController(SwarmController):
         t, self._t = self._t, self._t + 1
         if t % self.action_repeat and all(a in self._held for a in agents):
             return {a: self._held[a] for a in agents}
-        a = self._policy(np.stack([observations[a] for a in agents]))
+        zero = np.zeros(2, dtype=np.float32)
+        collided = np.array([bool(infos[a].get("collided", False)) for a in agents]) if self.extra_inputs else None
+        prev = np.stack([self._prev.get(a, zero) for a in agents]) if self.extra_inputs else None
+        a = self._policy(np.stack([observations[a] for a in agents]), collided, prev)
         self._held = dict(zip(agents, a))
+        self._prev = dict(self._held)
         return dict(self._held)
 
-    #: :meth:`act_arrays` is :meth:`act` on ``env.step_arrays``' observation array (the same actions)
+    #: :meth:`act_arrays` is :meth:`act` on ``env.step_arrays``' arrays (the same actions)
     supports_arrays = True
 
     def act_arrays(
         self, observations: NDArray[np.float32], flags: NDArray[np.bool_], inboxes: list[list[tuple[int, Any]]] | None
     ) -> NDArray[np.float32]:
-        """:meth:`act` for every robot from ``env.step_arrays``' ``(N, obs_dim)`` observations."""
+        """:meth:`act` for every robot from ``env.step_arrays``' ``(N, obs_dim)`` observations and flags."""
         t, self._t = self._t, self._t + 1
         if t % self.action_repeat and self._held_rows is not None:
             return self._held_rows.copy()
-        self._held_rows = self._policy(np.asarray(observations))
+        obs = np.asarray(observations)
+        collided = prev = None
+        if self.extra_inputs:
+            collided = np.asarray(flags)[COLLIDED_ROW]
+            prev = self._held_rows if self._held_rows is not None else np.zeros((obs.shape[0], 2), dtype=np.float32)
+        self._held_rows = self._policy(obs, collided, prev)
         return self._held_rows.copy()
 
-    def _policy(self, obs: NDArray[np.float32]) -> NDArray[np.float32]:
-        """The actor's actions (clamped to [-1, 1]) for the ``(N, obs_dim)`` observations."""
+    def _policy(self, obs: NDArray[np.float32], collided: NDArray[np.bool_] | None,
+                prev: NDArray[np.float32] | None) -> NDArray[np.float32]:
+        """The actor's actions (clipped to [-1, 1]) for the ``(N, obs_dim)`` observations (and extra inputs)."""
         obs = obs.astype(np.float32, copy=False)
         if obs.ndim != 2 or obs.shape[1] != len(self.obs_names):
             raise CheckpointError(f"{self.source!r} expects observations of {len(self.obs_names)} columns "
                                   f"{list(self.obs_names)}, got shape {obs.shape}")
-        with torch.inference_mode():
-            x = torch.from_numpy(obs)
-            if self.deterministic:
-                a = self.actor(x)
-            else:
-                a, _ = self.actor.sample(x, self._gen)
-            return a.clamp(-1.0, 1.0).numpy()
+        x = actor_inputs(obs, collided, prev, self.extra_inputs) if self.extra_inputs else obs
+        a = self._np.mean(x)
+        if not self.deterministic:
+            a += self._np.std * self._rng.standard_normal(a.shape, dtype=np.float32)
+        np.clip(a, -1.0, 1.0, out=a)
+        return a
 
     def summary(self) -> dict[str, Any]:
         return {"checkpoint": self.source, "deterministic": self.deterministic, "action_repeat": self.action_repeat}

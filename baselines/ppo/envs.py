@@ -14,6 +14,7 @@ import dataclasses
 from collections.abc import Sequence
 from typing import TYPE_CHECKING, Any
 
+import numba as nb
 import numpy as np
 from numpy.typing import NDArray
 
@@ -24,7 +25,9 @@ from swarm_relay_env.observations import layout_for
 if TYPE_CHECKING:
     from .ppo import PPOConfig
 
-__all__ = ["CRITIC_FEATURE_NAMES", "PAPER_SCENARIOS", "critic_feature_names", "critic_features", "parse_scenario"]
+__all__ = ["ACTOR_EXTRA_INPUTS", "CRITIC_FEATURE_NAMES", "PAPER_SCENARIOS", "actor_input_names", "actor_inputs",
+           "critic_feature_names", "critic_features", "difference_potentials", "fidelity_overrides",
+           "parse_scenario"]
 
 #: The paper's six configurations as "arena:robots".
 PAPER_SCENARIOS: tuple[str, ...] = ("2x5:10", "2x5:15", "2x5:20", "4x4:10", "4x4:15", "4x4:20")
@@ -38,14 +41,125 @@ def parse_scenario(spec: str) -> tuple[str, int]:
     return arena, int(n)
 
 
+#: The env overrides of the fidelity modes training can use (the names and values of the protocol's
+#: ``--fidelity`` modes that apply to every arm; ``paper`` is what ``swarm-relay reproduce`` runs every arm but
+#: odNEAT with). Checked against the protocol's table by the tests.
+TRAIN_FIDELITY: dict[str, dict[str, Any]] = {
+    "default": {},
+    "kinematic": {"physics": "kinematic"},
+    "paper": {"physics": "kinematic", "wall_contact": "reference-overlap", "routing": "sequential"},
+}
+
+
+def fidelity_overrides(name: str) -> dict[str, Any]:
+    """The env overrides of fidelity mode ``name`` (one of :data:`TRAIN_FIDELITY`)."""
+    if name not in TRAIN_FIDELITY:
+        raise ValueError(f"fidelity {name!r} is unknown for training: allowed are {', '.join(TRAIN_FIDELITY)}")
+    return dict(TRAIN_FIDELITY[name])
+
+
 def _env_config(spec: str, cfg: PPOConfig) -> RelayConfig:
     arena, n = parse_scenario(spec)
     return dataclasses.replace(
-        paper_preset(arena, n), max_cycles=cfg.max_cycles, observation_mode=cfg.observation_mode,
+        paper_preset(arena, n), **fidelity_overrides(cfg.fidelity), max_cycles=cfg.max_cycles,
+        observation_mode=cfg.observation_mode,
         reward_success=cfg.reward_success, reward_shaping=cfg.reward_shaping,
         reward_shaping_gamma=cfg.gamma if cfg.reward_shaping_gamma is None else cfg.reward_shaping_gamma,
         reward_collision=cfg.reward_collision,
     )
+
+
+# ============================================================================================== actor inputs
+#: Inputs the actor may read beside the env's observation, all from the robot itself: ``collided`` (its last step
+#: ended in contact: a bump, which a Thymio feels through its accelerometer and its wheels) and ``prev_action``
+#: (the wheel fractions it commanded at its previous decision, clipped to [-1, 1]: its own memory).
+ACTOR_EXTRA_INPUTS: dict[str, tuple[str, ...]] = {
+    "collided": ("collided",),
+    "prev_action": ("prev_left", "prev_right"),
+}
+#: Row of ``collided`` in the env's flags arrays (``swarm_relay_env.FLAG_NAMES``).
+COLLIDED_ROW = 5
+
+
+def actor_input_names(obs_names: Sequence[str], extra: Sequence[str]) -> tuple[str, ...]:
+    """The actor's input columns: the env's observation ``obs_names``, then the columns of each ``extra`` input."""
+    out = list(obs_names)
+    for e in extra:
+        if e not in ACTOR_EXTRA_INPUTS:
+            raise ValueError(f"actor input {e!r} is unknown: allowed are {', '.join(ACTOR_EXTRA_INPUTS)}")
+        out += ACTOR_EXTRA_INPUTS[e]
+    return tuple(out)
+
+
+def actor_inputs(obs: NDArray[np.float32], collided: NDArray[np.bool_], prev_action: NDArray[np.float32],
+                 extra: Sequence[str]) -> NDArray[np.float32]:
+    """``(M, D + k)`` actor inputs: ``obs`` ``(M, D)``, then per ``extra`` name ``collided`` ``(M,)`` as 0/1 and
+    ``prev_action`` ``(M, 2)``. With no ``extra`` the observation itself (no copy)."""
+    if not extra:
+        return obs
+    cols = [obs]
+    for e in extra:
+        if e == "collided":
+            cols.append(np.asarray(collided, dtype=np.float32).reshape(-1, 1))
+        elif e == "prev_action":
+            cols.append(np.asarray(prev_action, dtype=np.float32).reshape(-1, 2))
+        else:
+            raise ValueError(f"actor input {e!r} is unknown: allowed are {', '.join(ACTOR_EXTRA_INPUTS)}")
+    return np.concatenate(cols, axis=1).astype(np.float32, copy=False)
+
+
+# ======================================================================================= per-robot credit
+@nb.njit(cache=True)
+def _difference_potentials(adj, in_home, poses, sink, comm, span, arenas, out):  # pragma: no cover
+    """out[j, i] = phi(G) - phi(G without robot i) for arena ``arenas[j]``; phi is the env's connectivity
+    progress (``swarm_relay_env.rewards``): how close Home's component of the radio graph reaches to Sink."""
+    n = adj.shape[1]
+    reach = np.empty(n, dtype=np.bool_)
+    stack = np.empty(n, dtype=np.int64)
+    dsink = np.empty(n)
+    for j in range(arenas.shape[0]):
+        b = arenas[j]
+        for i in range(n):
+            dx = poses[b, i, 0] - sink[0]
+            dy = poses[b, i, 1] - sink[1]
+            dsink[i] = np.sqrt(dx * dx + dy * dy)
+        for skip in range(-1, n):  # -1: the whole graph
+            top = 0
+            for i in range(n):
+                reach[i] = False
+                if i != skip and in_home[b, i]:
+                    reach[i] = True
+                    stack[top] = i
+                    top += 1
+            c = span + comm  # Home's own distance to Sink
+            while top > 0:
+                top -= 1
+                i = stack[top]
+                c = min(c, dsink[i])
+                for k in range(n):
+                    if adj[b, i, k] and not reach[k] and k != skip:
+                        reach[k] = True
+                        stack[top] = k
+                        top += 1
+            phi = min(max(1.0 - (c - comm) / span, 0.0), 1.0)
+            if skip < 0:
+                full = phi
+            else:
+                out[j, skip] = full - phi
+
+
+def difference_potentials(adj: NDArray[np.bool_], in_home: NDArray[np.bool_], poses: NDArray[np.float64],
+                          env_config: RelayConfig, arenas: Sequence[int]) -> NDArray[np.float64]:
+    """Per-robot credit (``PPOConfig.reward_difference``): for each arena of ``arenas``, ``(N,)`` values
+    phi(G) - phi(G without robot i), the part of the team's connectivity progress that robot i carries (the
+    difference-reward idea of Wolpert & Tumer 2002, "Optimal payoff functions for members of collectives", on the
+    env's potential). ``adj`` ``(B, N, N)``, ``in_home`` ``(B, N)``, ``poses`` ``(B, N, 3)``."""
+    c = env_config
+    out = np.zeros((len(arenas), adj.shape[1]))
+    span = c.home_sink_distance_m - c.comm_range_m
+    _difference_potentials(adj, in_home, poses, np.asarray(c.sink_xy, dtype=np.float64), float(c.comm_range_m),
+                           float(span), np.asarray(list(arenas), dtype=np.int64), out)
+    return out
 
 
 # ============================================================================================ critic features
@@ -115,6 +229,11 @@ class _Scenario:
             out[j] = self.venv.network(b).home_component * np.clip(1.0 - (d - c.comm_range_m) / self._span, 0.0, 1.0)
         return out
 
+    def difference(self, arenas: Sequence[int]) -> NDArray[np.float64]:
+        """:func:`difference_potentials` of the given arenas after their last step, ``(len(arenas), N)``."""
+        core = self.venv._core  # the batched env's live buffers, read only (no copies per env step)
+        return difference_potentials(core.adj, core.in_range[:, 0], core.poses, self.config, arenas)
+
     def cfeat(self, obs: NDArray[np.float32]) -> NDArray[np.float32]:
         return _critic_features_batch(arena_states(self.venv, obs), self.n, obs.shape[2], self.config)
 
@@ -149,6 +268,13 @@ class _Envs:
         #: per scenario: the return (mean over robots) of each arena's episode so far
         self.ep_return = [np.zeros(len(g.copies)) for g in self.groups]
         self.phi = [np.zeros((len(g.copies), g.n)) for g in self.groups]
+        self.w_diff = cfg.reward_difference
+        self.shaping_gamma = cfg.gamma if cfg.reward_shaping_gamma is None else cfg.reward_shaping_gamma
+        self.psi = [np.zeros((len(g.copies), g.n)) for g in self.groups]
+        #: the actor's extra inputs (``PPOConfig.actor_inputs``) and the state they need per robot row
+        self.extra = tuple(cfg.actor_inputs)
+        self.prev_action = np.zeros((self.num_robots, 2), dtype=np.float32)
+        self.collided = np.zeros(self.num_robots, dtype=np.bool_)
 
     def _episode_seed(self, copy: int) -> int:
         return int(np.random.SeedSequence([self.seed, copy, self.episodes[copy]]).generate_state(1)[0])
@@ -165,10 +291,25 @@ class _Envs:
             self.episodes[i] += 1
             self.ep_return[gi][b] = 0.0
             mask[b] = True
-        obs = g.venv.reset_arrays(seed=seeds, options={"reset_mask": mask}).observations
+        st = g.venv.reset_arrays(seed=seeds, options={"reset_mask": mask})
+        obs = st.observations
         if self.w_ind:
             self.phi[gi][arenas] = g.potential(arenas)
+        if self.w_diff:
+            self.psi[gi][arenas] = g.difference(arenas)
+        if self.extra:
+            for b in arenas:
+                sl = self._copy_rows(g.copies[b])
+                self.prev_action[sl] = 0.0
+                self.collided[sl] = st.flags[b, COLLIDED_ROW]
         return obs, g.cfeat(obs)
+
+    def _copy_rows(self, copy: int) -> slice:
+        return slice(int(self.offsets[copy]), int(self.offsets[copy + 1]))
+
+    def _actor_obs(self, obs: NDArray[np.float32]) -> NDArray[np.float32]:
+        """The actor's inputs for the env observations ``obs`` (R, D) of every robot row."""
+        return actor_inputs(obs, self.collided, self.prev_action, self.extra)
 
     def reset(self) -> tuple[NDArray[np.float32], NDArray[np.float32]]:
         obs = np.empty((self.num_robots, self.groups[0].venv.layout.size), dtype=np.float32)
@@ -180,7 +321,7 @@ class _Envs:
             rows = g.rows_slice if g.rows_slice is not None else g.rows
             obs[rows], cfeat[rows] = o.reshape(-1, o.shape[2]), c.reshape(-1, c.shape[2])
         assert cfeat is not None
-        return obs, cfeat
+        return self._actor_obs(obs), cfeat
 
     def step(self, actions: NDArray[np.float32]) -> dict[str, Any]:
         """Hold ``actions`` (R, 2) for ``action_repeat`` env steps (fewer for a copy whose episode ends); a copy's
@@ -203,12 +344,17 @@ class _Envs:
                 st = g.venv.step_arrays(act)
                 ri = st.rewards
                 any_ended = bool(ended.any())
-                if self.w_ind:
+                if self.w_ind or self.w_diff:
                     live = np.flatnonzero(~ended).tolist()
-                    phi = g.potential(live)
                     ri = ri.copy()
+                if self.w_ind:
+                    phi = g.potential(live)
                     ri[live] += self.w_ind * (phi - self.phi[gi][live])
                     self.phi[gi][live] = phi
+                if self.w_diff:  # per-robot credit: potential-based shaping on each robot's share of phi
+                    psi = g.difference(live)
+                    ri[live] += self.w_diff * (self.shaping_gamma * psi - self.psi[gi][live])
+                    self.psi[gi][live] = psi
                 if any_ended:  # arenas whose episode ended earlier in this decision: no more reward
                     live_now = ~ended
                     r[live_now] += self.gamma**i * ri[live_now]
@@ -224,6 +370,9 @@ class _Envs:
                         break
             obs = st.observations
             reward[rows] = r.astype(np.float32).reshape(-1)
+            if self.extra:
+                self.prev_action[rows] = np.clip(actions[rows], -1.0, 1.0)
+                self.collided[rows] = st.flags[:, COLLIDED_ROW].reshape(-1)
             done = np.flatnonzero(ended).tolist()
             if done:
                 m = g.venv.metrics
@@ -248,7 +397,7 @@ class _Envs:
         # copy order, as the learner's rows
         trunc_rows.sort(key=lambda t: t[0].start)
         episodes.sort(key=lambda e: e[0])
-        return {"obs": obs_out, "cfeat": cfeat_out, "reward": reward, "ended": ended_rows, "truncated": trunc_rows,
+        return {"obs": self._actor_obs(obs_out), "cfeat": cfeat_out, "reward": reward, "ended": ended_rows, "truncated": trunc_rows,
                 "episodes": [e for _, e in episodes]}
 
     def close(self) -> None:

@@ -64,11 +64,20 @@ except ImportError as exc:  # pragma: no cover - exercised only without torch
 from swarm_relay_env import paper_preset
 from swarm_relay_env.observations import layout_for
 
-from .checkpoint import CheckpointError, _arch, _load_state, _policy_payload, load_checkpoint, save_checkpoint
-from .envs import PAPER_SCENARIOS, _Envs, parse_scenario
+from ..wall_chain import wall_chain_actions
+from .checkpoint import (
+    CheckpointError,
+    _arch,
+    _load_state,
+    _policy_payload,
+    actor_in_dim,
+    load_checkpoint,
+    save_checkpoint,
+)
+from .envs import PAPER_SCENARIOS, _Envs, actor_input_names, fidelity_overrides, parse_scenario
 
-__all__ = ["CURVE_FIELDS", "EVAL_FIELDS", "TIMING_FIELDS", "Actor", "Critic", "PPOConfig", "TrainResult",
-           "evaluate_policy", "train"]
+__all__ = ["BC_TEACHERS", "CURVE_FIELDS", "EVAL_FIELDS", "LEGACY_RECIPE", "TIMING_FIELDS", "Actor", "Critic", "PPOConfig", "TrainResult",
+           "eval_score", "evaluate_policy", "train"]
 
 
 # ======================================================================================================== config
@@ -79,10 +88,10 @@ class PPOConfig:
     # --- run
     seed: int = 1
     """Seeds the networks, action sampling, minibatch order and every env episode."""
-    total_steps: int = 400_000
-    """Environment steps to train for, summed over env copies (one step moves every robot of one copy). The
-    default (with the learning rate annealed to 0 over it) is the run that produced the shipped policy; longer
-    runs did not do better here (docs/rl.md)."""
+    total_steps: int = 300_000
+    """Environment steps of PPO, summed over env copies (one step moves every robot of one copy), after the
+    ``bc_steps`` of the teacher's rollouts; the learning rate is annealed to 0 over it. The defaults are the run
+    that produced the shipped policy (docs/rl.md)."""
     time_budget_s: float | None = None
     """Stop (and checkpoint) once training has run this long in wall time, counting the time before a resume;
     None = no limit."""
@@ -120,11 +129,18 @@ class PPOConfig:
     reward_collision: float = 0.002
     """Env reward: per-robot penalty for each step ending in contact (env default 0.01, which teaches spinning in
     place: no contact, no progress)."""
+    reward_difference: float = 10.0
+    """Training-only per-robot credit (ours): each robot also gets this weight times the potential-based shaping
+    (discount as the env's shaping) of its share of the team's progress, psi_i = phi(G) - phi(G without robot i)
+    (``envs.difference_potentials``: what the team would lose without it); 0 = off."""
+    fidelity: str = "paper"
+    """The env's fidelity mode for training and the periodic evaluation: 'default', 'kinematic' or 'paper' (the
+    protocol's ``--fidelity`` modes; 'paper' is what ``swarm-relay reproduce`` runs this arm with)."""
 
     # --- PPO
     num_steps: int = 128
     """Rollout length per env copy per update, in decisions (``num_steps * action_repeat`` env steps)."""
-    learning_rate: float = 1e-3
+    learning_rate: float = 3e-4
     anneal_lr: bool = True
     """Anneal the learning rate linearly to 0 over ``total_steps``."""
     gamma: float = 0.995
@@ -144,26 +160,50 @@ class PPOConfig:
     # --- networks
     actor_hidden: tuple[int, ...] = (64, 64)
     critic_hidden: tuple[int, ...] = (128, 128)
-    init_log_std: float = -0.5
-    """Initial log standard deviation of the action Gaussian (std 0.61)."""
+    init_log_std: float = -1.0
+    """Initial log standard deviation of the action Gaussian (std 0.37)."""
     init_forward: float = 0.5
     """Initial mean action of both wheels (a prior: drive forward at this fraction of full speed; 0 = none)."""
     observation_mode: str = "ir+comm"
     """The env's observation mode the actor reads."""
+    actor_inputs: tuple[str, ...] = ("collided", "prev_action")
+    """The actor's inputs beside the observation, each the robot's own (``envs.ACTOR_EXTRA_INPUTS``):
+    'collided' (its last step ended in contact), 'prev_action' (its previous decision's wheel fractions)."""
+
+    # --- behaviour cloning of a teacher (kickstarting), then PPO
+    bc_teacher: str | None = "wall-chain"
+    """A local controller whose rule labels the actor's samples: 'wall-chain' (``baselines.wall_chain``, needs
+    'collided' in ``actor_inputs``) or None (no cloning: PPO from scratch)."""
+    bc_steps: int = 60_000
+    """Env steps (summed over copies) of teacher rollouts cloned before PPO starts; 0 = none."""
+    bc_noise: float = 0.3
+    """Std of the Gaussian noise added to the teacher's actions in those rollouts (the labels stay clean), so the
+    clone also sees the states its own errors lead to."""
+    bc_epochs: int = 20
+    """Passes of the cloning regression (mean squared error of the actor's mean) over the teacher's samples."""
+    bc_coef: float = 1.0
+    """Weight of the same regression loss, on the teacher's label of each rollout sample, in every PPO update
+    (annealed linearly to 0 over training: a kickstarting term that keeps PPO from unlearning the clone)."""
 
     # --- periodic evaluation (the paper's metric: time to full connectivity)
-    eval_interval: int = 40
+    eval_interval: int = 10
     """Evaluate the deterministic policy every this many updates (0 = never)."""
     eval_scenarios: tuple[str, ...] = PAPER_SCENARIOS
-    eval_seeds: int = 1
-    """Seeds per scenario, 2, 3, ... (the paper's run r uses seed r + 2)."""
-    eval_max_cycles: int = 10_000
-    """Episode cap for evaluation (the paper: 10,000)."""
+    eval_seeds: int = 2
+    """Seeds per scenario, eval_first_seed, eval_first_seed + 1, ..."""
+    eval_first_seed: int = 1000
+    """The first evaluation seed (the paper's run r uses seed r + 2: a recipe that keeps its best checkpoint by
+    this evaluation should evaluate on other seeds than the protocol's 2..31)."""
+    eval_max_cycles: int = 4_000
+    """Episode cap for the periodic evaluation (the paper's is 10,000; 4,000 ranks policies at less cost)."""
+    eval_deterministic: bool = True
+    """Evaluate the Gaussian's mean action (True) or sampled actions seeded by the episode (False); the policy
+    export of a run records it, and ``PPOController`` acts so by default."""
 
     def __post_init__(self) -> None:
-        _positive_int(self, "total_steps", "num_envs", "max_cycles", "action_repeat", "num_steps", "update_epochs",
+        _positive_int(self, "bc_epochs", "total_steps", "num_envs", "max_cycles", "action_repeat", "num_steps", "update_epochs",
                       "num_minibatches", "checkpoint_interval", "torch_threads", "eval_seeds", "eval_max_cycles")
-        for name in ("eval_interval", "seed"):
+        for name in ("eval_interval", "seed", "eval_first_seed"):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, int) or v < 0:
                 raise ValueError(f"PPOConfig.{name} must be an int >= 0, got {v!r}")
@@ -189,6 +229,23 @@ class PPOConfig:
             if not isinstance(h, tuple) or not h or not all(isinstance(x, int) and x > 0 for x in h):
                 raise ValueError(f"PPOConfig.{name} must be a non-empty tuple of positive ints, got {h!r}")
         layout_for(self.observation_mode)  # raises on an unknown mode
+        fidelity_overrides(self.fidelity)  # raises on an unknown mode
+        if not isinstance(self.actor_inputs, tuple) or len(set(self.actor_inputs)) != len(self.actor_inputs):
+            raise ValueError(f"PPOConfig.actor_inputs must be a tuple of distinct names, got {self.actor_inputs!r}")
+        actor_input_names((), self.actor_inputs)  # raises on an unknown name
+        if self.bc_teacher not in (None, *BC_TEACHERS):
+            raise ValueError(f"PPOConfig.bc_teacher={self.bc_teacher!r} is unknown: allowed are None, "
+                             f"{', '.join(map(repr, BC_TEACHERS))}")
+        if self.bc_teacher is not None and "collided" not in self.actor_inputs:
+            raise ValueError("PPOConfig.bc_teacher needs 'collided' in actor_inputs (the teacher's rule reads it)")
+        if (self.bc_steps or self.bc_coef) and self.bc_teacher is None:
+            raise ValueError("PPOConfig.bc_steps / bc_coef need a bc_teacher")
+        if isinstance(self.bc_steps, bool) or not isinstance(self.bc_steps, int) or self.bc_steps < 0:
+            raise ValueError(f"PPOConfig.bc_steps must be an int >= 0, got {self.bc_steps!r}")
+        if not self.bc_noise >= 0.0 or not self.bc_coef >= 0.0:
+            raise ValueError(f"PPOConfig.bc_noise={self.bc_noise!r} and bc_coef={self.bc_coef!r} must be >= 0")
+        if not self.reward_difference >= 0.0:
+            raise ValueError(f"PPOConfig.reward_difference={self.reward_difference!r} must be >= 0")
         if self.max_cycles % self.action_repeat:
             raise ValueError(f"PPOConfig.max_cycles={self.max_cycles} must be a multiple of "
                              f"action_repeat={self.action_repeat} (truncation then falls on a decision boundary)")
@@ -231,6 +288,18 @@ class PPOConfig:
         kw = {k: tuple(v) if isinstance(v, list) else v for k, v in merged.items()}
         return cls(**kw)
 
+
+#: Teachers for behaviour cloning: name -> the rule (observations (M, 17), collided (M,)) -> actions (M, 2).
+BC_TEACHERS: dict[str, Callable[..., Any]] = {"wall-chain": wall_chain_actions}
+
+#: The recipe before the learned arm's round (PPO from scratch on the default env, the shipped policy of
+#: version 1): the fields whose defaults changed, at their old values. ``PPOConfig(**LEGACY_RECIPE, ...)`` gives
+#: the curves the earlier code recorded (tests/rl/data, benchmarks/bench_ppo.py).
+LEGACY_RECIPE: dict[str, Any] = {
+    "fidelity": "default", "actor_inputs": (), "reward_difference": 0.0, "learning_rate": 1e-3,
+    "init_log_std": -0.5, "bc_teacher": None, "bc_steps": 0, "bc_coef": 0.0, "eval_interval": 40, "eval_seeds": 1,
+    "eval_first_seed": 2, "eval_max_cycles": 10_000, "total_steps": 400_000,
+}
 
 #: Fields of earlier versions' configs that :meth:`PPOConfig.from_dict` drops (they no longer mean anything).
 _RETIRED_FIELDS = ("num_workers",)
@@ -317,6 +386,15 @@ class TrainResult:
     """One row per update (the rows of ``progress.csv``)."""
     evaluations: list[dict[str, Any]] = field(default_factory=list)
     """One row per periodic evaluation (the rows of ``eval.csv``)."""
+    best_checkpoint: Path | None = None
+    """``out_dir/best.pt``: the policy of the periodic evaluation with the lowest :func:`eval_score` (None when
+    no evaluation ran)."""
+
+
+def eval_score(rows: Sequence[Mapping[str, Any]]) -> float:
+    """How good one periodic evaluation is (lower is better): the mean over its scenarios of the median time to
+    connectivity (runs that never connect count as the episode cap)."""
+    return float(np.mean([float(r["median_time"]) for r in rows]))
 
 
 CURVE_FIELDS = ("update", "global_step", "robot_steps", "episodes", "success_rate", "episode_time", "episode_return",
@@ -356,18 +434,22 @@ def evaluate_policy(
     actor: Actor, cfg: PPOConfig, *, scenarios: Sequence[str] | None = None, seeds: Sequence[int] | None = None,
     max_cycles: int | None = None,
 ) -> list[dict[str, Any]]:
-    """Time to full connectivity of the deterministic policy per scenario (seeds 2, 3, ... by default)."""
+    """Time to full connectivity of the policy per scenario on ``cfg``'s fidelity mode (the mean action, or sampled
+    actions with ``eval_deterministic=False``), seeds ``eval_first_seed``, ... by default."""
     from ..evaluate import run_episode
     from .controller import PPOController
 
-    ctrl = PPOController._from_actor(actor, layout_for(cfg.observation_mode).names, cfg.action_repeat)
+    ctrl = PPOController._from_actor(actor, layout_for(cfg.observation_mode).names, cfg.action_repeat,
+                                     deterministic=cfg.eval_deterministic, extra_inputs=cfg.actor_inputs)
     rows = []
     for spec in scenarios or cfg.eval_scenarios:
         arena, n = parse_scenario(spec)
-        env_cfg = dataclasses.replace(paper_preset(arena, n), max_cycles=max_cycles or cfg.eval_max_cycles,
+        env_cfg = dataclasses.replace(paper_preset(arena, n), **fidelity_overrides(cfg.fidelity),
+                                      max_cycles=max_cycles or cfg.eval_max_cycles,
                                       observation_mode=cfg.observation_mode)
         t0 = time.perf_counter()
-        res = [run_episode(ctrl, env_cfg, s) for s in (seeds or range(2, 2 + cfg.eval_seeds))]
+        first = cfg.eval_first_seed
+        res = [run_episode(ctrl, env_cfg, s) for s in (seeds or range(first, first + cfg.eval_seeds))]
         times = [r.time_to_connectivity for r in res]
         rows.append({"scenario": spec, "episodes": len(res), "connected": sum(r.connected for r in res),
                      "median_time": float(np.median(times)), "mean_time": float(np.mean(times)),
@@ -394,7 +476,7 @@ def train(config: PPOConfig, *, on_update: Callable[[dict[str, Any]], None] | No
 
     # --- 1. networks, optimiser and the one generator -----------------------------------------------------------
     gen = torch.Generator().manual_seed(cfg.seed)
-    actor = Actor(arch["obs_dim"], cfg.actor_hidden, cfg.init_log_std, gen, cfg.init_forward)
+    actor = Actor(actor_in_dim(arch), cfg.actor_hidden, cfg.init_log_std, gen, cfg.init_forward)
     critic = Critic(arch["critic_dim"], cfg.critic_hidden, gen)
     params = [*actor.parameters(), *critic.parameters()]
     optimizer = torch.optim.Adam(params, lr=cfg.learning_rate, eps=1e-5)
@@ -431,13 +513,14 @@ def train(config: PPOConfig, *, on_update: Callable[[dict[str, Any]], None] | No
     envs = _Envs(cfg, episodes_started)
     T, R = cfg.num_steps, envs.num_robots
     gamma = cfg.gamma**cfg.action_repeat  # discount per decision
-    obs_buf = torch.zeros((T, R, arch["obs_dim"]))
+    obs_buf = torch.zeros((T, R, actor_in_dim(arch)))
     cfeat_buf = torch.zeros((T, R, arch["critic_dim"]))
     act_buf = torch.zeros((T, R, 2))
     logp_buf = torch.zeros((T, R))
     rew_buf = torch.zeros((T, R))
     ended_buf = torch.zeros((T, R))
     val_buf = torch.zeros((T, R))
+    label_buf = torch.zeros((T, R, 2)) if cfg.bc_coef else None
     resume_update = update if cfg.resume is not None else None
     progress = _CsvLog(out / "progress.csv", CURVE_FIELDS, resume_update)
     eval_log = _CsvLog(out / "eval.csv", EVAL_FIELDS, resume_update)
@@ -445,9 +528,60 @@ def train(config: PPOConfig, *, on_update: Callable[[dict[str, Any]], None] | No
     evaluations: list[dict[str, Any]] = []
     stopped_by = "steps"
     last_good: dict[str, Any] | None = None
+    best_score: float | None = None
+    if cfg.resume is not None and (out / "best.pt").is_file():
+        prior = load_checkpoint(out / "best.pt")
+        best_score = float(prior["eval_score"]) if isinstance(prior.get("eval_score"), float) else None
+    n_obs = layout_for(cfg.observation_mode).size
+    col_collided = actor_input_names(layout.names, cfg.actor_inputs).index("collided") if cfg.bc_teacher else -1
+
+    def teacher(x: torch.Tensor) -> torch.Tensor:
+        """The teacher's label for actor inputs ``x`` (R, D + k): its rule on the observation and the bump flag."""
+        xn = x.numpy()
+        return torch.from_numpy(BC_TEACHERS[cfg.bc_teacher](xn[:, :n_obs], xn[:, col_collided] > 0.5))
+
+    def evaluate(upd: int) -> None:
+        nonlocal best_score
+        rows = [{"update": upd, "global_step": global_step, **r} for r in evaluate_policy(actor, cfg)]
+        for r in rows:
+            eval_log.write(r)
+        evaluations.extend(rows)
+        score = eval_score(rows)
+        if best_score is None or score < best_score:  # keep the best policy, not the last
+            best_score = score
+            best = _policy_payload(cfg, actor)
+            best.update({"global_step": global_step, "update": upd, "config": cfg.to_dict(), "eval_score": score})
+            save_checkpoint(out / "best.pt", best)
+        if on_eval is not None:
+            on_eval(rows)
+
     try:
         next_obs_np, next_cfeat_np = envs.reset()
         next_obs, next_cfeat = torch.from_numpy(next_obs_np), torch.from_numpy(next_cfeat_np)
+        # --- 2b. behaviour cloning: roll out the (noisy) teacher, regress the actor's mean on its clean labels ----
+        if cfg.bc_steps and update == 0:
+            xs, ys = [], []
+            for _ in range(max(1, cfg.bc_steps // (cfg.num_envs * cfg.action_repeat))):
+                label = teacher(next_obs)
+                xs.append(next_obs)
+                ys.append(label)
+                noisy = label + cfg.bc_noise * torch.randn(label.shape, generator=gen)
+                res = envs.step(noisy.numpy())
+                next_obs, next_cfeat = torch.from_numpy(res["obs"]), torch.from_numpy(res["cfeat"])
+            bx, by = torch.cat(xs), torch.cat(ys)
+            bc_opt = torch.optim.Adam(actor.mean.parameters(), lr=1e-3, eps=1e-5)
+            m = max(1, bx.shape[0] // 16)
+            for _epoch in range(cfg.bc_epochs):
+                perm = torch.randperm(bx.shape[0], generator=gen)
+                for start in range(0, bx.shape[0] - m + 1, m):
+                    idx = perm[start:start + m]
+                    bc_loss = ((actor(bx[idx]) - by[idx]) ** 2).mean()
+                    bc_opt.zero_grad()
+                    bc_loss.backward()
+                    bc_opt.step()
+            global_step += cfg.bc_steps
+            if cfg.eval_interval:
+                evaluate(0)
         while update < cfg.num_updates:
             if cfg.time_budget_s is not None and wall_before + time.perf_counter() - t_start >= cfg.time_budget_s:
                 stopped_by = "time"
@@ -464,6 +598,8 @@ def train(config: PPOConfig, *, on_update: Callable[[dict[str, Any]], None] | No
                     value = critic(next_cfeat)
                 obs_buf[t], cfeat_buf[t], act_buf[t], logp_buf[t], val_buf[t] = (
                     next_obs, next_cfeat, action, logp, value)
+                if cfg.bc_coef:
+                    label_buf[t] = teacher(next_obs)
                 res = envs.step(action.numpy())
                 reward = torch.from_numpy(res["reward"])
                 # Truncated episodes (max_cycles) did not end in the MDP: bootstrap their last reward with V(final).
@@ -494,6 +630,8 @@ def train(config: PPOConfig, *, on_update: Callable[[dict[str, Any]], None] | No
             b_obs, b_cfeat = obs_buf.reshape(T * R, -1), cfeat_buf.reshape(T * R, -1)
             b_act, b_logp = act_buf.reshape(T * R, 2), logp_buf.reshape(-1)
             b_adv, b_ret, b_val = adv.reshape(-1), returns.reshape(-1), val_buf.reshape(-1)
+            b_label = label_buf.reshape(T * R, 2) if label_buf is not None else None
+            bc_w = cfg.bc_coef * (1.0 - update / cfg.num_updates)
             n = T * R
             mb = n // cfg.num_minibatches
             clipfracs, approx_kl = [], torch.tensor(0.0)
@@ -519,6 +657,8 @@ def train(config: PPOConfig, *, on_update: Callable[[dict[str, Any]], None] | No
                         v_loss = 0.5 * ((new_v - b_ret[idx]) ** 2).mean()
                     entropy = ent.mean()
                     loss = pg_loss - cfg.ent_coef * entropy + cfg.vf_coef * v_loss
+                    if b_label is not None:  # kickstarting: stay near the teacher's labels, less so over time
+                        loss = loss + bc_w * ((actor(b_obs[idx]) - b_label[idx]) ** 2).mean()
                     optimizer.zero_grad()
                     loss.backward()
                     nn.utils.clip_grad_norm_(params, cfg.max_grad_norm)
@@ -550,12 +690,7 @@ def train(config: PPOConfig, *, on_update: Callable[[dict[str, Any]], None] | No
             if on_update is not None:
                 on_update(row)
             if cfg.eval_interval and (update % cfg.eval_interval == 0 or update == cfg.num_updates):
-                rows = [{"update": update, "global_step": global_step, **r} for r in evaluate_policy(actor, cfg)]
-                for r in rows:
-                    eval_log.write(r)
-                evaluations += rows
-                if on_eval is not None:
-                    on_eval(rows)
+                evaluate(update)
             if update % cfg.checkpoint_interval == 0:
                 save_checkpoint(out / "checkpoint.pt", last_good)
         final = checkpoint_payload()
@@ -570,9 +705,10 @@ def train(config: PPOConfig, *, on_update: Callable[[dict[str, Any]], None] | No
         torch.set_num_threads(threads_before)
     save_checkpoint(out / "checkpoint.pt", final)
     path = save_checkpoint(out / "final.pt", final)
+    best_path = out / "best.pt"
     return TrainResult(checkpoint=path, global_step=global_step, updates=update,
                        wall_time_s=wall_before + time.perf_counter() - t_start, stopped_by=stopped_by,
-                       curve=curve, evaluations=evaluations)
+                       curve=curve, evaluations=evaluations, best_checkpoint=best_path if best_path.is_file() else None)
 
 
 def _mean(xs: Sequence[float]) -> float:

@@ -108,7 +108,8 @@ def test_curves_equal_those_of_the_subprocess_vector_env(tmp_path):
     golden = json.loads((Path(__file__).parent / "data" / "ppo_vecrelay_curves.json").read_text())
     for name, rec in golden.items():
         kw = {k: tuple(v) if isinstance(v, list) else v for k, v in rec["config"].items()}
-        result = ppo.train(ppo.PPOConfig(**kw, out_dir=str(tmp_path / name)))
+        # the recorded configs predate the learned arm's recipe: its changed defaults at their old values
+        result = ppo.train(ppo.PPOConfig(**{**ppo.LEGACY_RECIPE, **kw}, out_dir=str(tmp_path / name)))
         _same(_curve(result), rec["curve"])
         ck = ppo.load_checkpoint(result.checkpoint, require_training_state=True)
         digest = hashlib.sha256(b"".join(ck["actor"][k].numpy().tobytes() for k in sorted(ck["actor"])))
@@ -181,9 +182,9 @@ def test_policy_export_cannot_be_resumed_but_can_act(tiny_config, tmp_path):
 # ------------------------------------------------------------------------------------------------ bad files
 @pytest.fixture(scope="module")
 def good_checkpoint(tmp_path_factory):
-    cfg = ppo.PPOConfig(seed=0, total_steps=32, num_envs=1, scenarios=("2x5:2",), max_cycles=20,
-                        num_steps=16, action_repeat=2, actor_hidden=(8,), critic_hidden=(8,), eval_interval=0,
-                        out_dir=str(tmp_path_factory.mktemp("good")))
+    cfg = ppo.PPOConfig(**{**ppo.LEGACY_RECIPE, "eval_interval": 0, "total_steps": 32}, seed=0, num_envs=1,
+                        scenarios=("2x5:2",), max_cycles=20, num_steps=16, action_repeat=2, actor_hidden=(8,),
+                        critic_hidden=(8,), out_dir=str(tmp_path_factory.mktemp("good")))
     return ppo.train(cfg).checkpoint
 
 
