@@ -88,7 +88,7 @@ class PPOConfig:
     # --- run
     seed: int = 1
     """Seeds the networks, action sampling, minibatch order and every env episode."""
-    total_steps: int = 300_000
+    total_steps: int = 150_000
     """Environment steps of PPO, summed over env copies (one step moves every robot of one copy), after the
     ``bc_steps`` of the teacher's rollouts; the learning rate is annealed to 0 over it. The defaults are the run
     that produced the shipped policy (docs/rl.md)."""
@@ -140,7 +140,7 @@ class PPOConfig:
     # --- PPO
     num_steps: int = 128
     """Rollout length per env copy per update, in decisions (``num_steps * action_repeat`` env steps)."""
-    learning_rate: float = 3e-4
+    learning_rate: float = 1e-4
     anneal_lr: bool = True
     """Anneal the learning rate linearly to 0 over ``total_steps``."""
     gamma: float = 0.995
@@ -180,7 +180,11 @@ class PPOConfig:
     """Std of the Gaussian noise added to the teacher's actions in those rollouts (the labels stay clean), so the
     clone also sees the states its own errors lead to."""
     bc_epochs: int = 20
-    """Passes of the cloning regression (mean squared error of the actor's mean) over the teacher's samples."""
+    """Passes of the cloning regression (mean squared error of the actor's mean, minibatches of 4,096) over the
+    samples after each round."""
+    bc_rounds: int = 1
+    """Rounds of cloning, ``bc_steps`` env steps each: round 0 rolls out the teacher, later rounds the clone
+    itself (DAgger), all labelled by the teacher."""
     bc_coef: float = 1.0
     """Weight of the same regression loss, on the teacher's label of each rollout sample, in every PPO update
     (annealed linearly to 0 over training: a kickstarting term that keeps PPO from unlearning the clone)."""
@@ -189,19 +193,19 @@ class PPOConfig:
     eval_interval: int = 10
     """Evaluate the deterministic policy every this many updates (0 = never)."""
     eval_scenarios: tuple[str, ...] = PAPER_SCENARIOS
-    eval_seeds: int = 2
+    eval_seeds: int = 3
     """Seeds per scenario, eval_first_seed, eval_first_seed + 1, ..."""
     eval_first_seed: int = 1000
     """The first evaluation seed (the paper's run r uses seed r + 2: a recipe that keeps its best checkpoint by
     this evaluation should evaluate on other seeds than the protocol's 2..31)."""
-    eval_max_cycles: int = 4_000
-    """Episode cap for the periodic evaluation (the paper's is 10,000; 4,000 ranks policies at less cost)."""
+    eval_max_cycles: int = 6_000
+    """Episode cap for the periodic evaluation (the paper's is 10,000; 6,000 ranks policies at less cost)."""
     eval_deterministic: bool = True
     """Evaluate the Gaussian's mean action (True) or sampled actions seeded by the episode (False); the policy
     export of a run records it, and ``PPOController`` acts so by default."""
 
     def __post_init__(self) -> None:
-        _positive_int(self, "bc_epochs", "total_steps", "num_envs", "max_cycles", "action_repeat", "num_steps", "update_epochs",
+        _positive_int(self, "bc_epochs", "bc_rounds", "total_steps", "num_envs", "max_cycles", "action_repeat", "num_steps", "update_epochs",
                       "num_minibatches", "checkpoint_interval", "torch_threads", "eval_seeds", "eval_max_cycles")
         for name in ("eval_interval", "seed", "eval_first_seed"):
             v = getattr(self, name)
@@ -289,6 +293,8 @@ class PPOConfig:
         return cls(**kw)
 
 
+#: Minibatch size of the cloning regression.
+BC_MINIBATCH = 4096
 #: Teachers for behaviour cloning: name -> the rule (observations (M, 17), collided (M,)) -> actions (M, 2).
 BC_TEACHERS: dict[str, Callable[..., Any]] = {"wall-chain": wall_chain_actions}
 
@@ -392,9 +398,10 @@ class TrainResult:
 
 
 def eval_score(rows: Sequence[Mapping[str, Any]]) -> float:
-    """How good one periodic evaluation is (lower is better): the mean over its scenarios of the median time to
-    connectivity (runs that never connect count as the episode cap)."""
-    return float(np.mean([float(r["median_time"]) for r in rows]))
+    """How good one periodic evaluation is (lower is better): the mean over its scenarios of the log of the median
+    time to connectivity (runs that never connect count as the episode cap), so that halving the time counts the
+    same in every scenario, the slow 10-robot ones and the fast 20-robot ones."""
+    return float(np.mean([math.log(max(float(r["median_time"]), 1.0)) for r in rows]))
 
 
 CURVE_FIELDS = ("update", "global_step", "robot_steps", "episodes", "success_rate", "episode_time", "episode_return",
@@ -559,27 +566,33 @@ def train(config: PPOConfig, *, on_update: Callable[[dict[str, Any]], None] | No
         next_obs_np, next_cfeat_np = envs.reset()
         next_obs, next_cfeat = torch.from_numpy(next_obs_np), torch.from_numpy(next_cfeat_np)
         # --- 2b. behaviour cloning: roll out the (noisy) teacher, regress the actor's mean on its clean labels ----
+        # (DAgger, Ross et al. 2011: round 0 rolls out the teacher, later rounds the clone; all labelled by the
+        # teacher, aggregated, and fitted again after each round)
         if cfg.bc_steps and update == 0:
             xs, ys = [], []
-            for _ in range(max(1, cfg.bc_steps // (cfg.num_envs * cfg.action_repeat))):
-                label = teacher(next_obs)
-                xs.append(next_obs)
-                ys.append(label)
-                noisy = label + cfg.bc_noise * torch.randn(label.shape, generator=gen)
-                res = envs.step(noisy.numpy())
-                next_obs, next_cfeat = torch.from_numpy(res["obs"]), torch.from_numpy(res["cfeat"])
-            bx, by = torch.cat(xs), torch.cat(ys)
             bc_opt = torch.optim.Adam(actor.mean.parameters(), lr=1e-3, eps=1e-5)
-            m = max(1, bx.shape[0] // 16)
-            for _epoch in range(cfg.bc_epochs):
-                perm = torch.randperm(bx.shape[0], generator=gen)
-                for start in range(0, bx.shape[0] - m + 1, m):
-                    idx = perm[start:start + m]
-                    bc_loss = ((actor(bx[idx]) - by[idx]) ** 2).mean()
-                    bc_opt.zero_grad()
-                    bc_loss.backward()
-                    bc_opt.step()
-            global_step += cfg.bc_steps
+            for rnd in range(cfg.bc_rounds):
+                for _ in range(max(1, cfg.bc_steps // (cfg.num_envs * cfg.action_repeat))):
+                    label = teacher(next_obs)
+                    xs.append(next_obs)
+                    ys.append(label)
+                    if rnd:
+                        with torch.no_grad():
+                            label = actor(next_obs)
+                    noisy = label + cfg.bc_noise * torch.randn(label.shape, generator=gen)
+                    res = envs.step(noisy.numpy())
+                    next_obs, next_cfeat = torch.from_numpy(res["obs"]), torch.from_numpy(res["cfeat"])
+                bx, by = torch.cat(xs), torch.cat(ys)
+                m = min(BC_MINIBATCH, bx.shape[0])
+                for _epoch in range(cfg.bc_epochs):
+                    perm = torch.randperm(bx.shape[0], generator=gen)
+                    for start in range(0, bx.shape[0] - m + 1, m):
+                        idx = perm[start:start + m]
+                        bc_loss = ((actor(bx[idx]) - by[idx]) ** 2).mean()
+                        bc_opt.zero_grad()
+                        bc_loss.backward()
+                        bc_opt.step()
+                global_step += cfg.bc_steps
             if cfg.eval_interval:
                 evaluate(0)
         while update < cfg.num_updates:
