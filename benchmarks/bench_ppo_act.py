@@ -73,8 +73,14 @@ def bench(policy: str | None, cell: str, steps: int, repeats: int) -> dict[str, 
             ctrl.act_arrays(obs[k], flags[k], None)
         return (time.perf_counter() - t) / steps * 1e6
 
+    from baselines.ppo import Actor, load_checkpoint
+    from baselines.ppo.controller import DEFAULT_POLICY
+
     repeat = ctrl.action_repeat
-    actor = ctrl.actor
+    ck = load_checkpoint(policy or DEFAULT_POLICY)
+    actor = Actor(len(ctrl.input_names), ck["arch"]["actor_hidden"], 0.0, torch.Generator().manual_seed(0))
+    actor.load_state_dict(ck["actor"])
+    actor.eval()
     extra = ctrl.extra_inputs
 
     def run_torch() -> float:

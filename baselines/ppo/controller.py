@@ -26,9 +26,8 @@ except ImportError as exc:  # pragma: no cover - exercised only without torch
 from swarm_relay_env.observations import layout_for
 
 from ..base import SwarmController, robot_seed_sequences
-from .checkpoint import CheckpointError, _layout_mismatch, _load_state, actor_in_dim, load_checkpoint
+from .checkpoint import CheckpointError, _layout_mismatch, load_checkpoint
 from .envs import COLLIDED_ROW, actor_input_names, actor_inputs
-from .ppo import Actor
 
 __all__ = ["DEFAULT_POLICY", "PPOController"]
 
@@ -36,23 +35,23 @@ __all__ = ["DEFAULT_POLICY", "PPOController"]
 DEFAULT_POLICY = Path(__file__).resolve().parent.parent / "data" / "ppo_policy.pt"
 
 
-def _build_actor(ck: dict[str, Any], path: Any) -> Actor:
-    arch = ck["arch"]
-    actor = Actor(actor_in_dim(arch), arch["actor_hidden"], 0.0, torch.Generator().manual_seed(0))
-    _load_state(actor, ck["actor"], "actor", path)
-    return actor
-
-
 class _NumpyActor:
-    """The actor's mean network as float32 numpy arrays: ``tanh`` hidden layers, a linear output."""
+    """The actor's mean network as float32 numpy arrays (``tanh`` hidden layers, a linear output) and its action
+    std, from the actor's state dict (``mean.0.weight``, ``mean.0.bias``, ``mean.2.weight``, ..., ``log_std``;
+    shapes validated by :func:`~baselines.ppo.checkpoint.load_checkpoint` or made by ``train``)."""
 
-    def __init__(self, actor: Actor) -> None:
-        layers = [m for m in actor.mean if isinstance(m, torch.nn.Linear)]
-        self.weights = [np.ascontiguousarray(m.weight.detach().numpy().T, dtype=np.float32) for m in layers]
-        self.biases = [m.bias.detach().numpy().astype(np.float32) for m in layers]
-        self.std = np.exp(actor.log_std.detach().numpy()).astype(np.float32)
+    def __init__(self, state: Mapping[str, Any]) -> None:
+        layers = sorted({int(k.split(".")[1]) for k in state if k.startswith("mean.")})
+
+        def arr(t: Any) -> NDArray[np.float32]:
+            return np.asarray(t.detach().cpu().numpy() if isinstance(t, torch.Tensor) else t, dtype=np.float32)
+
+        self.weights = [np.ascontiguousarray(arr(state[f"mean.{i}.weight"]).T) for i in layers]
+        self.biases = [arr(state[f"mean.{i}.bias"]) for i in layers]
+        self.std = np.exp(arr(state["log_std"])).astype(np.float32)
 
     def mean(self, x: NDArray[np.float32]) -> NDArray[np.float32]:
+        """The Gaussian's mean for inputs ``x`` ``(M, D)``."""
         last = len(self.weights) - 1
         for k, (w, b) in enumerate(zip(self.weights, self.biases)):
             x = x @ w
@@ -86,20 +85,21 @@ class PPOController(SwarmController):
             stored = ck.get("config", {}).get("eval_deterministic", True) if isinstance(ck.get("config"), dict) \
                 else True
             deterministic = stored if isinstance(stored, bool) else True
-        self._init(_build_actor(ck, path), ck["obs_layout"]["names"], deterministic, path, ck["arch"]["action_repeat"],
+        self._init(ck["actor"], ck["obs_layout"]["names"], deterministic, path, ck["arch"]["action_repeat"],
                    tuple(ck["arch"]["actor_inputs"]))
 
     @classmethod
-    def _from_actor(cls, actor: Actor, obs_names: Sequence[str], action_repeat: int,
+    def _from_actor(cls, actor: torch.nn.Module, obs_names: Sequence[str], action_repeat: int,
                     deterministic: bool = True, extra_inputs: Sequence[str] = ()) -> PPOController:
+        """A controller on a copy of an in-memory actor's weights (``baselines.ppo.Actor``)."""
         self = cls.__new__(cls)
-        self._init(actor, obs_names, deterministic, "<in-memory actor>", action_repeat, tuple(extra_inputs))
+        self._init(actor.state_dict(), obs_names, deterministic, "<in-memory actor>", action_repeat,
+                   tuple(extra_inputs))
         return self
 
-    def _init(self, actor: Actor, obs_names: Sequence[str], deterministic: bool, source: Any, repeat: int,
-              extra: tuple[str, ...]) -> None:
-        self.actor = actor.eval()
-        self._np = _NumpyActor(actor)
+    def _init(self, state: Mapping[str, Any], obs_names: Sequence[str], deterministic: bool, source: Any,
+              repeat: int, extra: tuple[str, ...]) -> None:
+        self._np = _NumpyActor(state)
         self.obs_names = tuple(obs_names)
         #: the actor's extra inputs (``PPOConfig.actor_inputs``) and all its input columns
         self.extra_inputs = extra

@@ -209,15 +209,16 @@ def test_recipe_policy_round_trips_and_acts_the_same_in_both_loops(recipe_run, t
 
 def test_numpy_forward_pass_equals_the_torch_actor(recipe_run):
     _, result = recipe_run
+    ck = ppo.load_checkpoint(result.best_checkpoint)
+    actor = ppo.Actor(20, ck["arch"]["actor_hidden"], 0.0, torch.Generator().manual_seed(0))
+    actor.load_state_dict(ck["actor"])
     ctrl = ppo.PPOController(result.best_checkpoint, deterministic=True)
     x = np.random.default_rng(0).uniform(0, 1, (20, 20)).astype(np.float32)
-    with torch.no_grad():
-        want = ctrl.actor(torch.from_numpy(x)).clamp(-1, 1).numpy()
     got = ctrl._policy(x[:, :17], x[:, 17] > 0.5, x[:, 18:])
     x2 = x.copy()
     x2[:, 17] = x[:, 17] > 0.5
     with torch.no_grad():
-        want = ctrl.actor(torch.from_numpy(x2)).clamp(-1, 1).numpy()
+        want = actor(torch.from_numpy(x2)).clamp(-1, 1).numpy()
     np.testing.assert_allclose(got, want, rtol=1e-5, atol=1e-6)
 
 
