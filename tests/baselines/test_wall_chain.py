@@ -7,7 +7,7 @@ import dataclasses
 import numpy as np
 import pytest
 
-from baselines.base import make_controller
+from baselines import make_controller
 from baselines.evaluate import run_episode
 from baselines.wall_chain import WallChain, wall_chain_actions
 from swarm_relay_env import paper_preset
