@@ -35,10 +35,8 @@ CELLS = ("2x5:10", "2x5:15", "2x5:20", "4x4:10", "4x4:15", "4x4:20")
 
 
 def _median_ci(x):
-    try:
-        from swarm_relay.report import median_ci  # the protocol tooling's home after the move
-    except ImportError:
-        from baselines.report import median_ci
+    from swarm_relay.report import median_ci
+
     return median_ci(x)
 
 

@@ -125,10 +125,8 @@ def test_training_envs_feed_the_bump_flag_and_the_previous_decision(tiny_config)
 
 
 def test_fidelity_modes_are_the_protocols():
-    try:
-        from swarm_relay.sweep import FIDELITY_MODES
-    except ImportError:
-        from baselines.sweep import FIDELITY_MODES
+    from swarm_relay.sweep import FIDELITY_MODES
+
     for name, overrides in TRAIN_FIDELITY.items():
         assert FIDELITY_MODES[name] == overrides, name
     cfg = ppo.PPOConfig(fidelity="paper")
