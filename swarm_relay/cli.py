@@ -190,7 +190,7 @@ def build_parser() -> argparse.ArgumentParser:
     _add_arm_option(p)
     p.add_argument("--no-plots", action="store_true", help="skip the box plots")
 
-    sub.add_parser("train-ppo", help="train the PPO baseline (baselines.ppo_train)", add_help=False)
+    sub.add_parser("train-ppo", help="train the PPO baseline (swarm_relay.train_ppo)", add_help=False)
     return parser
 
 
@@ -525,10 +525,11 @@ def cmd_report(args: argparse.Namespace) -> int:
 
 
 def reproduce_controllers() -> list[str]:
-    """random-walk and home-route, plus odneat and ppo where ``make_controller`` can build them here."""
+    """random-walk, home-route and wall-chain (the learned arm's teacher), plus odneat and ppo where
+    ``make_controller`` can build them here."""
     from baselines import controller_names, make_controller
 
-    names = [c for c in ("random-walk", "home-route") if c in controller_names()]
+    names = [c for c in ("random-walk", "home-route", "wall-chain") if c in controller_names()]
     for extra in ("odneat", "ppo"):
         if extra in controller_names():
             try:
@@ -560,9 +561,9 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
 
 
 def cmd_train_ppo(argv: Sequence[str]) -> int:
-    if importlib.util.find_spec("baselines.ppo_train") is None:
-        raise CLIError("train-ppo is not available: baselines.ppo_train is not part of this installation")
-    module = importlib.import_module("baselines.ppo_train")
+    if importlib.util.find_spec("swarm_relay.train_ppo") is None:
+        raise CLIError("train-ppo is not available: swarm_relay.train_ppo is not part of this installation")
+    module = importlib.import_module("swarm_relay.train_ppo")
     rc = module.cli_main(list(argv))
     return int(rc or 0)
 

@@ -48,7 +48,8 @@ CONTROLLER_LABELS: dict[str, str] = {
     "random-walk": "random walk",
     "home-route": "pre-programmed",
     "odneat": "odNEAT",
-    "ppo": "PPO (ours)",
+    "wall-chain": "wall chain (ours)",
+    "ppo": "learned: PPO (ours)",
 }
 
 #: A run that never connects counts as this many steps (the paper's budget).

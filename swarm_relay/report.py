@@ -62,7 +62,7 @@ FIDELITY_FACTOR = 1.5
 CI_LEVEL = 0.95
 #: Bootstrap resamples per interval (percentile method; the resampling is seeded, so a report is reproducible).
 CI_RESAMPLES = 4000
-_CONTROLLER_ORDER = ("random-walk", "home-route", "odneat", "ppo")
+_CONTROLLER_ORDER = ("random-walk", "home-route", "odneat", "wall-chain", "ppo")
 
 
 def _controller_sort_key(name: str) -> tuple[int, str]:
@@ -582,7 +582,8 @@ def _box_plots(records: Sequence[Mapping[str, Any]], out_dir: Path) -> list[Path
     labels = _variant_labels(records)
     variants = sorted(set(labels.values()))
     files: list[Path] = []
-    colours = {"random-walk": "#8c8c8c", "home-route": "#4c72b0", "odneat": "#dd8452", "ppo": "#55a868"}
+    colours = {"random-walk": "#8c8c8c", "home-route": "#4c72b0", "odneat": "#dd8452", "wall-chain": "#8172b3",
+               "ppo": "#55a868"}
     groups = _group(records)
     for variant in variants:
         suffix = "" if len(variants) == 1 else "_" + "".join(ch if ch.isalnum() else "-" for ch in variant)

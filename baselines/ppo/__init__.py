@@ -13,7 +13,7 @@ module                      what
 ==========================  ==========================================================================
 
 Everything public is importable from ``baselines.ppo``: ``train(PPOConfig(...)) -> TrainResult``,
-``PPOController(checkpoint)``, ``load_checkpoint(path)``. The training CLI is ``baselines.ppo_train``
+``PPOController(checkpoint)``, ``load_checkpoint(path)``. The training CLI is ``swarm_relay.train_ppo``
 (``swarm-relay train-ppo``).
 """
 

@@ -155,8 +155,8 @@ def test_reproduce_tiny(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> N
 
 def test_reproduce_picks_the_controllers_that_exist() -> None:
     names = cli.reproduce_controllers()
-    assert names[:2] == ["random-walk", "home-route"]
-    assert set(names) <= {"random-walk", "home-route", "odneat", "ppo"}
+    assert names[:3] == ["random-walk", "home-route", "wall-chain"]
+    assert set(names) <= {"random-walk", "home-route", "wall-chain", "odneat", "ppo"}
 
 
 def test_train_ppo_delegates_or_explains(monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]) -> None:

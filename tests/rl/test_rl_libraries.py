@@ -158,7 +158,8 @@ def test_rllib_recipe(load_example):
 
 def test_ppo_train_cli_smoke(tmp_path):
     pytest.importorskip("torch", reason="the rl extra (torch) is not installed")
-    from baselines import ppo, ppo_train
+    from baselines import ppo
+    from swarm_relay import train_ppo as ppo_train
 
     out = tmp_path / "cli"
     args = ["--total-steps", "64", "--num-envs", "2", "--scenarios", "2x5:3", "4x4:2",
@@ -182,7 +183,7 @@ def test_ppo_train_cli_smoke(tmp_path):
 
 def test_ppo_train_cli_rejects_bad_input(tmp_path, capsys):
     pytest.importorskip("torch", reason="the rl extra (torch) is not installed")
-    from baselines import ppo_train
+    from swarm_relay import train_ppo as ppo_train
 
     with pytest.raises(SystemExit):
         ppo_train.cli_main(["--scenarios", "9x9:3"])

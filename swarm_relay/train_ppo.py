@@ -29,7 +29,7 @@ __all__ = ["build_parser", "cli_main"]
 
 def _field_help() -> dict[str, str]:
     """The attribute docstrings of PPOConfig (one line of help per field), read from its source."""
-    from .ppo import PPOConfig
+    from baselines.ppo import PPOConfig
 
     try:
         tree = ast.parse(textwrap.dedent(inspect.getsource(PPOConfig)))
@@ -54,7 +54,7 @@ def _none_or(kind: type):
 
 def build_parser() -> argparse.ArgumentParser:
     """The argparse parser; options default to SUPPRESS so only what was typed overrides the config."""
-    from .ppo import PPOConfig
+    from baselines.ppo import PPOConfig
 
     p = argparse.ArgumentParser(
         prog="swarm-relay train-ppo", description="Train the parameter-shared PPO baseline on swarm_relay_v0.",
@@ -88,7 +88,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def _config_from_args(ns: argparse.Namespace):
-    from .ppo import PPOConfig, load_checkpoint
+    from baselines.ppo import PPOConfig, load_checkpoint
 
     given = {k: (tuple(v) if isinstance(v, list) else v) for k, v in vars(ns).items()
              if k not in ("tensorboard", "export", "no_progress")}
@@ -138,7 +138,7 @@ class _Progress:
 def cli_main(argv: Sequence[str] | None = None) -> int:
     """Entry point of ``swarm-relay train-ppo``; returns the exit code."""
     try:
-        from . import ppo
+        from baselines import ppo
     except ImportError as exc:
         print(f"swarm-relay train-ppo: {exc}", file=sys.stderr)
         return 2
