@@ -252,3 +252,23 @@ def test_map_scenarios():
     for x0, y0, x1, y1, ht in segs:  # the maze's walls are vertical
         near = (np.abs(p[:, 0] - x0) < R + ht) & (p[:, 1] >= min(y0, y1) - R - ht) & (p[:, 1] <= max(y0, y1) + R + ht)
         assert not near.any()
+
+
+@pytest.mark.parametrize("physics", ["kinematic", "pymunk"])
+def test_batched_arenas_with_walls_equal_single_envs(physics):
+    kw = {"n_robots": 8, "physics": physics, "terminate_on_connection": False, "max_cycles": 100,
+          "map": "room-door", "radio_blocked_by_walls": True}
+    venv = swarm_relay_v0.vector_env(2, **kw)
+    venv.reset(seed=[4, 9])
+    singles = [swarm_relay_v0.parallel_env(**kw) for _ in range(2)]
+    for env, s in zip(singles, (4, 9), strict=True):
+        env.reset(seed=s)
+    rng = np.random.default_rng(1)
+    for _ in range(40):
+        act = rng.uniform(-1, 1, (2, 8, 2))
+        venv.step(act)
+        for b, env in enumerate(singles):
+            env.step_arrays(act[b])
+    for b, env in enumerate(singles):
+        assert venv.poses[b].tobytes() == env.poses.tobytes()
+        assert (venv.network(b).adj == env.network.adj).all()
