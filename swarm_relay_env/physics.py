@@ -10,6 +10,8 @@ Model (docs/task.md §1):
   velocity within that substep; contacts are solved after forces, so a robot pushing another slows down but is
   never driven through it. A new command therefore takes effect after one substep (25 ms at the defaults);
 * walls are thick static segments whose inner faces are the boundary of the free area; Home and Sink are points;
+  interior walls (``RelayConfig.obstacles``) are static segments of radius half their thickness, and touching one
+  is a wall contact (swarm_relay_env.obstacles; the kinematic model pushes robots out of them along the normal);
 * friction 0 and elasticity 0 between all shapes; ``collision_slop`` 1e-5 m (pymunk's default 0.1 is sized for
   pixels) and several substeps per control step keep penetration well under a millimetre;
 * ``wall_contact='reference'`` mimics the reference's kinematics: a robot that touched a wall during a control
