@@ -190,15 +190,17 @@ def push_out_of_obstacles(poses, radius, segs, half_w, half_h):  # pragma: no co
 
 
 @nb.njit(cache=True)
-def undo_obstacle_moves(poses, start, radius, segs, tol):  # pragma: no cover
+def undo_obstacle_moves(poses, start, radius, segs, tol, wall_out):  # pragma: no cover
     """``wall_contact='reference'`` (``tol`` 1 mm) / ``'reference-overlap'`` (``tol`` 0) for walls: a robot whose
-    new centre lies within ``radius + half thickness + tol`` of a wall gets its translation undone."""
+    new centre lies within ``radius + half thickness + tol`` of a wall gets its translation undone, and is in wall
+    contact (``wall_out``), as at the arena's walls."""
     for i in range(poses.shape[0]):
         for q in range(segs.shape[0]):
             d, _, _ = point_segment(poses[i, 0], poses[i, 1], segs[q])
             if d < radius + segs[q, 4] + tol:
                 poses[i, 0] = start[i, 0]
                 poses[i, 1] = start[i, 1]
+                wall_out[i] = True
                 break
 
 

@@ -969,7 +969,7 @@ def _kinematic_kernel(wheels, dt, axle, radius, half_w, half_h, reference, max_p
         poses[i, 1] = min(max(y, -lim_y), lim_y)
     if segs.shape[0] > 0:
         if reference != 0:
-            undo_obstacle_moves(poses, start, radius, segs, _CONTACT_TOL if reference == 1 else 0.0)
+            undo_obstacle_moves(poses, start, radius, segs, _CONTACT_TOL if reference == 1 else 0.0, contacts[0])
         push_out_of_obstacles(poses, radius, segs, half_w, half_h)
     resolve_overlaps(poses, radius, half_w, half_h, max_passes)
     if segs.shape[0] > 0:

@@ -96,13 +96,18 @@ def _drive(env, action, steps):
     return infos
 
 
-@pytest.mark.parametrize("physics", ["kinematic", "pymunk"])
-def test_a_robot_driven_at_a_wall_stops_at_it(physics):
-    # from x = -0.3 at full speed: it reaches the wall (centre at 0.18 - 0.08 = 0.10) after 20 steps of 0.02 m
-    env = _one(physics, [-0.3, 0.0, 0.0])
+@pytest.mark.parametrize(("physics", "wall_contact", "stop_x"), [
+    ("kinematic", "slide", 0.10), ("pymunk", "slide", 0.10), ("kinematic", "reference", 0.08),
+    ("pymunk", "reference", 0.095)])
+def test_a_robot_driven_at_a_wall_stops_at_it(physics, wall_contact, stop_x):
+    # from x = -0.3 at full speed: it reaches the wall (centre at 0.18 - 0.08 = 0.10) after 20 steps of 0.02 m;
+    # with 'reference' the step that touches the wall is undone, so it stays where the last free step left it:
+    # x = 0.08 (kinematic: step 19); pymunk's motor acts from the second substep of the first step (that step
+    # moves 0.015 m), so there the last free step ends at -0.3 + 0.015 + 19 * 0.02 = 0.095
+    env = _one(physics, [-0.3, 0.0, 0.0], wall_contact=wall_contact)
     infos = _drive(env, [1.0, 1.0], 40)
     x, y, _ = env.poses[0]
-    assert x <= 0.2 - HT - R + 1e-4 and x == pytest.approx(0.10, abs=2e-3)
+    assert x <= 0.2 - HT - R + 1e-4 and x == pytest.approx(stop_x, abs=2e-3)
     assert abs(y) < 1e-3
     assert infos["thymio_0"]["collided"]
 
