@@ -116,7 +116,10 @@ def config_hash(payload: Mapping[str, Any]) -> str:
 _FIELDS_ADDED_LATER: dict[str, Any] = {
     "actuation_delay_steps": 0, "track_maintenance": False, "maintenance_sample_steps": 10, "fault_kind": "none",
     "fault_count": 0, "fault_at_step": None, "fault_after_connection_steps": None, "fault_interval_steps": 0,
-    "fault_hazard": 0.0, "fault_targets": "any",
+    "fault_hazard": 0.0, "fault_targets": "any", "radio_model": "disc", "radio_p0_dbm": -40.0,
+    "radio_path_loss_exponent": 2.5, "radio_reference_distance_m": 1.0, "radio_threshold_dbm": None,
+    "radio_shadowing_sd_db": 4.0, "radio_shadowing_corr": 0.95, "route_loss": 0.0,
+    "sink_motion": "fixed", "sink_path": None, "sink_path_mode": "loop", "sink_speed_mps": 0.05,
 }
 
 

@@ -99,6 +99,53 @@ def _adjacency_all_pairs(pos, station, r2, adj, dist, in_station):  # pragma: no
 
 
 @nb.njit(cache=True)
+def _linked(d2, p0, exponent, d0, thr, x):  # pragma: no cover
+    """Log-distance link test (swarm_relay_env.radio): ``p0 - 10 n log10(d / d0) + x >= thr`` at squared distance
+    ``d2`` (False for NaN: a silent radio; True at d = 0)."""
+    if not d2 >= 0.0:
+        return False
+    if d2 == 0.0:
+        return True
+    return p0 - 5.0 * exponent * np.log10(d2 / (d0 * d0)) + x >= thr
+
+
+@nb.njit(cache=True)
+def _adjacency_radio(pos, station, radio, shadow, adj, dist, in_station):  # pragma: no cover
+    """:func:`_adjacency_all_pairs` for ``radio_model='log-distance'``: a pair is linked when its received power
+    (``radio = [p0, exponent, d0, threshold]``, the pair's shadowing ``shadow[i, j]`` in dB; robots 0..N-1, Home
+    N, Sink N+1) reaches the threshold. Every pair is tested (the link range of a pair is not bounded by one
+    cell size), so the cost is O(N^2) for any N."""
+    n = pos.shape[0]
+    p0, ex, d0, thr = radio[0], radio[1], radio[2], radio[3]
+    for i in range(n):
+        for s in range(2):
+            dx = pos[i, 0] - station[s, 0]
+            dy = pos[i, 1] - station[s, 1]
+            in_station[s, i] = _linked(dx * dx + dy * dy, p0, ex, d0, thr, shadow[i, n + s])
+    ints = np.empty(n + 1 + n * n, dtype=np.int64)
+    nd_all = np.empty(n * n, dtype=np.float64)
+    nbr_all = ints[n + 1:]
+    q = 0
+    ints[0] = 0
+    for i in range(n):
+        xi = pos[i, 0]
+        yi = pos[i, 1]
+        for j in range(n):
+            dx = xi - pos[j, 0]
+            dy = yi - pos[j, 1]
+            d2 = dx * dx + dy * dy
+            c = (j != i) and _linked(d2, p0, ex, d0, thr, shadow[i, j])
+            d = np.sqrt(d2) if c else 0.0
+            adj[i, j] = c
+            dist[i, j] = d
+            nbr_all[q] = j
+            nd_all[q] = d
+            q += 1 if c else 0
+        ints[i + 1] = q
+    return ints[:n + 1], nbr_all[:q], nd_all[:q]
+
+
+@nb.njit(cache=True)
 def _adjacency(pos, station, comm_range, adj, dist, in_station):  # pragma: no cover
     """The radio graph: CSR neighbour lists ``(ptr, nbr, nd)`` (robot i's neighbours ``nbr[ptr[i]:ptr[i+1]]`` in
     increasing id order, ``nd`` their distances), also written into the dense ``adj``/``dist`` (distances of
@@ -187,11 +234,13 @@ def _contains(route, length, x):  # pragma: no cover
 
 
 @nb.njit(cache=True)
-def _route_step(ptr, nbr, in_station, old_route, old_len, new_route, new_len, in_place):  # pragma: no cover
+def _route_step(ptr, nbr, in_station, old_route, old_len, new_route, new_len, in_place, lost):  # pragma: no cover
     """One distance-vector pass over the CSR graph (neighbours by increasing id, so a strict ``<`` keeps the
     lowest id among the fewest hops). ``in_place``: read routes updated earlier in this pass (reference order).
-    Cost O(N + E + total route length)."""
+    ``lost`` (N, N) or empty: ``lost[i, j]``, robot i did not receive neighbour j's route message this step
+    (``RelayConfig.route_loss``), so j is not a candidate for i. Cost O(N + E + total route length)."""
     n = in_station.shape[0]
+    lossy = lost.shape[0] == n and lost.shape[1] == n and n > 0
     src_route = new_route if in_place else old_route
     src_len = new_len if in_place else old_len
     if in_place:
@@ -225,6 +274,8 @@ def _route_step(ptr, nbr, in_station, old_route, old_len, new_route, new_len, in
             j = nbr[q]
             lj = src_len[j]
             if lj < 0 or lj >= n - 1 or lj >= best_len:
+                continue
+            if lossy and lost[i, j]:
                 continue
             if small:
                 if mask[j] & bit:
@@ -343,15 +394,36 @@ def _component(ptr, nbr, in_station, reach):  # pragma: no cover
 def _network_kernel(pos, station, comm_range, opt_range, mode, route, length, new_route, new_len,
                     adj, dist, in_station, on_longest, in_optimal, reach):  # pragma: no cover
     return _network_degrees(pos, station, comm_range, opt_range, mode, route, length, new_route, new_len,
-                            adj, dist, in_station, on_longest, in_optimal, reach, np.empty(0, dtype=np.int64))
+                            adj, dist, in_station, on_longest, in_optimal, reach, np.empty(0, dtype=np.int64),
+                            np.empty(0, dtype=np.float64), np.empty((0, 0), dtype=np.float64),
+                            np.empty((0, 0), dtype=np.bool_))
+
+
+@nb.njit(cache=True)
+def _network_radio(pos, station, comm_range, opt_range, mode, route, length, new_route, new_len,
+                   adj, dist, in_station, on_longest, in_optimal, reach, radio, shadow, lost):  # pragma: no cover
+    """:func:`_network_kernel` with a radio model and route loss (``radio`` / ``shadow`` / ``lost`` as
+    :func:`_network_degrees` takes them)."""
+    return _network_degrees(pos, station, comm_range, opt_range, mode, route, length, new_route, new_len,
+                            adj, dist, in_station, on_longest, in_optimal, reach, np.empty(0, dtype=np.int64),
+                            radio, shadow, lost)
 
 
 @nb.njit(cache=True)
 def _network_degrees(pos, station, comm_range, opt_range, mode, route, length, new_route, new_len,
-                     adj, dist, in_station, on_longest, in_optimal, reach, degree):  # pragma: no cover
+                     adj, dist, in_station, on_longest, in_optimal, reach, degree, radio, shadow,
+                     lost):  # pragma: no cover
     """:func:`_network_kernel`, also writing each robot's number of neighbours into ``degree`` when it has N
-    entries (from the neighbour lists: O(N), where counting the dense ``adj`` costs O(N^2))."""
-    ptr, nbr, nd = _adjacency(pos, station, comm_range, adj, dist, in_station)
+    entries (from the neighbour lists: O(N), where counting the dense ``adj`` costs O(N^2)). ``radio`` empty:
+    the disc model of ``comm_range``; else ``[p0, exponent, d0, threshold]`` of the log-distance model with the
+    per-pair shadowing ``shadow`` (N + 2, N + 2) (swarm_relay_env.radio). ``lost`` (N, N) or empty: the route
+    messages lost this step (:func:`_route_step`)."""
+    n = pos.shape[0]
+    use_radio = radio.shape[0] >= 4 and shadow.shape[0] == n + 2 and shadow.shape[1] == n + 2
+    if use_radio:
+        ptr, nbr, nd = _adjacency_radio(pos, station, radio, shadow, adj, dist, in_station)
+    else:
+        ptr, nbr, nd = _adjacency(pos, station, comm_range, adj, dist, in_station)
     if degree.shape[0] == pos.shape[0]:
         for i in range(pos.shape[0]):
             degree[i] = ptr[i + 1] - ptr[i]
@@ -359,7 +431,7 @@ def _network_degrees(pos, station, comm_range, opt_range, mode, route, length, n
         if mode == 2:
             _route_bfs(ptr, nbr, in_station[s], new_route[s], new_len[s])
         else:
-            _route_step(ptr, nbr, in_station[s], route[s], length[s], new_route[s], new_len[s], mode == 1)
+            _route_step(ptr, nbr, in_station[s], route[s], length[s], new_route[s], new_len[s], mode == 1, lost)
         _longest(new_route[s], new_len[s], on_longest[s])
     _optimal(ptr, nbr, nd, on_longest[0], opt_range, in_optimal)
     _component(ptr, nbr, in_station[0], reach)
@@ -380,7 +452,10 @@ def _network_degrees(pos, station, comm_range, opt_range, mode, route, length, n
             d = np.sqrt(ex * ex + ey * ey)
             if d < best:
                 best = d
-    if d_hs <= comm_range:
+    if use_radio:
+        if _linked(d_hs * d_hs, radio[0], radio[1], radio[2], radio[3], shadow[n, n + 1]):
+            connected = True
+    elif d_hs <= comm_range:
         connected = True
     return connected, best
 
@@ -435,8 +510,15 @@ def compute_network(
     routing: str = "exact",
     previous: NetworkState | None = None,
     out: NetworkState | None = None,
+    radio: NDArray[np.float64] | None = None,
+    shadow: NDArray[np.float64] | None = None,
+    lost: NDArray[np.bool_] | None = None,
 ) -> NetworkState:
-    """The network state for robot centres ``positions`` (N, 2); ``previous`` feeds the propagating modes."""
+    """The network state for robot centres ``positions`` (N, 2); ``previous`` feeds the propagating modes.
+
+    ``radio`` ``[p0_dbm, exponent, d0_m, threshold_dbm]`` with ``shadow`` (N + 2, N + 2) dB: the log-distance
+    model (swarm_relay_env.radio; ``comm_range`` then only scales the progress potential); ``lost`` (N, N) bool:
+    route messages lost this step (``lost[i, j]``: i did not hear j's routes)."""
     if routing not in ROUTING_CODES:
         raise ValueError(f"routing={routing!r} is unknown: allowed values are {', '.join(map(repr, ROUTING_CODES))}")
     pos = np.ascontiguousarray(positions[:, :2], dtype=np.float64)
@@ -444,11 +526,25 @@ def compute_network(
     prev = previous if previous is not None else NetworkState.empty(n)
     res = out if out is not None else NetworkState.empty(n)
     station = np.array([home_xy, sink_xy], dtype=np.float64)
-    connected, closest = _network_kernel(
-        pos, station, float(comm_range), float(optimal_range), ROUTING_CODES[routing], prev.route, prev.length,
-        res.route, res.length, res.adj, res.dist, res.in_range, res.on_longest, res.in_optimal_range,
-        res.home_component,
-    )
+    if radio is None and lost is None:
+        connected, closest = _network_kernel(
+            pos, station, float(comm_range), float(optimal_range), ROUTING_CODES[routing], prev.route, prev.length,
+            res.route, res.length, res.adj, res.dist, res.in_range, res.on_longest, res.in_optimal_range,
+            res.home_component,
+        )
+    else:
+        rad = np.empty(0) if radio is None else np.ascontiguousarray(radio, dtype=np.float64).reshape(-1)
+        sh = np.zeros((n + 2, n + 2)) if shadow is None else np.ascontiguousarray(shadow, dtype=np.float64)
+        if rad.shape[0] not in (0, 4) or sh.shape != (n + 2, n + 2):
+            raise ValueError(f"radio must hold 4 numbers and shadow have shape {(n + 2, n + 2)}")
+        ls = np.zeros((0, 0), np.bool_) if lost is None else np.ascontiguousarray(lost, dtype=np.bool_)
+        if ls.shape not in ((0, 0), (n, n)):
+            raise ValueError(f"lost must have shape {(n, n)}, got {ls.shape}")
+        connected, closest = _network_radio(
+            pos, station, float(comm_range), float(optimal_range), ROUTING_CODES[routing], prev.route, prev.length,
+            res.route, res.length, res.adj, res.dist, res.in_range, res.on_longest, res.in_optimal_range,
+            res.home_component, rad, sh, ls,
+        )
     res.connected = bool(connected)
     res.closest_to_sink_m = float(closest)
     return res
@@ -497,4 +593,4 @@ def neighbour_lists(adj, dist):  # pragma: no cover
     return ptr, idx, d
 
 
-depend_on((_adjacency, _network_kernel, _network_degrees), (_grid,))
+depend_on((_adjacency, _adjacency_radio, _network_kernel, _network_radio, _network_degrees), (_grid,))

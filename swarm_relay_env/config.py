@@ -39,6 +39,11 @@ _OBS_MODES = ("ir", "ir+comm")
 _WALL_MODES = ("slide", "reference", "reference-overlap")
 _PHYSICS = ("pymunk", "kinematic")
 _FAULT_KINDS = ("none", "robot", "radio", "wheel")
+_RADIO_MODELS = ("disc", "log-distance")
+_SINK_MOTIONS = ("fixed", "path", "random-waypoint")
+#: the log-distance model's fields and their defaults (they need radio_model='log-distance' when changed)
+_RADIO_DEFAULTS = {"radio_p0_dbm": -40.0, "radio_path_loss_exponent": 2.5, "radio_reference_distance_m": 1.0,
+                   "radio_threshold_dbm": None, "radio_shadowing_sd_db": 4.0, "radio_shadowing_corr": 0.95}
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -162,6 +167,42 @@ class RelayConfig:
     fault_targets: str = "any"
     """'any' healthy robot, or 'chain': one on a shortest Home-Sink path (else in Home's component)."""
 
+    # --- radio model and message loss (ours; swarm_relay_env.radio, docs/scenarios.md) -------------------------
+    radio_model: str = "disc"
+    """'disc' (default, the paper's): linked within ``comm_range_m``. 'log-distance': received power
+    P(d) = P0 - 10 n log10(d / d0) + X with log-normal shadowing X per pair, AR(1)-correlated in time; linked when
+    P(d) >= the threshold (the median range is ``comm_range_m`` by default). Robots and stations alike."""
+    radio_p0_dbm: float = -40.0
+    """Log-distance: received power at the reference distance (dBm)."""
+    radio_path_loss_exponent: float = 2.5
+    """Log-distance: path-loss exponent n (2 free space, 2-4 indoors)."""
+    radio_reference_distance_m: float = 1.0
+    """Log-distance: reference distance d0."""
+    radio_threshold_dbm: float | None = None
+    """Log-distance: reception threshold (dBm); None: ``P0 - 10 n log10(comm_range_m / d0)`` (median range =
+    ``comm_range_m``)."""
+    radio_shadowing_sd_db: float = 4.0
+    """Log-distance: sd sigma of the shadowing X (dB; 0: no fading, the disc of the median range)."""
+    radio_shadowing_corr: float = 0.95
+    """Log-distance: per-step correlation rho of each pair's shadowing, X_t = rho X_{t-1} + sqrt(1 - rho^2)
+    sigma z (0: independent every step; 1: frozen for the episode)."""
+    route_loss: float = 0.0
+    """Probability that one route message (a neighbour's routes, heard once per step per ordered pair) is lost;
+    robots build their routes from the messages they received. Needs routing 'propagate' or 'sequential'."""
+
+    # --- a moving Sink (ours; swarm_relay_env.sink, docs/scenarios.md) ------------------------------------------
+    sink_motion: str = "fixed"
+    """'fixed' (default): the Sink stays at its corner. 'path': it follows ``sink_path`` at ``sink_speed_mps``
+    (looping or ping-pong, ``sink_path_mode``). 'random-waypoint': from its corner, it walks at
+    ``sink_speed_mps`` to waypoints drawn uniformly in the arena (seeded). Its radio range is ``comm_range_m``."""
+    sink_path: tuple[tuple[float, float], ...] | None = None
+    """With 'path': the waypoints (x, y) [m], at least two, inside the arena; the Sink starts at the first."""
+    sink_path_mode: str = "loop"
+    """With 'path': 'loop' (after the last waypoint, back to the first and round again) or 'ping-pong' (back
+    along the path to the first, and so on)."""
+    sink_speed_mps: float = 0.05
+    """Speed of a moving Sink."""
+
     def __post_init__(self) -> None:
         _check_number(self, "arena_width_m", lo=0.5, hi=100.0)
         _check_number(self, "arena_height_m", lo=0.5, hi=100.0)
@@ -201,6 +242,8 @@ class RelayConfig:
         _check_bool(self, "track_maintenance")
         _check_int(self, "maintenance_sample_steps", lo=1, hi=10_000_000)
         self._check_faults()
+        self._check_radio()
+        self._check_sink()
         if self.robot_radius_m * 2.0 >= min(self.arena_width_m, self.arena_height_m):
             raise ValueError(
                 f"robot_radius_m={self.robot_radius_m} does not fit an arena of "
@@ -241,6 +284,56 @@ class RelayConfig:
         if self.fault_count < 1 or timed != 1:
             raise ValueError(f"RelayConfig.fault_kind={self.fault_kind!r} needs fault_hazard > 0, or fault_count >= 1 "
                              "with exactly one of fault_at_step and fault_after_connection_steps")
+
+    def _check_radio(self) -> None:
+        _check_choice(self, "radio_model", _RADIO_MODELS)
+        _check_number(self, "radio_p0_dbm", lo=-300.0, hi=300.0, lo_inclusive=True)
+        _check_number(self, "radio_path_loss_exponent", lo=0.5, hi=10.0, lo_inclusive=True)
+        _check_number(self, "radio_reference_distance_m", lo=1e-3, hi=1000.0)
+        if self.radio_threshold_dbm is not None:
+            _check_number(self, "radio_threshold_dbm", lo=-300.0, hi=300.0, lo_inclusive=True)
+        _check_number(self, "radio_shadowing_sd_db", lo=0.0, hi=30.0, lo_inclusive=True)
+        _check_number(self, "radio_shadowing_corr", lo=0.0, hi=1.0, lo_inclusive=True, hi_inclusive=True)
+        _check_number(self, "route_loss", lo=0.0, hi=1.0, lo_inclusive=True, hi_inclusive=True)
+        if self.radio_model == "disc":
+            changed = [k for k, v in _RADIO_DEFAULTS.items() if getattr(self, k) != v]
+            if changed:
+                raise ValueError(f"RelayConfig: {', '.join(changed)} need radio_model='log-distance'; radio_model is "
+                                 "'disc'")
+        if self.route_loss > 0.0 and self.routing == "exact":
+            raise ValueError("RelayConfig.route_loss needs routing 'propagate' or 'sequential' (routing='exact' is a "
+                             "global shortest-path oracle: no messages to lose)")
+
+    def _check_sink(self) -> None:
+        _check_choice(self, "sink_motion", _SINK_MOTIONS)
+        _check_choice(self, "sink_path_mode", ("loop", "ping-pong"))
+        _check_number(self, "sink_speed_mps", lo=0.0, hi=100.0)
+        if self.sink_motion == "fixed":
+            if self.sink_path is not None or self.sink_path_mode != "loop" or self.sink_speed_mps != 0.05:
+                raise ValueError("RelayConfig: sink_path, sink_path_mode and sink_speed_mps need sink_motion 'path' or "
+                                 "'random-waypoint'; sink_motion is 'fixed'")
+            return
+        if self.sink_motion == "random-waypoint":
+            if self.sink_path is not None or self.sink_path_mode != "loop":
+                raise ValueError("RelayConfig: sink_path and sink_path_mode need sink_motion='path' (a random "
+                                 "waypoint walk draws its waypoints)")
+            return
+        pts = self.sink_path
+        try:
+            arr = np.array(pts, dtype=np.float64)
+        except (TypeError, ValueError):
+            arr = np.empty(0)
+        if pts is None or arr.ndim != 2 or arr.shape[1] != 2 or arr.shape[0] < 2 or not np.isfinite(arr).all():
+            raise ValueError(f"RelayConfig.sink_path={pts!r} is invalid: sink_motion='path' needs at least two "
+                             "waypoints (x, y)")
+        hw, hh = self.arena_width_m / 2.0, self.arena_height_m / 2.0
+        out = (np.abs(arr[:, 0]) > hw + 1e-9) | (np.abs(arr[:, 1]) > hh + 1e-9)
+        if out.any():
+            raise ValueError(f"RelayConfig.sink_path: waypoints {np.flatnonzero(out).tolist()} are outside the arena "
+                             f"(|x| <= {hw:g}, |y| <= {hh:g})")
+        if not (np.hypot(*np.diff(arr, axis=0).T) > 0.0).any():
+            raise ValueError("RelayConfig.sink_path: the waypoints are all the same point")
+        object.__setattr__(self, "sink_path", tuple((float(x), float(y)) for x, y in arr))
 
     # --- derived values ---------------------------------------------------------------------------------------
     @property

@@ -70,7 +70,7 @@ def int_buffer_size(n: int) -> int:
 def sense_route_observe(
     poses, mount_cs, ray_cs, radius, ir_range, top_k, half_w, half_h, detect_robots, do_ir, ir, rays,
     station, comm_range, opt_range, mode, prev_route, prev_len, route, length, adj, dist, in_range, on_longest,
-    in_optimal, home_comp, contacts, use_contacts, flags, ibuf, dbuf, obs,
+    in_optimal, home_comp, contacts, use_contacts, flags, ibuf, dbuf, obs, radio, shadow, lost,
 ):  # pragma: no cover
     """IR readings (if ``do_ir``), the network, the observations and the arrays the infos are built from.
 
@@ -81,7 +81,9 @@ def sense_route_observe(
     every robot's home route and sink route as tuples would hold them (station marker first; nothing when there is
     no route), then the N + 1 neighbour pointers, then the 2 N + 1 route pointers (robot i: home route
     ``[rp[2i], rp[2i+1])``, sink route ``[rp[2i+1], rp[2i+2])``); all pointers index ``ibuf`` itself. An empty
-    ``ibuf`` skips all of that (``n_nb`` and ``n_ints`` 0): ``env.step_arrays`` builds no infos.
+    ``ibuf`` skips all of that (``n_nb`` and ``n_ints`` 0): ``env.step_arrays`` builds no infos. ``radio``,
+    ``shadow``, ``lost``: the radio model and the lost route messages (``comms._network_degrees``; empty: the
+    disc model, nothing lost).
     """
     n = poses.shape[0]
     if do_ir:
@@ -90,7 +92,7 @@ def sense_route_observe(
     degree = np.empty(n if obs.shape[1] > ns else 0, dtype=np.int64)
     connected, closest = _network_degrees(
         poses, station, comm_range, opt_range, mode, prev_route, prev_len, route, length, adj, dist, in_range,
-        on_longest, in_optimal, home_comp, degree,
+        on_longest, in_optimal, home_comp, degree, radio, shadow, lost,
     )
     for i in range(n):
         for s in range(ns):
@@ -161,31 +163,33 @@ def sense_route_observe(
 #: ``CI``: the int constants of the env (then the field offsets)
 (CI_PHYS, CI_N, CI_S, CI_K, CI_TOPK, CI_DETECT, CI_ROUTING, CI_REFERENCE, CI_PASSES, CI_NREC, CI_STRIDE,
  CI_SSTRIDE, CI_SUBSTEPS, CI_TERMINATE, CI_MAX_CYCLES, CI_DELAY, CI_IBUF, CI_D, CI_MOTOR_NOISE, CI_IR_NOISE,
- CI_B) = range(21)
+ CI_B, CI_RADIO, CI_RLOSS, CI_SINK) = range(24)
 #: ``F`` fields: poses (N, 3), the poses a step starts from, distance travelled (N,), IR readings (N, S), ray
 #: distances (N, S, K), robot distances (N, N), wheel speeds (N, 2), motor noise draws (N, 2), IR noise draws
 #: (N, S), the infos' neighbour distances, the delayed commands (delay, N, 2), pymunk's read and write records,
-#: the float scalars (``FS_*``)
+#: the float scalars (``FS_*``), the radio's shadowing (N + 2, N + 2) dB (``CI_RADIO`` only; else empty), the
+#: Sink's position and (random waypoint) its waypoint (4,) (used when ``CI_SINK``; swarm_relay_env.sink)
 (F_POSES, F_START, F_DISTANCE, F_IR, F_RAYS, F_DIST, F_WHEELS, F_MOTOR_Z, F_IR_Z, F_DBUF, F_QUEUE, F_REC,
- F_SETREC, F_SC) = range(14)
+ F_SETREC, F_SC, F_SHADOW, F_SINK) = range(16)
 #: ``I`` fields: routes (parity, station, N, N), route lengths (parity, station, N), the infos' int buffer, the
 #: int scalars (``IS_*``), the robots' fault codes (N,) (``faults.FAULT_NAMES``)
 I_ROUTE, I_LENGTH, I_IBUF, I_SC, I_FAULT = range(5)
 #: ``Bo`` fields: adjacency (N, N), in station range (2, N), on the longest route (2, N), in optimal range,
-#: Home's component, contacts (wall, robot) (2, N), the flags (8, N) of :data:`relay_env.FLAG_NAMES`
-B_ADJ, B_IN_RANGE, B_ON_LONGEST, B_IN_OPTIMAL, B_HOME_COMP, B_CONTACTS, B_FLAGS = range(7)
-N_F_FIELDS, N_I_FIELDS, N_B_FIELDS = 14, 5, 7
+#: Home's component, contacts (wall, robot) (2, N), the flags (8, N) of :data:`relay_env.FLAG_NAMES`, the route
+#: messages lost this step (N, N) (``CI_RLOSS`` only; else empty)
+B_ADJ, B_IN_RANGE, B_ON_LONGEST, B_IN_OPTIMAL, B_HOME_COMP, B_CONTACTS, B_FLAGS, B_LOST = range(8)
+N_F_FIELDS, N_I_FIELDS, N_B_FIELDS = 16, 5, 8
 #: where in ``CI`` the offsets start (each list ends with the row length), and pymunk's record layout
-CI_FOFF = 21
+CI_FOFF = 24
 CI_IOFF = CI_FOFF + N_F_FIELDS + 1
 CI_BOFF = CI_IOFF + N_I_FIELDS + 1
 CI_IPARAMS = CI_BOFF + N_B_FIELDS + 1
 CI_SIZE = CI_IPARAMS + 7
 #: ``C``: the float constants of the env, then mount_cs (S, 2), ray_cs (S, K, 2), the stations (2, 2), pymunk's
-#: fparams (5) and clamp limits (4)
+#: fparams (5) and clamp limits (4); ``C_P0 .. C_THR``: the log-distance radio (swarm_relay_env.radio)
 (C_RADIUS, C_IR_RANGE, C_HALF_W, C_HALF_H, C_COMM, C_OPT, C_DT, C_AXLE, C_MAX_SPEED, C_MOTOR_SD, C_IR_SD, C_SPAN,
- C_SHAPING, C_GAMMA, C_SUCCESS, C_TIME, C_COLLISION, C_H) = range(18)
-C_ARRAYS = 18
+ C_SHAPING, C_GAMMA, C_SUCCESS, C_TIME, C_COLLISION, C_H, C_P0, C_PLE, C_D0, C_THR) = range(22)
+C_ARRAYS = 22
 #: float scalars of an arena: wall penetration so far, summed distance, potential, closest to Sink, the two
 #: rewards of the last step
 FS_MAXPEN, FS_DSUM, FS_PHI, FS_CLOSEST, FS_RFREE, FS_RHIT = range(6)
@@ -325,6 +329,13 @@ def batch_step(actions, obs, rewards, F, I, Bo, U, C, CI):  # pragma: no cover
     length_all = _c4(I, io[I_LENGTH], nb_, 2, 2, n)
     ibuf_all = _c2(I, io[I_IBUF], nb_, CI[CI_IBUF])
     fault_all = _c2(I, io[I_FAULT], nb_, n)
+    m_sh = n + 2 if CI[CI_RADIO] != 0 else 0
+    shadow_all = _c3(F, fo[F_SHADOW], nb_, m_sh, m_sh)
+    m_lo = n if CI[CI_RLOSS] != 0 else 0
+    lost_all = _c3(Bo, bo[B_LOST], nb_, m_lo, m_lo)
+    radio = C[C_P0:C_THR + 1] if CI[CI_RADIO] != 0 else C[0:0]
+    sink_all = _c2(F, fo[F_SINK], nb_, 4)
+    moving_sink = CI[CI_SINK] != 0
     adj_all = _c3(Bo, bo[B_ADJ], nb_, n, n)
     in_range_all = _c3(Bo, bo[B_IN_RANGE], nb_, 2, n)
     on_longest_all = _c3(Bo, bo[B_ON_LONGEST], nb_, 2, n)
@@ -349,7 +360,7 @@ def batch_step(actions, obs, rewards, F, I, Bo, U, C, CI):  # pragma: no cover
     ca += 2 * s
     ray_cs = C[ca:ca + 2 * s * k].reshape((s, k, 2))
     ca += 2 * s * k
-    station = C[ca:ca + 4].reshape((2, 2))
+    station = C[ca:ca + 4].reshape((2, 2)).copy()  # a moving Sink's row is set per arena
     ca += 4
     fparams = C[ca:ca + 5]
     lims = C[ca + 5:ca + 9]
@@ -434,6 +445,9 @@ def batch_step(actions, obs, rewards, F, I, Bo, U, C, CI):  # pragma: no cover
         adj, dist, in_range, on_longest = adj_all[b], dist_all[b], in_range_all[b], on_longest_all[b]
         in_optimal, home_comp = in_optimal_all[b], home_comp_all[b]
         net_poses = poses
+        if moving_sink:  # where the caller moved arena b's Sink before this step
+            station[1, 0] = sink_all[b, 0]
+            station[1, 1] = sink_all[b, 1]
         if isc[IS_NFAULT] > 0 and has_silent(fault_all[b]):  # silent radios: IR on the true poses, the network
             if do_ir:                                          # on poses where silent robots are NaN
                 _ir_kernel(poses, mount_cs, ray_cs, radius, ir_range, CI[CI_TOPK], half_w, half_h, detect, ir, rays)
@@ -443,7 +457,7 @@ def batch_step(actions, obs, rewards, F, I, Bo, U, C, CI):  # pragma: no cover
             net_poses, mount_cs, ray_cs, radius, ir_range, CI[CI_TOPK], half_w, half_h, detect, do_ir, ir, rays,
             station, C[C_COMM], C[C_OPT], CI[CI_ROUTING], route[1 - p], length[1 - p], route[p], length[p],
             adj, dist, in_range, on_longest, in_optimal, home_comp, contacts, mode == MODE_STEP, flags, ibuf, dbuf,
-            obs[b])
+            obs[b], radio, shadow_all[b], lost_all[b])
         isc[IS_PARITY] = p
         isc[IS_NCOLL], isc[IS_NNB], isc[IS_NINTS] = n_coll, n_nb, n_ints
         isc[IS_CONNECTED] = 1 if connected else 0

@@ -90,7 +90,7 @@ class Renderer:
         r_px = max(2, int(round(cfg.robot_radius_m * self.scale)))
         comm_px = int(round(cfg.comm_range_m * self.scale))
         home = self.to_px(*cfg.home_xy)
-        sink = self.to_px(*cfg.sink_xy)
+        sink = self.to_px(*(snap.sink_xy if snap.sink_xy is not None else cfg.sink_xy))
         arena = pg.Rect(self.margin, self.margin, self.width - 2 * self.margin, self.height - 2 * self.margin - 40)
         for centre, colour in ((home, _HOME), (sink, _SINK)):
             clip = s.get_clip()

@@ -39,6 +39,8 @@ class Snapshot:
     """(N, 7, rays) hit distance of every IR ray (capped at the IR range), or None if not taken."""
     faults: NDArray[np.int64] | None = None
     """(N,) every robot's fault code (``swarm_relay_env.faults.FAULT_NAMES``), or None (an env without faults)."""
+    sink_xy: tuple[float, float] | None = None
+    """Where the Sink is (a moving Sink, ``RelayConfig.sink_motion``); None: ``config.sink_xy``."""
 
     def __post_init__(self) -> None:
         for name in ("poses", "ray_distances"):

@@ -57,6 +57,9 @@ from .channel import Inboxes
 from .comms import ROUTING_CODES, NetworkState
 from .config import RelayConfig, make_config
 from .faults import FAULT_RADIO, FAULT_ROBOT, FaultInjector
+from .radio import RadioChannel
+from .sink import SinkMover
+from .radio import kernel_params as radio_kernel_params
 from .maintenance import MaintenanceTracker
 from .observations import layout_for
 from .physics import (
@@ -132,11 +135,19 @@ class Core:
         pym = self.pymunk = cfg.physics == "pymunk"
         nrec, stride, sstride = pymunk_record_layout(n) if pym else (0, 0, 0)
         delay = self.delay = cfg.actuation_delay_steps
+        self.shadowing = cfg.radio_model == "log-distance"
+        #: the radio model's and the route loss's draws (swarm_relay_env.radio), from each arena's radio generator
+        self.radio: RadioChannel | None = (RadioChannel(cfg, n) if self.shadowing or cfg.route_loss > 0.0
+                                           else None)
+        self.rng_radio: list[np.random.Generator | None] = [None] * b_
+        #: a moving Sink (swarm_relay_env.sink); random waypoints from each arena's Sink generator
+        self.sink_mover: SinkMover | None = SinkMover(cfg) if cfg.sink_motion != "fixed" else None
+        self.rng_sink: list[np.random.Generator | None] = [None] * b_
         ibuf = _f.int_buffer_size(n)
         f_sizes = [n * 3, n * 3, n, n * s, n * s * k, n * n, n * 2, n * 2, n * s, max(n * (n - 1), 1), delay * n * 2,
-                   (nrec + 1) * stride, nrec * sstride, _f.N_FS]
+                   (nrec + 1) * stride, nrec * sstride, _f.N_FS, (n + 2) ** 2 if self.shadowing else 0, 4]
         i_sizes = [2 * 2 * n * n, 2 * 2 * n, ibuf, _f.N_IS, n]
-        b_sizes = [n * n, 2 * n, 2 * n, n, n, 2 * n, 8 * n]
+        b_sizes = [n * n, 2 * n, 2 * n, n, n, 2 * n, 8 * n, n * n if cfg.route_loss > 0.0 else 0]
         # field-major: a field holds every arena's values one after the other (fused.batch_step)
         fo, io, bo = (np.concatenate([[0], np.cumsum(np.array(x, dtype=np.int64) * b_)]).astype(np.int64)
                       for x in (f_sizes, i_sizes, b_sizes))
@@ -164,6 +175,9 @@ class Core:
         ci[_f.CI_MOTOR_NOISE] = cfg.motor_noise_sd > 0.0
         ci[_f.CI_IR_NOISE] = cfg.ir_noise_sd > 0.0
         ci[_f.CI_B] = b_
+        ci[_f.CI_RADIO] = self.shadowing
+        ci[_f.CI_RLOSS] = cfg.route_loss > 0.0
+        ci[_f.CI_SINK] = self.sink_mover is not None
         ci[_f.CI_FOFF:_f.CI_FOFF + len(fo)] = fo
         ci[_f.CI_IOFF:_f.CI_IOFF + len(io)] = io
         ci[_f.CI_BOFF:_f.CI_BOFF + len(bo)] = bo
@@ -180,6 +194,8 @@ class Core:
         consts[_f.C_SUCCESS], consts[_f.C_TIME] = float(cfg.reward_success), float(cfg.reward_time)
         consts[_f.C_COLLISION] = float(cfg.reward_collision)
         consts[_f.C_H] = h
+        if self.shadowing:
+            consts[_f.C_P0:_f.C_THR + 1] = radio_kernel_params(cfg).tolist()
         lim_x, lim_y = geom.half_w - geom.radius, geom.half_h - geom.radius
         fparams = lims = np.zeros(0)
         if pym:
@@ -252,6 +268,9 @@ class Core:
         self.dbuf = fv(_f.F_DBUF, max(n * (n - 1), 1))
         self.queue = fv(_f.F_QUEUE, self.delay, n, 2)
         self.fsc = fv(_f.F_SC, _f.N_FS)
+        m = n + 2 if self.shadowing else 0
+        self.shadow = fv(_f.F_SHADOW, m, m)
+        self.sink = fv(_f.F_SINK, 4)
         self.route = iv(_f.I_ROUTE, 2, 2, n, n)
         self.length = iv(_f.I_LENGTH, 2, 2, n)
         self.ibuf = iv(_f.I_IBUF, int(self.CI[_f.CI_IBUF]))
@@ -264,6 +283,8 @@ class Core:
         self.home_comp = bv(_f.B_HOME_COMP, n)
         self.contacts = bv(_f.B_CONTACTS, 2, n)
         self.flags = bv(_f.B_FLAGS, 8, n)
+        m = n if self.cfg.route_loss > 0.0 else 0
+        self.lost = bv(_f.B_LOST, m, m)
         stride = int(self.CI[_f.CI_STRIDE])
         nrec, sstride = int(self.CI[_f.CI_NREC]), int(self.CI[_f.CI_SSTRIDE])
         self._rec = fv(_f.F_REC, *((nrec + 1, stride) if self.pymunk else (0,)))
@@ -289,11 +310,17 @@ class Core:
             self.seed_seqs[b] = np.random.SeedSequence(int(seed))
         elif self.seed_seqs[b] is None:
             self.seed_seqs[b] = np.random.SeedSequence()  # fresh OS entropy; never global numpy state
-        if self.faults is not None:  # a fifth stream (only then: the spawn count of fault-free envs is as before)
-            place, motor, irn, chan, fault = self.seed_seqs[b].spawn(5)
-            self.rng_fault[b] = np.random.default_rng(fault)
-        else:
-            place, motor, irn, chan = self.seed_seqs[b].spawn(4)
+        # a fifth stream for faults, then one for the radio, only when used (the spawn count of envs without them
+        # is as before)
+        rwp = self.cfg.sink_motion == "random-waypoint"
+        seqs = self.seed_seqs[b].spawn(4 + (self.faults is not None) + (self.radio is not None) + rwp)
+        place, motor, irn, chan = seqs[:4]
+        if self.faults is not None:
+            self.rng_fault[b] = np.random.default_rng(seqs[4])
+        if self.radio is not None:
+            self.rng_radio[b] = np.random.default_rng(seqs[4 + (self.faults is not None)])
+        if rwp:
+            self.rng_sink[b] = np.random.default_rng(seqs[-1])
         self.rng_place[b] = np.random.default_rng(place)
         self.rng_motor[b] = np.random.default_rng(motor)
         self.rng_ir[b] = np.random.default_rng(irn)
@@ -368,6 +395,11 @@ class Core:
         self.outbox[b] = []
         if self.cfg.ir_noise_sd > 0.0:
             self.ir_z[b] = self.rng_ir[b].standard_normal((self.n, self.n_sensors))
+        if self.radio is not None:
+            self.radio.reset(b, self.rng_radio[b], self.shadow, self.lost)
+        self.sink[b] = 0.0
+        if self.sink_mover is not None:
+            self.sink_mover.reset(b, self.rng_sink[b], self.sink)
 
     # ------------------------------------------------------------------ step
     def run(self, actions: NDArray[np.floating] | None, stepping: Sequence[int] | None = None
@@ -400,6 +432,8 @@ class Core:
                     self.ir_z[b] = self.rng_ir[b].standard_normal((self.n, self.n_sensors))
         if self.faults is not None:
             self._inject_faults(actions, stepping)
+        if self.radio is not None or self.sink_mover is not None:
+            self._draw_radio(actions, stepping)
         obs = np.empty(self._obs_shape, dtype=np.float32)
         rewards = np.empty(self._rew_shape, dtype=np.float64)
         u = PymunkAddressTable.check(self._table, self.physics) if self.pymunk else self._no_addresses
@@ -438,6 +472,21 @@ class Core:
                 isc[b, _f.IS_NFAULT] = int(np.count_nonzero(self.fault[b]))
                 if self.maint is not None:
                     self.maint.note_failure(b)
+
+    def _draw_radio(self, actions: NDArray[np.float64], stepping: Sequence[int] | None) -> None:
+        """The radio's draws and the Sink's move for the coming step of every stepping arena (after its actions
+        are found finite)."""
+        radio, mover = self.radio, self.sink_mover
+        if stepping is None:
+            stepping = np.flatnonzero(self.isc[:, _f.IS_MODE] == _f.MODE_STEP).tolist()
+        for b in stepping:
+            if not np.isfinite(actions[b]).all():
+                self._raise_bad_action(actions, b)
+        for b in stepping:
+            if radio is not None:
+                radio.step(b, self.rng_radio[b], self.shadow, self.lost)
+            if mover is not None:
+                mover.step(b, int(self.isc[b, _f.IS_STEP]) + 1, self.rng_sink[b], self.sink)
 
     def _track(self, stepping: Sequence[int] | None) -> None:
         """Feed the maintenance tracker the call's arenas: reset ones start over, stepped ones add a step."""
@@ -500,7 +549,14 @@ class Core:
         return Snapshot(config=self.cfg, step=int(m["step"]), poses=self.poses[b], network=self.network(b),
                         first_connection_step=m["first_connection_step"], distance_m=float(m["distance_m"]),
                         ray_distances=self.rays[b] if rays else None,
-                        faults=self.fault[b] if self.faults is not None else None)
+                        faults=self.fault[b] if self.faults is not None else None,
+                        sink_xy=self.sink_xy(b) if self.sink_mover is not None else None)
+
+    def sink_xy(self, b: int) -> tuple[float, float]:
+        """Where arena b's Sink is now (``cfg.sink_xy`` unless it moves)."""
+        if self.sink_mover is None:
+            return self.cfg.sink_xy
+        return float(self.sink[b, 0]), float(self.sink[b, 1])
 
     def network(self, b: int) -> NetworkState:
         """Arena b's radio network after its last step: read-only copies (kernels index with these arrays)."""
@@ -554,7 +610,8 @@ class Core:
                             "env and reset it with the same seed")
         state = {k: v for k, v in self.__dict__.items()
                  if k in ("cfg", "num_envs", "seed_seqs", "rng_place", "rng_motor", "rng_ir", "rng_chan", "outbox",
-                          "episodes", "maint", "faults", "rng_fault")}
+                          "episodes", "maint", "faults", "rng_fault", "radio", "rng_radio",
+                          "sink_mover", "rng_sink")}
         state["buffers"] = (self.F.copy(), self.I.copy(), self.Bo.copy())
         state["has_physics"] = [p is not None for p in self.physics]
         return state
@@ -562,7 +619,7 @@ class Core:
     def __setstate__(self, state: dict[str, Any]) -> None:
         self.__init__(state["cfg"], state["num_envs"])  # type: ignore[misc]
         for k in ("seed_seqs", "rng_place", "rng_motor", "rng_ir", "rng_chan", "outbox", "episodes", "maint", "faults",
-                  "rng_fault"):
+                  "rng_fault", "radio", "rng_radio", "sink_mover", "rng_sink"):
             if k in state:
                 setattr(self, k, state[k])
         for b, has in enumerate(state["has_physics"]):
