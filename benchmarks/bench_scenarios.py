@@ -6,7 +6,9 @@ Each variant runs ``--steps`` ``env.step_arrays`` calls with random actions (a n
 warm-up steps, ``terminate_on_connection=False``; variants alternate, ``us/step`` is the best of ``--repeats``.
 Variants: ``default``; ``track_maintenance`` (sampling every 10 steps, the default); ``faults`` (6 robots fail,
 kind 'robot', at step 1, so every step pays for the silent radios); ``hazard`` (``fault_hazard=1e-4``: a draw per
-robot every step, few failures); both physics. Random actions rarely connect
+robot every step, few failures); ``log-distance`` (the radio model: all pairs' AR(1) shadowing drawn in Python and
+the O(N^2) link test), ``route_loss=0.2`` (an N x N draw), both, and a moving Sink (``sink_motion='path'``, its
+position computed in Python every step); both physics. Random actions rarely connect
 the chain, so the maintenance cost measured is its bookkeeping; a connected sample costs a few hundred
 microseconds more every 10th step (an eigenvalue problem of the chain's size), measured separately as
 ``fiedler sample``. Compare as ratios within one run (the machine is shared).
@@ -27,6 +29,11 @@ VARIANTS = {
     "track_maintenance": {"track_maintenance": True},
     "faults": {"fault_kind": "robot", "fault_count": 6, "fault_at_step": 1},
     "hazard": {"fault_kind": "robot", "fault_hazard": 1e-4},
+    "log-distance": {"radio_model": "log-distance"},
+    "route_loss": {"route_loss": 0.2},
+    "lossy-radio": {"radio_model": "log-distance", "route_loss": 0.2},
+    "moving sink": {"sink_motion": "path", "sink_path": ((2.0, 2.0), (-1.0, 2.0)), "sink_path_mode": "ping-pong",
+                    "sink_speed_mps": 0.02},
 }
 
 

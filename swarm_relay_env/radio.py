@@ -12,8 +12,9 @@ with ``P0 = radio_p0_dbm`` the power received at the reference distance ``d0 = r
 ``P(d) >= radio_threshold_dbm``. With ``radio_threshold_dbm=None`` (default) the threshold is
 ``P0 - 10 n log10(comm_range_m / d0)``: a link without shadowing (X = 0, the median) reaches exactly
 ``comm_range_m``, so the median range is the disc model's range; with shadowing of sd sigma a link of length d
-exists with probability ``Phi((thr_margin(d)) / sigma)``, i.e. 50 % at ``comm_range_m``, and the range of one
-link is ``comm_range_m * 10^(X / (10 n))`` (sigma = 4 dB, n = 2.5: from 0.48 to 2.1 times the range at +-2 sd).
+exists with probability ``Phi((P0 - 10 n log10(d / d0) - threshold) / sigma)``, i.e. 50 % at ``comm_range_m``,
+and the range of one link is ``comm_range_m * 10^(X / (10 n))`` (sigma = 4 dB, n = 2.5: from 0.48 to 2.1 times
+the range at -+2 sd).
 
 Shadowing is one value per unordered pair of radios (the N robots, Home = index N, Sink = index N + 1; the same
 value for both directions), correlated in time as an AR(1) process:

@@ -79,6 +79,26 @@ _BUILT_IN = (
          "fault_targets": "chain"},
         "Targeted failures: from 10 s after the first connection, every 20 s one robot on a shortest Home-Sink "
         "path stops and falls silent, so each failure breaks the chain unless the swarm keeps spare links."),
+    Scenario(
+        "lossy-radio-4x4", "maintenance-4x4 with a log-distance radio: fading links (4 dB shadowing), 20 % of "
+        "route and broadcast messages lost",
+        {**_paper("4x4"), "terminate_on_connection": False, "max_cycles": 3000, "track_maintenance": True,
+         "radio_model": "log-distance", "radio_shadowing_sd_db": 4.0, "radio_shadowing_corr": 0.95,
+         "route_loss": 0.2, "broadcast_loss": 0.2},
+        "A realistic radio (swarm_relay_env.radio): log-distance path loss (exponent 2.5) with log-normal "
+        "shadowing of 4 dB per link, correlated over about 20 steps (rho = 0.95), against a threshold whose median "
+        "range is the paper's 1 m; links near the range fade in and out, and a fifth of the route and broadcast "
+        "messages are lost. A chain placed at the disc model's limits breaks often: controllers that keep spare "
+        "margin (closer relays) hold it longer."),
+    Scenario(
+        "moving-sink-4x4", "maintenance-4x4 where the Sink moves along the top wall to (-1, 2) and back at "
+        "0.02 m/s",
+        {**_paper("4x4"), "terminate_on_connection": False, "max_cycles": 3000, "track_maintenance": True,
+         "sink_motion": "path", "sink_path": ((2.0, 2.0), (-1.0, 2.0)), "sink_path_mode": "ping-pong",
+         "sink_speed_mps": 0.02},
+        "A moving target (swarm_relay_env.sink): the Sink starts at its corner and goes along the top wall to "
+        "(-1, 2) and back (ping-pong, 6 m in the 300 s episode). The chain must follow it: relays near the Sink "
+        "lose it and must move on. k* and the reward's potential refer to the starting corner."),
 )
 
 #: The built-in scenarios by name (read-only).

@@ -57,9 +57,6 @@ from .channel import Inboxes
 from .comms import ROUTING_CODES, NetworkState
 from .config import RelayConfig, make_config
 from .faults import FAULT_RADIO, FAULT_ROBOT, FaultInjector
-from .radio import RadioChannel
-from .sink import SinkMover
-from .radio import kernel_params as radio_kernel_params
 from .maintenance import MaintenanceTracker
 from .observations import layout_for
 from .physics import (
@@ -73,7 +70,10 @@ from .physics import (
     pymunk_record_layout,
     resolve_overlaps,
 )
+from .radio import RadioChannel
+from .radio import kernel_params as radio_kernel_params
 from .sensors import SensorGeometry
+from .sink import SinkMover
 from .snapshot import Snapshot
 
 __all__ = ["Core", "InUseError", "SwarmRelayVectorEnv", "VectorStep"]

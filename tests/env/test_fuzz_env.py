@@ -48,6 +48,12 @@ configs = st.fixed_dictionaries({
     "fault_targets": st.sampled_from(["any", "chain"]),
     "fault_count": st.integers(1, 10),
     "fault_at": st.integers(1, 20),
+    "radio_model": st.sampled_from(["disc", "log-distance"]),
+    "radio_shadowing_sd_db": st.sampled_from([0.0, 4.0]),
+    "radio_shadowing_corr": st.sampled_from([0.0, 0.9, 1.0]),
+    "route_loss": st.sampled_from([0.0, 0.3, 1.0]),
+    "sink_motion": st.sampled_from(["fixed", "path", "random-waypoint"]),
+    "sink_path_mode": st.sampled_from(["loop", "ping-pong"]),
 }).map(lambda c: _valid(c))
 
 
@@ -65,6 +71,16 @@ def _valid(c):
         c.update(fault_kind=kind, fault_targets=targets, fault_count=count, fault_after_connection_steps=at)
     elif faults == "hazard":
         c.update(fault_kind=kind, fault_targets=targets, fault_hazard=0.2)
+    if c["radio_model"] == "disc":  # the shadowing fields belong to the log-distance model
+        del c["radio_shadowing_sd_db"], c["radio_shadowing_corr"]
+    if c["routing"] == "exact":
+        c["route_loss"] = 0.0  # no messages to lose
+    mode = c.pop("sink_path_mode")
+    if c["sink_motion"] == "path":
+        hw, hh = (1.0, 2.5) if c["arena"] == "2x5" else (2.0, 2.0)
+        c.update(sink_path=((hw, hh), (-hw, 0.0), (0.0, -hh)), sink_path_mode=mode, sink_speed_mps=0.5)
+    elif c["sink_motion"] == "random-waypoint":
+        c["sink_speed_mps"] = 0.5
     return c
 
 _DTYPES = ["f2", "f4", "f8", ">f4", ">f8", "i1", "i8", ">i4", "u1", "?", "c8", "O", "U3"]

@@ -11,7 +11,7 @@ from swarm_relay_env.comms import NetworkState, compute_network
 from swarm_relay_env.config import RelayConfig
 from swarm_relay_env.radio import kernel_params, link_exists, received_power_dbm, threshold_dbm
 
-LOG = dict(radio_model="log-distance", physics="kinematic")
+LOG = {"radio_model": "log-distance", "physics": "kinematic"}
 
 
 def test_path_loss_at_given_distances():
