@@ -108,7 +108,8 @@ def test_curves_equal_those_of_the_subprocess_vector_env(tmp_path):
     golden = json.loads((Path(__file__).parent / "data" / "ppo_vecrelay_curves.json").read_text())
     for name, rec in golden.items():
         kw = {k: tuple(v) if isinstance(v, list) else v for k, v in rec["config"].items()}
-        result = ppo.train(ppo.PPOConfig(**kw, out_dir=str(tmp_path / name)))
+        # the recorded configs predate the learned arm's recipe: its changed defaults at their old values
+        result = ppo.train(ppo.PPOConfig(**{**ppo.LEGACY_RECIPE, **kw}, out_dir=str(tmp_path / name)))
         _same(_curve(result), rec["curve"])
         ck = ppo.load_checkpoint(result.checkpoint, require_training_state=True)
         digest = hashlib.sha256(b"".join(ck["actor"][k].numpy().tobytes() for k in sorted(ck["actor"])))
@@ -181,9 +182,9 @@ def test_policy_export_cannot_be_resumed_but_can_act(tiny_config, tmp_path):
 # ------------------------------------------------------------------------------------------------ bad files
 @pytest.fixture(scope="module")
 def good_checkpoint(tmp_path_factory):
-    cfg = ppo.PPOConfig(seed=0, total_steps=32, num_envs=1, scenarios=("2x5:2",), max_cycles=20,
-                        num_steps=16, action_repeat=2, actor_hidden=(8,), critic_hidden=(8,), eval_interval=0,
-                        out_dir=str(tmp_path_factory.mktemp("good")))
+    cfg = ppo.PPOConfig(**{**ppo.LEGACY_RECIPE, "eval_interval": 0, "total_steps": 32}, seed=0, num_envs=1,
+                        scenarios=("2x5:2",), max_cycles=20, num_steps=16, action_repeat=2, actor_hidden=(8,),
+                        critic_hidden=(8,), out_dir=str(tmp_path_factory.mktemp("good")))
     return ppo.train(cfg).checkpoint
 
 
@@ -354,7 +355,8 @@ def test_missing_torch_names_the_extra():
 
 
 def test_shaping_discount_reaches_the_env_config():
-    from baselines.ppo import PPOConfig, _env_config
+    from baselines.ppo import PPOConfig
+    from baselines.ppo.envs import _env_config
 
     assert _env_config("2x5:4", PPOConfig()).reward_shaping_gamma == PPOConfig().gamma  # invariant shaping
     assert _env_config("2x5:4", PPOConfig(reward_shaping_gamma=1.0)).reward_shaping_gamma == 1.0
@@ -367,7 +369,7 @@ def test_shaping_discount_reaches_the_env_config():
 def test_individual_reward_adds_each_robots_own_progress(tiny_config):
     """reward_individual: robot i's reward gains w * (phi_i' - phi_i), phi_i = its reach toward Sink while it is
     connected to Home (0 otherwise); checked against a recomputation from poses and the network."""
-    from baselines.ppo import _Envs
+    from baselines.ppo.envs import _Envs
 
     cfg = tiny_config(reward_individual=5.0, action_repeat=1, num_envs=1, scenarios=("2x5:4",))
     plain = _Envs(dataclasses.replace(cfg, reward_individual=0.0))
@@ -436,14 +438,16 @@ def test_batched_copies_step_as_single_envs(tiny_config, monkeypatch):
     """_Envs (the copies of a scenario as arenas of one batched env) against single envs stepped one by one:
     observations, critic features, decision rewards, episode ends inside a held decision (terminations: a radio
     range that connects within a few steps), truncations, episode records and resets, bit for bit."""
-    orig = ppo._env_config
+    from baselines.ppo import envs as ppo_envs
+
+    orig = ppo_envs._env_config
 
     def env_config(spec, cfg):  # a long radio range: Home and Sink connect after some steps
         return dataclasses.replace(orig(spec, cfg), comm_range_m=3.85 if spec.startswith("2x5") else 4.2)
 
-    monkeypatch.setattr(ppo, "_env_config", env_config)
+    monkeypatch.setattr(ppo_envs, "_env_config", env_config)
     cfg = tiny_config(num_envs=5, scenarios=("2x5:6", "4x4:3"), action_repeat=3, max_cycles=30, seed=11)
-    envs = ppo._Envs(cfg)
+    envs = ppo_envs._Envs(cfg)
     specs = [cfg.scenarios[i % 2] for i in range(5)]
     ref = [_OneCopy(env_config(s, cfg), cfg.seed, i, 3, cfg.gamma) for i, s in enumerate(specs)]
     o = envs.offsets
