@@ -23,7 +23,7 @@ ROOT = Path(__file__).resolve().parents[1]
 def picture(name: str, path: Path) -> str:
     """A frame of home-route on the scenario, from the first of seeds 2..11 whose run connects (else seed 2): for
     a scenario that ends at the first connection that step; with faults 200 steps after the (first) failure, so
-    the failed robots show; else the last step. Returns a caption."""
+    the failed robots show; with a moving Sink half way through the episode; else the last step. Returns a caption."""
     import imageio.v3 as iio
 
     from baselines import make_controller
@@ -39,6 +39,8 @@ def picture(name: str, path: Path) -> str:
         def on_step(e: SwarmRelayEnv, frame: list = frame) -> None:
             first = e.metrics["first_connection_step"]
             at = None if first is None or cfg.fault_kind == "none" else first + delay + 200
+            if cfg.sink_motion != "fixed":  # a moving Sink: half way through, away from its corner
+                at = cfg.max_cycles // 2
             if (at is not None and e.step_count == at) or (not e.agents and not frame):
                 failed = int(np.count_nonzero(e.faults)) if cfg.fault_kind != "none" else 0
                 frame.append((e.step_count, e.render(), failed))
@@ -49,7 +51,8 @@ def picture(name: str, path: Path) -> str:
     path.parent.mkdir(parents=True, exist_ok=True)
     step, img, failed = frame[0]
     iio.imwrite(path, img)
-    what = "the first connected step" if cfg.terminate_on_connection and r.connected else (
+    what = "the first connected step" if cfg.terminate_on_connection and r.connected else "half the episode" if (
+        cfg.sink_motion != "fixed") else (
         "the last step" if step == r.steps else f"200 steps after the first failure, {failed} robots failed by then")
     return f"home-route, seed {seed}, at {what} (step {step}; first connection at step {r.time_to_connectivity})"
 
@@ -130,7 +133,8 @@ def main(argv: list[str] | None = None) -> int:
         "",
         ("The maintenance scenarios run a fixed number of steps (`terminate_on_connection=False`) and report the "
         "maintenance metrics (`track_maintenance=True`; definitions and sampling in `swarm_relay_env.maintenance`, "
-        "faults in `swarm_relay_env.faults`). The tables below are means over the runs that connected at least once; "
+        "faults in `swarm_relay_env.faults`, the radio model and message loss in `swarm_relay_env.radio`, the "
+        "moving Sink in `swarm_relay_env.sink`). The tables below are means over the runs that connected at least once; "
         "*breaks* counts the times the chain broke after its first connection, *fault events* the steps at which "
         "robots failed, *relays in use* the robots on a shortest Home-Sink path (at least the minimum k*), the Fiedler "
         "value the algebraic connectivity of the chain (0 while disconnected), *cut vertices* the robots whose loss "

@@ -110,10 +110,18 @@ def _linked(d2, p0, exponent, d0, thr, x):  # pragma: no cover
 
 
 @nb.njit(cache=True)
+def _pair(i, j, m):  # pragma: no cover
+    """Index of the unordered pair {i, j} of ``m`` radios in a flat shadowing vector (``radio.pair_index``)."""
+    if i > j:
+        i, j = j, i
+    return i * (2 * m - i - 1) // 2 + (j - i - 1)
+
+
+@nb.njit(cache=True)
 def _adjacency_radio(pos, station, radio, shadow, adj, dist, in_station):  # pragma: no cover
     """:func:`_adjacency_all_pairs` for ``radio_model='log-distance'``: a pair is linked when its received power
-    (``radio = [p0, exponent, d0, threshold]``, the pair's shadowing ``shadow[i, j]`` in dB; robots 0..N-1, Home
-    N, Sink N+1) reaches the threshold. Every pair is tested (the link range of a pair is not bounded by one
+    (``radio = [p0, exponent, d0, threshold]``, the pair's shadowing in dB ``shadow[_pair(i, j, N + 2)]``; robots
+    0..N-1, Home N, Sink N+1) reaches the threshold. Every pair is tested (the link range of a pair is not bounded by one
     cell size), so the cost is O(N^2) for any N."""
     n = pos.shape[0]
     p0, ex, d0, thr = radio[0], radio[1], radio[2], radio[3]
@@ -121,7 +129,7 @@ def _adjacency_radio(pos, station, radio, shadow, adj, dist, in_station):  # pra
         for s in range(2):
             dx = pos[i, 0] - station[s, 0]
             dy = pos[i, 1] - station[s, 1]
-            in_station[s, i] = _linked(dx * dx + dy * dy, p0, ex, d0, thr, shadow[i, n + s])
+            in_station[s, i] = _linked(dx * dx + dy * dy, p0, ex, d0, thr, shadow[_pair(i, n + s, n + 2)])
     ints = np.empty(n + 1 + n * n, dtype=np.int64)
     nd_all = np.empty(n * n, dtype=np.float64)
     nbr_all = ints[n + 1:]
@@ -134,7 +142,7 @@ def _adjacency_radio(pos, station, radio, shadow, adj, dist, in_station):  # pra
             dx = xi - pos[j, 0]
             dy = yi - pos[j, 1]
             d2 = dx * dx + dy * dy
-            c = (j != i) and _linked(d2, p0, ex, d0, thr, shadow[i, j])
+            c = (j != i) and _linked(d2, p0, ex, d0, thr, shadow[_pair(i, j, n + 2)])
             d = np.sqrt(d2) if c else 0.0
             adj[i, j] = c
             dist[i, j] = d
@@ -395,7 +403,7 @@ def _network_kernel(pos, station, comm_range, opt_range, mode, route, length, ne
                     adj, dist, in_station, on_longest, in_optimal, reach):  # pragma: no cover
     return _network_degrees(pos, station, comm_range, opt_range, mode, route, length, new_route, new_len,
                             adj, dist, in_station, on_longest, in_optimal, reach, np.empty(0, dtype=np.int64),
-                            np.empty(0, dtype=np.float64), np.empty((0, 0), dtype=np.float64),
+                            np.empty(0, dtype=np.float64), np.empty(0, dtype=np.float64),
                             np.empty((0, 0), dtype=np.bool_))
 
 
@@ -416,10 +424,10 @@ def _network_degrees(pos, station, comm_range, opt_range, mode, route, length, n
     """:func:`_network_kernel`, also writing each robot's number of neighbours into ``degree`` when it has N
     entries (from the neighbour lists: O(N), where counting the dense ``adj`` costs O(N^2)). ``radio`` empty:
     the disc model of ``comm_range``; else ``[p0, exponent, d0, threshold]`` of the log-distance model with the
-    per-pair shadowing ``shadow`` (N + 2, N + 2) (swarm_relay_env.radio). ``lost`` (N, N) or empty: the route
+    per-pair shadowing ``shadow`` ((N + 2)(N + 1) / 2 unordered pairs, swarm_relay_env.radio). ``lost`` (N, N) or empty: the route
     messages lost this step (:func:`_route_step`)."""
     n = pos.shape[0]
-    use_radio = radio.shape[0] >= 4 and shadow.shape[0] == n + 2 and shadow.shape[1] == n + 2
+    use_radio = radio.shape[0] >= 4 and shadow.shape[0] == (n + 2) * (n + 1) // 2
     if use_radio:
         ptr, nbr, nd = _adjacency_radio(pos, station, radio, shadow, adj, dist, in_station)
     else:
@@ -453,7 +461,7 @@ def _network_degrees(pos, station, comm_range, opt_range, mode, route, length, n
             if d < best:
                 best = d
     if use_radio:
-        if _linked(d_hs * d_hs, radio[0], radio[1], radio[2], radio[3], shadow[n, n + 1]):
+        if _linked(d_hs * d_hs, radio[0], radio[1], radio[2], radio[3], shadow[_pair(n, n + 1, n + 2)]):
             connected = True
     elif d_hs <= comm_range:
         connected = True
@@ -516,7 +524,8 @@ def compute_network(
 ) -> NetworkState:
     """The network state for robot centres ``positions`` (N, 2); ``previous`` feeds the propagating modes.
 
-    ``radio`` ``[p0_dbm, exponent, d0_m, threshold_dbm]`` with ``shadow`` (N + 2, N + 2) dB: the log-distance
+    ``radio`` ``[p0_dbm, exponent, d0_m, threshold_dbm]`` with ``shadow`` (N + 2, N + 2) symmetric (or its upper
+    triangle, flat, ``triu_indices(N + 2, 1)`` order) dB: the log-distance
     model (swarm_relay_env.radio; ``comm_range`` then only scales the progress potential); ``lost`` (N, N) bool:
     route messages lost this step (``lost[i, j]``: i did not hear j's routes)."""
     if routing not in ROUTING_CODES:
@@ -534,8 +543,11 @@ def compute_network(
         )
     else:
         rad = np.empty(0) if radio is None else np.ascontiguousarray(radio, dtype=np.float64).reshape(-1)
-        sh = np.zeros((n + 2, n + 2)) if shadow is None else np.ascontiguousarray(shadow, dtype=np.float64)
-        if rad.shape[0] not in (0, 4) or sh.shape != (n + 2, n + 2):
+        sh = np.zeros((n + 2, n + 2)) if shadow is None else np.asarray(shadow, dtype=np.float64)
+        if sh.shape == (n + 2, n + 2):
+            sh = sh[np.triu_indices(n + 2, 1)]
+        sh = np.ascontiguousarray(sh)
+        if rad.shape[0] not in (0, 4) or sh.shape != ((n + 2) * (n + 1) // 2,):
             raise ValueError(f"radio must hold 4 numbers and shadow have shape {(n + 2, n + 2)}")
         ls = np.zeros((0, 0), np.bool_) if lost is None else np.ascontiguousarray(lost, dtype=np.bool_)
         if ls.shape not in ((0, 0), (n, n)):

@@ -167,7 +167,7 @@ def sense_route_observe(
 #: ``F`` fields: poses (N, 3), the poses a step starts from, distance travelled (N,), IR readings (N, S), ray
 #: distances (N, S, K), robot distances (N, N), wheel speeds (N, 2), motor noise draws (N, 2), IR noise draws
 #: (N, S), the infos' neighbour distances, the delayed commands (delay, N, 2), pymunk's read and write records,
-#: the float scalars (``FS_*``), the radio's shadowing (N + 2, N + 2) dB (``CI_RADIO`` only; else empty), the
+#: the float scalars (``FS_*``), the radio's shadowing per pair ((N + 2)(N + 1) / 2) dB (``CI_RADIO`` only; else empty), the
 #: Sink's position and (random waypoint) its waypoint (4,) (used when ``CI_SINK``; swarm_relay_env.sink)
 (F_POSES, F_START, F_DISTANCE, F_IR, F_RAYS, F_DIST, F_WHEELS, F_MOTOR_Z, F_IR_Z, F_DBUF, F_QUEUE, F_REC,
  F_SETREC, F_SC, F_SHADOW, F_SINK) = range(16)
@@ -329,8 +329,8 @@ def batch_step(actions, obs, rewards, F, I, Bo, U, C, CI):  # pragma: no cover
     length_all = _c4(I, io[I_LENGTH], nb_, 2, 2, n)
     ibuf_all = _c2(I, io[I_IBUF], nb_, CI[CI_IBUF])
     fault_all = _c2(I, io[I_FAULT], nb_, n)
-    m_sh = n + 2 if CI[CI_RADIO] != 0 else 0
-    shadow_all = _c3(F, fo[F_SHADOW], nb_, m_sh, m_sh)
+    m_sh = (n + 2) * (n + 1) // 2 if CI[CI_RADIO] != 0 else 0
+    shadow_all = _c2(F, fo[F_SHADOW], nb_, m_sh)
     m_lo = n if CI[CI_RLOSS] != 0 else 0
     lost_all = _c3(Bo, bo[B_LOST], nb_, m_lo, m_lo)
     radio = C[C_P0:C_THR + 1] if CI[CI_RADIO] != 0 else C[0:0]

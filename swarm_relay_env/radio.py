@@ -47,7 +47,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-__all__ = ["RadioChannel", "link_exists", "received_power_dbm", "threshold_dbm"]
+__all__ = ["RadioChannel", "link_exists", "pair_index", "received_power_dbm", "shadow_matrix", "threshold_dbm"]
 
 
 def received_power_dbm(d_m: ArrayLike, *, p0_dbm: float, exponent: float, d0_m: float,
@@ -80,9 +80,27 @@ def kernel_params(cfg: Any) -> NDArray[np.float64]:
                      threshold_dbm(cfg)], dtype=np.float64)
 
 
+def pair_index(i: int, j: int, m: int) -> int:
+    """Index of the unordered pair {i, j} (i != j) of ``m`` radios in the flat shadowing vector (the order of
+    ``triu_indices(m, 1)``)."""
+    if i > j:
+        i, j = j, i
+    return i * (2 * m - i - 1) // 2 + (j - i - 1)
+
+
+def shadow_matrix(x: NDArray[np.float64], m: int) -> NDArray[np.float64]:
+    """The flat shadowing vector as a symmetric (m, m) matrix (0 on the diagonal)."""
+    out = np.zeros((m, m))
+    iu = np.triu_indices(m, 1)
+    out[iu] = x
+    out[iu[1], iu[0]] = x
+    return out
+
+
 class RadioChannel:
     """The Python side of the radio model and the route loss: the draws of each step, written into the compiled
-    step's buffers (``shadow`` (B, N + 2, N + 2) dB, ``lost`` (B, N, N)) before the call."""
+    step's buffers before the call: ``shadow`` (B, M) dB, one value per unordered pair of the N + 2 radios in
+    ``triu_indices(N + 2, 1)`` order (:func:`pair_index`), and ``lost`` (B, N, N)."""
 
     def __init__(self, cfg: Any, n: int) -> None:
         self.shadowing = cfg.radio_model == "log-distance"
@@ -91,14 +109,13 @@ class RadioChannel:
         self.innov = math.sqrt(max(0.0, 1.0 - self.rho * self.rho)) * self.sigma
         self.route_loss = float(cfg.route_loss)
         self.n = n
-        self.iu = np.triu_indices(n + 2, 1)
+        self.m = (n + 2) * (n + 1) // 2
 
     def reset(self, b: int, rng: np.random.Generator, shadow: NDArray[np.float64],
               lost: NDArray[np.bool_]) -> None:
         """Arena b's first shadowing (stationary: sd sigma) and no lost messages for the reset's sensing."""
         if self.shadowing:
-            x = rng.standard_normal(self.iu[0].shape[0]) * self.sigma
-            self._write(shadow[b], x)
+            shadow[b] = rng.standard_normal(self.m) * self.sigma
         if lost.shape[1]:
             lost[b] = False
 
@@ -106,12 +123,10 @@ class RadioChannel:
         """Arena b's draws for its coming step: the AR(1) update of every pair's shadowing, then the lost route
         messages."""
         if self.shadowing:
-            sh = shadow[b]
-            z = rng.standard_normal(self.iu[0].shape[0])
-            self._write(sh, self.rho * sh[self.iu] + self.innov * z)
+            x = shadow[b]
+            z = rng.standard_normal(self.m)
+            z *= self.innov
+            x *= self.rho
+            x += z  # rho x + (sqrt(1 - rho^2) sigma) z, each product rounded as written
         if self.route_loss > 0.0:
-            lost[b] = rng.random((self.n, self.n)) < self.route_loss
-
-    def _write(self, sh: NDArray[np.float64], x: NDArray[np.float64]) -> None:
-        sh[self.iu] = x
-        sh[self.iu[1], self.iu[0]] = x
+            np.less(rng.random((self.n, self.n)), self.route_loss, out=lost[b])

@@ -88,8 +88,8 @@ _BUILT_IN = (
         "A realistic radio (swarm_relay_env.radio): log-distance path loss (exponent 2.5) with log-normal "
         "shadowing of 4 dB per link, correlated over about 20 steps (rho = 0.95), against a threshold whose median "
         "range is the paper's 1 m; links near the range fade in and out, and a fifth of the route and broadcast "
-        "messages are lost. A chain placed at the disc model's limits breaks often: controllers that keep spare "
-        "margin (closer relays) hold it longer."),
+        "messages are lost. Long links sometimes appear (a first connection can come early) and a chain at the disc "
+        "model's limits keeps breaking as its links fade: how much of the time is it connected?"),
     Scenario(
         "moving-sink-4x4", "maintenance-4x4 where the Sink moves along the top wall to (-1, 2) and back at "
         "0.02 m/s",

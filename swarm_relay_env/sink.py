@@ -20,6 +20,8 @@ whether Home and Sink are linked directly in the maintenance metrics' chain grap
 
 from __future__ import annotations
 
+import bisect
+import itertools
 import math
 from typing import Any
 
@@ -29,28 +31,41 @@ from numpy.typing import NDArray
 __all__ = ["SinkMover", "path_position"]
 
 
+class _Path:
+    """A polyline's points and cumulative lengths (closed for 'loop'), for :func:`path_position`."""
+
+    def __init__(self, points: NDArray[np.float64], mode: str) -> None:
+        pts = [(float(x), float(y)) for x, y in np.asarray(points, dtype=np.float64)]
+        if mode == "loop":
+            pts.append(pts[0])
+        self.pts = pts
+        self.seg = [math.hypot(b[0] - a[0], b[1] - a[1]) for a, b in itertools.pairwise(pts)]
+        self.cum = [0.0]
+        for d in self.seg:
+            self.cum.append(self.cum[-1] + d)
+        self.mode = mode
+
+    def at(self, s: float) -> tuple[float, float]:
+        total = self.cum[-1]
+        if self.mode == "loop":
+            u = math.fmod(s, total)
+        else:
+            u = math.fmod(s, 2.0 * total)
+            if u > total:
+                u = 2.0 * total - u
+        k = min(bisect.bisect_right(self.cum, u) - 1, len(self.seg) - 1)
+        while self.seg[k] == 0.0 and k > 0:  # a repeated waypoint: the segment before it
+            k -= 1
+        f = (u - self.cum[k]) / self.seg[k] if self.seg[k] > 0.0 else 0.0
+        f = min(max(f, 0.0), 1.0)
+        (x0, y0), (x1, y1) = self.pts[k], self.pts[k + 1]
+        return x0 + f * (x1 - x0), y0 + f * (y1 - y0)
+
+
 def path_position(points: NDArray[np.float64], s: float, mode: str) -> tuple[float, float]:
     """The point at arc length ``s`` >= 0 along ``points`` (K, 2): ``mode`` 'loop' (closed path, repeating) or
     'ping-pong' (the open path forth and back, repeating)."""
-    pts = np.asarray(points, dtype=np.float64)
-    if mode == "loop":
-        pts = np.vstack([pts, pts[:1]])
-    seg = np.hypot(*np.diff(pts, axis=0).T)
-    cum = np.concatenate([[0.0], np.cumsum(seg)])
-    total = float(cum[-1])
-    if mode == "loop":
-        u = math.fmod(s, total)
-    else:
-        u = math.fmod(s, 2.0 * total)
-        if u > total:
-            u = 2.0 * total - u
-    k = min(int(np.searchsorted(cum, u, side="right")) - 1, len(seg) - 1)
-    while seg[k] == 0.0 and k > 0:  # a repeated waypoint: the segment before it
-        k -= 1
-    f = (u - cum[k]) / seg[k] if seg[k] > 0.0 else 0.0
-    f = min(max(f, 0.0), 1.0)
-    p = pts[k] + f * (pts[k + 1] - pts[k])
-    return float(p[0]), float(p[1])
+    return _Path(points, mode).at(s)
 
 
 class SinkMover:
@@ -59,11 +74,10 @@ class SinkMover:
 
     def __init__(self, cfg: Any) -> None:
         self.mode = cfg.sink_motion
-        self.path = None if cfg.sink_path is None else np.array(cfg.sink_path, dtype=np.float64)
-        self.path_mode = cfg.sink_path_mode
+        self.path = None if cfg.sink_path is None else _Path(np.array(cfg.sink_path), cfg.sink_path_mode)
         self.step_m = float(cfg.sink_speed_mps) * float(cfg.dt_s)
         self.hw, self.hh = cfg.arena_width_m / 2.0, cfg.arena_height_m / 2.0
-        self.start = cfg.sink_xy if self.path is None else (float(self.path[0, 0]), float(self.path[0, 1]))
+        self.start = cfg.sink_xy if self.path is None else self.path.pts[0]
 
     def _waypoint(self, rng: np.random.Generator) -> tuple[float, float]:
         u = rng.random(2)
@@ -78,7 +92,7 @@ class SinkMover:
     def step(self, b: int, step: int, rng: np.random.Generator | None, sink: NDArray[np.float64]) -> None:
         """Arena b's Sink where it is after step ``step`` (its coming step)."""
         if self.mode == "path":
-            sink[b, 0], sink[b, 1] = path_position(self.path, self.step_m * step, self.path_mode)
+            sink[b, :2] = self.path.at(self.step_m * step)
             return
         x, y, tx, ty = sink[b]
         dx, dy = tx - x, ty - y

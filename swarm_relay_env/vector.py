@@ -145,7 +145,7 @@ class Core:
         self.rng_sink: list[np.random.Generator | None] = [None] * b_
         ibuf = _f.int_buffer_size(n)
         f_sizes = [n * 3, n * 3, n, n * s, n * s * k, n * n, n * 2, n * 2, n * s, max(n * (n - 1), 1), delay * n * 2,
-                   (nrec + 1) * stride, nrec * sstride, _f.N_FS, (n + 2) ** 2 if self.shadowing else 0, 4]
+                   (nrec + 1) * stride, nrec * sstride, _f.N_FS, (n + 2) * (n + 1) // 2 if self.shadowing else 0, 4]
         i_sizes = [2 * 2 * n * n, 2 * 2 * n, ibuf, _f.N_IS, n]
         b_sizes = [n * n, 2 * n, 2 * n, n, n, 2 * n, 8 * n, n * n if cfg.route_loss > 0.0 else 0]
         # field-major: a field holds every arena's values one after the other (fused.batch_step)
@@ -268,8 +268,7 @@ class Core:
         self.dbuf = fv(_f.F_DBUF, max(n * (n - 1), 1))
         self.queue = fv(_f.F_QUEUE, self.delay, n, 2)
         self.fsc = fv(_f.F_SC, _f.N_FS)
-        m = n + 2 if self.shadowing else 0
-        self.shadow = fv(_f.F_SHADOW, m, m)
+        self.shadow = fv(_f.F_SHADOW, (n + 2) * (n + 1) // 2 if self.shadowing else 0)
         self.sink = fv(_f.F_SINK, 4)
         self.route = iv(_f.I_ROUTE, 2, 2, n, n)
         self.length = iv(_f.I_LENGTH, 2, 2, n)

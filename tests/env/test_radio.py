@@ -9,7 +9,7 @@ import pytest
 from swarm_relay_env import swarm_relay_v0
 from swarm_relay_env.comms import NetworkState, compute_network
 from swarm_relay_env.config import RelayConfig
-from swarm_relay_env.radio import kernel_params, link_exists, received_power_dbm, threshold_dbm
+from swarm_relay_env.radio import kernel_params, link_exists, pair_index, received_power_dbm, threshold_dbm
 
 LOG = {"radio_model": "log-distance", "physics": "kinematic"}
 
@@ -69,12 +69,12 @@ def test_ar1_shadowing_follows_the_documented_draws():
     rng = np.random.default_rng(np.random.SeedSequence(11).spawn(5)[-1])
     iu = np.triu_indices(6, 1)
     x = rng.standard_normal(iu[0].size) * 4.0
-    sh = env._core.shadow[0]
-    assert np.array_equal(sh[iu], x) and np.array_equal(sh, sh.T) and not sh.diagonal().any()
+    assert np.array_equal(env._core.shadow[0], x)  # pairs in triu_indices(N + 2, 1) order
+    assert [pair_index(i, j, 6) for i, j in zip(*iu)] == list(range(iu[0].size)) and pair_index(4, 1, 6) == 7
     for _ in range(3):
         env.step({a: np.zeros(2, np.float32) for a in env.agents})
         x = 0.8 * x + math.sqrt(1.0 - 0.8 * 0.8) * 4.0 * rng.standard_normal(iu[0].size)
-        assert np.array_equal(env._core.shadow[0][iu], x)
+        assert np.array_equal(env._core.shadow[0], x)
 
 
 def _run_single(cfg, seed, steps, rng):
