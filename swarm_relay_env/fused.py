@@ -167,8 +167,8 @@ def sense_route_observe(
 #: ``F`` fields: poses (N, 3), the poses a step starts from, distance travelled (N,), IR readings (N, S), ray
 #: distances (N, S, K), robot distances (N, N), wheel speeds (N, 2), motor noise draws (N, 2), IR noise draws
 #: (N, S), the infos' neighbour distances, the delayed commands (delay, N, 2), pymunk's read and write records,
-#: the float scalars (``FS_*``), the radio's shadowing per pair ((N + 2)(N + 1) / 2) dB (``CI_RADIO`` only; else empty), the
-#: Sink's position and (random waypoint) its waypoint (4,) (used when ``CI_SINK``; swarm_relay_env.sink)
+#: the float scalars (``FS_*``), the radio's shadowing per pair ((N + 2)(N + 1) / 2, dB; ``CI_RADIO`` only, else
+#: empty), the Sink's position and (random waypoint) its waypoint (4,) (used when ``CI_SINK``; swarm_relay_env.sink)
 (F_POSES, F_START, F_DISTANCE, F_IR, F_RAYS, F_DIST, F_WHEELS, F_MOTOR_Z, F_IR_Z, F_DBUF, F_QUEUE, F_REC,
  F_SETREC, F_SC, F_SHADOW, F_SINK) = range(16)
 #: ``I`` fields: routes (parity, station, N, N), route lengths (parity, station, N), the infos' int buffer, the
@@ -283,7 +283,9 @@ def batch_step(actions, obs, rewards, F, I, Bo, U, C, CI):  # pragma: no cover
     ``rewards`` are left as they are). ``obs`` (B, N, D) and ``rewards`` (B, N) receive the new observations and
     rewards.
 
-    Noise is drawn by the caller into ``F_MOTOR_Z`` / ``F_IR_Z`` (standard normal) before the call. Returns
+    Noise is drawn by the caller into ``F_MOTOR_Z`` / ``F_IR_Z`` (standard normal) before the call, as are the
+    radio's shadowing (``F_SHADOW``), the lost route messages (``B_LOST``) and a moving Sink's position
+    (``F_SINK``). Returns
     ``(status, arena)``: ``(OK, -1)``; ``(BAD_ARRAYS, -1)`` when an argument disagrees with the dimensions in
     ``CI`` (nothing done); ``(BAD_ACTION, b)`` when arena b's actions hold NaN or inf (nothing done, in any arena).
 
