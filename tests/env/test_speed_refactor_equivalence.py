@@ -295,7 +295,7 @@ def test_sense_route_observe_equals_building_blocks(routing, mode):
             geom.detect_robots, True, ir_b, rays_b, station, float(cfg.comm_range_m), float(cfg.optimal_range_m),
             code, prev_b.route, prev_b.length, net_b.route, net_b.length, net_b.adj, net_b.dist, net_b.in_range,
             net_b.on_longest, net_b.in_optimal_range, net_b.home_component, contacts, True, flags, ibuf, dbuf,
-            obs_b, np.empty(0), np.empty((0, 0)), np.empty((0, 0), np.bool_),
+            obs_b, np.empty(0), np.empty(0), np.empty((0, 0), np.bool_),
         )
         assert ir_b.tobytes() == ir_a.tobytes() and obs_b.tobytes() == obs_a.tobytes()
         assert (bool(connected), float(closest)) == (net_a.connected, net_a.closest_to_sink_m)
