@@ -120,6 +120,7 @@ _FIELDS_ADDED_LATER: dict[str, Any] = {
     "radio_path_loss_exponent": 2.5, "radio_reference_distance_m": 1.0, "radio_threshold_dbm": None,
     "radio_shadowing_sd_db": 4.0, "radio_shadowing_corr": 0.95, "route_loss": 0.0,
     "sink_motion": "fixed", "sink_path": None, "sink_path_mode": "loop", "sink_speed_mps": 0.05,
+    "sink_range_m": None,
 }
 
 

@@ -423,7 +423,9 @@ def _network_degrees(pos, station, comm_range, opt_range, mode, route, length, n
                      lost):  # pragma: no cover
     """:func:`_network_kernel`, also writing each robot's number of neighbours into ``degree`` when it has N
     entries (from the neighbour lists: O(N), where counting the dense ``adj`` costs O(N^2)). ``radio`` empty:
-    the disc model of ``comm_range``; else ``[p0, exponent, d0, threshold]`` of the log-distance model with the
+    the disc model of ``comm_range``; ``[sink_range]``: the disc model, the Sink's range ``sink_range`` (robots
+    within it are in Sink range; Home and Sink linked within the smaller range); else
+    ``[p0, exponent, d0, threshold]`` of the log-distance model with the
     per-pair shadowing ``shadow`` ((N + 2)(N + 1) / 2 unordered pairs, swarm_relay_env.radio). ``lost`` (N, N) or empty: the route
     messages lost this step (:func:`_route_step`)."""
     n = pos.shape[0]
@@ -432,6 +434,13 @@ def _network_degrees(pos, station, comm_range, opt_range, mode, route, length, n
         ptr, nbr, nd = _adjacency_radio(pos, station, radio, shadow, adj, dist, in_station)
     else:
         ptr, nbr, nd = _adjacency(pos, station, comm_range, adj, dist, in_station)
+    sink_r = radio[0] if radio.shape[0] == 1 else -1.0
+    if sink_r >= 0.0:  # the Sink's own range
+        rs2 = sink_r * sink_r
+        for i in range(n):
+            dx = pos[i, 0] - station[1, 0]
+            dy = pos[i, 1] - station[1, 1]
+            in_station[1, i] = dx * dx + dy * dy <= rs2
     if degree.shape[0] == pos.shape[0]:
         for i in range(pos.shape[0]):
             degree[i] = ptr[i + 1] - ptr[i]
@@ -463,7 +472,7 @@ def _network_degrees(pos, station, comm_range, opt_range, mode, route, length, n
     if use_radio:
         if _linked(d_hs * d_hs, radio[0], radio[1], radio[2], radio[3], shadow[_pair(n, n + 1, n + 2)]):
             connected = True
-    elif d_hs <= comm_range:
+    elif d_hs <= comm_range and (sink_r < 0.0 or d_hs <= sink_r):
         connected = True
     return connected, best
 
@@ -526,7 +535,8 @@ def compute_network(
 
     ``radio`` ``[p0_dbm, exponent, d0_m, threshold_dbm]`` with ``shadow`` (N + 2, N + 2) symmetric (or its upper
     triangle, flat, ``triu_indices(N + 2, 1)`` order) dB: the log-distance
-    model (swarm_relay_env.radio; ``comm_range`` then only scales the progress potential); ``lost`` (N, N) bool:
+    model (swarm_relay_env.radio; ``comm_range`` then only scales the progress potential); ``radio``
+    ``[sink_range_m]``: the disc model with the Sink's own range; ``lost`` (N, N) bool:
     route messages lost this step (``lost[i, j]``: i did not hear j's routes)."""
     if routing not in ROUTING_CODES:
         raise ValueError(f"routing={routing!r} is unknown: allowed values are {', '.join(map(repr, ROUTING_CODES))}")
@@ -547,8 +557,8 @@ def compute_network(
         if sh.shape == (n + 2, n + 2):
             sh = sh[np.triu_indices(n + 2, 1)]
         sh = np.ascontiguousarray(sh)
-        if rad.shape[0] not in (0, 4) or sh.shape != ((n + 2) * (n + 1) // 2,):
-            raise ValueError(f"radio must hold 4 numbers and shadow have shape {(n + 2, n + 2)}")
+        if rad.shape[0] not in (0, 1, 4) or sh.shape != ((n + 2) * (n + 1) // 2,):
+            raise ValueError(f"radio must hold 1 (the Sink's range) or 4 numbers and shadow have shape {(n + 2, n + 2)}")
         ls = np.zeros((0, 0), np.bool_) if lost is None else np.ascontiguousarray(lost, dtype=np.bool_)
         if ls.shape not in ((0, 0), (n, n)):
             raise ValueError(f"lost must have shape {(n, n)}, got {ls.shape}")

@@ -194,7 +194,7 @@ class RelayConfig:
     sink_motion: str = "fixed"
     """'fixed' (default): the Sink stays at its corner. 'path': it follows ``sink_path`` at ``sink_speed_mps``
     (looping or ping-pong, ``sink_path_mode``). 'random-waypoint': from its corner, it walks at
-    ``sink_speed_mps`` to waypoints drawn uniformly in the arena (seeded). Its radio range is ``comm_range_m``."""
+    ``sink_speed_mps`` to waypoints drawn uniformly in the arena (seeded). Its radio range: ``sink_range_m``."""
     sink_path: tuple[tuple[float, float], ...] | None = None
     """With 'path': the waypoints (x, y) [m], at least two, inside the arena; the Sink starts at the first."""
     sink_path_mode: str = "loop"
@@ -202,6 +202,9 @@ class RelayConfig:
     along the path to the first, and so on)."""
     sink_speed_mps: float = 0.05
     """Speed of a moving Sink."""
+    sink_range_m: float | None = None
+    """The Sink's own radio range (disc model): robots within it are in Sink range (Home and Sink are linked
+    directly within the smaller of the two ranges); None: ``comm_range_m``. Fixed or moving Sink."""
 
     def __post_init__(self) -> None:
         _check_number(self, "arena_width_m", lo=0.5, hi=100.0)
@@ -305,6 +308,11 @@ class RelayConfig:
                              "global shortest-path oracle: no messages to lose)")
 
     def _check_sink(self) -> None:
+        if self.sink_range_m is not None:
+            _check_number(self, "sink_range_m", lo=1e-3, hi=1000.0)
+            if self.radio_model != "disc":
+                raise ValueError("RelayConfig.sink_range_m is a range of the disc model; with radio_model="
+                                 "'log-distance' the Sink's links follow the model")
         _check_choice(self, "sink_motion", _SINK_MOTIONS)
         _check_choice(self, "sink_path_mode", ("loop", "ping-pong"))
         _check_number(self, "sink_speed_mps", lo=0.0, hi=100.0)

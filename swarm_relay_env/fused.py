@@ -186,10 +186,11 @@ CI_BOFF = CI_IOFF + N_I_FIELDS + 1
 CI_IPARAMS = CI_BOFF + N_B_FIELDS + 1
 CI_SIZE = CI_IPARAMS + 7
 #: ``C``: the float constants of the env, then mount_cs (S, 2), ray_cs (S, K, 2), the stations (2, 2), pymunk's
-#: fparams (5) and clamp limits (4); ``C_P0 .. C_THR``: the log-distance radio (swarm_relay_env.radio)
+#: fparams (5) and clamp limits (4); ``C_P0 .. C_THR``: the log-distance radio (swarm_relay_env.radio);
+#: ``C_SINKR``: the Sink's own range (``sink_range_m``)
 (C_RADIUS, C_IR_RANGE, C_HALF_W, C_HALF_H, C_COMM, C_OPT, C_DT, C_AXLE, C_MAX_SPEED, C_MOTOR_SD, C_IR_SD, C_SPAN,
- C_SHAPING, C_GAMMA, C_SUCCESS, C_TIME, C_COLLISION, C_H, C_P0, C_PLE, C_D0, C_THR) = range(22)
-C_ARRAYS = 22
+ C_SHAPING, C_GAMMA, C_SUCCESS, C_TIME, C_COLLISION, C_H, C_P0, C_PLE, C_D0, C_THR, C_SINKR) = range(23)
+C_ARRAYS = 23
 #: float scalars of an arena: wall penetration so far, summed distance, potential, closest to Sink, the two
 #: rewards of the last step
 FS_MAXPEN, FS_DSUM, FS_PHI, FS_CLOSEST, FS_RFREE, FS_RHIT = range(6)
@@ -331,11 +332,12 @@ def batch_step(actions, obs, rewards, F, I, Bo, U, C, CI):  # pragma: no cover
     length_all = _c4(I, io[I_LENGTH], nb_, 2, 2, n)
     ibuf_all = _c2(I, io[I_IBUF], nb_, CI[CI_IBUF])
     fault_all = _c2(I, io[I_FAULT], nb_, n)
-    m_sh = (n + 2) * (n + 1) // 2 if CI[CI_RADIO] != 0 else 0
+    m_sh = (n + 2) * (n + 1) // 2 if CI[CI_RADIO] == 1 else 0
     shadow_all = _c2(F, fo[F_SHADOW], nb_, m_sh)
     m_lo = n if CI[CI_RLOSS] != 0 else 0
     lost_all = _c3(Bo, bo[B_LOST], nb_, m_lo, m_lo)
-    radio = C[C_P0:C_THR + 1] if CI[CI_RADIO] != 0 else C[0:0]
+    # CI_RADIO: 0 the disc model, 1 log-distance, 2 the disc model with the Sink's own range
+    radio = C[C_P0:C_THR + 1] if CI[CI_RADIO] == 1 else (C[C_SINKR:C_SINKR + 1] if CI[CI_RADIO] == 2 else C[0:0])
     sink_all = _c2(F, fo[F_SINK], nb_, 4)
     moving_sink = CI[CI_SINK] != 0
     adj_all = _c3(Bo, bo[B_ADJ], nb_, n, n)

@@ -12,7 +12,8 @@
   from the arena's own Sink generator (spawned from the episode's seed sequence, only for this mode).
 
 The Sink is moved before each step's sensing (its position is per-arena state in the compiled step's buffer, so
-copies and pickles carry it); its radio is as before (``comm_range_m``, or the log-distance radio model).
+copies and pickles carry it); its radio is as before (``comm_range_m``, or ``sink_range_m``, or the log-distance
+radio model).
 ``Snapshot.sink_xy`` holds it, so pictures draw it where it is. What stays tied to the start corner: the reward
 potential's span (``home_sink_distance_m - comm_range_m``), ``min_relays`` (k* of the maintenance metrics) and
 whether Home and Sink are linked directly in the maintenance metrics' chain graph.

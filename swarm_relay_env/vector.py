@@ -175,7 +175,7 @@ class Core:
         ci[_f.CI_MOTOR_NOISE] = cfg.motor_noise_sd > 0.0
         ci[_f.CI_IR_NOISE] = cfg.ir_noise_sd > 0.0
         ci[_f.CI_B] = b_
-        ci[_f.CI_RADIO] = self.shadowing
+        ci[_f.CI_RADIO] = 1 if self.shadowing else (2 if cfg.sink_range_m is not None else 0)
         ci[_f.CI_RLOSS] = cfg.route_loss > 0.0
         ci[_f.CI_SINK] = self.sink_mover is not None
         ci[_f.CI_FOFF:_f.CI_FOFF + len(fo)] = fo
@@ -196,6 +196,8 @@ class Core:
         consts[_f.C_H] = h
         if self.shadowing:
             consts[_f.C_P0:_f.C_THR + 1] = radio_kernel_params(cfg).tolist()
+        if cfg.sink_range_m is not None:
+            consts[_f.C_SINKR] = float(cfg.sink_range_m)
         lim_x, lim_y = geom.half_w - geom.radius, geom.half_h - geom.radius
         fparams = lims = np.zeros(0)
         if pym:

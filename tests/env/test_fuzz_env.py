@@ -54,6 +54,7 @@ configs = st.fixed_dictionaries({
     "route_loss": st.sampled_from([0.0, 0.3, 1.0]),
     "sink_motion": st.sampled_from(["fixed", "path", "random-waypoint"]),
     "sink_path_mode": st.sampled_from(["loop", "ping-pong"]),
+    "sink_range_m": st.sampled_from([None, 1.5]),
 }).map(lambda c: _valid(c))
 
 
@@ -73,6 +74,8 @@ def _valid(c):
         c.update(fault_kind=kind, fault_targets=targets, fault_hazard=0.2)
     if c["radio_model"] == "disc":  # the shadowing fields belong to the log-distance model
         del c["radio_shadowing_sd_db"], c["radio_shadowing_corr"]
+    else:
+        c["sink_range_m"] = None  # a disc-model range
     if c["routing"] == "exact":
         c["route_loss"] = 0.0  # no messages to lose
     mode = c.pop("sink_path_mode")

@@ -101,3 +101,15 @@ def test_sink_options_are_validated():
         RelayConfig(sink_motion="path", sink_path=((0.0, 0.0), (3.0, 0.0)))
     with pytest.raises(ValueError, match="sink_path_mode"):
         RelayConfig(sink_motion="path", sink_path=PATH, sink_path_mode="bounce")
+
+
+def test_the_sinks_own_range():
+    # a robot 1.2 m from the Sink's corner: out of the default 1 m range, in a 1.5 m Sink range; Home unchanged
+    poses = [[2.0 - 1.2 / math.sqrt(2.0), 2.0 - 1.2 / math.sqrt(2.0), 0.0], [-1.4, -1.4, 0.0]]
+    for rng, want in ((None, [False, False]), (1.5, [True, False])):
+        env = swarm_relay_v0.parallel_env(physics="kinematic", n_robots=2, sink_range_m=rng)
+        env.reset(seed=0, options={"poses": poses})
+        net = env.snapshot().network
+        assert net.in_range[1].tolist() == want and net.in_range[0].tolist() == [False, True]
+    with pytest.raises(ValueError, match="disc model"):
+        RelayConfig(radio_model="log-distance", sink_range_m=1.5)
