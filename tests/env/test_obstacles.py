@@ -277,3 +277,11 @@ def test_batched_arenas_with_walls_equal_single_envs(physics):
     for b, env in enumerate(singles):
         assert venv.poses[b].tobytes() == env.poses.tobytes()
         assert (venv.network(b).adj == env.network.adj).all()
+
+
+def test_walls_block_links_of_the_log_distance_radio_too():
+    env = swarm_relay_v0.parallel_env(n_robots=3, physics="kinematic", obstacles=WALL, radio_blocked_by_walls=True,
+                                      radio_model="log-distance", radio_shadowing_sd_db=0.0)
+    env.reset(seed=0, options={"poses": [[0.0, 0.0, 0.0], [0.5, 0.0, 0.0], [-0.5, 0.0, 0.0]]})
+    adj = env.network.adj
+    assert not adj[0, 1] and not adj[1, 0] and adj[0, 2] and adj[2, 0]
