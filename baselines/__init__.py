@@ -6,6 +6,12 @@ one. The episode loop that runs a controller is :mod:`baselines.evaluate`. The e
 results, report) is the separate package :mod:`swarm_relay`, which imports this one, never the reverse.
 """
 
-from .controllers import CONTROLLERS, controller_names, make_controller, register_controller
+from .controllers import (
+    CONTROLLERS,
+    controller_identity,
+    controller_names,
+    make_controller,
+    register_controller,
+)
 
-__all__ = ["CONTROLLERS", "controller_names", "make_controller", "register_controller"]
+__all__ = ["CONTROLLERS", "controller_identity", "controller_names", "make_controller", "register_controller"]

@@ -13,21 +13,51 @@ wall-chain     baselines.wall_chain.WallChain         ours: a relay along the wa
 
 from __future__ import annotations
 
+import hashlib
 import importlib
 import importlib.util
 from collections.abc import Callable
+from pathlib import Path
 from typing import Any
 
 from .base import SwarmController
 
 CONTROLLERS: dict[str, Callable[..., SwarmController]] = {}
+_IDENTITIES: dict[str, Callable[..., dict[str, Any]]] = {}
 
 
-def register_controller(name: str, factory: Callable[..., SwarmController]) -> None:
-    """Make ``name`` usable in ``swarm-relay run --controller NAME`` and in sweeps."""
+def register_controller(name: str, factory: Callable[..., SwarmController],
+                        identity: Callable[..., dict[str, Any]] | None = None) -> None:
+    """Make ``name`` usable in ``swarm-relay run --controller NAME`` and in sweeps.
+
+    ``identity(**options)``, if given, returns what else decides the controller's behaviour for those options
+    beyond the package version (e.g. the content hash of a policy file): it goes into the results' run keys, so a
+    resumed sweep never reuses runs of another policy.
+    """
     if not name or not all(c.isalnum() or c in "-_" for c in name):
         raise ValueError(f"controller name {name!r} must be non-empty letters, digits, '-' or '_'")
     CONTROLLERS[name] = factory
+    if identity is None:
+        _IDENTITIES.pop(name, None)
+    else:
+        _IDENTITIES[name] = identity
+
+
+def controller_identity(name: str, **options: Any) -> dict[str, Any]:
+    """What, besides ``options`` and the package version, identifies controller ``name``'s behaviour ({} for
+    controllers whose behaviour is their code)."""
+    fn = _IDENTITIES.get(name)
+    return dict(fn(**options)) if fn is not None else {}
+
+
+def _policy_identity(checkpoint: Any = None, **_: Any) -> dict[str, Any]:
+    """The PPO arm is its policy file: the SHA-256 of the file's bytes (the shipped one by default)."""
+    path = Path(checkpoint) if checkpoint is not None else Path(__file__).with_name("data") / "ppo_policy.pt"
+    try:
+        digest = hashlib.sha256(path.read_bytes()).hexdigest()[:16]
+    except OSError:
+        return {}  # building the controller reports the missing file
+    return {"policy_sha256": digest}
 
 
 def controller_names() -> list[str]:
@@ -62,4 +92,4 @@ def _lazy(target: str):
 
 for _name, _target in _BUILTIN.items():
     if importlib.util.find_spec(_target.partition(":")[0]) is not None:
-        register_controller(_name, _lazy(_target))
+        register_controller(_name, _lazy(_target), _policy_identity if _name == "ppo" else None)

@@ -317,7 +317,11 @@ def cmd_run(args: argparse.Namespace) -> int:
     if args.scenario is not None:
         out["scenario"] = args.scenario
     out["fidelity"] = fidelity
-    out["code_version"] = code_version(cfg, fidelity=fidelity, controller_options=_controller_kwargs(args))
+    from baselines import controller_identity
+
+    opts = _controller_kwargs(args)
+    out["code_version"] = code_version(cfg, fidelity=fidelity,
+                                       controller_options={**opts, **controller_identity(args.controller, **opts)})
     if args.video is not None and not video_error:
         out["video"] = str(args.video)
     status = "connected" if result.connected else f"never connected (censored at {cfg.max_cycles})"

@@ -27,6 +27,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from baselines import controller_identity
 from swarm_relay_env import ARENAS, PAPER_ROBOT_COUNTS, RelayConfig, make_config
 from swarm_relay_env.scenarios import get_scenario, scenario_config
 
@@ -316,12 +317,13 @@ def make_tasks(spec: SweepSpec) -> list[Task]:
     arms = spec.arm_table()
     for c in spec.controllers:
         opts = dict(spec.controller_options.get(c, {}))
+        ident = controller_identity(c, **opts)  # e.g. the PPO arm's policy file: part of the run key
         arm = tuple(sorted(arms.get(c, {}).items()))
         for a in spec.arenas:
             for n in spec.robots:
                 cfg = build_config(a, n, fidelity=spec.fidelity, overrides=spec.overrides, controller=c,
                                    arm_overrides=spec.arm_overrides, scenario=spec.scenario)
-                version = code_version(cfg, fidelity=spec.fidelity, controller_options=opts)
+                version = code_version(cfg, fidelity=spec.fidelity, controller_options={**opts, **ident})
                 # the arms of one sweep share an env version (what the report compares across controllers):
                 # the config before any arm's own overrides, and those overrides of every arm
                 base = build_config(a, n, fidelity=spec.fidelity, overrides=spec.overrides, scenario=spec.scenario)
