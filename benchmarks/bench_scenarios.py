@@ -21,6 +21,7 @@ import argparse
 import time
 
 import numpy as np
+from bench_env import _run_arrays  # the script's own directory is on sys.path (python benchmarks/...)
 
 from swarm_relay_env import swarm_relay_v0
 from swarm_relay_env.maintenance import chain_sample, station_graph
@@ -44,16 +45,6 @@ VARIANTS = {
 }
 
 
-def _time(env, pool, steps: int) -> float:
-    env.reset(seed=0)
-    for k in range(200):
-        env.step_arrays(pool[k % len(pool)])
-    t = time.perf_counter()
-    for k in range(steps):
-        env.step_arrays(pool[(k // 100) % len(pool)])
-    return (time.perf_counter() - t) / steps * 1e6
-
-
 def main(argv: list[str] | None = None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--steps", type=int, default=2000)
@@ -69,7 +60,7 @@ def main(argv: list[str] | None = None) -> None:
         best = dict.fromkeys(envs, float("inf"))
         for _ in range(args.repeats):
             for k, env in envs.items():
-                best[k] = min(best[k], _time(env, pool, args.steps))
+                best[k] = min(best[k], _run_arrays(env, pool, args.steps))
         base = best["default"]
         for k, us in best.items():
             print(f"{physics:9s} {k:18s} {us:8.1f} us/step  x{us / base:.3f}")
