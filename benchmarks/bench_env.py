@@ -37,10 +37,11 @@ def _run(env, pool, steps: int) -> float:
     return (time.perf_counter() - t) / steps * 1e6
 
 
-def _run_arrays(env, pool, steps: int) -> float:
-    """As :func:`_run` through ``env.step_arrays`` (the same episode, no per-agent dicts)."""
-    env.reset_arrays(seed=0)
-    for k in range(200):
+def _run_arrays(env, pool, steps: int, *, poses=None, warmup: int = 200) -> float:
+    """As :func:`_run` through ``env.step_arrays`` (the same episode, no per-agent dicts); ``poses``: the start
+    poses (reset option), ``warmup``: untimed steps first."""
+    env.reset_arrays(seed=0, options=None if poses is None else {"poses": poses})
+    for k in range(warmup):
         env.step_arrays(pool[k % len(pool)])
     t = time.perf_counter()
     for k in range(steps):

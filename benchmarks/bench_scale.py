@@ -25,10 +25,9 @@ from __future__ import annotations
 
 import argparse
 import math
-import time
 
 import numpy as np
-from bench_env import _best  # the script's own directory is on sys.path (python benchmarks/...)
+from bench_env import _best, _run_arrays  # the script's own directory is on sys.path (python benchmarks/...)
 from bench_vector import load_baseline
 
 from swarm_relay_env import swarm_relay_v0
@@ -65,16 +64,6 @@ def make_env(n: int, physics: str, steps: int, v0=swarm_relay_v0):
                                       terminate_on_connection=False, max_cycles=steps + 10_000)
     poses = lattice_poses(n, side, env.config.robot_radius_m)
     return env, poses
-
-
-def _run(env, poses, pool, steps: int) -> float:
-    env.reset_arrays(seed=0, options={"poses": poses})
-    for k in range(50):
-        env.step_arrays(pool[k % len(pool)])
-    t = time.perf_counter()
-    for k in range(steps):
-        env.step_arrays(pool[(k // 100) % len(pool)])
-    return (time.perf_counter() - t) / steps * 1e6
 
 
 
@@ -128,9 +117,9 @@ def main() -> None:
         best_base = dict.fromkeys(bases, float("inf"))
         for _ in range(args.repeats):
             for p, (env, poses) in envs.items():
-                best[p] = min(best[p], _run(env, poses, pool, steps))
+                best[p] = min(best[p], _run_arrays(env, pool, steps, poses=poses, warmup=50))
                 if p in bases:
-                    best_base[p] = min(best_base[p], _run(*bases[p], pool, steps))
+                    best_base[p] = min(best_base[p], _run_arrays(bases[p][0], pool, steps, poses=bases[p][1], warmup=50))
         for p, t in best_base.items():
             print(f"N = {n} {p}: baseline {1e6 / t:,.0f} steps/s, this {1e6 / best[p]:,.0f} (time ratio "
                   f"{best[p] / t:.3f})")
