@@ -43,7 +43,7 @@ from . import _grid
 from . import obstacles as _obstacles
 from ._grid import build_cells
 from .numba_cache import depend_on
-from .obstacles import NO_OBSTACLES, block_links
+from .obstacles import block_links
 
 __all__ = [
     "HOME",
@@ -247,10 +247,13 @@ def _contains(route, length, x):  # pragma: no cover
 def _route_step(ptr, nbr, in_station, old_route, old_len, new_route, new_len, in_place, lost):  # pragma: no cover
     """One distance-vector pass over the CSR graph (neighbours by increasing id, so a strict ``<`` keeps the
     lowest id among the fewest hops). ``in_place``: read routes updated earlier in this pass (reference order).
-    ``lost`` (N, N) or empty: ``lost[i, j]``, robot i did not receive neighbour j's route message this step
-    (``RelayConfig.route_loss``), so j is not a candidate for i. Cost O(N + E + total route length)."""
+    ``lost`` (N, N), empty or None (no route loss: numba compiles none of its tests): ``lost[i, j]``, robot i did
+    not receive neighbour j's route message this step (``RelayConfig.route_loss``), so j is not a candidate for i.
+    Cost O(N + E + total route length)."""
     n = in_station.shape[0]
-    lossy = lost.shape[0] == n and lost.shape[1] == n and n > 0
+    lossy = False
+    if lost is not None:
+        lossy = lost.shape[0] == n and lost.shape[1] == n and n > 0
     src_route = new_route if in_place else old_route
     src_len = new_len if in_place else old_len
     if in_place:
@@ -285,7 +288,7 @@ def _route_step(ptr, nbr, in_station, old_route, old_len, new_route, new_len, in
             lj = src_len[j]
             if lj < 0 or lj >= n - 1 or lj >= best_len:
                 continue
-            if lossy and lost[i, j]:
+            if lost is not None and lossy and lost[i, j]:
                 continue
             if small:
                 if mask[j] & bit:
@@ -405,8 +408,7 @@ def _network_kernel(pos, station, comm_range, opt_range, mode, route, length, ne
                     adj, dist, in_station, on_longest, in_optimal, reach, walls):  # pragma: no cover
     return _network_degrees(pos, station, comm_range, opt_range, mode, route, length, new_route, new_len,
                             adj, dist, in_station, on_longest, in_optimal, reach, np.empty(0, dtype=np.int64),
-                            np.empty(0, dtype=np.float64), np.empty(0, dtype=np.float64),
-                            np.empty((0, 0), dtype=np.bool_), walls)
+                            None, None, None, walls)
 
 
 @nb.njit(cache=True)
@@ -431,21 +433,27 @@ def _network_degrees(pos, station, comm_range, opt_range, mode, route, length, n
     ``[p0, exponent, d0, threshold]`` of the log-distance model with the
     per-pair shadowing ``shadow`` ((N + 2)(N + 1) / 2 unordered pairs, swarm_relay_env.radio). ``lost`` (N, N) or empty: the route
     messages lost this step (:func:`_route_step`). ``walls``: the interior walls that block links
-    (``radio_blocked_by_walls``; (0, 5): none, nothing is tested)."""
+    (``radio_blocked_by_walls``; (0, 5): none, nothing is tested). ``radio``, ``shadow``, ``lost``, ``walls`` may
+    each be None (the option is off): numba then compiles none of that option's code."""
     n = pos.shape[0]
-    use_radio = radio.shape[0] >= 4 and shadow.shape[0] == (n + 2) * (n + 1) // 2
-    if use_radio:
+    use_radio = False
+    sink_r = -1.0
+    if radio is not None:
+        if shadow is not None:
+            use_radio = radio.shape[0] >= 4 and shadow.shape[0] == (n + 2) * (n + 1) // 2
+        if radio.shape[0] == 1:
+            sink_r = radio[0]
+    if radio is not None and shadow is not None and use_radio:
         ptr, nbr, nd = _adjacency_radio(pos, station, radio, shadow, adj, dist, in_station)
     else:
         ptr, nbr, nd = _adjacency(pos, station, comm_range, adj, dist, in_station)
-    sink_r = radio[0] if radio.shape[0] == 1 else -1.0
     if sink_r >= 0.0:  # the Sink's own range
         rs2 = sink_r * sink_r
         for i in range(n):
             dx = pos[i, 0] - station[1, 0]
             dy = pos[i, 1] - station[1, 1]
             in_station[1, i] = dx * dx + dy * dy <= rs2
-    if walls.shape[0] > 0:
+    if walls is not None and walls.shape[0] > 0:
         block_links(pos, station, walls, ptr, nbr, nd, adj, dist, in_station)  # in place: same array types
     if degree.shape[0] == pos.shape[0]:
         for i in range(pos.shape[0]):
@@ -475,7 +483,7 @@ def _network_degrees(pos, station, comm_range, opt_range, mode, route, length, n
             d = np.sqrt(ex * ex + ey * ey)
             if d < best:
                 best = d
-    if use_radio:
+    if radio is not None and shadow is not None and use_radio:
         if _linked(d_hs * d_hs, radio[0], radio[1], radio[2], radio[3], shadow[_pair(n, n + 1, n + 2)]):
             connected = True
     elif d_hs <= comm_range and (sink_r < 0.0 or d_hs <= sink_r):
@@ -562,7 +570,9 @@ def compute_network(
     prev = previous if previous is not None else NetworkState.empty(n)
     res = out if out is not None else NetworkState.empty(n)
     station = np.array([home_xy, sink_xy], dtype=np.float64)
-    wl = NO_OBSTACLES if walls is None else _checked_walls(walls)
+    wl = None if walls is None else _checked_walls(walls)
+    if wl is not None and wl.shape[0] == 0:
+        wl = None  # no walls: the kernel compiled without the line-of-sight tests
     if radio is None and lost is None:
         connected, closest = _network_kernel(
             pos, station, float(comm_range), float(optimal_range), ROUTING_CODES[routing], prev.route, prev.length,
@@ -577,8 +587,8 @@ def compute_network(
         sh = np.ascontiguousarray(sh)
         if rad.shape[0] not in (0, 1, 4) or sh.shape != ((n + 2) * (n + 1) // 2,):
             raise ValueError(f"radio must hold 1 (the Sink's range) or 4 numbers and shadow have shape {(n + 2, n + 2)}")
-        ls = np.zeros((0, 0), np.bool_) if lost is None else np.ascontiguousarray(lost, dtype=np.bool_)
-        if ls.shape not in ((0, 0), (n, n)):
+        ls = None if lost is None else np.ascontiguousarray(lost, dtype=np.bool_)
+        if ls is not None and ls.shape not in ((0, 0), (n, n)):
             raise ValueError(f"lost must have shape {(n, n)}, got {ls.shape}")
         connected, closest = _network_radio(
             pos, station, float(comm_range), float(optimal_range), ROUTING_CODES[routing], prev.route, prev.length,

@@ -19,6 +19,8 @@ from __future__ import annotations
 
 import numba as nb
 import numpy as np
+from numba.core import types as _nbt
+from numba.extending import overload
 
 from . import _grid
 from . import comms as _comms
@@ -214,23 +216,23 @@ MODE_SKIP, MODE_STEP, MODE_RESET = 0, 1, 2
 OK, BAD_ARRAYS, BAD_ACTION = 0, 1, 2
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, inline="always")  # inlined: no re-specialisation per literal size
 def _c2(buf, o, d0, d1):  # pragma: no cover
     """The field at ``o`` of a buffer as a (d0, d1) array (numba checks the size; the slice stays in the buffer)."""
     return buf[o:o + d0 * d1].reshape((d0, d1))
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, inline="always")  # inlined: no re-specialisation per literal size
 def _c3(buf, o, d0, d1, d2):  # pragma: no cover
     return buf[o:o + d0 * d1 * d2].reshape((d0, d1, d2))
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, inline="always")  # inlined: no re-specialisation per literal size
 def _c4(buf, o, d0, d1, d2, d3):  # pragma: no cover
     return buf[o:o + d0 * d1 * d2 * d3].reshape((d0, d1, d2, d3))
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, inline="always")  # inlined: no re-specialisation per literal size
 def _c5(buf, o, d0, d1, d2, d3, d4):  # pragma: no cover
     return buf[o:o + d0 * d1 * d2 * d3 * d4].reshape((d0, d1, d2, d3, d4))
 
@@ -243,6 +245,101 @@ def _progress(closest, span, comm_range):  # pragma: no cover
     x = 1.0 - (closest - comm_range) / span
     x = x if x > 0.0 else 0.0  # noqa: FURB136 - Python's min/max, signed zeros included
     return x if x < 1.0 else 1.0  # noqa: FURB136 - Python's min/max, signed zeros included
+
+
+#: ``X``, the scenario options of :func:`batch_step` (None: none of them); each entry None where that option is off
+(X_SEGS, X_RADIO_WALLS, X_RADIO, X_SHADOW, X_LOST, X_FAULT, X_SINK) = range(7)
+N_X = 7
+
+
+def _options(X):  # pragma: no cover - compiled code only (its overload)
+    """``X`` as its 7 entries (all None for ``X`` None): which options a specialisation of ``batch_step`` has is
+    decided by these entries' types when numba compiles it."""
+    raise NotImplementedError("fused._options is used in compiled code only")
+
+
+@overload(_options, inline="always")
+def _options_impl(X):  # pragma: no cover - typing
+    if isinstance(X, _nbt.NoneType):
+        return lambda X: (None, None, None, None, None, None, None)
+    if isinstance(X, _nbt.BaseTuple) and len(X) == N_X:
+        return lambda X: X
+    return None
+
+
+def _row(x, b):  # pragma: no cover - compiled code only (its overload)
+    """``x[b]``, or None for ``x`` None (an option that is off)."""
+    raise NotImplementedError("fused._row is used in compiled code only")
+
+
+@overload(_row, inline="always")
+def _row_impl(x, b):  # pragma: no cover - typing
+    if isinstance(x, _nbt.NoneType):
+        return lambda x, b: None
+    return lambda x, b: x[b]
+
+
+def _stations(sink, st):  # pragma: no cover - compiled code only (its overload)
+    """The stations (2, 2): ``st`` itself (read-only) for a fixed Sink, a copy a moving Sink's row is set in."""
+    raise NotImplementedError("fused._stations is used in compiled code only")
+
+
+@overload(_stations, inline="always")
+def _stations_impl(sink, st):  # pragma: no cover - typing
+    if isinstance(sink, _nbt.NoneType):
+        return lambda sink, st: st
+    return lambda sink, st: st.copy()
+
+
+def _silenced(fault, b, poses):  # pragma: no cover - compiled code only (its overload)
+    """The poses the network sees: silent robots' as NaN (``faults.silenced_poses``); ``poses`` without faults."""
+    raise NotImplementedError("fused._silenced is used in compiled code only")
+
+
+@overload(_silenced, inline="always")
+def _silenced_impl(fault, b, poses):  # pragma: no cover - typing
+    if isinstance(fault, _nbt.NoneType):
+        return lambda fault, b, poses: poses
+    return lambda fault, b, poses: silenced_poses(poses, fault[b])
+
+
+def _arena_physics(U, b, wheels, nset, rec, set_rec, poses, start, contacts, distance, C, CI, segs):  # pragma: no cover
+    """Arena b's physics step: ``physics._kinematic_kernel`` for ``U`` None, else ``physics._step_kernel``
+    through pymunk's addresses ``U[b]`` (chosen by ``U``'s type when numba compiles: an env compiles one)."""
+    raise NotImplementedError("fused._arena_physics is used in compiled code only")
+
+
+@overload(_arena_physics, inline="always")
+def _arena_physics_impl(U, b, wheels, nset, rec, set_rec, poses, start, contacts, distance, C, CI, segs):  # pragma: no cover
+    if isinstance(U, _nbt.NoneType):
+        def kinematic(U, b, wheels, nset, rec, set_rec, poses, start, contacts, distance, C, CI, segs):
+            return _kinematic_kernel(
+                wheels, C[C_DT], C[C_AXLE], C[C_RADIUS], C[C_HALF_W], C[C_HALF_H], CI[CI_REFERENCE], CI[CI_PASSES],
+                poses, start, contacts, distance, segs)
+        return kinematic
+
+    def pymunk(U, b, wheels, nset, rec, set_rec, poses, start, contacts, distance, C, CI, segs):
+        ca = C_ARRAYS + 2 * CI[CI_S] + 2 * CI[CI_S] * CI[CI_K] + 4  # pymunk's fparams, then its clamp limits
+        return _step_kernel(
+            wheels, U[b], nset, C[C_H], CI[CI_SUBSTEPS], rec, C[ca:ca + 5], CI[CI_IPARAMS:CI_IPARAMS + 7], set_rec,
+            poses, start, CI[CI_REFERENCE] == 1, C[C_RADIUS], C[C_HALF_W], C[C_HALF_H], C[ca + 5:ca + 9], contacts,
+            distance, segs)
+    return pymunk
+
+
+@nb.njit(cache=True)
+def _arena_options(fault, sink, b, wheels, station, stepping, n_failed):  # pragma: no cover
+    """Arena b's faults and moving Sink (nothing where those are None): with ``n_failed`` robots failed, their
+    wheels (when ``stepping``); the Sink's position into ``station[1]``. Returns whether a radio is silent."""
+    silent = False
+    if fault is not None and n_failed > 0:
+        if stepping:
+            apply_wheel_faults(fault[b], wheels)
+        silent = has_silent(fault[b])
+    if sink is not None:  # where the caller moved arena b's Sink before this step
+        station[1, 0] = sink[b, 0]
+        station[1, 1] = sink[b, 1]
+    return silent
 
 
 @nb.njit(cache=True)
@@ -265,23 +362,64 @@ def _arrays_ok(actions, obs, rewards, F, I, Bo, U, C, CI):  # pragma: no cover
         return False
     if CI[CI_NOBST] < 0 or C.shape[0] < C_ARRAYS + 2 * s + 2 * s * k + 4 + 5 + 4 + 5 * CI[CI_NOBST]:
         return False
-    if CI[CI_PHYS] == 1:  # pymunk: its records hold n bodies, at the offsets iparams names
-        ip = CI[CI_IPARAMS:CI_IPARAMS + 7]
-        stride, sstride, nrec = CI[CI_STRIDE], CI[CI_SSTRIDE], CI[CI_NREC]
-        if U.shape[0] != nb_ or U.shape[1] != 9 or ip[0] != n or nrec < n:
-            return False
-        if not (0 <= ip[1] < stride and 0 <= ip[2] < stride - 1 and 0 <= ip[5] < sstride - 1
-                and 0 <= ip[6] < sstride):
-            return False
-        for b in range(nb_):  # every arena has its space (a reset wrote its addresses)
-            for q in range(9):
-                if U[b, q] == 0:
-                    return False
+    if U is None:  # the kinematic physics
+        return CI[CI_PHYS] == 0
+    # pymunk: its records hold n bodies, at the offsets iparams names
+    ip = CI[CI_IPARAMS:CI_IPARAMS + 7]
+    stride, sstride, nrec = CI[CI_STRIDE], CI[CI_SSTRIDE], CI[CI_NREC]
+    if CI[CI_PHYS] != 1 or U.shape[0] != nb_ or U.shape[1] != 9 or ip[0] != n or nrec < n:
+        return False
+    if not (0 <= ip[1] < stride and 0 <= ip[2] < stride - 1 and 0 <= ip[5] < sstride - 1
+            and 0 <= ip[6] < sstride):
+        return False
+    for b in range(nb_):  # every arena has its space (a reset wrote its addresses)
+        for q in range(9):
+            if U[b, q] == 0:
+                return False
     return True
 
 
 @nb.njit(cache=True)
-def batch_step(actions, obs, rewards, F, I, Bo, U, C, CI):  # pragma: no cover
+def _options_ok(segs, radio_walls, radio, shadow, lost, fault, sink, CI):  # pragma: no cover
+    """The options' arrays are there exactly where ``CI`` has the option on, with the shapes the kernels index."""
+    nb_, n, m = CI[CI_B], CI[CI_N], CI[CI_NOBST]
+    if segs is None:
+        if m != 0:
+            return False
+    elif segs.shape[0] != m or segs.shape[1] != 5 or m == 0:
+        return False
+    if radio_walls is None:
+        if m > 0 and CI[CI_RADIO_WALLS] != 0:
+            return False
+    elif radio_walls.shape[0] != m or radio_walls.shape[1] != 5 or CI[CI_RADIO_WALLS] == 0:
+        return False
+    if radio is None:  # CI_RADIO: 0 the disc model, 1 log-distance, 2 the disc model with the Sink's own range
+        if CI[CI_RADIO] != 0:
+            return False
+    elif radio.shape[0] != (4 if CI[CI_RADIO] == 1 else (1 if CI[CI_RADIO] == 2 else -1)):
+        return False
+    if shadow is None:
+        if CI[CI_RADIO] == 1:
+            return False
+    elif shadow.shape[0] != nb_ or shadow.shape[1] != (n + 2) * (n + 1) // 2 or CI[CI_RADIO] != 1:
+        return False
+    if lost is None:
+        if CI[CI_RLOSS] != 0:
+            return False
+    elif lost.shape[0] != nb_ or lost.shape[1] != n or lost.shape[2] != n or CI[CI_RLOSS] == 0:
+        return False
+    if fault is not None and (fault.shape[0] != nb_ or fault.shape[1] != n):
+        return False
+    if sink is None:
+        if CI[CI_SINK] != 0:
+            return False
+    elif sink.shape[0] != nb_ or sink.shape[1] < 2 or CI[CI_SINK] == 0:
+        return False
+    return True
+
+
+@nb.njit(cache=True)
+def batch_step(actions, obs, rewards, F, I, Bo, U, C, CI, X):  # pragma: no cover
     """One step of every arena, each as its ``IS_MODE`` says: ``MODE_STEP`` (the actions ``actions[b]``, the
     delay queue, motor noise, the physics, the IR sensors and their noise, the network, observations, flags,
     the infos' buffers if ``IS_INFOS``, metrics, rewards), ``MODE_RESET`` (the sensing of a freshly placed arena:
@@ -289,9 +427,17 @@ def batch_step(actions, obs, rewards, F, I, Bo, U, C, CI):  # pragma: no cover
     ``rewards`` are left as they are). ``obs`` (B, N, D) and ``rewards`` (B, N) receive the new observations and
     rewards.
 
+    ``U``: pymunk's addresses (B, 9), None for the kinematic physics. ``X``: the scenario options, None when none
+    is on, else a tuple (:data:`X_SEGS` ...) holding for each option that is on its array, None for one that is
+    off: the interior walls (M, 5) (``CI_NOBST``), the walls that block radio links (the same, or None), the radio
+    model's parameters (``radio.radio_kernel_params`` (4,), or the Sink's range (1,)), the shadowing (B, (N + 2)
+    (N + 1) / 2) (log-distance), the lost route messages (B, N, N) (``route_loss``), the fault codes (B, N)
+    (``fault_kind``), a moving Sink's position (B, 4). numba compiles ``batch_step`` (and the kernels it
+    calls) once per combination of these types: a config compiles only the code of its physics and options, and
+    its step makes no test for the others (the defaults: ``X`` None).
+
     Noise is drawn by the caller into ``F_MOTOR_Z`` / ``F_IR_Z`` (standard normal) before the call, as are the
-    radio's shadowing (``F_SHADOW``), the lost route messages (``B_LOST``) and a moving Sink's position
-    (``F_SINK``). Returns
+    radio's shadowing, the lost route messages and a moving Sink's position. Returns
     ``(status, arena)``: ``(OK, -1)``; ``(BAD_ARRAYS, -1)`` when an argument disagrees with the dimensions in
     ``CI`` (nothing done); ``(BAD_ACTION, b)`` when arena b's actions hold NaN or inf (nothing done, in any arena).
 
@@ -299,6 +445,9 @@ def batch_step(actions, obs, rewards, F, I, Bo, U, C, CI):  # pragma: no cover
     are bit-identical to those of one env stepped alone.
     """
     if not _arrays_ok(actions, obs, rewards, F, I, Bo, U, C, CI):
+        return BAD_ARRAYS, -1
+    segs, radio_walls, radio, shadow_all, lost_all, fault_all, sink_all = _options(X)
+    if not _options_ok(segs, radio_walls, radio, shadow_all, lost_all, fault_all, sink_all, CI):
         return BAD_ARRAYS, -1
     nb_ = CI[CI_B]
     n, s, k = CI[CI_N], CI[CI_S], CI[CI_K]
@@ -336,15 +485,6 @@ def batch_step(actions, obs, rewards, F, I, Bo, U, C, CI):  # pragma: no cover
     route_all = _c5(I, io[I_ROUTE], nb_, 2, 2, n, n)
     length_all = _c4(I, io[I_LENGTH], nb_, 2, 2, n)
     ibuf_all = _c2(I, io[I_IBUF], nb_, CI[CI_IBUF])
-    fault_all = _c2(I, io[I_FAULT], nb_, n)
-    m_sh = (n + 2) * (n + 1) // 2 if CI[CI_RADIO] == 1 else 0
-    shadow_all = _c2(F, fo[F_SHADOW], nb_, m_sh)
-    m_lo = n if CI[CI_RLOSS] != 0 else 0
-    lost_all = _c3(Bo, bo[B_LOST], nb_, m_lo, m_lo)
-    # CI_RADIO: 0 the disc model, 1 log-distance, 2 the disc model with the Sink's own range
-    radio = C[C_P0:C_THR + 1] if CI[CI_RADIO] == 1 else (C[C_SINKR:C_SINKR + 1] if CI[CI_RADIO] == 2 else C[0:0])
-    sink_all = _c2(F, fo[F_SINK], nb_, 4)
-    moving_sink = CI[CI_SINK] != 0
     adj_all = _c3(Bo, bo[B_ADJ], nb_, n, n)
     in_range_all = _c3(Bo, bo[B_IN_RANGE], nb_, 2, n)
     on_longest_all = _c3(Bo, bo[B_ON_LONGEST], nb_, 2, n)
@@ -352,11 +492,11 @@ def batch_step(actions, obs, rewards, F, I, Bo, U, C, CI):  # pragma: no cover
     home_comp_all = _c2(Bo, bo[B_HOME_COMP], nb_, n)
     contacts_all = _c3(Bo, bo[B_CONTACTS], nb_, 2, n)
     flags_all = _c3(Bo, bo[B_FLAGS], nb_, 8, n)
-    no_ints = np.empty(0, dtype=np.int64)
-    no_floats = np.empty(0, dtype=np.float64)
+    no_ints = ibuf_all[0, 0:0]  # an arena's infos not wanted: nothing to write (no allocation)
+    no_floats = dbuf_all[0, 0:0]
     # every stepped arena's actions must be finite before any arena moves
     for b in range(nb_):
-        if CI[CI_PHYS] == 1 and isc_all[b, IS_NSET] != nrec * sstride:  # pymunk's set array: all its records
+        if U is not None and isc_all[b, IS_NSET] != nrec * sstride:  # pymunk's set array: all its records
             return BAD_ARRAYS, -1
         if isc_all[b, IS_MODE] == MODE_STEP:
             for i in range(n):
@@ -369,18 +509,10 @@ def batch_step(actions, obs, rewards, F, I, Bo, U, C, CI):  # pragma: no cover
     ca += 2 * s
     ray_cs = C[ca:ca + 2 * s * k].reshape((s, k, 2))
     ca += 2 * s * k
-    station = C[ca:ca + 4].reshape((2, 2)).copy()  # a moving Sink's row is set per arena
+    station = _stations(sink_all, C[ca:ca + 4].reshape((2, 2)))  # a moving Sink's row is set per arena
     ca += 4
-    fparams = C[ca:ca + 5]
-    lims = C[ca + 5:ca + 9]
-    segs = C[ca + 9:ca + 9 + 5 * CI[CI_NOBST]].reshape((CI[CI_NOBST], 5))
-    m_radio = CI[CI_NOBST] if CI[CI_RADIO_WALLS] != 0 else 0
-    radio_walls = C[ca + 9:ca + 9 + 5 * m_radio].reshape((m_radio, 5))  # the walls links are tested against
-    iparams = CI[CI_IPARAMS:CI_IPARAMS + 7]
     radius, ir_range, half_w, half_h = C[C_RADIUS], C[C_IR_RANGE], C[C_HALF_W], C[C_HALF_H]
     max_speed, motor_sd, ir_sd = C[C_MAX_SPEED], C[C_MOTOR_SD], C[C_IR_SD]
-    wall_code = CI[CI_REFERENCE]  # physics.WALL_CODES
-    reference = wall_code == 1  # pymunk: 'reference' or not
     detect = CI[CI_DETECT] != 0
     for b in range(nb_):
         isc = isc_all[b]
@@ -391,8 +523,8 @@ def batch_step(actions, obs, rewards, F, I, Bo, U, C, CI):  # pragma: no cover
         poses = poses_all[b]
         contacts = contacts_all[b]
         distance = distance_all[b]
+        wheels = wheels_all[b]
         if mode == MODE_STEP:
-            wheels = wheels_all[b]
             if delay > 0:
                 # the command issued ``delay`` steps ago drives the wheels; this one waits in its slot
                 queue = queue_all[b]
@@ -415,17 +547,13 @@ def batch_step(actions, obs, rewards, F, I, Bo, U, C, CI):  # pragma: no cover
                     for c in range(2):
                         w = wheels[i, c] * (1.0 + motor_sd * mz[i, c])
                         wheels[i, c] = -max_speed if w < -max_speed else (max_speed if w > max_speed else w)  # noqa: FURB136
-            if isc[IS_NFAULT] > 0:  # failed robots and stuck wheels (swarm_relay_env.faults)
-                apply_wheel_faults(fault_all[b], wheels)
-            start = start_all[b]
-            if CI[CI_PHYS] == 1:
-                pen, n_out, fix, dist_sum = _step_kernel(
-                    wheels, U[b], isc[IS_NSET], C[C_H], CI[CI_SUBSTEPS], rec_all[b], fparams, iparams,
-                    set_rec_all[b], poses, start, reference, radius, half_w, half_h, lims, contacts, distance, segs)
-            else:
-                pen, n_out, fix, dist_sum = _kinematic_kernel(
-                    wheels, C[C_DT], C[C_AXLE], radius, half_w, half_h, wall_code, CI[CI_PASSES], poses, start,
-                    contacts, distance, segs)
+        # failed robots' wheels, silent radios, a moving Sink (swarm_relay_env.faults, .sink); nothing without
+        silent = False
+        if X is not None:
+            silent = _arena_options(fault_all, sink_all, b, wheels, station, mode == MODE_STEP, isc[IS_NFAULT])
+        if mode == MODE_STEP:
+            pen, n_out, fix, dist_sum = _arena_physics(U, b, wheels, isc[IS_NSET], rec_all[b], set_rec_all[b], poses,
+                                                 start_all[b], contacts, distance, C, CI, segs)
             # the physics' book-keeping (physics._ArenaState.finish_step; Python's max)
             fsc[FS_DSUM] = dist_sum
             if pen > fsc[FS_MAXPEN]:  # noqa: PLR1730 - exactly Python's max
@@ -458,20 +586,17 @@ def batch_step(actions, obs, rewards, F, I, Bo, U, C, CI):  # pragma: no cover
         adj, dist, in_range, on_longest = adj_all[b], dist_all[b], in_range_all[b], on_longest_all[b]
         in_optimal, home_comp = in_optimal_all[b], home_comp_all[b]
         net_poses = poses
-        if moving_sink:  # where the caller moved arena b's Sink before this step
-            station[1, 0] = sink_all[b, 0]
-            station[1, 1] = sink_all[b, 1]
-        if isc[IS_NFAULT] > 0 and has_silent(fault_all[b]):  # silent radios: IR on the true poses, the network
-            if do_ir:                                          # on poses where silent robots are NaN
-                _ir_kernel(poses, mount_cs, ray_cs, radius, ir_range, CI[CI_TOPK], half_w, half_h, detect, ir, rays,
-                       segs)
+        if silent:  # silent radios: IR on the true poses, the network on poses where silent robots are NaN
+            if do_ir:
+                _ir_kernel(poses, mount_cs, ray_cs, radius, ir_range, CI[CI_TOPK], half_w, half_h, detect, ir,
+                           rays, segs)
                 do_ir = False
-            net_poses = silenced_poses(poses, fault_all[b])
+            net_poses = _silenced(fault_all, b, poses)
         connected, closest, n_coll, n_nb, n_ints = sense_route_observe(
             net_poses, mount_cs, ray_cs, radius, ir_range, CI[CI_TOPK], half_w, half_h, detect, do_ir, ir, rays,
             station, C[C_COMM], C[C_OPT], CI[CI_ROUTING], route[1 - p], length[1 - p], route[p], length[p],
             adj, dist, in_range, on_longest, in_optimal, home_comp, contacts, mode == MODE_STEP, flags, ibuf, dbuf,
-            obs[b], radio, shadow_all[b], lost_all[b], segs, radio_walls)
+            obs[b], radio, _row(shadow_all, b), _row(lost_all, b), segs, radio_walls)
         isc[IS_PARITY] = p
         isc[IS_NCOLL], isc[IS_NNB], isc[IS_NINTS] = n_coll, n_nb, n_ints
         isc[IS_CONNECTED] = 1 if connected else 0
@@ -508,6 +633,6 @@ def batch_step(actions, obs, rewards, F, I, Bo, U, C, CI):  # pragma: no cover
 
 
 depend_on(
-    (sense_route_observe, batch_step, _arrays_ok),
+    (sense_route_observe, batch_step, _arrays_ok, _options_ok, _arena_options),
     (_comms, _faults, _grid, _obstacles, _observations, _physics, _sensors),
 )

@@ -404,7 +404,8 @@ def _post_step(rec, iparams, poses, start, reference, radius, half_w, half_h, li
     (``reference``), measures the wall penetration, clamps, and adds each robot's travelled distance to
     ``distance``. ``lims`` = (lim_x, lim_y, clamp_x, clamp_y). Returns (penetration, clamped count, poses changed,
     ``distance.sum()`` (0.0 for more than ``_SUM_BLOCK`` robots: ``finish_step`` asks numpy then)). ``segs``: the
-    interior walls (obstacles.obstacle_array; touching one is a wall contact).
+    interior walls (obstacles.obstacle_array; touching one is a wall contact), or None (none: numba compiles no
+    wall code).
     """
     n = iparams[0]
     ang = iparams[1]
@@ -416,7 +417,7 @@ def _post_step(rec, iparams, poses, start, reference, radius, half_w, half_h, li
         contacts[0, i] = False
         contacts[1, i] = False
     contact_flags(poses, radius, half_w, half_h, _CONTACT_TOL, contacts[0], contacts[1])
-    if segs.shape[0] > 0:
+    if segs is not None and segs.shape[0] > 0:
         obstacle_contacts(poses, radius, segs, _CONTACT_TOL, contacts[0])
     fix = False
     if reference:
@@ -694,6 +695,8 @@ class _ArenaState:
         self._clamped[:] = 0
         #: the interior walls (obstacles.obstacle_array: read-only (M, 5))
         self._segs = obstacle_array(cfg)
+        #: what the step kernels get for them: None without walls (numba compiles no wall code then)
+        self._kernel_segs = self._segs if self._segs.shape[0] else None
 
     @property
     def clamped_total(self) -> int:
@@ -807,7 +810,7 @@ class ArenaPhysics(_ArenaState):
             self.kernel_args = (
                 self._n_set, self.h, self._substeps, self._rec, self._fparams,
                 self._iparams, self._set_rec, self.poses, self._start, self._reference, self.radius, self.half_w,
-                self.half_h, self._lims, self.contacts, self.distance, self._segs,
+                self.half_h, self._lims, self.contacts, self.distance, self._kernel_segs,
             )
             self._table = PymunkAddressTable([self])
         self._read()
@@ -867,13 +870,13 @@ class ArenaPhysics(_ArenaState):
             calls.get()
             self.finish_step(*_post_step(self._rec, self._iparams, self.poses, self._start, self._reference,
                                          self.radius, self.half_w, self.half_h, self._lims, self.contacts,
-                                         self.distance, self._segs))
+                                         self.distance, self._kernel_segs))
 
     def _check_kernel_args(self) -> None:
         """``kernel_args`` are still the ones built at construction (the kernel indexes those arrays with the
         sizes pymunk's records were laid out for)."""
         ka = self.kernel_args
-        ok = (type(ka) is tuple and len(ka) == 17 and ka[16] is self._segs and ka[0] == self._n_set and ka[3] is self._rec
+        ok = (type(ka) is tuple and len(ka) == 17 and ka[16] is self._kernel_segs and ka[0] == self._n_set and ka[3] is self._rec
               and ka[4] is self._fparams and ka[5] is self._iparams and ka[6] is self._set_rec
               and ka[13] is self._lims and _state_arrays_ok(self, ka[7], ka[8], ka[14], ka[15]))
         nrec, stride, sstride = pymunk_record_layout(self.n)
@@ -929,7 +932,7 @@ def _kinematic_kernel(wheels, dt, axle, radius, half_w, half_h, reference, max_p
     overlapping robots are pushed apart by half the overlap each (``resolve_overlaps``: up to ``max_passes``
     passes in id order, clamped into the arena after each pass); contact flags on the final poses (OR the wall
     contacts of the move); travelled distance added to ``distance``. Interior walls ``segs``
-    (obstacles.obstacle_array; none: nothing of this is done): after the moves, with ``reference`` 1 / 2 the
+    (obstacles.obstacle_array; empty or None: nothing of this is done, None: not even compiled): after the moves, with ``reference`` 1 / 2 the
     translation of a robot that touches / would overlap one is undone, then every robot still overlapping one is
     pushed out along its normal, and again after the robots are pushed apart; touching one is a wall contact.
     """
@@ -967,12 +970,13 @@ def _kinematic_kernel(wheels, dt, axle, radius, half_w, half_h, reference, max_p
                 y = y0
         poses[i, 0] = min(max(x, -lim_x), lim_x)
         poses[i, 1] = min(max(y, -lim_y), lim_y)
-    if segs.shape[0] > 0:
+    if segs is not None and segs.shape[0] > 0:
         if reference != 0:
-            undo_obstacle_moves(poses, start, radius, segs, _CONTACT_TOL if reference == 1 else 0.0, contacts[0])
+            undo_obstacle_moves(poses, start, radius, segs, _CONTACT_TOL if reference == 1 else 0.0,
+                                contacts[0])
         push_out_of_obstacles(poses, radius, segs, half_w, half_h)
     resolve_overlaps(poses, radius, half_w, half_h, max_passes)
-    if segs.shape[0] > 0:
+    if segs is not None and segs.shape[0] > 0:
         push_out_of_obstacles(poses, radius, segs, half_w, half_h)
         obstacle_contacts(poses, radius, segs, _CONTACT_TOL, contacts[0])
     contact_flags(poses, radius, half_w, half_h, _CONTACT_TOL, contacts[0], contacts[1])
@@ -1000,14 +1004,14 @@ class KinematicPhysics(_ArenaState):
         #: the arguments of ``_kinematic_kernel`` after the wheel speeds
         self.kernel_args = (float(cfg.dt_s), float(cfg.wheel_axle_m), self.radius, self.half_w, self.half_h,
                             WALL_CODES[cfg.wall_contact], KINEMATIC_PASSES, self.poses, self._start,
-                            self.contacts, self.distance, self._segs)
+                            self.contacts, self.distance, self._kernel_segs)
 
     def step(self, wheel_mps: NDArray[np.float64]) -> None:
         """Advance one control step with wheel speeds (N, 2) in m/s (left, right), already limited."""
         wheels = _checked_wheels(wheel_mps, self.n)
         ka = self.kernel_args
         if not (type(ka) is tuple and len(ka) == 12 and _state_arrays_ok(self, ka[7], ka[8], ka[9], ka[10])
-                and ka[11] is self._segs):
+                and ka[11] is self._kernel_segs):
             raise RuntimeError("KinematicPhysics.kernel_args were replaced: build a new physics")
         self.finish_step(*_kinematic_kernel(wheels, *ka))
 

@@ -126,7 +126,8 @@ def _near_walls(x, y, segs, reach):  # pragma: no cover
 @nb.njit(cache=True)
 def _ir_kernel(poses, mount_cs, ray_cs, radius, rng_m, top_k, half_w, half_h, detect_robots, out, rays, segs):
     """mount_cs: (S, 2) cos/sin of mount angles; ray_cs: (S, K, 2) cos/sin of every ray's angle (robot frame);
-    segs: the (M, 5) interior walls (``obstacles.obstacle_array``; M = 0: none, nothing more is computed).
+    segs: the (M, 5) interior walls (``obstacles.obstacle_array``; M = 0: none, nothing more is computed; None:
+    none, and numba compiles none of the wall tests).
 
     With ``detect_robots``, a ray can only hit a robot whose centre lies within ``range + 2 r`` of the sensing
     robot's centre (the mount point is on its rim, the hit within ``range`` of it, on the other disc): those are
@@ -136,7 +137,6 @@ def _ir_kernel(poses, mount_cs, ray_cs, radius, rng_m, top_k, half_w, half_h, de
     n = poses.shape[0]
     ns = mount_cs.shape[0]
     nr = ray_cs.shape[1]
-    n_walls = segs.shape[0]
     vals = np.empty(nr)
     reach = radius + rng_m + 1e-9
     far = rng_m + 1e-9
@@ -149,7 +149,9 @@ def _ir_kernel(poses, mount_cs, ray_cs, radius, rng_m, top_k, half_w, half_h, de
     for i in range(n):
         x = poses[i, 0]
         y = poses[i, 1]
-        near = n_walls > 0 and _near_walls(x, y, segs, reach)  # a wall within reach of a sensor: no shortcut
+        near = False
+        if segs is not None:
+            near = segs.shape[0] > 0 and _near_walls(x, y, segs, reach)  # a wall within reach: no shortcut
         if not detect_robots and not near and (half_w - abs(x)) > reach and (half_h - abs(y)) > reach:
             # no wall within reach of any sensor: every ray misses (the common case, and the cheap one)
             for s in range(ns):
@@ -157,7 +159,7 @@ def _ir_kernel(poses, mount_cs, ray_cs, radius, rng_m, top_k, half_w, half_h, de
                 for k in range(nr):
                     rays[i, s, k] = rng_m
             continue
-        m = 0
+        m = np.int64(0)  # not a literal 0: one compiled _ray_hit
         if detect_robots:  # the robots this one's rays can hit
             a = g[i] % ncx
             for b in range(max(g[i] // ncx - 1, 0), min(g[i] // ncx + 2, ncy)):
@@ -172,7 +174,9 @@ def _ir_kernel(poses, mount_cs, ray_cs, radius, rng_m, top_k, half_w, half_h, de
             ms = mount_cs[s, 1] * ch + mount_cs[s, 0] * sh
             ox = x + radius * mc
             oy = y + radius * ms
-            near_s = near and _near_walls(ox, oy, segs, far)  # a wall within range of this sensor
+            near_s = False
+            if segs is not None:
+                near_s = near and _near_walls(ox, oy, segs, far)  # a wall within range of this sensor
             if not detect_robots and not near_s and (half_w - abs(ox)) > far and (half_h - abs(oy)) > far:
                 # every wall is farther than the range from this mount point: every ray misses, exactly as
                 # _ray_hit would find (a wall's t is its distance over |direction| <= 1, so t > range)
@@ -184,7 +188,7 @@ def _ir_kernel(poses, mount_cs, ray_cs, radius, rng_m, top_k, half_w, half_h, de
                 dx = ray_cs[s, k, 0] * ch - ray_cs[s, k, 1] * sh
                 dy = ray_cs[s, k, 1] * ch + ray_cs[s, k, 0] * sh
                 d = _ray_hit(ox, oy, dx, dy, half_w, half_h, poses, cand, m, radius, rng_m)
-                if near_s:
+                if segs is not None and near_s:
                     d = _ray_walls(ox, oy, dx, dy, segs, d)
                 v = (rng_m - d) / rng_m if d < rng_m else 0.0
                 vals[k] = v
@@ -225,7 +229,7 @@ def ir_readings(
     _ir_kernel(
         np.ascontiguousarray(poses, dtype=np.float64), geom.mount_cs, geom.ray_cs,
         geom.radius, geom.range, geom.top_k, geom.half_w, geom.half_h, geom.detect_robots, out, rays_out,
-        geom.segs,
+        geom.segs if geom.segs.shape[0] else None,
     )
     return out
 

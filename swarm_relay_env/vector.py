@@ -159,7 +159,6 @@ class Core:
         #: pymunk's C addresses per arena (physics.PymunkAddressTable: immutable, checked against ``physics``
         #: before every call); place_arena replaces it with a new table
         self._table = PymunkAddressTable([None] * b_) if pym else None
-        self._no_addresses = np.frombuffer(b"", dtype=np.uint64).reshape(b_, 0)  # kinematic: (B, 0), read-only
         ci = np.zeros(_f.CI_SIZE, dtype=np.int64)
         ci[_f.CI_PHYS] = 1 if pym else 0
         ci[_f.CI_N], ci[_f.CI_S], ci[_f.CI_K], ci[_f.CI_TOPK] = n, s, k, geom.top_k
@@ -224,6 +223,16 @@ class Core:
         self.CI.flags.writeable = False
         self._offsets = (fo, io, bo)
         self._bind_views()
+        #: the scenario options' arrays (``fused.X_*``; None: that option is off), None when none is on:
+        #: ``batch_step`` is compiled for their types, so a config runs only the code of its own options
+        m_obst = geom.segs.shape[0]
+        segs = self.C[self.C.shape[0] - 5 * m_obst:].reshape(m_obst, 5) if m_obst else None  # C's walls
+        radio = (self.C[_f.C_P0:_f.C_THR + 1] if self.shadowing
+                 else (self.C[_f.C_SINKR:_f.C_SINKR + 1] if cfg.sink_range_m is not None else None))
+        x = (segs, segs if cfg.radio_blocked_by_walls else None, radio, self.shadow if self.shadowing else None,
+             self.lost if cfg.route_loss > 0.0 else None, self.fault if cfg.fault_kind != "none" else None,
+             self.sink if self.sink_mover is not None else None)
+        self._options = x if any(a is not None for a in x) else None
         self._zero_actions = np.zeros((b_, n, 2), dtype=np.float64)
         self._obs_shape = (b_, n, d)
         self._rew_shape = (b_, n)
@@ -470,8 +479,9 @@ class Core:
             self._draw_radio(actions, stepping)
         obs = np.empty(self._obs_shape, dtype=np.float32)
         rewards = np.empty(self._rew_shape, dtype=np.float64)
-        u = PymunkAddressTable.check(self._table, self.physics) if self.pymunk else self._no_addresses
-        status, bad = _f.batch_step(actions, obs, rewards, self.F, self.I, self.Bo, u, self.C, self.CI)
+        u = PymunkAddressTable.check(self._table, self.physics) if self.pymunk else None
+        status, bad = _f.batch_step(actions, obs, rewards, self.F, self.I, self.Bo, u, self.C, self.CI,
+                                    self._options)
         if status != _f.OK:
             if status == _f.BAD_ACTION:
                 self._raise_bad_action(actions, bad)
