@@ -213,10 +213,11 @@ def main(argv: list[str] | None = None) -> int:
         section += [
             f"## `{name}`", "", sc.description, "", f"Overrides: {over}.", "",
             f"![{name}](img/{img.name})", "", f"*{caption}.*", "",
-            (f"Bounds: at least k* = {k_min} relays (ceil(D / r) - 1 for D = {cfg.home_sink_distance_m:.2f} m, "
+            (f"Bounds: at least k* = {k_min} relays (ceil(D / r) - 1 for D = {cfg.chain_length_m:.2f} m, "
              f"r = {cfg.comm_range_m:g} m); kinematic floor {floor} steps to the first connection (the farthest "
              "relay covers D - r at 0.2 m/s)."
-             + (" Both are straight-line bounds: the walls block the radio here, so the real minimum is larger."
+             + (" The walls block the radio here: D is the shortest Home-Sink path that crosses no wall "
+                "(`RelayConfig.chain_length_m`), which a chain of line-of-sight links cannot beat."
                 if cfg.obstacles and cfg.radio_blocked_by_walls else "")
              + (f" Episode length {cfg.max_cycles} steps." if not cfg.terminate_on_connection else
                 f" Step budget {cfg.max_cycles}; a run that never connects is counted as not connected.")),

@@ -306,6 +306,11 @@ class RelayConfig:
         _check_bool(self, "radio_blocked_by_walls")
         obst = check_obstacles(self.obstacles, half_w=self.arena_width_m / 2.0, half_h=self.arena_height_m / 2.0)
         object.__setattr__(self, "obstacles", obst)
+        if obst and self.radio_blocked_by_walls and not math.isfinite(self.chain_length_m):
+            raise ValueError("RelayConfig.obstacles: with radio_blocked_by_walls=True these walls cut Sink off "
+                             "from Home (no line-of-sight path joins them), so no chain can ever connect; leave a "
+                             "gap, or set radio_blocked_by_walls=False")
+
     def _check_radio(self) -> None:
         _check_choice(self, "radio_model", _RADIO_MODELS)
         _check_number(self, "radio_p0_dbm", lo=-300.0, hi=300.0, lo_inclusive=True)
@@ -385,16 +390,32 @@ class RelayConfig:
         return self.max_wheel_speed_mps
 
     @property
+    def chain_length_m(self) -> float:
+        """D of the bounds below: the shortest a Home-Sink relay chain can be. The straight Home-Sink distance,
+        or, when interior walls block the radio (``radio_blocked_by_walls``), the shortest path from Home to Sink
+        that crosses no wall (``obstacles.line_of_sight_distance``; such walls must leave a way through)."""
+        if self.obstacles and self.radio_blocked_by_walls:
+            from .obstacles import line_of_sight_distance
+            return line_of_sight_distance(self.home_xy, self.sink_xy, self.obstacles,
+                                          self.arena_width_m / 2.0, self.arena_height_m / 2.0)
+        return self.home_sink_distance_m
+
+    @property
     def min_relays(self) -> int:
-        """Fewest robots that can connect Home and Sink: ceil(D / range) - 1."""
-        return max(0, math.ceil(self.home_sink_distance_m / self.comm_range_m - 1e-12) - 1)
+        """Fewest robots that can connect Home and Sink: ceil(D / range) - 1, D = ``chain_length_m`` (the
+        straight-line distance unless walls block the radio)."""
+        d = self.chain_length_m
+        return max(0, math.ceil(d / self.comm_range_m - 1e-12) - 1)
 
     @property
     def kinematic_floor_steps(self) -> int:
         """A lower bound on time to connectivity: the farthest relay must cover (D - range) at full speed.
 
-        D is the Home-Sink distance (docs/task.md §6 "bounds": about 220-260 steps for the paper's arenas)."""
-        d = self.home_sink_distance_m - self.comm_range_m
+        D is ``chain_length_m``, the Home-Sink distance (docs/task.md §6 "bounds": about 220-260 steps for the
+        paper's arenas), or the shortest path round the walls when they block the radio (the relay nearest Sink
+        must see it within range, so its path from Home is at least D - range long). The robots' start offset
+        from Home is ignored, so it is a bound, not an estimate."""
+        d = self.chain_length_m - self.comm_range_m
         return max(0, math.ceil(d / self.max_wheel_speed_mps / self.dt_s - 1e-9))
 
     @property

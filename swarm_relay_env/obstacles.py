@@ -267,3 +267,133 @@ def block_links(pos, station, segs, ptr, nbr, nd, adj, dist, in_station):  # pra
         start = end
         ptr[i + 1] = q
     return q
+
+
+# ------------------------------------------------------------------------------------------------ line of sight
+def _sectors(p: tuple[float, float], walls: NDArray[np.float64], tol: float) -> NDArray[np.float64]:
+    """The sorted directions (radians in [0, 2 pi)) in which walls leave the point ``p``: the other end of a wall
+    that ends at ``p``, both ends of a wall that passes through it. They cut the directions around ``p`` into
+    sectors a path through ``p`` cannot leave without crossing a wall."""
+    angles: list[float] = []
+    for x0, y0, x1, y1 in walls:
+        ex, ey = x1 - x0, y1 - y0
+        ll = ex * ex + ey * ey
+        u = ((p[0] - x0) * ex + (p[1] - y0) * ey) / ll
+        u = min(max(u, 0.0), 1.0)
+        if math.hypot(x0 + u * ex - p[0], y0 + u * ey - p[1]) > tol:
+            continue
+        for qx, qy in ((x0, y0), (x1, y1)):
+            if math.hypot(qx - p[0], qy - p[1]) > tol:
+                angles.append(math.atan2(qy - p[1], qx - p[0]) % (2.0 * math.pi))
+    out: list[float] = []
+    for a in sorted(angles):
+        if not out or a - out[-1] > 1e-9:
+            out.append(a)
+    if len(out) > 1 and out[0] + 2.0 * math.pi - out[-1] <= 1e-9:
+        out.pop()
+    return np.asarray(out, dtype=np.float64)
+
+
+def _where(angles: NDArray[np.float64], theta: float) -> tuple[bool, int]:
+    """Where the direction ``theta`` lies among a point's wall directions ``angles`` (sector k runs counter-clockwise
+    from ``angles[k]`` to the next one): ``(False, k)``, inside sector k (0 when no wall meets the point), or
+    ``(True, q)``, along the wall that leaves in direction ``angles[q]``."""
+    k = len(angles)
+    if k == 0:
+        return False, 0
+    theta %= 2.0 * math.pi
+    for q in range(k):
+        d = abs(theta - angles[q])
+        if min(d, 2.0 * math.pi - d) <= 1e-9:
+            return True, q
+    return False, (int(np.searchsorted(angles, theta, side="right")) - 1) % k
+
+
+def line_of_sight_distance(
+    start: tuple[float, float], goal: tuple[float, float], walls: Any, half_w: float, half_h: float,
+) -> float:
+    """Length of the shortest path from ``start`` to ``goal`` that stays in the arena [-W/2, W/2] x [-H/2, H/2] and
+    never touches a wall's centre line (the walls as ``segment_blocked`` sees them: thickness ignored, end points
+    included), in the limit of paths that pass arbitrarily close to the walls' ends; ``inf`` if there is none.
+
+    A radio chain whose links have line of sight (``RelayConfig.radio_blocked_by_walls``) is such a path from
+    Home to Sink through its robots, so with ``r`` the radio range it needs at least ``ceil(D / r) - 1`` relays for
+    this D (``RelayConfig.min_relays``). Computed on the visibility graph of the walls' end points (a shortest path
+    among segments bends only at their ends): a path may go round the free end of a wall, but not through a point
+    where walls meet (a corner of a room, a wall standing on the arena's side), which is what ``segment_blocked``
+    refuses to let a link pass. Pure Python and numpy; a few ms for tens of walls.
+    """
+    tol = 1e-9
+    inner = np.asarray([tuple(map(float, w)) for w in walls], dtype=np.float64).reshape(-1, 4)
+    box = np.asarray([(-half_w, -half_h, half_w, -half_h), (half_w, -half_h, half_w, half_h),
+                      (half_w, half_h, -half_w, half_h), (-half_w, half_h, -half_w, -half_h)], dtype=np.float64)
+    allw = np.concatenate([inner, box])
+    nodes: list[tuple[float, float]] = [(float(start[0]), float(start[1])), (float(goal[0]), float(goal[1]))]
+    for x0, y0, x1, y1 in inner:
+        for p in ((x0, y0), (x1, y1)):
+            if all(math.hypot(p[0] - q[0], p[1] - q[1]) > tol for q in nodes):
+                nodes.append((float(p[0]), float(p[1])))
+    pts = np.asarray(nodes)
+    n = len(nodes)
+    # visible[i, j]: the open segment i-j touches no wall (touching at i or j themselves is left to the sectors)
+    ii, jj = np.triu_indices(n, 1)
+    a, b = pts[ii], pts[jj]
+    r = b - a
+    c, s = allw[:, :2], allw[:, 2:] - allw[:, :2]
+    den = r[:, None, 0] * s[None, :, 1] - r[:, None, 1] * s[None, :, 0]
+    qx = c[None, :, 0] - a[:, None, 0]
+    qy = c[None, :, 1] - a[:, None, 1]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t = (qx * s[None, :, 1] - qy * s[None, :, 0]) / den
+        u = (qx * r[:, None, 1] - qy * r[:, None, 0]) / den
+    eps = 1e-9
+    hit = (np.abs(den) > 1e-15) & (t > eps) & (t < 1.0 - eps) & (u >= -eps) & (u <= 1.0 + eps)
+    visible = np.zeros((n, n), dtype=bool)
+    visible[ii, jj] = visible[jj, ii] = ~hit.any(axis=1)
+    sectors = [_sectors(p, allw, tol) for p in nodes]
+    # Dijkstra over (node, the sector of that node the path arrived in); at the start every sector is open
+    import heapq
+
+    best: dict[tuple[int, int], float] = {}
+    heap: list[tuple[float, int, int]] = [(0.0, 0, -1)]
+    while heap:
+        d, i, sec = heapq.heappop(heap)
+        if i == 1:
+            return d
+        if best.get((i, sec), math.inf) < d:
+            continue
+        for j in range(n):
+            if j == i or not visible[i, j]:
+                continue
+            dx, dy = pts[j, 0] - pts[i, 0], pts[j, 1] - pts[i, 1]
+            # which side of the line i -> j the path keeps: it matters when it runs along a wall ("left"/"right"
+            # of the direction of travel; both when nothing fixes it)
+            along, q = _where(sectors[i], math.atan2(dy, dx))
+            k_i = len(sectors[i])
+            if not along:
+                if sec >= 0 and q != sec:
+                    continue  # leaving through a wall that meets at node i
+                sides = (True, False)
+            elif sec < 0 or k_i == 1:
+                sides = (True, False)
+            elif sec == q:
+                sides = (True,)  # the sector that starts at this wall: its left side
+            elif sec == (q - 1) % k_i:
+                sides = (False,)
+            else:
+                continue
+            nd = d + math.hypot(dx, dy)
+            if j == 1:
+                arrive = [-1]
+            else:
+                along_j, qj = _where(sectors[j], math.atan2(-dy, -dx))
+                k_j = len(sectors[j])
+                if not along_j or k_j == 1:
+                    arrive = [qj if not along_j else 0]
+                else:  # left of the travel is right of the way back: the sector that ends at that wall
+                    arrive = sorted({(qj - 1) % k_j if left else qj for left in sides})
+            for sj in arrive:
+                if nd < best.get((j, sj), math.inf):
+                    best[(j, sj)] = nd
+                    heapq.heappush(heap, (nd, j, sj))
+    return math.inf
