@@ -364,7 +364,8 @@ def _maintenance_lines(m: dict[str, Any]) -> list[str]:
         + (", still disconnected at the end)" if m["disconnected_at_end"] else ")"),
         (f"    fault events:         {m['failures']} ({m['breaking_failures']} broke the chain; mean repair "
         f"{f(m['mean_repair_steps'], 1)} steps)"),
-        f"    relays in use:        {f(m['relays_in_use_mean'], 2)} (minimum {m['min_relays']})",
+        (f"    relays in use:        {f(m['relays_in_use_mean'], 2)} (minimum {m['min_relays']}; above the minimum "
+         f"at each sample: {f(m['relays_over_min_mean'], 2)})"),
         (f"    Fiedler value:        mean {f(m['fiedler_mean'], 4)}, min {f(m['fiedler_min'], 4)} "
         f"({len(m['samples'])} samples)"),
         f"    cut vertices:         mean {f(m['cut_vertices_mean'], 2)}",

@@ -413,7 +413,7 @@ def _record(task: Task, cfg: RelayConfig, res: Any) -> dict[str, Any]:
 MAINTENANCE_RECORD_KEYS = (
     "first_connection_step", "connected_fraction", "disconnections", "mean_disconnection_steps",
     "disconnected_at_end", "failures", "breaking_failures", "mean_repair_steps", "min_relays",
-    "relays_in_use_mean", "fiedler_mean", "fiedler_min", "cut_vertices_mean",
+    "relays_in_use_mean", "relays_over_min_mean", "fiedler_mean", "fiedler_min", "cut_vertices_mean",
 )
 
 

@@ -394,17 +394,27 @@ class RelayConfig:
         """D of the bounds below: the shortest a Home-Sink relay chain can be. The straight Home-Sink distance,
         or, when interior walls block the radio (``radio_blocked_by_walls``), the shortest path from Home to Sink
         that crosses no wall (``obstacles.line_of_sight_distance``; such walls must leave a way through)."""
+        return self.chain_length_to(self.sink_xy)
+
+    def chain_length_to(self, sink_xy: tuple[float, float]) -> float:
+        """``chain_length_m`` for a Sink at ``sink_xy`` (arena coordinates; a moving Sink's position)."""
         if self.obstacles and self.radio_blocked_by_walls:
             from .obstacles import line_of_sight_distance
-            return line_of_sight_distance(self.home_xy, self.sink_xy, self.obstacles,
+            return line_of_sight_distance(self.home_xy, sink_xy, self.obstacles,
                                           self.arena_width_m / 2.0, self.arena_height_m / 2.0)
-        return self.home_sink_distance_m
+        return math.hypot(sink_xy[0] - self.home_xy[0], sink_xy[1] - self.home_xy[1])
 
     @property
     def min_relays(self) -> int:
         """Fewest robots that can connect Home and Sink: ceil(D / range) - 1, D = ``chain_length_m`` (the
         straight-line distance unless walls block the radio)."""
-        d = self.chain_length_m
+        return self.min_relays_to(self.sink_xy)
+
+    def min_relays_to(self, sink_xy: tuple[float, float]) -> int:
+        """``min_relays`` for a Sink at ``sink_xy`` (a moving Sink's position; -1 if walls cut it off)."""
+        d = self.chain_length_to(sink_xy)
+        if not math.isfinite(d):
+            return -1
         return max(0, math.ceil(d / self.comm_range_m - 1e-12) - 1)
 
     @property

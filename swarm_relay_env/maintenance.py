@@ -23,7 +23,10 @@ key                             meaning
                                 not repaired by the end of the episode)
 ``mean_repair_steps``           mean over the repaired ones (None: none)
 ``min_relays``                  k* = ceil(D / r) - 1, the fewest relays that can connect Home and Sink
+                                (``RelayConfig.min_relays``; for a moving Sink, at its starting corner)
 ``relays_in_use_mean``          mean, over the connected samples, of the robots on a shortest Home-Sink path
+``relays_over_min_mean``        mean, over the connected samples, of the relays in use less k* at that sample
+                                (k* of the Sink's position then; the same k* throughout for a fixed Sink)
 ``fiedler_mean`` / ``_min``     algebraic connectivity of the chain over the samples (0 when disconnected)
 ``cut_vertices_mean``           mean, over the connected samples, of the robots whose loss disconnects Home and Sink
 ``samples``                     the samples, ``(step, connected, fiedler, cut_vertices, relays_in_use)`` each
@@ -32,7 +35,8 @@ key                             meaning
 **Sampling**: the connection bookkeeping runs every step; the graph measures (Fiedler value, cut vertices, relays
 in use) are computed at the steps ``t >= first_connection_step`` with ``t % maintenance_sample_steps == 0`` (every
 10th step by default), from the radio graph after that step's physics, the graph the env's ``connected`` is
-computed on.
+computed on. A moving Sink (``swarm_relay_env.sink``) is taken where it is at each step: for the Home-Sink
+link and for k*.
 
 **The chain's graph**: the nodes are Home, Sink and the robots; edges are the radio links (robot-robot and
 robot-station within ``comm_range_m``, and Home-Sink if the stations are within range of each other). Its
@@ -199,6 +203,7 @@ class _Arena:
 
     __slots__ = (
         "breaking",
+        "excess",
         "failures",
         "first",
         "n_after",
@@ -225,6 +230,7 @@ class _Arena:
         self.repairs: list[int | None] = []
         self.pending: list[tuple[int, int]] = []  # (index in repairs, failure step)
         self.samples: list[tuple[int, bool, float, int, int]] = []
+        self.excess: list[int] = []
 
 
 class MaintenanceTracker:
@@ -245,9 +251,10 @@ class MaintenanceTracker:
         """A fault happens in arena b's next step (robots or radios fail before its physics)."""
         self._fault_pending[b] = True
 
-    def update(self, b: int, step: int, connected: bool, adj: NDArray[np.bool_], in_range: NDArray[np.bool_]
-               ) -> None:
-        """Arena b's step ``step`` (1-based) ended ``connected``; ``adj`` / ``in_range`` its radio graph."""
+    def update(self, b: int, step: int, connected: bool, adj: NDArray[np.bool_], in_range: NDArray[np.bool_],
+               *, stations_linked: bool | None = None, min_relays: int | None = None) -> None:
+        """Arena b's step ``step`` (1-based) ended ``connected``; ``adj`` / ``in_range`` its radio graph;
+        ``stations_linked`` / ``min_relays``: this step's values where the Sink moves (default: the tracker's)."""
         a = self.arenas[b]
         a.steps = step
         if self._fault_pending[b]:
@@ -272,8 +279,11 @@ class MaintenanceTracker:
             elif a.prev:
                 a.open_since = step
             if step % self.sample_steps == 0:
-                s = chain_sample(station_graph(adj, in_range, self.stations_linked))
+                linked = self.stations_linked if stations_linked is None else stations_linked
+                s = chain_sample(station_graph(adj, in_range, linked))
                 a.samples.append((step, s.connected, s.fiedler, len(s.cut_vertices), s.relays))
+                if s.connected:
+                    a.excess.append(s.relays - (self.min_relays if min_relays is None else min_relays))
         a.prev = connected
 
     def summary(self, b: int) -> dict[str, Any]:
@@ -299,6 +309,7 @@ class MaintenanceTracker:
             "mean_repair_steps": _mean(repaired),
             "min_relays": self.min_relays,
             "relays_in_use_mean": _mean([s[4] for s in conn]),
+            "relays_over_min_mean": _mean(a.excess),
             "fiedler_mean": _mean([s[2] for s in a.samples]),
             "fiedler_min": min((s[2] for s in a.samples), default=None),
             "cut_vertices_mean": _mean([s[3] for s in conn]),

@@ -99,7 +99,9 @@ _BUILT_IN = (
          "sink_speed_mps": 0.02},
         "A moving target (swarm_relay_env.sink): the Sink starts at its corner and goes along the top wall to "
         "(-1, 2) and back (ping-pong, 6 m in the 300 s episode). The chain must follow it: relays near the Sink "
-        "lose it and must move on. k* and the reward's potential refer to the starting corner."),
+        "lose it and must move on. The metrics take the "
+        "Sink where it is (its link to Home; k* in relays_over_min_mean); the bounds below and the reward's "
+        "normalisation refer to its starting corner."),
     Scenario(
         "corridor-1x10", "a 1 x 10 m corridor, 15 robots: Home and Sink 10.05 m apart, at least 10 relays",
         {**load_map("corridor-1x10"), "n_robots": 15, "max_cycles": 3000},

@@ -501,7 +501,7 @@ class Core:
         for b in due:
             failed = faults.before_step(b, int(isc[b, _f.IS_STEP]) + 1, int(isc[b, _f.IS_FIRST]), self.fault[b],
                                         self.rng_fault[b], self.adj[b], self.in_range[b], self.home_comp[b],
-                                        self._stations_linked)
+                                        self.stations_linked(b))
             if failed:
                 isc[b, _f.IS_NFAULT] = int(np.count_nonzero(self.fault[b]))
                 if self.maint is not None:
@@ -532,8 +532,14 @@ class Core:
             if modes[b] == _f.MODE_RESET:
                 maint.reset(b)
             elif modes[b] == _f.MODE_STEP:
-                maint.update(b, int(isc[b, _f.IS_STEP]), bool(isc[b, _f.IS_CONNECTED]), self.adj[b],
-                             self.in_range[b])
+                step = int(isc[b, _f.IS_STEP])
+                if self.sink_mover is None:
+                    maint.update(b, step, bool(isc[b, _f.IS_CONNECTED]), self.adj[b], self.in_range[b])
+                else:  # the Sink where it is now: its link to Home and k*, at the steps the tracker samples
+                    sampled = step % maint.sample_steps == 0
+                    maint.update(b, step, bool(isc[b, _f.IS_CONNECTED]), self.adj[b], self.in_range[b],
+                                 stations_linked=self.stations_linked(b),
+                                 min_relays=self.cfg.min_relays_to(self.sink_xy(b)) if sampled else None)
 
     def _after_physics(self, stepping: Sequence[int] | None) -> None:
         """What the compiled step leaves to Python: corrected poses pushed back into pymunk
@@ -585,6 +591,14 @@ class Core:
                         ray_distances=self.rays[b] if rays else None,
                         faults=self.fault[b] if self.faults is not None else None,
                         sink_xy=self.sink_xy(b) if self.sink_mover is not None else None)
+
+    def stations_linked(self, b: int) -> bool:
+        """Whether arena b's Home and Sink are within radio range of each other now (the disc model's test)."""
+        if self.sink_mover is None:
+            return self._stations_linked
+        cfg = self.cfg
+        d = math.hypot(self.sink[b, 0] - cfg.home_xy[0], self.sink[b, 1] - cfg.home_xy[1])
+        return bool(d <= cfg.comm_range_m and (cfg.sink_range_m is None or d <= cfg.sink_range_m))
 
     def sink_xy(self, b: int) -> tuple[float, float]:
         """Where arena b's Sink is now (``cfg.sink_xy`` unless it moves)."""

@@ -113,3 +113,33 @@ def test_the_sinks_own_range():
         assert net.in_range[1].tolist() == want and net.in_range[0].tolist() == [False, True]
     with pytest.raises(ValueError, match="disc model"):
         RelayConfig(radio_model="log-distance", sink_range_m=1.5)
+
+
+def test_maintenance_takes_the_sink_where_it_is():
+    # the Sink comes from its corner to 0.9 m from Home along the diagonal at 0.5 m/s (0.05 m a step): the
+    # stations link directly (no relay needed, k* = 0) from the step it is within 1 m of Home, and stay linked
+    home = (-2.0, -2.0)
+    near = (-2.0 + 0.9 / math.sqrt(2.0), -2.0 + 0.9 / math.sqrt(2.0))
+    env = _env(n_robots=3, sink_path=((2.0, 2.0), near), sink_path_mode="ping-pong", sink_speed_mps=0.5,
+               terminate_on_connection=False, track_maintenance=True, max_cycles=200, maintenance_sample_steps=1)
+    # the robots parked in a row along the bottom wall, far from both stations' line of approach
+    env.reset(seed=0, options={"poses": [[0.5 + 0.4 * k, -1.8, 0.0] for k in range(3)]})
+    zero = {a: np.zeros(2, np.float32) for a in env.agents}
+    steps_linked = []
+    for t in range(1, 111):
+        env.step(zero)
+        sx, sy = env.snapshot().sink_xy
+        if math.hypot(sx - home[0], sy - home[1]) <= 1.0:
+            steps_linked.append(t)
+            assert env.snapshot().network.connected
+    first = steps_linked[0]
+    assert first == math.ceil((math.hypot(4.0, 4.0) - 1.0) / 0.05)  # 94: the kernel links them directly
+    m = env.maintenance
+    assert m["first_connection_step"] == first and m["min_relays"] == 5
+    linked = [s for s in m["samples"] if s[0] in steps_linked]
+    assert len(linked) == len(steps_linked) >= 3
+    assert all(s[1] and s[4] == 0 for s in linked)  # connected, no robot in use: Home-Sink directly
+    # it moves away again (ping-pong) and the chain is gone: only the linked samples are connected ones, and
+    # there k* is 0 (the Sink is within range of Home), not the starting corner's 5
+    assert [s[0] for s in m["samples"] if s[1]] == steps_linked
+    assert m["relays_over_min_mean"] == 0.0
