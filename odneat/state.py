@@ -136,9 +136,18 @@ class SwarmState:
     """:class:`SwarmArrays` and the :class:`~odneat.genome.Genome` objects their keys name.
 
     Genome ids are the genomes' identity (docs/odneat_algorithm.md §9.2): every genome that enters the arrays
-    (initial, bred or received) gets a key on its first appearance, and the state keeps it (genomes are immutable
-    and shared, so this costs one reference per distinct genome a group has seen).
+    (initial, bred or received) gets a key on its first appearance. Keys are only ever compared for equality
+    (with each other and with the arrays), so the state may renumber them: :meth:`compact` forgets the genomes
+    that no array names any more (a population slot, the last genome of a freed slot, a tabu entry) and renumbers
+    the rest in the same order, and topology ids likewise; a forgotten genome that comes back gets a new key.
+    :meth:`maybe_compact` does that whenever the registry has doubled since the last time (at least
+    :attr:`COMPACT_MIN` genomes), so a deployment of any length keeps memory bounded by what the robots hold
+    (without it, about 400 genomes accumulated per 10,000 steps with 20 robots), and the results are unchanged
+    (tests/odneat/test_odneat_recorded.py replays the recorded runs compacting at every chance).
     """
+
+    #: the registry size below which :meth:`maybe_compact` does nothing
+    COMPACT_MIN = 1024
 
     def __init__(self, n_robots: int, config: OdneatConfig, n_links: int = 8) -> None:
         self.config = config
@@ -147,6 +156,43 @@ class SwarmState:
         self._keys: dict[str, int] = {}
         self.genomes: list[Genome] = []  # by key
         self._topologies: dict[Any, int] = {}
+        self._compact_at = self.COMPACT_MIN
+
+    # --- bounded memory ---------------------------------------------------------------------------------------
+    def maybe_compact(self) -> bool:
+        """:meth:`compact` if the registry reached twice its size after the last compaction (and at least
+        ``COMPACT_MIN``); returns whether it did. Amortised O(1) per genome."""
+        if len(self.genomes) < self._compact_at and len(self._topologies) < self._compact_at:
+            return False
+        self.compact()
+        self._compact_at = max(self.COMPACT_MIN, 2 * len(self.genomes), 2 * len(self._topologies))
+        return True
+
+    def compact(self) -> None:
+        """Forget the genomes (and topology ids) no array names; renumber the kept ones in their order."""
+        a = self.arrays
+        pid = a.pid
+        used = np.zeros(len(self.genomes), dtype=bool)
+        live = pid >= 0
+        freed = pid <= -2
+        used[pid[live]] = True
+        used[-2 - pid[freed]] = True
+        in_tabu = np.arange(a.tb_key.shape[1])[None, :] < a.n_tb[:, None]
+        used[a.tb_key[in_tabu]] = True
+        new = np.cumsum(used) - 1  # monotone: the kept keys keep their order
+        pid[live] = new[pid[live]]
+        pid[freed] = -2 - new[-2 - pid[freed]]
+        a.tb_key[in_tabu] = new[a.tb_key[in_tabu]]
+        self.genomes = [self.genomes[k] for k in np.flatnonzero(used).tolist()]
+        self._keys = {g.genome_id: k for k, g in enumerate(self.genomes)}
+        if self._topologies:  # ids of the topologies live slots have (1, 2, ... in their order; 0 elsewhere)
+            ptopo = a.ptopo
+            alive = np.unique(ptopo[live])
+            alive = alive[alive > 0]
+            remap = np.zeros(len(self._topologies) + 1, dtype=np.int64)
+            remap[alive] = np.arange(1, alive.shape[0] + 1)
+            ptopo[...] = remap[ptopo]
+            self._topologies = {k: int(remap[t]) for k, t in self._topologies.items() if remap[t] > 0}
 
     # --- genomes --------------------------------------------------------------------------------------------
     def key(self, genome: Genome) -> int:

@@ -431,6 +431,7 @@ class OdneatSwarm:
                                    self.config.reference_mean_normalisation)
             for r in sent[:k].tolist():
                 out[r] = self._message(r)
+        self._state.maybe_compact()  # bred genomes enter the registry here: keep it bounded
         return out
 
     def _insert(self, r: int, slot: int, protect: int) -> int:
@@ -517,6 +518,7 @@ class OdneatSwarm:
         K._receive_all(self._rng_list, ptr, flat, meta, links, offsets, a.cycle, a.act, a.pid, a.pfit, a.pcnt, a.pen,
                        a.pspid, a.ptopo, a.plinks, a.pnl, a.sp_id, a.sp_n, a.sp_mem, a.n_sp, a.next_sp, a.n_pop,
                        a.tb_key, a.tb_links, a.tb_nl, a.tb_stamp, a.n_tb, a.ctr, a.ip, a.fp)
+        st.maybe_compact()  # and received ones here
 
     def _tabu_now(self, r: int) -> int:
         """The tabu clock outside reception: the cycle count, or (last_k_received) the genomes received."""

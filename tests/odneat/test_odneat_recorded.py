@@ -232,6 +232,64 @@ def test_packed_inboxes_and_quiet_steps_match_the_recorded_runs(name: str) -> No
     assert got == RECORDED[f"packed/{name}"]
 
 
+@pytest.mark.parametrize("name", ["swarm/small", "swarm/topological+tabu", "swarm/crossover+last_k+failed_active",
+                                  "packed/reference"])
+def test_forgetting_unused_genomes_changes_nothing(name: str, monkeypatch: pytest.MonkeyPatch) -> None:
+    """The registry compacted at every chance (after every reception and every replacement) gives the recorded
+    runs bit for bit, while it holds only the genomes the arrays name."""
+    from odneat.state import SwarmState
+
+    dropped = []
+    real = SwarmState.compact
+
+    def always(self: SwarmState) -> bool:
+        before = len(self.genomes), len(self._topologies)
+        real(self)
+        dropped.append((before[0] - len(self.genomes), before[1] - len(self._topologies)))
+        return True
+
+    monkeypatch.setattr(SwarmState, "maybe_compact", always)
+    kind, cfg_name = name.split("/")
+    cfg = CONFIGS[cfg_name]
+    if kind == "swarm":
+        swarm = OdneatSwarm(N, I, O, cfg, seed=3)
+        got = _json(drive(swarm, SWARM_STEPS, 11))
+    else:
+        swarm = OdneatSwarm(N, I, O, cfg, np.random.SeedSequence(11))
+        got = _json(drive_packed(swarm, PACKED_STEPS, 5))
+    assert got == RECORDED[name]
+    assert sum(d for d, _ in dropped) > 0  # it did forget genomes
+    if cfg.topological_equality:
+        assert sum(t for _, t in dropped) > 0
+    st = swarm._state
+    a = st.arrays
+    named = set(a.pid[a.pid >= 0].tolist()) | set((-2 - a.pid[a.pid <= -2]).tolist())
+    named |= {int(a.tb_key[r, t]) for r in range(N) for t in range(int(a.n_tb[r]))}
+    assert named == set(range(len(st.genomes)))  # exactly the named ones, numbered 0..k-1
+    assert all(st.key_of(g.genome_id) == k for k, g in enumerate(st.genomes))
+
+
+def test_the_registry_stays_bounded(monkeypatch: pytest.MonkeyPatch) -> None:
+    from odneat.state import SwarmState
+
+    monkeypatch.setattr(SwarmState, "COMPACT_MIN", 64)
+    swarm = OdneatSwarm(N, I, O, CONFIGS["small"], seed=3)
+    seen: set[str] = set()
+    rng = np.random.default_rng(0)
+    outbox: list = [None] * N
+    sizes = []
+    for _ in range(3000):
+        swarm.act_all(rng.random((N, I)))
+        energy = np.where(rng.random(N) < 0.3, 0.0, -0.003)
+        boxes = [[m for i, m in enumerate(outbox) if m is not None and i != j] for j in range(N)]
+        outbox = swarm.end_step_all(energy, boxes, is_delta=energy != 0.0)
+        seen.update(g.genome_id for g in swarm._state.genomes)
+        sizes.append(len(swarm._state.genomes))
+    cap = N * (CONFIGS["small"].pop_max + 2 + CONFIGS["small"].tabu_capacity + 1)  # slots and tabu entries
+    assert len(seen) > 4 * cap  # many more genomes went by than the robots can hold ...
+    assert max(sizes) <= max(64, 2 * cap) + N * 8  # ... but the registry never held many more than that
+
+
 def test_learners_one_by_one_match_the_recorded_run() -> None:
     got = _json(drive_learners(LEARNER_STEPS, 7))
     assert got == RECORDED["learners"]
