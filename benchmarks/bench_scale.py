@@ -1,7 +1,7 @@
 """Cost per robot-step as the swarm grows at constant density, both physics, and where the time goes.
 
 Usage: python benchmarks/bench_scale.py [--robots 20 100 300 1000] [--steps-budget 20000] [--repeats 3]
-                                        [--baseline DIR]
+                                        [--baseline DIR] [--vector B]
 
 Density is the paper's 4 x 4 m arena with 20 robots (0.8 m^2 per robot): N robots get a square arena of side
 4 sqrt(N / 20) m (28.3 m for 1,000). The paper's initial placement (a 0.6364 m square near Home) holds about 15
@@ -17,14 +17,18 @@ machine load), and the ratio of the per-robot-step cost to N = 20 in the same ru
 final state (best of 5 batches): ``physics`` (the physics' ``step``; for pymunk also ``space`` = pymunk's own
 ``Space.step`` x substeps, its broadphase and solver), ``ir`` (``ir_readings``), ``comms``
 (``compute_network``) and ``obs`` (``fill_comm_features_degrees``). ``--baseline DIR``: also the single env
-of another checkout of the package (as in ``bench_vector.py``), alternating with this one in the same run. Numbers vary with machine load: compare ratios
-within one run.
+of another checkout of the package (as in ``bench_vector.py``), alternating with this one in the same run.
+``--vector B``: also the batched env (``swarm_relay_v0.vector_env(B, ...)``, every arena started on the same
+lattice, actions drawn per arena), its ``step_arrays`` timed in the same alternation: robot-steps/s of the whole
+batch and us per robot-step, with its ratio to N = 20. Numbers vary with machine load: compare ratios within one
+run.
 """
 
 from __future__ import annotations
 
 import argparse
 import math
+import time
 
 import numpy as np
 from bench_env import _best, _run_arrays  # the script's own directory is on sys.path (python benchmarks/...)
@@ -68,6 +72,25 @@ def make_env(n: int, physics: str, steps: int, v0=swarm_relay_v0):
 
 
 
+def make_vector(n: int, physics: str, b_: int, steps: int):
+    side = arena_side(n)
+    venv = swarm_relay_v0.vector_env(b_, n_robots=n, arena_width_m=side, arena_height_m=side, physics=physics,
+                                     terminate_on_connection=False, max_cycles=steps + 10_000)
+    return venv, lattice_poses(n, side, venv.config.robot_radius_m)
+
+
+def run_vector(venv, pool, steps: int, poses, warmup: int = 50) -> float:
+    """us per ``step_arrays`` call of the batch (actions ``pool[k]`` of shape (B, N, 2), a new one every 100
+    calls), after ``warmup`` untimed calls from a reset onto ``poses``."""
+    venv.reset_arrays(seed=0, options={"poses": poses})
+    for k in range(warmup):
+        venv.step_arrays(pool[k % len(pool)])
+    t = time.perf_counter()
+    for k in range(steps):
+        venv.step_arrays(pool[(k // 100) % len(pool)])
+    return (time.perf_counter() - t) / steps * 1e6
+
+
 def stages(env, reps: int) -> dict[str, float]:
     """Each stage alone (us per call) on the env's current state, into scratch buffers where it writes."""
     phys, cfg = env._physics, env.config
@@ -104,10 +127,12 @@ def main() -> None:
     ap.add_argument("--steps-budget", type=int, default=20_000, help="robot-steps per timed run (N x steps)")
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--baseline", default=None, help="a directory holding another swarm_relay_env to compare with")
+    ap.add_argument("--vector", type=int, default=0, metavar="B", help="also time the batched env of B arenas")
     args = ap.parse_args()
     base_v0 = load_baseline(args.baseline) if args.baseline else None
     rng = np.random.default_rng(0)
     rows = []
+    vec_rows: list[tuple[int, str, float]] = []
     for n in args.robots:
         steps = max(200, args.steps_budget // n)
         pool = [rng.uniform(-1, 1, (n, 2)) for _ in range(16)]
@@ -115,11 +140,20 @@ def main() -> None:
         bases = {p: make_env(n, p, steps, base_v0) for p in envs} if base_v0 is not None else {}
         best = dict.fromkeys(envs, float("inf"))
         best_base = dict.fromkeys(bases, float("inf"))
+        b_ = args.vector
+        vsteps = max(50, steps // b_) if b_ else 0
+        vecs = {p: make_vector(n, p, b_, vsteps) for p in envs} if b_ else {}
+        vpool = [rng.uniform(-1, 1, (b_, n, 2)) for _ in range(4)] if b_ else []
+        best_vec = dict.fromkeys(vecs, float("inf"))
         for _ in range(args.repeats):
             for p, (env, poses) in envs.items():
                 best[p] = min(best[p], _run_arrays(env, pool, steps, poses=poses, warmup=50))
                 if p in bases:
                     best_base[p] = min(best_base[p], _run_arrays(bases[p][0], pool, steps, poses=bases[p][1], warmup=50))
+                if p in vecs:
+                    best_vec[p] = min(best_vec[p], run_vector(vecs[p][0], vpool, vsteps, vecs[p][1]))
+        for p, t in best_vec.items():
+            vec_rows.append((n, p, t))
         for p, t in best_base.items():
             print(f"N = {n} {p}: baseline {1e6 / t:,.0f} steps/s, this {1e6 / best[p]:,.0f} (time ratio "
                   f"{best[p] / t:.3f})")
@@ -137,6 +171,17 @@ def main() -> None:
             print(f"| {n} | {arena_side(n):.1f} | {p} | {1e6 / best[p]:,.0f} | {best[p]:.0f} | "
                   f"{best[p] / n:.2f} | {best[p] / n / base[p]:.2f} | {phys} | {s['ir']:.0f} | {s['comms']:.0f} | "
                   f"{s['obs']:.0f} |")
+
+    if vec_rows:
+        b_ = args.vector
+        v0 = {p: t / (b_ * rows[0][0]) for n, p, t in vec_rows if n == rows[0][0]}
+        single = {(n, p): t for n, best, _ in rows for p, t in best.items()}
+        print(f"\nbatched env, B = {b_} (us per call of the whole batch):")
+        print("| robots | physics | robot-steps/s | us/call | us/robot-step | x N0 | single env us/robot-step |")
+        print("|---|---|---|---|---|---|---|")
+        for n, p, t in vec_rows:
+            print(f"| {n} | {p} | {1e6 * b_ * n / t:,.0f} | {t:,.0f} | {t / (b_ * n):.2f} | "
+                  f"{t / (b_ * n) / v0[p]:.2f} | {single[(n, p)] / n:.2f} |")
 
 
 if __name__ == "__main__":

@@ -797,7 +797,9 @@ class SwarmRelayVectorEnv(gym_vector.VectorEnv):
         (B, N, D) and the infos (``flags``, ``metrics``, ``inboxes``, ``reset``).
 
         ``seed``: None (each arena's next episode of its own seed sequence; fresh entropy the first time), an int
-        s (arena b gets s + b) or one seed (or None) per arena.
+        s (arena b gets s + b) or one seed (or None) per arena. ``options["poses"]``: start poses instead of the
+        placement draw, (N, 3) for every reset arena or (B, N, 3) per arena (x, y, heading; checked as the single
+        env's ``options["poses"]``).
         """
         st = self.reset_arrays(seed=seed, options=options)
         return st.observations, self._infos(st)
@@ -817,11 +819,14 @@ class SwarmRelayVectorEnv(gym_vector.VectorEnv):
                 mask = m.copy()
                 if not self._reset_called and not mask.all():
                     raise ValueError("the first reset must reset every arena (reset_mask all True)")
+            poses = None if not options or options.get("poses") is None else self._start_poses(options["poses"])
             seeds = _arena_seeds(seed, b_)
             core = self._core
             core.isc[:, _f.IS_MODE] = _f.MODE_SKIP
-            for b in np.flatnonzero(mask).tolist():
-                self._reset_arena(b, seeds[b])
+            todo = np.flatnonzero(mask).tolist()
+            starts = {b: core.initial_poses(b, poses[b]) for b in todo} if poses is not None else {}
+            for b in todo:  # every arena's poses were checked before any arena is reset
+                self._reset_arena(b, seeds[b], starts.get(b))
             obs, rewards = core.run(None)
             self._finish_call(obs, rewards, mask, [])
             self._reset_called = True
@@ -829,12 +834,27 @@ class SwarmRelayVectorEnv(gym_vector.VectorEnv):
             return VectorStep(obs, rewards, z, z.copy(), core.flags.copy(), [None] * b_, core.metrics_arrays(),
                               mask)
 
-    def _reset_arena(self, b: int, seed: int | None) -> None:
+    def _start_poses(self, poses: Any) -> NDArray[np.float64]:
+        """``options["poses"]`` as (B, N, 3): one (N, 3) array for every arena, or one per arena."""
+        b_, n = self.num_envs, self._core.n
+        try:
+            p = np.array(poses, dtype=np.float64)
+        except (TypeError, ValueError) as exc:
+            raise ValueError(f"options['poses'] must be an array of shape ({n}, 3) or ({b_}, {n}, 3) "
+                             "(x, y, heading)") from exc
+        if p.shape == (n, 3):
+            return np.broadcast_to(p, (b_, n, 3))
+        if p.shape != (b_, n, 3):
+            raise ValueError(f"options['poses'] must have shape ({n}, 3) or ({b_}, {n}, 3) (x, y, heading), "
+                             f"got {p.shape}")
+        return p
+
+    def _reset_arena(self, b: int, seed: int | None, poses: Any = None) -> None:
         core = self._core
         if self._live[b] or core.physics[b] is not None:
             core.episodes[b] += 1
         core.seed_arena(b, seed)
-        core.place_arena(b, core.initial_poses(b), False)
+        core.place_arena(b, core.initial_poses(b, poses), False)
         self._live[b] = True
 
     def _finish_call(self, obs: NDArray[np.float32], rewards: NDArray[np.float64], reset: NDArray[np.bool_],

@@ -199,3 +199,35 @@ def test_pymunk_copies_are_refused_clearly():
         copy.deepcopy(venv)
     with pytest.raises(TypeError, match="pymunk"):
         pickle.dumps(venv)
+
+
+@pytest.mark.parametrize("physics", ["kinematic", "pymunk"])
+def test_start_poses_per_arena(physics):
+    # options["poses"]: (N, 3) for every arena or (B, N, 3) one per arena; arena b then runs what a single env
+    # reset with the same poses and seed runs
+    n = 4
+    grid = [np.array([[x, y, h] for x, y, h in zip(xs, [-1.0, -0.5, 0.0, 0.5], [0.0, 1.0, 2.0, 3.0])])
+            for xs in ([-1.0] * 4, [1.0] * 4)]
+    venv = swarm_relay_v0.vector_env(2, n_robots=n, physics=physics)
+    venv.reset(seed=3, options={"poses": np.stack(grid)})
+    singles = [swarm_relay_v0.parallel_env(n_robots=n, physics=physics) for _ in range(2)]
+    for b, env in enumerate(singles):
+        env.reset(seed=3 + b, options={"poses": grid[b]})
+        assert np.array_equal(venv.snapshot(b).poses, env.poses)
+    rng = np.random.default_rng(0)
+    for _ in range(20):
+        a = rng.uniform(-1, 1, (2, n, 2)).astype(np.float32)
+        obs = venv.step(a)[0]
+        for b, env in enumerate(singles):
+            o = env.step_arrays(a[b])[0]
+            assert np.array_equal(obs[b], o)
+    venv.reset(seed=0, options={"poses": grid[0]})  # one (N, 3) array for both
+    assert np.array_equal(venv.snapshot(0).poses, venv.snapshot(1).poses)
+    with pytest.raises(ValueError, match=r"shape \(4, 3\) or \(2, 4, 3\)"):
+        venv.reset(seed=0, options={"poses": np.zeros((3, 4, 3))})
+    before = venv.snapshot(0).poses.copy()
+    bad = np.stack(grid)
+    bad[1, 1] = bad[1, 0]  # arena 1: two robots on one spot
+    with pytest.raises(ValueError, match="overlap"):
+        venv.reset(seed=0, options={"poses": bad})
+    assert np.array_equal(venv.snapshot(0).poses, before)  # nothing was reset
