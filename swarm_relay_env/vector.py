@@ -511,7 +511,7 @@ class Core:
         for b in due:
             failed = faults.before_step(b, int(isc[b, _f.IS_STEP]) + 1, int(isc[b, _f.IS_FIRST]), self.fault[b],
                                         self.rng_fault[b], self.adj[b], self.in_range[b], self.home_comp[b],
-                                        self._stations_linked)
+                                        self.stations_linked(b))
             if failed:
                 isc[b, _f.IS_NFAULT] = int(np.count_nonzero(self.fault[b]))
                 if self.maint is not None:
@@ -542,8 +542,14 @@ class Core:
             if modes[b] == _f.MODE_RESET:
                 maint.reset(b)
             elif modes[b] == _f.MODE_STEP:
-                maint.update(b, int(isc[b, _f.IS_STEP]), bool(isc[b, _f.IS_CONNECTED]), self.adj[b],
-                             self.in_range[b])
+                step = int(isc[b, _f.IS_STEP])
+                if self.sink_mover is None:
+                    maint.update(b, step, bool(isc[b, _f.IS_CONNECTED]), self.adj[b], self.in_range[b])
+                else:  # the Sink where it is now: its link to Home and k*, at the steps the tracker samples
+                    sampled = step % maint.sample_steps == 0
+                    maint.update(b, step, bool(isc[b, _f.IS_CONNECTED]), self.adj[b], self.in_range[b],
+                                 stations_linked=self.stations_linked(b),
+                                 min_relays=self.cfg.min_relays_to(self.sink_xy(b)) if sampled else None)
 
     def _after_physics(self, stepping: Sequence[int] | None) -> None:
         """What the compiled step leaves to Python: corrected poses pushed back into pymunk
@@ -595,6 +601,14 @@ class Core:
                         ray_distances=self.rays[b] if rays else None,
                         faults=self.fault[b] if self.faults is not None else None,
                         sink_xy=self.sink_xy(b) if self.sink_mover is not None else None)
+
+    def stations_linked(self, b: int) -> bool:
+        """Whether arena b's Home and Sink are within radio range of each other now (the disc model's test)."""
+        if self.sink_mover is None:
+            return self._stations_linked
+        cfg = self.cfg
+        d = math.hypot(self.sink[b, 0] - cfg.home_xy[0], self.sink[b, 1] - cfg.home_xy[1])
+        return bool(d <= cfg.comm_range_m and (cfg.sink_range_m is None or d <= cfg.sink_range_m))
 
     def sink_xy(self, b: int) -> tuple[float, float]:
         """Where arena b's Sink is now (``cfg.sink_xy`` unless it moves)."""
@@ -793,7 +807,9 @@ class SwarmRelayVectorEnv(gym_vector.VectorEnv):
         (B, N, D) and the infos (``flags``, ``metrics``, ``inboxes``, ``reset``).
 
         ``seed``: None (each arena's next episode of its own seed sequence; fresh entropy the first time), an int
-        s (arena b gets s + b) or one seed (or None) per arena.
+        s (arena b gets s + b) or one seed (or None) per arena. ``options["poses"]``: start poses instead of the
+        placement draw, (N, 3) for every reset arena or (B, N, 3) per arena (x, y, heading; checked as the single
+        env's ``options["poses"]``).
         """
         st = self.reset_arrays(seed=seed, options=options)
         return st.observations, self._infos(st)
@@ -813,11 +829,14 @@ class SwarmRelayVectorEnv(gym_vector.VectorEnv):
                 mask = m.copy()
                 if not self._reset_called and not mask.all():
                     raise ValueError("the first reset must reset every arena (reset_mask all True)")
+            poses = None if not options or options.get("poses") is None else self._start_poses(options["poses"])
             seeds = _arena_seeds(seed, b_)
             core = self._core
             core.isc[:, _f.IS_MODE] = _f.MODE_SKIP
-            for b in np.flatnonzero(mask).tolist():
-                self._reset_arena(b, seeds[b])
+            todo = np.flatnonzero(mask).tolist()
+            starts = {b: core.initial_poses(b, poses[b]) for b in todo} if poses is not None else {}
+            for b in todo:  # every arena's poses were checked before any arena is reset
+                self._reset_arena(b, seeds[b], starts.get(b))
             obs, rewards = core.run(None)
             self._finish_call(obs, rewards, mask, [])
             self._reset_called = True
@@ -825,12 +844,27 @@ class SwarmRelayVectorEnv(gym_vector.VectorEnv):
             return VectorStep(obs, rewards, z, z.copy(), core.flags.copy(), [None] * b_, core.metrics_arrays(),
                               mask)
 
-    def _reset_arena(self, b: int, seed: int | None) -> None:
+    def _start_poses(self, poses: Any) -> NDArray[np.float64]:
+        """``options["poses"]`` as (B, N, 3): one (N, 3) array for every arena, or one per arena."""
+        b_, n = self.num_envs, self._core.n
+        try:
+            p = np.array(poses, dtype=np.float64)
+        except (TypeError, ValueError) as exc:
+            raise ValueError(f"options['poses'] must be an array of shape ({n}, 3) or ({b_}, {n}, 3) "
+                             "(x, y, heading)") from exc
+        if p.shape == (n, 3):
+            return np.broadcast_to(p, (b_, n, 3))
+        if p.shape != (b_, n, 3):
+            raise ValueError(f"options['poses'] must have shape ({n}, 3) or ({b_}, {n}, 3) (x, y, heading), "
+                             f"got {p.shape}")
+        return p
+
+    def _reset_arena(self, b: int, seed: int | None, poses: Any = None) -> None:
         core = self._core
         if self._live[b] or core.physics[b] is not None:
             core.episodes[b] += 1
         core.seed_arena(b, seed)
-        core.place_arena(b, core.initial_poses(b), False)
+        core.place_arena(b, core.initial_poses(b, poses), False)
         self._live[b] = True
 
     def _finish_call(self, obs: NDArray[np.float32], rewards: NDArray[np.float64], reset: NDArray[np.bool_],
