@@ -328,15 +328,16 @@ def _arena_physics_impl(U, b, wheels, nset, rec, set_rec, poses, start, contacts
 
 
 @nb.njit(cache=True)
-def _arena_options(fault, sink, b, wheels, station, stepping, n_failed):  # pragma: no cover
+def _arena_options(fault, sink, b, wheels, station, stepping, n_failed, moving):  # pragma: no cover
     """Arena b's faults and moving Sink (nothing where those are None): with ``n_failed`` robots failed, their
-    wheels (when ``stepping``); the Sink's position into ``station[1]``. Returns whether a radio is silent."""
+    wheels (when ``stepping``); with ``moving``, the Sink's position into ``station[1]``. Returns whether a radio
+    is silent."""
     silent = False
     if fault is not None and n_failed > 0:
         if stepping:
             apply_wheel_faults(fault[b], wheels)
         silent = has_silent(fault[b])
-    if sink is not None:  # where the caller moved arena b's Sink before this step
+    if sink is not None and moving:  # where the caller moved arena b's Sink before this step
         station[1, 0] = sink[b, 0]
         station[1, 1] = sink[b, 1]
     return silent
@@ -381,39 +382,45 @@ def _arrays_ok(actions, obs, rewards, F, I, Bo, U, C, CI):  # pragma: no cover
 
 @nb.njit(cache=True)
 def _options_ok(segs, radio_walls, radio, shadow, lost, fault, sink, CI):  # pragma: no cover
-    """The options' arrays are there exactly where ``CI`` has the option on, with the shapes the kernels index."""
+    """The options' arrays agree with ``CI``, with the shapes the kernels index: an option that is on has its
+    array; one that is off has None or an empty array (shape 0 where the option's size would be)."""
     nb_, n, m = CI[CI_B], CI[CI_N], CI[CI_NOBST]
     if segs is None:
         if m != 0:
             return False
-    elif segs.shape[0] != m or segs.shape[1] != 5 or m == 0:
+    elif segs.shape[0] != m or segs.shape[1] != 5:
         return False
+    m_radio = m if CI[CI_RADIO_WALLS] != 0 else 0
     if radio_walls is None:
-        if m > 0 and CI[CI_RADIO_WALLS] != 0:
+        if m_radio != 0:
             return False
-    elif radio_walls.shape[0] != m or radio_walls.shape[1] != 5 or CI[CI_RADIO_WALLS] == 0:
+    elif radio_walls.shape[0] != m_radio or radio_walls.shape[1] != 5:
         return False
-    if radio is None:  # CI_RADIO: 0 the disc model, 1 log-distance, 2 the disc model with the Sink's own range
-        if CI[CI_RADIO] != 0:
+    # CI_RADIO: 0 the disc model, 1 log-distance (4 parameters), 2 the disc model with the Sink's own range
+    m_params = 0 if CI[CI_RADIO] == 0 else (4 if CI[CI_RADIO] == 1 else (1 if CI[CI_RADIO] == 2 else -1))
+    if radio is None:
+        if m_params != 0:
             return False
-    elif radio.shape[0] != (4 if CI[CI_RADIO] == 1 else (1 if CI[CI_RADIO] == 2 else -1)):
+    elif radio.shape[0] != m_params:
         return False
+    m_sh = (n + 2) * (n + 1) // 2 if CI[CI_RADIO] == 1 else 0
     if shadow is None:
-        if CI[CI_RADIO] == 1:
+        if m_sh != 0:
             return False
-    elif shadow.shape[0] != nb_ or shadow.shape[1] != (n + 2) * (n + 1) // 2 or CI[CI_RADIO] != 1:
+    elif shadow.shape[0] != nb_ or shadow.shape[1] != m_sh:
         return False
+    m_lo = n if CI[CI_RLOSS] != 0 else 0
     if lost is None:
-        if CI[CI_RLOSS] != 0:
+        if m_lo != 0:
             return False
-    elif lost.shape[0] != nb_ or lost.shape[1] != n or lost.shape[2] != n or CI[CI_RLOSS] == 0:
+    elif lost.shape[0] != nb_ or lost.shape[1] != m_lo or lost.shape[2] != m_lo:
         return False
     if fault is not None and (fault.shape[0] != nb_ or fault.shape[1] != n):
         return False
     if sink is None:
         if CI[CI_SINK] != 0:
             return False
-    elif sink.shape[0] != nb_ or sink.shape[1] < 2 or CI[CI_SINK] == 0:
+    elif sink.shape[0] != nb_ or sink.shape[1] < 2:
         return False
     return True
 
@@ -428,13 +435,16 @@ def batch_step(actions, obs, rewards, F, I, Bo, U, C, CI, X):  # pragma: no cove
     rewards.
 
     ``U``: pymunk's addresses (B, 9), None for the kinematic physics. ``X``: the scenario options, None when none
-    is on, else a tuple (:data:`X_SEGS` ...) holding for each option that is on its array, None for one that is
-    off: the interior walls (M, 5) (``CI_NOBST``), the walls that block radio links (the same, or None), the radio
-    model's parameters (``radio.radio_kernel_params`` (4,), or the Sink's range (1,)), the shadowing (B, (N + 2)
-    (N + 1) / 2) (log-distance), the lost route messages (B, N, N) (``route_loss``), the fault codes (B, N)
-    (``fault_kind``), a moving Sink's position (B, 4). numba compiles ``batch_step`` (and the kernels it
-    calls) once per combination of these types: a config compiles only the code of its physics and options, and
-    its step makes no test for the others (the defaults: ``X`` None).
+    is on, else a tuple (:data:`X_SEGS` ...) holding for each option its array: the interior walls (M, 5)
+    (``CI_NOBST``), the walls that block radio links (the same), the radio model's parameters
+    (``radio.radio_kernel_params`` (4,), or the Sink's range (1,)), the shadowing (B, (N + 2) (N + 1) / 2)
+    (log-distance), the lost route messages (B, N, N) (``route_loss``), the fault codes (B, N) (``fault_kind``), a
+    moving Sink's position (B, 4) (``CI_SINK``); an option that is off has None or an empty array there
+    (:func:`_options_ok`). numba compiles ``batch_step`` and the kernels it calls once per combination of these
+    types and prunes the code of every None: the defaults (``U`` None or not, ``X`` None) compile none of the
+    options' code and test none of them per step. ``vector.Core`` passes either None or every option's array
+    (empty ones for the options that are off): two compiled variants per physics, whatever the combination
+    of options (tests and sweeps over many combinations compile one).
 
     Noise is drawn by the caller into ``F_MOTOR_Z`` / ``F_IR_Z`` (standard normal) before the call, as are the
     radio's shadowing, the lost route messages and a moving Sink's position. Returns
@@ -550,7 +560,8 @@ def batch_step(actions, obs, rewards, F, I, Bo, U, C, CI, X):  # pragma: no cove
         # failed robots' wheels, silent radios, a moving Sink (swarm_relay_env.faults, .sink); nothing without
         silent = False
         if X is not None:
-            silent = _arena_options(fault_all, sink_all, b, wheels, station, mode == MODE_STEP, isc[IS_NFAULT])
+            silent = _arena_options(fault_all, sink_all, b, wheels, station, mode == MODE_STEP, isc[IS_NFAULT],
+                                    CI[CI_SINK] != 0)
         if mode == MODE_STEP:
             pen, n_out, fix, dist_sum = _arena_physics(U, b, wheels, isc[IS_NSET], rec_all[b], set_rec_all[b], poses,
                                                  start_all[b], contacts, distance, C, CI, segs)

@@ -223,16 +223,17 @@ class Core:
         self.CI.flags.writeable = False
         self._offsets = (fo, io, bo)
         self._bind_views()
-        #: the scenario options' arrays (``fused.X_*``; None: that option is off), None when none is on:
-        #: ``batch_step`` is compiled for their types, so a config runs only the code of its own options
+        #: the scenario options' arrays (``fused.X_*``), None when no option is on: ``batch_step`` is compiled for
+        #: their types, so the defaults' step compiles and runs none of the options' code. With any option on,
+        #: every option has its array (empty where it is off): one compiled variant for all their combinations
         m_obst = geom.segs.shape[0]
-        segs = self.C[self.C.shape[0] - 5 * m_obst:].reshape(m_obst, 5) if m_obst else None  # C's walls
+        segs = self.C[self.C.shape[0] - 5 * m_obst:].reshape(m_obst, 5)  # C's walls (read-only)
         radio = (self.C[_f.C_P0:_f.C_THR + 1] if self.shadowing
-                 else (self.C[_f.C_SINKR:_f.C_SINKR + 1] if cfg.sink_range_m is not None else None))
-        x = (segs, segs if cfg.radio_blocked_by_walls else None, radio, self.shadow if self.shadowing else None,
-             self.lost if cfg.route_loss > 0.0 else None, self.fault if cfg.fault_kind != "none" else None,
-             self.sink if self.sink_mover is not None else None)
-        self._options = x if any(a is not None for a in x) else None
+                 else (self.C[_f.C_SINKR:_f.C_SINKR + 1] if cfg.sink_range_m is not None else self.C[0:0]))
+        any_option = (m_obst > 0 or self.radio is not None or cfg.sink_range_m is not None
+                      or cfg.fault_kind != "none" or self.sink_mover is not None)
+        self._options = (segs, segs if cfg.radio_blocked_by_walls else segs[0:0], radio, self.shadow, self.lost,
+                         self.fault, self.sink) if any_option else None
         self._zero_actions = np.zeros((b_, n, 2), dtype=np.float64)
         self._obs_shape = (b_, n, d)
         self._rew_shape = (b_, n)
