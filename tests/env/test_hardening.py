@@ -258,3 +258,49 @@ def test_pymunk_addresses_cannot_be_forged_written_or_replaced():
     """)
     assert out.returncode == 0, out.stderr[-3000:]
     assert out.stdout.split() == ["ok", "17"]
+
+
+def test_scenario_option_arrays_are_checked_against_the_config():
+    """The compiled step's option arrays (``Core._options``) must agree with the config it was built for: a missing,
+    extra or wrongly sized array is refused before anything is stepped (the process survives, the env steps once
+    they are restored)."""
+    out = _run_isolated("""
+        import numpy as np
+        from swarm_relay_env import swarm_relay_v0
+
+        def refused(venv, act):
+            try:
+                venv.step_arrays(act)
+            except RuntimeError:
+                return 1
+            raise AssertionError("not refused")
+
+        act = np.zeros((2, 4, 2), dtype=np.float32)
+        plain = swarm_relay_v0.vector_env(num_envs=2, n_robots=4, physics="kinematic")
+        lossy = swarm_relay_v0.vector_env(num_envs=2, n_robots=4, physics="kinematic", radio_model="log-distance",
+                                          route_loss=0.2)
+        plain.reset(seed=0)
+        lossy.reset(seed=0)
+        good = lossy._core._options
+        n = 0
+        plain._core._options = good  # the defaults' config has no options
+        n += refused(plain, act)
+        plain._core._options = None
+        lossy._core._options = None  # options on, none passed
+        n += refused(lossy, act)
+        segs, walls, radio, shadow, lost, fault, sink = good
+        for bad in ((np.zeros((1, 5)), walls, radio, shadow, lost, fault, sink),
+                    (segs, walls, radio[:2], shadow, lost, fault, sink),
+                    (segs, walls, radio, shadow[:, :3], lost, fault, sink),
+                    (segs, walls, radio, shadow[:1], lost, fault, sink),
+                    (segs, walls, radio, shadow, lost[:, :2, :2], fault, sink),
+                    (segs, walls, radio, shadow, lost, fault[:, :2], sink)):
+            lossy._core._options = bad
+            n += refused(lossy, act)
+        lossy._core._options = good
+        lossy.step_arrays(act)
+        plain.step_arrays(act)
+        print("refused", n)
+    """, timeout=600.0)  # on a cold cache it compiles the kinematic step's two variants
+    assert out.returncode == 0, out.stderr[-2000:]
+    assert "refused 8" in out.stdout
