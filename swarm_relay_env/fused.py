@@ -85,9 +85,10 @@ def sense_route_observe(
     no route), then the N + 1 neighbour pointers, then the 2 N + 1 route pointers (robot i: home route
     ``[rp[2i], rp[2i+1])``, sink route ``[rp[2i+1], rp[2i+2])``); all pointers index ``ibuf`` itself. An empty
     ``ibuf`` skips all of that (``n_nb`` and ``n_ints`` 0): ``env.step_arrays`` builds no infos. ``radio``,
-    ``shadow``, ``lost``: the radio model and the lost route messages (``comms._network_degrees``; empty: the
-    disc model, nothing lost). ``segs``: the interior walls (obstacles.obstacle_array) the IR rays can hit;
-    ``radio_walls``: those that block radio links (``segs`` with ``radio_blocked_by_walls``, else none).
+    ``shadow``, ``lost``: the radio model and the lost route messages (``comms._network_degrees``; empty or None:
+    the disc model, nothing lost). ``segs``: the interior walls (obstacles.obstacle_array) the IR rays can hit;
+    ``radio_walls``: those that block radio links (``segs`` with ``radio_blocked_by_walls``, else none). None for
+    any of these compiles none of that option's code (:func:`batch_step`).
     """
     n = poses.shape[0]
     if do_ir:
@@ -155,7 +156,7 @@ def sense_route_observe(
 
 # ------------------------------------------------------------------------------------------ the batched step
 # The state of B arenas lives in three flat buffers, ``F`` (float64), ``I`` (int64) and ``Bo`` (bool), plus ``U``
-# (B, 9) uint64 (the C addresses pymunk is called through, physics='pymunk' only: the read-only array of a
+# (B, 9) uint64 (the C addresses pymunk is called through, physics='pymunk' only, else None: the read-only array of a
 # ``physics.PymunkAddressTable``, immutable memory derived from the spaces' own cffi objects and checked against
 # the env's arenas before every call; never an array a caller could write). A field holds every arena's
 # values one after the other: it is the slice of its buffer at the offset ``CI`` holds for it, reshaped to (B, ...)
