@@ -5,14 +5,15 @@ Usage: python benchmarks/bench_vector.py [--robots 20] [--batches 1 16 64 256] [
 
 For each physics: ``single``: one env driven through ``env.step_arrays`` (now a batch of one arena through the
 same compiled step); ``B=k``: ``swarm_relay_v0.vector_env(num_envs=k)`` driven through ``step_arrays`` with
-(k, N, 2) float32 actions; ``baseline single``: the single env of another checkout of the package (``--baseline
-DIR``, a directory holding a ``swarm_relay_env`` package, e.g. ``git archive <commit> swarm_relay_env | tar -x -C
-DIR``), imported under another name into the same process, so that both run under the same machine load (use that
+(k, N, 2) float32 actions; ``baseline``: the single env and the batched
+envs of another checkout of the package (``--baseline DIR``, a directory holding a ``swarm_relay_env`` package,
+e.g. ``git archive <commit> swarm_relay_env | tar -x -C DIR``), imported under another name into the same process, so that both run under the same machine load (use that
 directory for nothing else: numba's cache in its ``__pycache__`` names the modules it was compiled under). Each
 run steps about ``--robot-steps`` robot-steps after a warm-up (random actions, a new draw every 100 steps,
 ``terminate_on_connection=False``, episodes long enough that no run resets); the runs alternate, ``--repeats``
-times, and the best of each is reported. numba runs single-threaded: one core. Numbers vary with machine load:
-compare within one run.
+times, and the best of each is reported (with ``--baseline``, the ratios of the best and of the median times too). numba runs single-threaded: one core. Numbers vary with machine load:
+compare within one run (``--clock cpu`` times the stepping thread's CPU time, which leaves out the time it waits
+for a core on a shared machine).
 """
 
 from __future__ import annotations
@@ -27,6 +28,9 @@ from typing import Any
 import numpy as np
 
 from swarm_relay_env import swarm_relay_v0
+
+#: the clock the runs are timed with (``--clock``)
+CLOCK = [time.perf_counter]
 
 
 def load_baseline(path: str) -> Any:
@@ -52,16 +56,16 @@ def _single_runner(v0: Any, physics: str, n: int, steps: int):
 
     def run() -> float:
         step = env.step_arrays
-        t = time.perf_counter()
+        t = CLOCK[0]()
         for k in range(steps):
             step(pool[(k // 100) % 16])
-        return (time.perf_counter() - t) / steps
+        return (CLOCK[0]() - t) / steps
 
     return run
 
 
-def _vector_runner(physics: str, n: int, b_: int, steps: int):
-    venv = swarm_relay_v0.vector_env(num_envs=b_, n_robots=n, physics=physics, terminate_on_connection=False,
+def _vector_runner(v0: Any, physics: str, n: int, b_: int, steps: int):
+    venv = v0.vector_env(num_envs=b_, n_robots=n, physics=physics, terminate_on_connection=False,
                                      max_cycles=10**7)
     venv.reset(seed=0)
     rng = np.random.default_rng(0)
@@ -71,10 +75,10 @@ def _vector_runner(physics: str, n: int, b_: int, steps: int):
 
     def run() -> float:
         step = venv.step_arrays
-        t = time.perf_counter()
+        t = CLOCK[0]()
         for k in range(steps):
             step(pool[(k // 100) % 4])
-        return (time.perf_counter() - t) / steps
+        return (CLOCK[0]() - t) / steps
 
     return run
 
@@ -87,10 +91,16 @@ def main() -> None:
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--physics", nargs="+", default=["kinematic", "pymunk"], choices=["kinematic", "pymunk"])
     ap.add_argument("--baseline", default=None, help="a directory holding another swarm_relay_env to compare with")
+    ap.add_argument("--clock", default="wall", choices=["wall", "cpu"],
+                    help="wall: elapsed time; cpu: the stepping thread's CPU time (time.thread_time: on a shared "
+                         "machine, time the process waits for a core is left out)")
     args = ap.parse_args()
+    if args.clock == "cpu":
+        CLOCK[0] = time.thread_time
     n = args.robots
     base = load_baseline(args.baseline) if args.baseline else None
-    print(f"N = {n} robots, one core; robot-steps per second (best of {args.repeats}), us per call in brackets\n")
+    print(f"N = {n} robots, one core; robot-steps per second (best of {args.repeats}, {args.clock} clock), "
+          "us per call in brackets\n")
     print("| physics | baseline single | single (step_arrays) | " + " | ".join(f"B={b}" for b in args.batches)
           + " |")
     print("|---|---|---|" + "---|" * len(args.batches))
@@ -101,17 +111,27 @@ def main() -> None:
             runners["baseline"] = (_single_runner(base, physics, n, single_steps), 1)
         runners["single"] = (_single_runner(swarm_relay_v0, physics, n, single_steps), 1)
         for b_ in args.batches:
-            runners[f"B={b_}"] = (_vector_runner(physics, n, b_, max(20, args.robot_steps // (n * b_))), b_)
-        best = dict.fromkeys(runners, float("inf"))
+            steps = max(20, args.robot_steps // (n * b_))
+            if base is not None:
+                runners[f"base B={b_}"] = (_vector_runner(base, physics, n, b_, steps), b_)
+            runners[f"B={b_}"] = (_vector_runner(swarm_relay_v0, physics, n, b_, steps), b_)
+        times: dict[str, list[float]] = {key: [] for key in runners}
         for _ in range(args.repeats):  # alternating, so that all see the same machine load
             for key, (run, _b) in runners.items():
-                best[key] = min(best[key], run())
+                times[key].append(run())
+        best = {key: min(t) for key, t in times.items()}
 
         cells = {key: f"{runners[key][1] * n / t:,.0f} ({t * 1e6:.1f} us)" for key, t in best.items()}
         print(f"| {physics} | {cells.get('baseline', '-')} | {cells['single']} | "
               + " | ".join(cells[f"B={b}"] for b in args.batches) + " |")
         if base is not None:
-            print(f"<!-- {physics}: single / baseline single time = {best['single'] / best['baseline']:.3f} -->")
+            print("| " + physics + " (baseline) | | | "
+                  + " | ".join(cells[f"base B={b}"] for b in args.batches) + " |")
+            ratios = [("single", "baseline")] + [(f"B={b}", f"base B={b}") for b in args.batches]
+            print(f"<!-- {physics}: baseline time / this time, best of {args.repeats} (median): "
+                  + ", ".join(f"{new} {best[old] / best[new]:.2f} "
+                              f"({float(np.median(times[old])) / float(np.median(times[new])):.2f})"
+                              for new, old in ratios) + " -->")
 
 
 if __name__ == "__main__":

@@ -37,6 +37,7 @@ from dataclasses import dataclass
 
 import numba as nb
 import numpy as np
+from numba.cpython.unsafe.numbers import trailing_zeros
 from numpy.typing import NDArray
 
 from . import _grid
@@ -354,9 +355,9 @@ def _longest(route, length, on_longest):  # pragma: no cover
     best = -1
     best_len = -1
     for i in range(n):
-        if length[i] >= 0 and length[i] > best_len:
-            best = i
-            best_len = length[i]
+        take = length[i] > best_len  # (implies length[i] >= 0: best_len >= -1)
+        best = i if take else best
+        best_len = length[i] if take else best_len
     for i in range(n):
         on_longest[i] = False
     if best >= 0:
@@ -398,6 +399,117 @@ def _component(ptr, nbr, in_station, reach):  # pragma: no cover
                 reach[v] = True
                 stack[top] = v
                 top += 1
+
+
+# ------------------------------------------------------------------------ up to 64 robots: sets as bit masks
+# The step of a batch visits arena after arena, each unlike the last, so a branch predictor cannot learn the
+# data-dependent branches of the loops above (which neighbour has a shorter route, who is reached, ...): at 64
+# arenas half the network's time went to mispredicted branches. Up to 64 robots a set of robots is one uint64
+# (bit j: robot j), and the routes, the longest route's robots, the optimal range and Home's component are
+# computed from bit masks with loops of fixed length; the results are the same as those of the loops above.
+_BITS_MAX = 64
+
+
+@nb.njit(cache=True)
+def _bit_rows(adj, dist, opt_range, rows, close):  # pragma: no cover
+    """``rows[i]``: robot i's neighbours (``adj[i]``); ``close[i]``: those at most ``opt_range`` away (as
+    :func:`_optimal` tests them: ``dist`` is the neighbours' distance)."""
+    n = adj.shape[0]
+    for i in range(n):
+        r = np.uint64(0)
+        c = np.uint64(0)
+        for j in range(n):
+            a = adj[i, j]
+            bit = np.uint64(1) << np.uint64(j)
+            r |= bit * np.uint64(a)
+            c |= bit * np.uint64(a & (dist[i, j] <= opt_range))
+        rows[i] = r
+        close[i] = c
+
+
+@nb.njit(cache=True)
+def _station_bits(flags):  # pragma: no cover
+    """The robots whose ``flags`` entry is set, as a bit mask."""
+    m = np.uint64(0)
+    for i in range(flags.shape[0]):
+        m |= np.uint64(flags[i]) << np.uint64(i)
+    return m
+
+
+@nb.njit(cache=True)
+def _route_step_bits(rows, in_station, old_route, old_len, new_route, new_len, on_longest):  # pragma: no cover
+    """:func:`_route_step` (not in place, nothing lost) then :func:`_longest`, for up to 64 robots: robot i takes,
+    among its neighbours with a route of 0 <= hops < N - 1 that does not contain i, one with the fewest hops
+    (``hops[L]``: the robots with L hops), the lowest id (the lowest bit) among those."""
+    n = in_station.shape[0]
+    hops = np.zeros(n, dtype=np.uint64)  # hops[L]: the usable routes of L hops
+    holds = np.zeros(n, dtype=np.uint64)  # holds[r]: the robots whose usable route contains r
+    mask = np.zeros(n, dtype=np.uint64)  # mask[j]: the robots on j's (old) route
+    for j in range(n):
+        lj = old_len[j]
+        ok = (lj >= 0) & (lj < n - 1)
+        bit = np.uint64(1) << np.uint64(j)
+        hops[lj if ok else 0] |= bit * np.uint64(ok)
+        m = np.uint64(0)
+        for k in range(lj if ok else 0):
+            r = old_route[j, k]
+            if 0 <= r < n:
+                holds[r] |= bit
+                m |= np.uint64(1) << np.uint64(r)
+        mask[j] = m
+    new_mask = np.zeros(n, dtype=np.uint64)
+    for i in range(n):
+        if in_station[i]:
+            new_len[i] = 0
+            continue
+        cand = rows[i] & ~holds[i]
+        best = -1
+        best_len = 0
+        if cand != 0:
+            for lv in range(n - 1):
+                m = cand & hops[lv]
+                if m != 0:
+                    best = np.int64(trailing_zeros(m))
+                    best_len = lv
+                    break
+        if best < 0:
+            new_len[i] = -1
+        else:
+            for k in range(best_len):
+                new_route[i, k] = old_route[best, k]
+            new_route[i, best_len] = best
+            new_len[i] = best_len + 1
+            new_mask[i] = mask[best] | (np.uint64(1) << np.uint64(best))
+    # the longest route (ties: lowest id) and its robots
+    best = -1
+    best_len = -1
+    for i in range(n):
+        take = new_len[i] > best_len  # (so new_len[i] >= 0: best_len >= -1)
+        best = i if take else best
+        best_len = new_len[i] if take else best_len
+    on = np.uint64(0) if best < 0 else new_mask[best] | (np.uint64(1) << np.uint64(best))
+    for i in range(n):
+        on_longest[i] = (on >> np.uint64(i)) & np.uint64(1) != 0
+    return best
+
+
+@nb.njit(cache=True)
+def _optimal_component_bits(rows, close, on_longest, in_station, in_optimal, reach):  # pragma: no cover
+    """:func:`_optimal` and :func:`_component` for up to 64 robots, from the bit masks of :func:`_bit_rows`."""
+    n = on_longest.shape[0]
+    lm = _station_bits(on_longest)
+    for i in range(n):
+        in_optimal[i] = (close[i] & lm) == 0
+    got = _station_bits(in_station)
+    todo = got
+    while todo != 0:
+        i = np.int64(trailing_zeros(todo))
+        todo &= todo - np.uint64(1)
+        new = rows[i] & ~got
+        got |= new
+        todo |= new
+    for i in range(n):
+        reach[i] = (got >> np.uint64(i)) & np.uint64(1) != 0
 
 
 @nb.njit(cache=True)
@@ -450,31 +562,39 @@ def _network_degrees(pos, station, comm_range, opt_range, mode, route, length, n
     if degree.shape[0] == pos.shape[0]:
         for i in range(pos.shape[0]):
             degree[i] = ptr[i + 1] - ptr[i]
+    bits = n <= _BITS_MAX
+    rows = np.empty(n if bits else 0, dtype=np.uint64)
+    close = np.empty(n if bits else 0, dtype=np.uint64)
+    if bits:
+        _bit_rows(adj, dist, opt_range, rows, close)
+    lossy = lost.shape[0] == n and lost.shape[1] == n and n > 0
     for s in range(2):
         if mode == 2:
             _route_bfs(ptr, nbr, in_station[s], new_route[s], new_len[s])
+        elif mode == 0 and bits and not lossy:
+            _route_step_bits(rows, in_station[s], route[s], length[s], new_route[s], new_len[s], on_longest[s])
+            continue
         else:
             _route_step(ptr, nbr, in_station[s], route[s], length[s], new_route[s], new_len[s], mode == 1, lost)
         _longest(new_route[s], new_len[s], on_longest[s])
-    _optimal(ptr, nbr, nd, on_longest[0], opt_range, in_optimal)
-    _component(ptr, nbr, in_station[0], reach)
+    if bits:
+        _optimal_component_bits(rows, close, on_longest[0], in_station[0], in_optimal, reach)
+    else:
+        _optimal(ptr, nbr, nd, on_longest[0], opt_range, in_optimal)
+        _component(ptr, nbr, in_station[0], reach)
     connected = False
     for i in range(pos.shape[0]):
-        if reach[i] and in_station[1, i]:
-            connected = True
-            break
+        connected |= reach[i] & in_station[1, i]
     # Progress of Home's component toward Sink: smallest distance to Sink among Home and robots reachable from it.
     dx = station[0, 0] - station[1, 0]
     dy = station[0, 1] - station[1, 1]
     d_hs = np.sqrt(dx * dx + dy * dy)
     best = d_hs
-    for i in range(pos.shape[0]):
-        if reach[i]:
-            ex = pos[i, 0] - station[1, 0]
-            ey = pos[i, 1] - station[1, 1]
-            d = np.sqrt(ex * ex + ey * ey)
-            if d < best:
-                best = d
+    for i in range(pos.shape[0]):  # every distance computed, the smallest reached one kept (no branch on reach)
+        ex = pos[i, 0] - station[1, 0]
+        ey = pos[i, 1] - station[1, 1]
+        d = np.sqrt(ex * ex + ey * ey)
+        best = d if reach[i] & (d < best) else best
     if use_radio:
         if _linked(d_hs * d_hs, radio[0], radio[1], radio[2], radio[3], shadow[_pair(n, n + 1, n + 2)]):
             connected = True
@@ -614,6 +734,31 @@ def fill_neighbours(adj, dist, idx, d):  # pragma: no cover
                 d[q] = dist[i, j]
                 q += 1
     return q
+
+
+def neighbour_distances(pos: NDArray[np.float64], adj: NDArray[np.bool_]) -> NDArray[np.float64]:
+    """The dense ``dist`` of a network from its robots' centres ``pos`` (N, >= 2) and links ``adj`` (N, N): the
+    distance of every linked pair, 0 elsewhere, computed as :func:`_adjacency` does (bit for bit)."""
+    p = np.ascontiguousarray(pos[:, :2], dtype=np.float64)
+    a = np.ascontiguousarray(adj, dtype=np.bool_)
+    if a.shape != (p.shape[0], p.shape[0]):
+        raise ValueError(f"adj must have shape {(p.shape[0], p.shape[0])}, got {a.shape}")
+    out = np.zeros(a.shape, dtype=np.float64)
+    _neighbour_distances(p, a, out)
+    return out
+
+
+@nb.njit(cache=True)
+def _neighbour_distances(pos, adj, out):  # pragma: no cover
+    n = pos.shape[0]
+    for i in range(n):
+        xi = pos[i, 0]
+        yi = pos[i, 1]
+        for j in range(n):
+            if adj[i, j]:
+                dx = xi - pos[j, 0]
+                dy = yi - pos[j, 1]
+                out[i, j] = np.sqrt(dx * dx + dy * dy)
 
 
 @nb.njit(cache=True)

@@ -27,7 +27,7 @@ from . import observations as _observations
 from . import obstacles as _obstacles
 from . import physics as _physics
 from . import sensors as _sensors
-from .comms import HOME, SINK, _network_degrees, fill_neighbours
+from .comms import _ALL_PAIRS_MAX, HOME, SINK, _network_degrees, fill_neighbours
 from .faults import apply_wheel_faults, has_silent, silenced_poses
 from .numba_cache import depend_on
 from .observations import fill_comm_features_degrees
@@ -167,13 +167,15 @@ def sense_route_observe(
  CI_SSTRIDE, CI_SUBSTEPS, CI_TERMINATE, CI_MAX_CYCLES, CI_DELAY, CI_IBUF, CI_D, CI_MOTOR_NOISE, CI_IR_NOISE,
  CI_B, CI_RADIO, CI_RLOSS, CI_SINK) = range(24)
 #: ``F`` fields: poses (N, 3), the poses a step starts from, distance travelled (N,), IR readings (N, S), ray
-#: distances (N, S, K), robot distances (N, N), wheel speeds (N, 2), motor noise draws (N, 2), IR noise draws
+#: distances (empty: not kept, see ``_ray_and_dist_scratch``), robot distances ((N, N) for more than
+#: ``comms._ALL_PAIRS_MAX`` robots, else empty: not kept), wheel speeds (N, 2), motor noise draws (N, 2), IR noise draws
 #: (N, S), the infos' neighbour distances, the delayed commands (delay, N, 2), pymunk's read and write records,
 #: the float scalars (``FS_*``), the radio's shadowing per pair ((N + 2)(N + 1) / 2, dB; ``CI_RADIO`` only, else
 #: empty), the Sink's position and (random waypoint) its waypoint (4,) (used when ``CI_SINK``; swarm_relay_env.sink)
 (F_POSES, F_START, F_DISTANCE, F_IR, F_RAYS, F_DIST, F_WHEELS, F_MOTOR_Z, F_IR_Z, F_DBUF, F_QUEUE, F_REC,
  F_SETREC, F_SC, F_SHADOW, F_SINK) = range(16)
-#: ``I`` fields: routes (parity, station, N, N), route lengths (parity, station, N), the infos' int buffer, the
+#: ``I`` fields: routes (parity, station, N, N) int16, packed four to an int64 (N * N int64 per arena; robot ids
+#: are < 1000, ``RelayConfig.n_robots``: a quarter of the cache footprint of int64 routes), route lengths (parity, station, N), the infos' int buffer, the
 #: int scalars (``IS_*``), the robots' fault codes (N,) (``faults.FAULT_NAMES``)
 I_ROUTE, I_LENGTH, I_IBUF, I_SC, I_FAULT = range(5)
 #: ``Bo`` fields: adjacency (N, N), in station range (2, N), on the longest route (2, N), in optimal range,
@@ -231,8 +233,18 @@ def _c4(buf, o, d0, d1, d2, d3):  # pragma: no cover
 
 
 @nb.njit(cache=True)
-def _c5(buf, o, d0, d1, d2, d3, d4):  # pragma: no cover
-    return buf[o:o + d0 * d1 * d2 * d3 * d4].reshape((d0, d1, d2, d3, d4))
+def _routes(buf, o, nb_, n):  # pragma: no cover
+    """The routes field at ``o`` of the int buffer as (B, 2, 2, N, N) int16 (N * N int64 per arena; numba keeps
+    the slice in the buffer and checks the size of the reshape)."""
+    return buf[o:o + nb_ * n * n].view(np.int16).reshape((nb_, 2, 2, n, n))
+
+
+@nb.njit(cache=True)
+def _ray_and_dist_scratch(n, s, k):  # pragma: no cover
+    """The ray distances (N, S, K) and robot distances (N, N) one ``batch_step`` call writes for every arena in
+    turn (nothing reads them after the arena's step; more than ``_ALL_PAIRS_MAX`` robots keep their distances:
+    the cell-list network clears only the entries its previous links set)."""
+    return np.empty((n, s, k), dtype=np.float64), np.empty((n, n) if n <= _ALL_PAIRS_MAX else (0, 0), dtype=np.float64)
 
 
 @nb.njit(cache=True)
@@ -324,8 +336,12 @@ def batch_step(actions, obs, rewards, F, I, Bo, U, C, CI):  # pragma: no cover
     start_all = _c3(F, fo[F_START], nb_, n, 3)
     distance_all = _c2(F, fo[F_DISTANCE], nb_, n)
     ir_all = _c3(F, fo[F_IR], nb_, n, s)
-    rays_all = _c4(F, fo[F_RAYS], nb_, n, s, k)
-    dist_all = _c3(F, fo[F_DIST], nb_, n, n)
+    # the ray distances and (up to _ALL_PAIRS_MAX robots) the dense robot distances are written by every step
+    # but read by none (Core.ray_distances / Core.network recompute them from the poses, bit for bit): one
+    # scratch for all arenas keeps them out of the per-arena state (and the cache)
+    rays, dist_scratch = _ray_and_dist_scratch(n, s, k)
+    n_dist = n if n > _ALL_PAIRS_MAX else 0
+    dist_all = _c3(F, fo[F_DIST], nb_, n_dist, n_dist)
     wheels_all = _c3(F, fo[F_WHEELS], nb_, n, 2)
     mz_all = _c3(F, fo[F_MOTOR_Z], nb_, n, 2)
     iz_all = _c3(F, fo[F_IR_Z], nb_, n, s)
@@ -333,7 +349,7 @@ def batch_step(actions, obs, rewards, F, I, Bo, U, C, CI):  # pragma: no cover
     queue_all = _c4(F, fo[F_QUEUE], nb_, delay, n, 2)
     rec_all = _c3(F, fo[F_REC], nb_, nrec + 1 if nrec > 0 else 0, stride)
     set_rec_all = _c3(F, fo[F_SETREC], nb_, nrec, sstride)
-    route_all = _c5(I, io[I_ROUTE], nb_, 2, 2, n, n)
+    route_all = _routes(I, io[I_ROUTE], nb_, n)
     length_all = _c4(I, io[I_LENGTH], nb_, 2, 2, n)
     ibuf_all = _c2(I, io[I_IBUF], nb_, CI[CI_IBUF])
     fault_all = _c2(I, io[I_FAULT], nb_, n)
@@ -433,7 +449,6 @@ def batch_step(actions, obs, rewards, F, I, Bo, U, C, CI):  # pragma: no cover
             isc[IS_CLAMPED] += n_out
             isc[IS_FIX] = 1 if fix else 0
         ir = ir_all[b]
-        rays = rays_all[b]
         do_ir = CI[CI_IR_NOISE] == 0
         if not do_ir:  # the readings, then their noise, before the network (as the staged step)
             _ir_kernel(poses, mount_cs, ray_cs, radius, ir_range, CI[CI_TOPK], half_w, half_h, detect, ir, rays,
@@ -455,7 +470,8 @@ def batch_step(actions, obs, rewards, F, I, Bo, U, C, CI):  # pragma: no cover
             ibuf, dbuf = ibuf_all[b], dbuf_all[b]
         else:  # no infos: nothing to write (the single env's step_arrays, the batched env)
             ibuf, dbuf = no_ints, no_floats
-        adj, dist, in_range, on_longest = adj_all[b], dist_all[b], in_range_all[b], on_longest_all[b]
+        adj, in_range, on_longest = adj_all[b], in_range_all[b], on_longest_all[b]
+        dist = dist_all[b] if n_dist > 0 else dist_scratch
         in_optimal, home_comp = in_optimal_all[b], home_comp_all[b]
         net_poses = poses
         if moving_sink:  # where the caller moved arena b's Sink before this step

@@ -152,7 +152,7 @@ class SwarmRelayEnv(ParallelEnv):
     def ray_distances(self) -> NDArray[np.float64]:
         """(N, 7, rays) hit distance of every IR ray after the last step (capped at the IR range)."""
         self._require_reset()
-        return self._core.rays[0].copy()
+        return self._core.ray_distances(0)
 
     @property
     def step_count(self) -> int:

@@ -54,7 +54,7 @@ from numpy.typing import NDArray
 
 from . import fused as _f
 from .channel import Inboxes
-from .comms import ROUTING_CODES, NetworkState
+from .comms import _ALL_PAIRS_MAX, ROUTING_CODES, NetworkState, neighbour_distances
 from .config import RelayConfig, make_config
 from .faults import FAULT_RADIO, FAULT_ROBOT, FaultInjector
 from .maintenance import MaintenanceTracker
@@ -72,7 +72,7 @@ from .physics import (
 )
 from .radio import RadioChannel
 from .radio import kernel_params as radio_kernel_params
-from .sensors import SensorGeometry
+from .sensors import SensorGeometry, ir_readings
 from .sink import SinkMover
 from .snapshot import Snapshot
 
@@ -127,7 +127,7 @@ class Core:
         self.cfg = cfg
         self.num_envs = b_ = int(num_envs)
         n = self.n = cfg.n_robots
-        geom = SensorGeometry(cfg)
+        geom = self._geom = SensorGeometry(cfg)
         #: the interior walls (obstacles.obstacle_array, read-only)
         self.segs = geom.segs
         s = self.n_sensors = geom.n_sensors
@@ -146,9 +146,10 @@ class Core:
         self.sink_mover: SinkMover | None = SinkMover(cfg) if cfg.sink_motion != "fixed" else None
         self.rng_sink: list[np.random.Generator | None] = [None] * b_
         ibuf = _f.int_buffer_size(n)
-        f_sizes = [n * 3, n * 3, n, n * s, n * s * k, n * n, n * 2, n * 2, n * s, max(n * (n - 1), 1), delay * n * 2,
+        # not kept (fused.batch_step): the ray distances, the dense distances of up to _ALL_PAIRS_MAX robots
+        f_sizes = [n * 3, n * 3, n, n * s, 0, n * n if n > _ALL_PAIRS_MAX else 0, n * 2, n * 2, n * s, max(n * (n - 1), 1), delay * n * 2,
                    (nrec + 1) * stride, nrec * sstride, _f.N_FS, (n + 2) * (n + 1) // 2 if self.shadowing else 0, 4]
-        i_sizes = [2 * 2 * n * n, 2 * 2 * n, ibuf, _f.N_IS, n]
+        i_sizes = [n * n, 2 * 2 * n, ibuf, _f.N_IS, n]
         b_sizes = [n * n, 2 * n, 2 * n, n, n, 2 * n, 8 * n, n * n if cfg.route_loss > 0.0 else 0]
         # field-major: a field holds every arena's values one after the other (fused.batch_step)
         fo, io, bo = (np.concatenate([[0], np.cumsum(np.array(x, dtype=np.int64) * b_)]).astype(np.int64)
@@ -252,7 +253,7 @@ class Core:
     def _bind_views(self) -> None:
         """numpy views of the buffers' fields, shape (B, ...), for the Python side."""
         fo, io, bo = self._offsets
-        n, s, k, b_ = self.n, self.n_sensors, self.cfg.ir_rays_per_sensor, self.num_envs
+        n, s, b_ = self.n, self.n_sensors, self.num_envs
 
         def fv(q: int, *shape: int) -> NDArray[Any]:
             return _view(self.F, int(fo[q]), int(fo[q + 1]), (b_, *shape))
@@ -267,8 +268,7 @@ class Core:
         self.start = fv(_f.F_START, n, 3)
         self.distance = fv(_f.F_DISTANCE, n)
         self.ir = fv(_f.F_IR, n, s)
-        self.rays = fv(_f.F_RAYS, n, s, k)
-        self.dist = fv(_f.F_DIST, n, n)
+        self.dist = fv(_f.F_DIST, *((n, n) if n > _ALL_PAIRS_MAX else (0, 0)))
         self.motor_z = fv(_f.F_MOTOR_Z, n, 2)
         self.ir_z = fv(_f.F_IR_Z, n, s)
         self.dbuf = fv(_f.F_DBUF, max(n * (n - 1), 1))
@@ -276,7 +276,7 @@ class Core:
         self.fsc = fv(_f.F_SC, _f.N_FS)
         self.shadow = fv(_f.F_SHADOW, (n + 2) * (n + 1) // 2 if self.shadowing else 0)
         self.sink = fv(_f.F_SINK, 4)
-        self.route = iv(_f.I_ROUTE, 2, 2, n, n)
+        self.route = iv(_f.I_ROUTE, n * n).view(np.int16).reshape(b_, 2, 2, n, n)  # a view (fused._routes)
         self.length = iv(_f.I_LENGTH, 2, 2, n)
         self.ibuf = iv(_f.I_IBUF, int(self.CI[_f.CI_IBUF]))
         self.isc = iv(_f.I_SC, _f.N_IS)
@@ -582,7 +582,7 @@ class Core:
         m = self.metrics(b)
         return Snapshot(config=self.cfg, step=int(m["step"]), poses=self.poses[b], network=self.network(b),
                         first_connection_step=m["first_connection_step"], distance_m=float(m["distance_m"]),
-                        ray_distances=self.rays[b] if rays else None,
+                        ray_distances=self.ray_distances(b) if rays else None,
                         faults=self.fault[b] if self.faults is not None else None,
                         sink_xy=self.sink_xy(b) if self.sink_mover is not None else None)
 
@@ -592,17 +592,30 @@ class Core:
             return self.cfg.sink_xy
         return float(self.sink[b, 0]), float(self.sink[b, 1])
 
+    def ray_distances(self, b: int) -> NDArray[np.float64]:
+        """(N, S, K) hit distance of every IR ray of arena b after its last step (a new array): the step keeps
+        no ray distances; they are those of its poses, computed again by the same kernel (bit for bit)."""
+        g = self._geom
+        rays = np.empty((self.n, g.n_sensors, g.ray_offsets_rad.shape[0]), dtype=np.float64)
+        ir_readings(self.poses[b], g, rays_out=rays)
+        return rays
+
     def network(self, b: int) -> NetworkState:
         """Arena b's radio network after its last step: read-only copies (kernels index with these arrays)."""
         p = int(self.isc[b, _f.IS_PARITY])
 
-        def ro(a: NDArray[Any]) -> NDArray[Any]:
-            c = a.copy()
+        def ro(a: NDArray[Any], dtype: Any = None) -> NDArray[Any]:
+            c = a.copy() if dtype is None else a.astype(dtype)
             c.flags.writeable = False
             return c
 
+        if self.dist.shape[1] == self.n:
+            dist = ro(self.dist[b])
+        else:  # the step keeps no dense distances: those of the links, from the poses (bit for bit)
+            dist = neighbour_distances(self.poses[b], self.adj[b])
+            dist.flags.writeable = False
         return NetworkState(
-            adj=ro(self.adj[b]), dist=ro(self.dist[b]), in_range=ro(self.in_range[b]), route=ro(self.route[b, p]),
+            adj=ro(self.adj[b]), dist=dist, in_range=ro(self.in_range[b]), route=ro(self.route[b, p], np.int64),
             length=ro(self.length[b, p]), on_longest=ro(self.on_longest[b]),
             in_optimal_range=ro(self.in_optimal[b]), home_component=ro(self.home_comp[b]),
             connected=bool(self.isc[b, _f.IS_CONNECTED]), closest_to_sink_m=float(self.fsc[b, _f.FS_CLOSEST]),
