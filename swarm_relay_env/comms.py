@@ -69,9 +69,10 @@ _ALL_PAIRS_MAX = 48
 
 @nb.njit(cache=True)
 def _adjacency_all_pairs(pos, station, r2, adj, dist, in_station):  # pragma: no cover
-    """:func:`_adjacency` for a few robots: every ordered pair, every entry of ``adj``/``dist`` written (the
-    diagonal False / 0), no branch on whether a pair is linked. The same pairs in the same order, and the same
-    operations on each (``dx = x_i - x_j`` for robot i's list), so the result is bit-identical to the grid's."""
+    """:func:`_adjacency` for a few robots: every pair tested once, every entry of ``adj``/``dist`` written (the
+    diagonal False / 0), the lists built from the dense rows with no branch on whether a pair is linked. The same
+    operations on each pair (``dx = x_i - x_j`` for robot i's list, the exact negation for robot j's), so the
+    result is bit-identical to the grid's."""
     n = pos.shape[0]
     for i in range(n):
         for s in range(2):
@@ -86,17 +87,25 @@ def _adjacency_all_pairs(pos, station, r2, adj, dist, in_station):  # pragma: no
     for i in range(n):
         xi = pos[i, 0]
         yi = pos[i, 1]
-        for j in range(n):
+        # each pair once (i < j), written for both orders: x_j - x_i is exactly -(x_i - x_j), so the squared
+        # distance, the test and the distance are the same bits as when row j computes them
+        adj[i, i] = False
+        dist[i, i] = 0.0
+        for j in range(i + 1, n):
             dx = xi - pos[j, 0]
             dy = yi - pos[j, 1]
             d2 = dx * dx + dy * dy
-            c = (d2 <= r2) & (j != i)
+            c = d2 <= r2
             d = np.sqrt(d2) if c else 0.0
             adj[i, j] = c
+            adj[j, i] = c
             dist[i, j] = d
+            dist[j, i] = d
+    for i in range(n):
+        for j in range(n):
             nbr_all[q] = j
-            nd_all[q] = d
-            q += 1 if c else 0
+            nd_all[q] = dist[i, j]
+            q += np.int64(adj[i, j])
         ints[i + 1] = q
     return ints[:n + 1], nbr_all[:q], nd_all[:q]
 
