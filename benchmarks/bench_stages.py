@@ -80,7 +80,7 @@ def profile(physics: str, n: int, b_: int, arena_steps: int) -> dict[str, float]
 
     station = np.array([cfg.home_xy, cfg.sink_xy], dtype=np.float64)
     c = core.C
-    rays = np.empty((n, geom.n_sensors, cfg.ir_rays_per_sensor))  # as batch_step: one scratch for all arenas
+    rays = np.empty((0, geom.n_sensors, cfg.ir_rays_per_sensor))  # as batch_step: no ray distances kept
     wheels = np.clip(pool[0].astype(np.float64), -1, 1) * cfg.max_wheel_speed_mps
     ka = core.physics[0].kernel_args
     degree = np.zeros((b_, n), dtype=np.int64)

@@ -241,10 +241,11 @@ def _routes(buf, o, nb_, n):  # pragma: no cover
 
 @nb.njit(cache=True)
 def _ray_and_dist_scratch(n, s, k):  # pragma: no cover
-    """The ray distances (N, S, K) and robot distances (N, N) one ``batch_step`` call writes for every arena in
-    turn (nothing reads them after the arena's step; more than ``_ALL_PAIRS_MAX`` robots keep their distances:
-    the cell-list network clears only the entries its previous links set)."""
-    return np.empty((n, s, k), dtype=np.float64), np.empty((n, n) if n <= _ALL_PAIRS_MAX else (0, 0), dtype=np.float64)
+    """No ray distances ((0, S, K): ``sensors._ir_kernel`` writes none) and the robot distances (N, N) one
+    ``batch_step`` call writes for every arena in turn (nothing reads them after the arena's step; more than
+    ``_ALL_PAIRS_MAX`` robots keep their distances: the cell-list network clears only the entries its previous
+    links set)."""
+    return np.empty((0, s, k), dtype=np.float64), np.empty((n, n) if n <= _ALL_PAIRS_MAX else (0, 0), dtype=np.float64)
 
 
 @nb.njit(cache=True)
@@ -336,9 +337,9 @@ def batch_step(actions, obs, rewards, F, I, Bo, U, C, CI):  # pragma: no cover
     start_all = _c3(F, fo[F_START], nb_, n, 3)
     distance_all = _c2(F, fo[F_DISTANCE], nb_, n)
     ir_all = _c3(F, fo[F_IR], nb_, n, s)
-    # the ray distances and (up to _ALL_PAIRS_MAX robots) the dense robot distances are written by every step
-    # but read by none (Core.ray_distances / Core.network recompute them from the poses, bit for bit): one
-    # scratch for all arenas keeps them out of the per-arena state (and the cache)
+    # no ray distances (read by no step: Core.ray_distances computes them from the poses, bit for bit) and, up to
+    # _ALL_PAIRS_MAX robots, one scratch for the dense robot distances of every arena (Core.network recomputes
+    # them): neither is kept in the per-arena state
     rays, dist_scratch = _ray_and_dist_scratch(n, s, k)
     n_dist = n if n > _ALL_PAIRS_MAX else 0
     dist_all = _c3(F, fo[F_DIST], nb_, n_dist, n_dist)

@@ -137,7 +137,10 @@ def _ir_kernel(poses, mount_cs, ray_cs, radius, rng_m, top_k, half_w, half_h, de
     ns = mount_cs.shape[0]
     nr = ray_cs.shape[1]
     n_walls = segs.shape[0]
+    # the ray distances are written only into a (N, S, K) ``rays``; an empty one: not wanted (fused.batch_step)
+    keep = rays.shape[0] == n and rays.shape[1] == ns and rays.shape[2] == nr
     vals = np.empty(nr)
+    top = np.empty(top_k)
     reach = radius + rng_m + 1e-9
     far = rng_m + 1e-9
     ncx = 1
@@ -154,8 +157,9 @@ def _ir_kernel(poses, mount_cs, ray_cs, radius, rng_m, top_k, half_w, half_h, de
             # no wall within reach of any sensor: every ray misses (the common case, and the cheap one)
             for s in range(ns):
                 out[i, s] = 0.0
-                for k in range(nr):
-                    rays[i, s, k] = rng_m
+                if keep:
+                    for k in range(nr):
+                        rays[i, s, k] = rng_m
             continue
         m = 0
         if detect_robots:  # the robots this one's rays can hit
@@ -177,8 +181,9 @@ def _ir_kernel(poses, mount_cs, ray_cs, radius, rng_m, top_k, half_w, half_h, de
                 # every wall is farther than the range from this mount point: every ray misses, exactly as
                 # _ray_hit would find (a wall's t is its distance over |direction| <= 1, so t > range)
                 out[i, s] = 0.0
-                for k in range(nr):
-                    rays[i, s, k] = rng_m
+                if keep:
+                    for k in range(nr):
+                        rays[i, s, k] = rng_m
                 continue
             for k in range(nr):
                 dx = ray_cs[s, k, 0] * ch - ray_cs[s, k, 1] * sh
@@ -188,18 +193,21 @@ def _ir_kernel(poses, mount_cs, ray_cs, radius, rng_m, top_k, half_w, half_h, de
                     d = _ray_walls(ox, oy, dx, dy, segs, d)
                 v = (rng_m - d) / rng_m if d < rng_m else 0.0
                 vals[k] = v
-                rays[i, s, k] = d
-            # mean of the top_k largest values (partial selection sort; nr is tiny)
+                if keep:
+                    rays[i, s, k] = d
+            # mean of the top_k largest values, added largest first: each value goes down a sorted list of the
+            # top_k largest so far with min / max only (no branch on the data; the values are in [0, 1], no NaN)
+            for m2 in range(top_k):
+                top[m2] = -1.0
+            for k in range(nr):
+                v = vals[k]
+                for m2 in range(top_k):
+                    t = top[m2]
+                    top[m2] = v if v > t else t
+                    v = t if v > t else v
             acc = 0.0
             for m2 in range(top_k):
-                bi = m2
-                for q in range(m2 + 1, nr):
-                    if vals[q] > vals[bi]:
-                        bi = q
-                tmp = vals[m2]
-                vals[m2] = vals[bi]
-                vals[bi] = tmp
-                acc += vals[m2]
+                acc += top[m2]
             out[i, s] = acc / top_k
 
 
@@ -218,10 +226,15 @@ def ir_readings(
         (N, 7) readings in [0, 1], sensor order as ``IR_MOUNT_DEG``.
     """
     n = poses.shape[0]
+    shape = (n, geom.n_sensors, geom.ray_offsets_rad.shape[0])
     if out is None:
-        out = np.empty((n, geom.n_sensors), dtype=np.float64)
+        out = np.empty(shape[:2], dtype=np.float64)
     if rays_out is None:
-        rays_out = np.empty((n, geom.n_sensors, geom.ray_offsets_rad.shape[0]), dtype=np.float64)
+        rays_out = np.empty(shape, dtype=np.float64)
+    for name, a, want in (("out", out, shape[:2]), ("rays_out", rays_out, shape)):
+        if not (isinstance(a, np.ndarray) and a.shape == want and a.dtype == np.float64 and a.flags.c_contiguous
+                and a.flags.writeable):
+            raise ValueError(f"{name} must be a writeable C-contiguous float64 array of shape {want}")
     _ir_kernel(
         np.ascontiguousarray(poses, dtype=np.float64), geom.mount_cs, geom.ray_cs,
         geom.radius, geom.range, geom.top_k, geom.half_w, geom.half_h, geom.detect_robots, out, rays_out,
