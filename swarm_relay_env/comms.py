@@ -446,14 +446,20 @@ def _station_bits(flags):  # pragma: no cover
 
 
 @nb.njit(cache=True)
-def _route_step_bits(rows, in_station, old_route, old_len, new_route, new_len, on_longest):  # pragma: no cover
+def _route_step_bits(rows, in_station, old_route, old_len, new_route, new_len, on_longest, work):  # pragma: no cover
     """:func:`_route_step` (not in place, nothing lost) then :func:`_longest`, for up to 64 robots: robot i takes,
     among its neighbours with a route of 0 <= hops < N - 1 that does not contain i, one with the fewest hops
-    (``hops[L]``: the robots with L hops), the lowest id (the lowest bit) among those."""
+    (``hops[L]``: the robots with L hops), the lowest id (the lowest bit) among those. ``work``: (4, N) uint64
+    scratch."""
     n = in_station.shape[0]
-    hops = np.zeros(n, dtype=np.uint64)  # hops[L]: the usable routes of L hops
-    holds = np.zeros(n, dtype=np.uint64)  # holds[r]: the robots whose usable route contains r
-    mask = np.zeros(n, dtype=np.uint64)  # mask[j]: the robots on j's (old) route
+    hops = work[0]  # hops[L]: the usable routes of L hops
+    holds = work[1]  # holds[r]: the robots whose usable route contains r
+    mask = work[2]  # mask[j]: the robots on j's (old) route
+    new_mask = work[3]
+    for j in range(n):
+        hops[j] = 0
+        holds[j] = 0
+        new_mask[j] = 0
     for j in range(n):
         lj = old_len[j]
         ok = (lj >= 0) & (lj < n - 1)
@@ -466,7 +472,6 @@ def _route_step_bits(rows, in_station, old_route, old_len, new_route, new_len, o
                 holds[r] |= bit
                 m |= np.uint64(1) << np.uint64(r)
         mask[j] = m
-    new_mask = np.zeros(n, dtype=np.uint64)
     for i in range(n):
         if in_station[i]:
             new_len[i] = 0
@@ -572,8 +577,9 @@ def _network_degrees(pos, station, comm_range, opt_range, mode, route, length, n
         for i in range(pos.shape[0]):
             degree[i] = ptr[i + 1] - ptr[i]
     bits = n <= _BITS_MAX
-    rows = np.empty(n if bits else 0, dtype=np.uint64)
-    close = np.empty(n if bits else 0, dtype=np.uint64)
+    work = np.empty((6, n) if bits else (6, 0), dtype=np.uint64)  # rows, close, _route_step_bits' scratch
+    rows = work[0]
+    close = work[1]
     if bits:
         _bit_rows(adj, dist, opt_range, rows, close)
     lossy = lost.shape[0] == n and lost.shape[1] == n and n > 0
@@ -581,7 +587,8 @@ def _network_degrees(pos, station, comm_range, opt_range, mode, route, length, n
         if mode == 2:
             _route_bfs(ptr, nbr, in_station[s], new_route[s], new_len[s])
         elif mode == 0 and bits and not lossy:
-            _route_step_bits(rows, in_station[s], route[s], length[s], new_route[s], new_len[s], on_longest[s])
+            _route_step_bits(rows, in_station[s], route[s], length[s], new_route[s], new_len[s], on_longest[s],
+                             work[2:])
             continue
         else:
             _route_step(ptr, nbr, in_station[s], route[s], length[s], new_route[s], new_len[s], mode == 1, lost)
