@@ -31,6 +31,7 @@ import pymunk
 import pymunk.batch as pb
 from llvmlite import ir
 from numba.core import types as nbt
+from numba.cpython.unsafe.numbers import trailing_zeros
 from numba.extending import intrinsic
 from numpy.typing import NDArray
 
@@ -592,7 +593,8 @@ def resolve_overlaps(pos, radius, half_w, half_h, max_iter=1000):  # pragma: no 
     within ``reach`` of each other are in the same or adjacent cells. Robot i's partners are its cells' robots of
     higher id, in increasing id order; as soon as a push moves a robot past that margin, the cells are rebuilt and
     i's remaining partners listed again. After the first pass only pairs with a robot moved since the start of
-    the previous pass (pushed or clamped) are tested (``_pass_piece``). The pairs skipped are exactly pairs the
+    the previous pass (pushed or clamped) are tested (``_pass_piece``; up to ``_ALL_PAIRS_MAX`` robots, with the
+    active robots as the bits of one integer). The pairs skipped are exactly pairs the
     all-pairs loop finds apart (no effect), so the result is bit-identical to it, in O(N) per pass at constant
     density and O(moved robots) for later passes. Up to ``_ALL_PAIRS_MAX`` robots it loops over all pairs
     directly (cheaper than building cells).
@@ -608,13 +610,28 @@ def resolve_overlaps(pos, radius, half_w, half_h, max_iter=1000):  # pragma: no 
     cand = np.empty(n if big else 0, dtype=np.int64)
     active = np.ones(n if big else 0, dtype=np.bool_)  # first pass: every pair
     moved_now = np.zeros(n if big else 0, dtype=np.bool_)
+    # a handful of robots (n <= _ALL_PAIRS_MAX < 64): the active robots as bits of ``act`` (first pass: all)
+    act = ~np.uint64(0)
     for it in range(max_iter):
         moved = False
-        if not big:  # a handful of robots: all pairs (one cell), no lists to build
+        if not big:  # all pairs (one cell), no lists to build; after the first pass only those with an active robot
+            pushed = np.uint64(0)
             for i in range(n):
-                for j in range(i + 1, n):
+                bi = np.uint64(1) << np.uint64(i)
+                j = i + 1
+                while j < n:
+                    if not act & bi:  # i at rest: on to its next active partner
+                        rest = act >> np.uint64(j)
+                        if rest == 0:
+                            break
+                        j += np.int64(trailing_zeros(rest))
                     if _push_pair(pos, i, j, radius, far2):
                         moved = True
+                        bj = np.uint64(1) << np.uint64(j)
+                        act |= bi | bj
+                        pushed |= bi | bj
+                    j += 1
+            act = pushed  # next pass: the robots pushed in this one, or clamped (below)
         else:
             i0 = np.int64(0)  # not literals: one compiled _pass_piece
             after = np.int64(0)
@@ -625,7 +642,9 @@ def resolve_overlaps(pos, radius, half_w, half_h, max_iter=1000):  # pragma: no 
             y = pos[i, 1]
             pos[i, 0] = min(max(x, lo_x), -lo_x)
             pos[i, 1] = min(max(y, lo_y), -lo_y)
-            if big:
+            if not big:
+                act |= np.uint64((pos[i, 0] != x) | (pos[i, 1] != y)) << np.uint64(i)
+            else:
                 moved = moved or moved_now[i]  # pushed in this pass
                 # next pass: the robots pushed or clamped in this one
                 active[i] = moved_now[i] or pos[i, 0] != x or pos[i, 1] != y
