@@ -69,10 +69,9 @@ _ALL_PAIRS_MAX = 48
 
 @nb.njit(cache=True)
 def _adjacency_all_pairs(pos, station, r2, adj, dist, in_station):  # pragma: no cover
-    """:func:`_adjacency` for a few robots: every pair tested once, every entry of ``adj``/``dist`` written (the
-    diagonal False / 0), the lists built from the dense rows with no branch on whether a pair is linked. The same
-    operations on each pair (``dx = x_i - x_j`` for robot i's list, the exact negation for robot j's), so the
-    result is bit-identical to the grid's."""
+    """:func:`_adjacency` for a few robots: every ordered pair, every entry of ``adj``/``dist`` written (the
+    diagonal False / 0), no branch on whether a pair is linked. The same pairs in the same order, and the same
+    operations on each (``dx = x_i - x_j`` for robot i's list), so the result is bit-identical to the grid's."""
     n = pos.shape[0]
     for i in range(n):
         for s in range(2):
@@ -80,28 +79,29 @@ def _adjacency_all_pairs(pos, station, r2, adj, dist, in_station):  # pragma: no
             dy = pos[i, 1] - station[s, 1]
             in_station[s, i] = dx * dx + dy * dy <= r2
     ints = np.empty(n + 1 + n * n, dtype=np.int64)  # ptr, then nbr (one spare slot per row: branch-free writes)
-    nd_all = np.empty(n * n, dtype=np.float64)
+    floats = np.empty(n * n + 2 * n, dtype=np.float64)  # nd, then the centres' x and y (contiguous)
+    nd_all = floats[:n * n]
+    xs = floats[n * n:n * n + n]
+    ys = floats[n * n + n:]
+    for j in range(n):
+        xs[j] = pos[j, 0]
+        ys[j] = pos[j, 1]
     nbr_all = ints[n + 1:]
     q = 0
     ints[0] = 0
     for i in range(n):
-        xi = pos[i, 0]
-        yi = pos[i, 1]
-        # each pair once (i < j), written for both orders: x_j - x_i is exactly -(x_i - x_j), so the squared
-        # distance, the test and the distance are the same bits as when row j computes them
-        adj[i, i] = False
-        dist[i, i] = 0.0
-        for j in range(i + 1, n):
-            dx = xi - pos[j, 0]
-            dy = yi - pos[j, 1]
+        xi = xs[i]
+        yi = ys[i]
+        # a row's tests and distances (no branch: every square root taken, kept where linked; contiguous
+        # operands, so the compiler vectorises the loop), then the row's list from them
+        for j in range(n):
+            dx = xi - xs[j]
+            dy = yi - ys[j]
             d2 = dx * dx + dy * dy
-            c = d2 <= r2
-            d = np.sqrt(d2) if c else 0.0
+            c = (d2 <= r2) & (j != i)
+            d = np.sqrt(d2)
             adj[i, j] = c
-            adj[j, i] = c
-            dist[i, j] = d
-            dist[j, i] = d
-    for i in range(n):
+            dist[i, j] = d if c else 0.0
         for j in range(n):
             nbr_all[q] = j
             nd_all[q] = dist[i, j]
