@@ -302,13 +302,23 @@ def contact_flags(pos, radius, half_w, half_h, tol, wall_out, robot_out):  # pra
         if x <= -lim_x or x >= lim_x or y <= -lim_y or y >= lim_y:
             wall_out[i] = True
     if n <= _ALL_PAIRS_MAX:  # a handful of robots: all pairs, no cells to build
+        # every ordered pair (x_j - x_i is exactly -(x_i - x_j): the same test both ways), a row at a time on
+        # contiguous copies of the centres, no branch: a loop the compiler vectorises
+        xy = np.empty((2, n), dtype=np.float64)
         for i in range(n):
-            for j in range(i + 1, n):
-                dx = pos[i, 0] - pos[j, 0]
-                dy = pos[i, 1] - pos[j, 1]
-                if dx * dx + dy * dy <= d2min:
-                    robot_out[i] = True
-                    robot_out[j] = True
+            xy[0, i] = pos[i, 0]
+            xy[1, i] = pos[i, 1]
+        xs = xy[0]
+        ys = xy[1]
+        for i in range(n):
+            xi = xs[i]
+            yi = ys[i]
+            hits = 0
+            for j in range(n):
+                dx = xi - xs[j]
+                dy = yi - ys[j]
+                hits += np.int64(dx * dx + dy * dy <= d2min)
+            robot_out[i] |= hits > 1  # (itself: distance 0)
         return
     _, _, _, ncx, ncy, g = build_cells(pos, 2.0 * radius + tol, 2 * n + 16)
     s0 = 2 * n
