@@ -185,16 +185,33 @@ def _ir_kernel(poses, mount_cs, ray_cs, radius, rng_m, top_k, half_w, half_h, de
                     for k in range(nr):
                         rays[i, s, k] = rng_m
                 continue
-            for k in range(nr):
-                dx = ray_cs[s, k, 0] * ch - ray_cs[s, k, 1] * sh
-                dy = ray_cs[s, k, 1] * ch + ray_cs[s, k, 0] * sh
-                d = _ray_hit(ox, oy, dx, dy, half_w, half_h, poses, cand, m, radius, rng_m)
-                if near_s:
-                    d = _ray_walls(ox, oy, dx, dy, segs, d)
-                v = (rng_m - d) / rng_m if d < rng_m else 0.0
-                vals[k] = v
-                if keep:
-                    rays[i, s, k] = d
+            if m == 0 and not near_s:
+                # only the arena's walls to hit: _ray_hit's wall tests with selects, no call and no branch (a loop
+                # the compiler vectorises); the same operations on the same values
+                for k in range(nr):
+                    dx = ray_cs[s, k, 0] * ch - ray_cs[s, k, 1] * sh
+                    dy = ray_cs[s, k, 1] * ch + ray_cs[s, k, 0] * sh
+                    use_x = abs(dx) > 1e-12
+                    use_y = abs(dy) > 1e-12
+                    tx = ((half_w if dx > 0.0 else -half_w) - ox) / (dx if use_x else 1.0)
+                    ty = ((half_h if dy > 0.0 else -half_h) - oy) / (dy if use_y else 1.0)
+                    d = tx if use_x & (tx < rng_m) else rng_m
+                    d = ty if use_y & (ty < d) else d
+                    d = 0.0 if d < 0.0 else d  # noqa: FURB136 - a select, as _ray_hit
+                    vals[k] = (rng_m - d) / rng_m if d < rng_m else 0.0
+                    if keep:
+                        rays[i, s, k] = d
+            else:
+                for k in range(nr):
+                    dx = ray_cs[s, k, 0] * ch - ray_cs[s, k, 1] * sh
+                    dy = ray_cs[s, k, 1] * ch + ray_cs[s, k, 0] * sh
+                    d = _ray_hit(ox, oy, dx, dy, half_w, half_h, poses, cand, m, radius, rng_m)
+                    if near_s:
+                        d = _ray_walls(ox, oy, dx, dy, segs, d)
+                    v = (rng_m - d) / rng_m if d < rng_m else 0.0
+                    vals[k] = v
+                    if keep:
+                        rays[i, s, k] = d
             # mean of the top_k largest values, added largest first: each value goes down a sorted list of the
             # top_k largest so far with min / max only (no branch on the data; the values are in [0, 1], no NaN)
             for m2 in range(top_k):
@@ -203,8 +220,8 @@ def _ir_kernel(poses, mount_cs, ray_cs, radius, rng_m, top_k, half_w, half_h, de
                 v = vals[k]
                 for m2 in range(top_k):
                     t = top[m2]
-                    top[m2] = v if v > t else t
-                    v = t if v > t else v
+                    top[m2] = v if v > t else t  # noqa: FURB136 - selects (no branch)
+                    v = t if v > t else v  # noqa: FURB136 - selects (no branch)
             acc = 0.0
             for m2 in range(top_k):
                 acc += top[m2]
