@@ -160,7 +160,6 @@ class Core:
         #: pymunk's C addresses per arena (physics.PymunkAddressTable: immutable, checked against ``physics``
         #: before every call); place_arena replaces it with a new table
         self._table = PymunkAddressTable([None] * b_) if pym else None
-        self._no_addresses = np.frombuffer(b"", dtype=np.uint64).reshape(b_, 0)  # kinematic: (B, 0), read-only
         ci = np.zeros(_f.CI_SIZE, dtype=np.int64)
         ci[_f.CI_PHYS] = 1 if pym else 0
         ci[_f.CI_N], ci[_f.CI_S], ci[_f.CI_K], ci[_f.CI_TOPK] = n, s, k, geom.top_k
@@ -225,6 +224,16 @@ class Core:
         self.CI.flags.writeable = False
         self._offsets = (fo, io, bo)
         self._bind_views()
+        #: the scenario options' arrays (``fused.X_*``; None: that option is off), None when none is on:
+        #: ``batch_step`` is compiled for their types, so a config runs only the code of its own options
+        m_obst = geom.segs.shape[0]
+        segs = self.C[self.C.shape[0] - 5 * m_obst:].reshape(m_obst, 5) if m_obst else None  # C's walls
+        radio = (self.C[_f.C_P0:_f.C_THR + 1] if self.shadowing
+                 else (self.C[_f.C_SINKR:_f.C_SINKR + 1] if cfg.sink_range_m is not None else None))
+        x = (segs, segs if cfg.radio_blocked_by_walls else None, radio, self.shadow if self.shadowing else None,
+             self.lost if cfg.route_loss > 0.0 else None, self.fault if cfg.fault_kind != "none" else None,
+             self.sink if self.sink_mover is not None else None)
+        self._options = x if any(a is not None for a in x) else None
         self._zero_actions = np.zeros((b_, n, 2), dtype=np.float64)
         self._obs_shape = (b_, n, d)
         self._rew_shape = (b_, n)
@@ -470,8 +479,9 @@ class Core:
             self._draw_radio(actions, stepping)
         obs = np.empty(self._obs_shape, dtype=np.float32)
         rewards = np.empty(self._rew_shape, dtype=np.float64)
-        u = PymunkAddressTable.check(self._table, self.physics) if self.pymunk else self._no_addresses
-        status, bad = _f.batch_step(actions, obs, rewards, self.F, self.I, self.Bo, u, self.C, self.CI)
+        u = PymunkAddressTable.check(self._table, self.physics) if self.pymunk else None
+        status, bad = _f.batch_step(actions, obs, rewards, self.F, self.I, self.Bo, u, self.C, self.CI,
+                                    self._options)
         if status != _f.OK:
             if status == _f.BAD_ACTION:
                 self._raise_bad_action(actions, bad)
@@ -810,7 +820,9 @@ class SwarmRelayVectorEnv(gym_vector.VectorEnv):
         (B, N, D) and the infos (``flags``, ``metrics``, ``inboxes``, ``reset``).
 
         ``seed``: None (each arena's next episode of its own seed sequence; fresh entropy the first time), an int
-        s (arena b gets s + b) or one seed (or None) per arena.
+        s (arena b gets s + b) or one seed (or None) per arena. ``options["poses"]``: start poses instead of the
+        placement draw, (N, 3) for every reset arena or (B, N, 3) per arena (x, y, heading; checked as the single
+        env's ``options["poses"]``).
         """
         st = self.reset_arrays(seed=seed, options=options)
         return st.observations, self._infos(st)
@@ -830,11 +842,14 @@ class SwarmRelayVectorEnv(gym_vector.VectorEnv):
                 mask = m.copy()
                 if not self._reset_called and not mask.all():
                     raise ValueError("the first reset must reset every arena (reset_mask all True)")
+            poses = None if not options or options.get("poses") is None else self._start_poses(options["poses"])
             seeds = _arena_seeds(seed, b_)
             core = self._core
             core.isc[:, _f.IS_MODE] = _f.MODE_SKIP
-            for b in np.flatnonzero(mask).tolist():
-                self._reset_arena(b, seeds[b])
+            todo = np.flatnonzero(mask).tolist()
+            starts = {b: core.initial_poses(b, poses[b]) for b in todo} if poses is not None else {}
+            for b in todo:  # every arena's poses were checked before any arena is reset
+                self._reset_arena(b, seeds[b], starts.get(b))
             obs, rewards = core.run(None)
             self._finish_call(obs, rewards, mask, [])
             self._reset_called = True
@@ -842,12 +857,27 @@ class SwarmRelayVectorEnv(gym_vector.VectorEnv):
             return VectorStep(obs, rewards, z, z.copy(), core.flags.copy(), [None] * b_, core.metrics_arrays(),
                               mask)
 
-    def _reset_arena(self, b: int, seed: int | None) -> None:
+    def _start_poses(self, poses: Any) -> NDArray[np.float64]:
+        """``options["poses"]`` as (B, N, 3): one (N, 3) array for every arena, or one per arena."""
+        b_, n = self.num_envs, self._core.n
+        try:
+            p = np.array(poses, dtype=np.float64)
+        except (TypeError, ValueError) as exc:
+            raise ValueError(f"options['poses'] must be an array of shape ({n}, 3) or ({b_}, {n}, 3) "
+                             "(x, y, heading)") from exc
+        if p.shape == (n, 3):
+            return np.broadcast_to(p, (b_, n, 3))
+        if p.shape != (b_, n, 3):
+            raise ValueError(f"options['poses'] must have shape ({n}, 3) or ({b_}, {n}, 3) (x, y, heading), "
+                             f"got {p.shape}")
+        return p
+
+    def _reset_arena(self, b: int, seed: int | None, poses: Any = None) -> None:
         core = self._core
         if self._live[b] or core.physics[b] is not None:
             core.episodes[b] += 1
         core.seed_arena(b, seed)
-        core.place_arena(b, core.initial_poses(b), False)
+        core.place_arena(b, core.initial_poses(b, poses), False)
         self._live[b] = True
 
     def _finish_call(self, obs: NDArray[np.float32], rewards: NDArray[np.float64], reset: NDArray[np.bool_],
