@@ -176,8 +176,8 @@ def sense_route_observe(
 #: empty), the Sink's position and (random waypoint) its waypoint (4,) (used when ``CI_SINK``; swarm_relay_env.sink)
 (F_POSES, F_START, F_DISTANCE, F_IR, F_RAYS, F_DIST, F_WHEELS, F_MOTOR_Z, F_IR_Z, F_DBUF, F_QUEUE, F_REC,
  F_SETREC, F_SC, F_SHADOW, F_SINK) = range(16)
-#: ``I`` fields: routes (parity, station, N, N) int16, packed four to an int64 (N * N int64 per arena; robot ids
-#: are < 1000, ``RelayConfig.n_robots``: a quarter of the cache footprint of int64 routes), route lengths (parity, station, N), the infos' int buffer, the
+#: ``I`` fields: routes (parity, station, N, N) int16, packed four to an int64 (N * N int64 per arena; robot
+#: ids are < 1000, ``RelayConfig.n_robots``), route lengths (parity, station, N), the infos' int buffer, the
 #: int scalars (``IS_*``), the robots' fault codes (N,) (``faults.FAULT_NAMES``)
 I_ROUTE, I_LENGTH, I_IBUF, I_SC, I_FAULT = range(5)
 #: ``Bo`` fields: adjacency (N, N), in station range (2, N), on the longest route (2, N), in optimal range,
@@ -247,7 +247,8 @@ def _ray_and_dist_scratch(n, s, k):  # pragma: no cover
     ``batch_step`` call writes for every arena in turn (nothing reads them after the arena's step; more than
     ``_ALL_PAIRS_MAX`` robots keep their distances: the cell-list network clears only the entries its previous
     links set)."""
-    return np.empty((0, s, k), dtype=np.float64), np.empty((n, n) if n <= _ALL_PAIRS_MAX else (0, 0), dtype=np.float64)
+    dist = np.empty((n, n) if n <= _ALL_PAIRS_MAX else (0, 0), dtype=np.float64)
+    return np.empty((0, s, k), dtype=np.float64), dist
 
 
 @nb.njit(cache=True)

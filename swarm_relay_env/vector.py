@@ -147,8 +147,9 @@ class Core:
         self.rng_sink: list[np.random.Generator | None] = [None] * b_
         ibuf = _f.int_buffer_size(n)
         # not kept (fused.batch_step): the ray distances, the dense distances of up to _ALL_PAIRS_MAX robots
-        f_sizes = [n * 3, n * 3, n, n * s, 0, n * n if n > _ALL_PAIRS_MAX else 0, n * 2, n * 2, n * s, max(n * (n - 1), 1), delay * n * 2,
-                   (nrec + 1) * stride, nrec * sstride, _f.N_FS, (n + 2) * (n + 1) // 2 if self.shadowing else 0, 4]
+        f_sizes = [n * 3, n * 3, n, n * s, 0, n * n if n > _ALL_PAIRS_MAX else 0, n * 2, n * 2, n * s,
+                   max(n * (n - 1), 1), delay * n * 2, (nrec + 1) * stride, nrec * sstride, _f.N_FS,
+                   (n + 2) * (n + 1) // 2 if self.shadowing else 0, 4]
         i_sizes = [n * n, 2 * 2 * n, ibuf, _f.N_IS, n]
         b_sizes = [n * n, 2 * n, 2 * n, n, n, 2 * n, 8 * n, n * n if cfg.route_loss > 0.0 else 0]
         # field-major: a field holds every arena's values one after the other (fused.batch_step)
