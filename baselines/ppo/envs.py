@@ -19,7 +19,6 @@ import numpy as np
 from numpy.typing import NDArray
 
 from swarm_relay_env import RelayConfig, SwarmRelayVectorEnv, paper_preset
-from swarm_relay_env.adapters import arena_states
 from swarm_relay_env.observations import layout_for
 
 if TYPE_CHECKING:
@@ -188,16 +187,36 @@ def critic_features(state: NDArray[np.float32], n: int, obs_dim: int, env_config
 
 
 # ================================================================================================ vector env
-def _critic_features_batch(states: NDArray[np.float32], n: int, obs_dim: int,
-                           env_config: RelayConfig) -> NDArray[np.float32]:
-    """:func:`critic_features` of B arenas at once: ``(B, S)`` states (``adapters.arena_states``, row b = arena
-    b's ``env.state()``) -> ``(B, N, F)``, bit for bit what :func:`critic_features` gives on each row."""
-    b_ = states.shape[0]
-    per = np.concatenate([states[:, : 4 * n].reshape(b_, n, 4), states[:, 4 * n:].reshape(b_, n, obs_dim)], axis=2)
-    w, h = env_config.arena_width_m, env_config.arena_height_m
-    extra = np.broadcast_to(np.array([w / (w + h), n / 20.0]).astype(np.float32), (b_, 2))
-    pooled = np.concatenate([per.mean(axis=1), per.max(axis=1), extra], axis=1)
-    return np.concatenate([per, np.broadcast_to(pooled[:, None, :], (b_, n, pooled.shape[1]))], axis=2)
+@nb.njit(cache=True)
+def _critic_features_kernel(poses, cos_h, sin_h, obs, half_w, half_h, extra, out):  # pragma: no cover
+    """out[b] = :func:`critic_features` of arena b, bit for bit: the pose columns as ``SwarmRelayEnv.state()``
+    gives them (x / (W/2), y / (H/2), cos h, sin h clipped to [-1, 1], then float32), the observation, the mean
+    over robots (a float32 sum in robot order, divided in float64 as numpy's ``mean`` does), the max, ``extra``."""
+    b_, n, d = obs.shape
+    p = 4 + d
+    for b in range(b_):
+        for i in range(n):
+            out[b, i, 0] = min(max(poses[b, i, 0] / half_w, -1.0), 1.0)
+            out[b, i, 1] = min(max(poses[b, i, 1] / half_h, -1.0), 1.0)
+            out[b, i, 2] = min(max(cos_h[b, i], -1.0), 1.0)
+            out[b, i, 3] = min(max(sin_h[b, i], -1.0), 1.0)
+            for k in range(d):
+                out[b, i, 4 + k] = obs[b, i, k]
+        for k in range(p):
+            s = np.float32(0.0)
+            m = out[b, 0, k]
+            for i in range(n):
+                x = out[b, i, k]
+                s += x
+                if not m > x:  # numpy's maximum: the later operand when equal
+                    m = x
+            mean = np.float32(np.float64(s) / np.float64(n))
+            for i in range(n):
+                out[b, i, p + k] = mean
+                out[b, i, 2 * p + k] = m
+        for i in range(n):
+            out[b, i, 3 * p] = extra[0]
+            out[b, i, 3 * p + 1] = extra[1]
 
 
 class _Scenario:
@@ -215,6 +234,9 @@ class _Scenario:
         self.n = env_config.n_robots
         self.venv = SwarmRelayVectorEnv(len(copies), config=env_config, autoreset_mode="disabled")
         c = env_config
+        w, h = c.arena_width_m, c.arena_height_m
+        self._half_w, self._half_h = w / 2, h / 2
+        self._extra = np.array([w / (w + h), self.n / 20.0]).astype(np.float32)
         self._sink = np.asarray(c.sink_xy, dtype=np.float64)
         self._span = float(np.hypot(*(self._sink - np.asarray(c.home_xy)))) - c.comm_range_m
 
@@ -234,8 +256,16 @@ class _Scenario:
         core = self.venv._core  # the batched env's live buffers, read only (no copies per env step)
         return difference_potentials(core.adj, core.in_range[:, 0], core.poses, self.config, arenas)
 
-    def cfeat(self, obs: NDArray[np.float32]) -> NDArray[np.float32]:
-        return _critic_features_batch(arena_states(self.venv, obs), self.n, obs.shape[2], self.config)
+    def cfeat(self, obs: NDArray[np.float32], out: NDArray[np.float32] | None = None) -> NDArray[np.float32]:
+        """:func:`critic_features` of every arena after the last step, ``(B, N, F)`` (into ``out`` if given), from
+        the batched env's poses and its observations ``obs`` ``(B, N, D)``."""
+        poses = self.venv._core.poses  # the batched env's live buffer, read only (no copy per env step)
+        b_, n, d = obs.shape
+        if out is None:
+            out = np.empty((b_, n, 3 * (4 + d) + 2), dtype=np.float32)
+        h = poses[:, :, 2]
+        _critic_features_kernel(poses, np.cos(h), np.sin(h), obs, self._half_w, self._half_h, self._extra, out)
+        return out
 
 
 class _Envs:
@@ -275,6 +305,12 @@ class _Envs:
         self.extra = tuple(cfg.actor_inputs)
         self.prev_action = np.zeros((self.num_robots, 2), dtype=np.float32)
         self.collided = np.zeros(self.num_robots, dtype=np.bool_)
+        actor_input_names((), self.extra)  # raises on an unknown name
+        self._obs_dim = self.groups[0].venv.layout.size
+        self._extra_dim = sum(len(ACTOR_EXTRA_INPUTS[e]) for e in self.extra)
+        self._cfeat_dim = 3 * (4 + self._obs_dim) + 2
+        #: gamma ** i, the discount of a decision's i-th env step
+        self._discounts = [self.gamma**i for i in range(self.repeat)]
 
     def _episode_seed(self, copy: int) -> int:
         return int(np.random.SeedSequence([self.seed, copy, self.episodes[copy]]).generate_state(1)[0])
@@ -307,31 +343,44 @@ class _Envs:
     def _copy_rows(self, copy: int) -> slice:
         return slice(int(self.offsets[copy]), int(self.offsets[copy + 1]))
 
-    def _actor_obs(self, obs: NDArray[np.float32]) -> NDArray[np.float32]:
-        """The actor's inputs for the env observations ``obs`` (R, D) of every robot row."""
-        return actor_inputs(obs, self.collided, self.prev_action, self.extra)
+    def _new_obs(self) -> NDArray[np.float32]:
+        """An uninitialised ``(R, D + k)`` array of actor inputs (the env observation, then the extra inputs)."""
+        return np.empty((self.num_robots, self._obs_dim + self._extra_dim), dtype=np.float32)
+
+    def _fill_extra(self, x: NDArray[np.float32]) -> NDArray[np.float32]:
+        """Write the extra inputs (``actor_inputs``' columns after the observation) into the actor inputs ``x``."""
+        col = self._obs_dim
+        for e in self.extra:
+            if e == "collided":
+                x[:, col] = self.collided
+                col += 1
+            else:  # prev_action
+                x[:, col:col + 2] = self.prev_action
+                col += 2
+        return x
 
     def reset(self) -> tuple[NDArray[np.float32], NDArray[np.float32]]:
-        obs = np.empty((self.num_robots, self.groups[0].venv.layout.size), dtype=np.float32)
+        obs = self._new_obs()
         cfeat: NDArray[np.float32] | None = None
         for g in self.groups:
             o, c = self._reset(g, list(range(len(g.copies))))
             if cfeat is None:
                 cfeat = np.empty((self.num_robots, c.shape[2]), dtype=np.float32)
             rows = g.rows_slice if g.rows_slice is not None else g.rows
-            obs[rows], cfeat[rows] = o.reshape(-1, o.shape[2]), c.reshape(-1, c.shape[2])
+            obs[rows, :o.shape[2]], cfeat[rows] = o.reshape(-1, o.shape[2]), c.reshape(-1, c.shape[2])
         assert cfeat is not None
-        return self._actor_obs(obs), cfeat
+        return self._fill_extra(obs), cfeat
 
     def step(self, actions: NDArray[np.float32]) -> dict[str, Any]:
         """Hold ``actions`` (R, 2) for ``action_repeat`` env steps (fewer for a copy whose episode ends); a copy's
         reward of the decision is sum_i gamma^i r_i over its steps. Copies whose episode ended are reset."""
-        obs_out = np.empty((self.num_robots, self.groups[0].venv.layout.size), dtype=np.float32)
-        cfeat_out: NDArray[np.float32] | None = None
+        obs_out = self._new_obs()
+        cfeat_out = np.empty((self.num_robots, self._cfeat_dim), dtype=np.float32)
         reward = np.empty(self.num_robots, dtype=np.float32)
         ended_rows = np.zeros(self.num_robots, dtype=np.bool_)
         trunc_rows: list[tuple[slice, NDArray[np.float32]]] = []
         episodes: list[tuple[int, dict[str, Any]]] = []
+        shaped = bool(self.w_ind or self.w_diff)
         for gi, g in enumerate(self.groups):
             b_ = len(g.copies)
             rows = g.rows_slice if g.rows_slice is not None else g.rows
@@ -340,40 +389,43 @@ class _Envs:
             ended = np.zeros(b_, dtype=np.bool_)
             trunc = np.zeros(b_, dtype=np.bool_)
             ep_ret = self.ep_return[gi]
+            step_rewards = []
             for i in range(self.repeat):
                 st = g.venv.step_arrays(act)
                 ri = st.rewards
-                any_ended = bool(ended.any())
-                if self.w_ind or self.w_diff:
+                if shaped:
                     live = np.flatnonzero(~ended).tolist()
                     ri = ri.copy()
-                if self.w_ind:
-                    phi = g.potential(live)
-                    ri[live] += self.w_ind * (phi - self.phi[gi][live])
-                    self.phi[gi][live] = phi
-                if self.w_diff:  # per-robot credit: potential-based shaping on each robot's share of phi
-                    psi = g.difference(live)
-                    ri[live] += self.w_diff * (self.shaping_gamma * psi - self.psi[gi][live])
-                    self.psi[gi][live] = psi
-                if any_ended:  # arenas whose episode ended earlier in this decision: no more reward
-                    live_now = ~ended
-                    r[live_now] += self.gamma**i * ri[live_now]
-                    ep_ret[live_now] += ri[live_now].mean(axis=1)
-                else:
-                    r += self.gamma**i * ri
-                    ep_ret += ri.mean(axis=1)
-                end = st.terminated | st.truncated
-                if end.any():
-                    trunc |= st.truncated & ~st.terminated
-                    ended |= end
+                    if self.w_ind:
+                        phi = g.potential(live)
+                        ri[live] += self.w_ind * (phi - self.phi[gi][live])
+                        self.phi[gi][live] = phi
+                    if self.w_diff:  # per-robot credit: potential-based shaping on each robot's share of phi
+                        psi = g.difference(live)
+                        ri[live] += self.w_diff * (self.shaping_gamma * psi - self.psi[gi][live])
+                        self.psi[gi][live] = psi
+                # Arenas whose episode ended earlier in this decision are skipped by the env (autoreset off): their
+                # rewards are 0.0, so adding them changes neither r nor the return (both are never -0.0).
+                r += self._discounts[i] * ri
+                step_rewards.append(ri)
+                term, tr = st.terminated, st.truncated
+                if term.any() or tr.any():
+                    trunc |= tr & ~term
+                    ended |= term | tr
                     if ended.all():
                         break
+            # the return: the mean over robots of each step's reward, added step by step (one numpy call for the
+            # means of every step of the decision: the same row sums as one call per step)
+            for m in np.stack(step_rewards).mean(axis=2):
+                ep_ret += m
             obs = st.observations
             reward[rows] = r.astype(np.float32).reshape(-1)
             if self.extra:
                 self.prev_action[rows] = np.clip(actions[rows], -1.0, 1.0)
                 self.collided[rows] = st.flags[:, COLLIDED_ROW].reshape(-1)
             done = np.flatnonzero(ended).tolist()
+            # contiguous rows: the critic features are written in place
+            cf_view = cfeat_out[rows].reshape(b_, g.n, -1) if g.rows_slice is not None and not done else None
             if done:
                 m = g.venv.metrics
                 final_cfeat = g.cfeat(obs)
@@ -389,16 +441,15 @@ class _Envs:
                         trunc_rows.append((sl, final_cfeat[b]))
                 obs, cfeat = self._reset(g, done)
             else:
-                cfeat = g.cfeat(obs)
-            if cfeat_out is None:
-                cfeat_out = np.empty((self.num_robots, cfeat.shape[2]), dtype=np.float32)
-            obs_out[rows] = obs.reshape(-1, obs.shape[2])
-            cfeat_out[rows] = cfeat.reshape(-1, cfeat.shape[2])
+                cfeat = g.cfeat(obs, cf_view)
+            obs_out[rows, :obs.shape[2]] = obs.reshape(-1, obs.shape[2])
+            if cf_view is None:
+                cfeat_out[rows] = cfeat.reshape(-1, cfeat.shape[2])
         # copy order, as the learner's rows
         trunc_rows.sort(key=lambda t: t[0].start)
         episodes.sort(key=lambda e: e[0])
-        return {"obs": self._actor_obs(obs_out), "cfeat": cfeat_out, "reward": reward, "ended": ended_rows, "truncated": trunc_rows,
-                "episodes": [e for _, e in episodes]}
+        return {"obs": self._fill_extra(obs_out), "cfeat": cfeat_out, "reward": reward, "ended": ended_rows,
+                "truncated": trunc_rows, "episodes": [e for _, e in episodes]}
 
     def close(self) -> None:
         for g in self.groups:

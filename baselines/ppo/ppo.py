@@ -351,17 +351,20 @@ class Actor(nn.Module):
         return self.mean(obs)
 
     def log_prob_entropy(self, obs: torch.Tensor, action: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        mu = self.mean(obs)
+        return self._log_prob_entropy(self.mean(obs), action)
+
+    def _log_prob_entropy(self, mu: torch.Tensor, action: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         log_std = self.log_std.expand_as(mu)
         logp = (-0.5 * ((action - mu) / log_std.exp()) ** 2 - log_std - 0.5 * math.log(2 * math.pi)).sum(-1)
         entropy = (0.5 + 0.5 * math.log(2 * math.pi) + log_std).sum(-1)
         return logp, entropy
 
     def sample(self, obs: torch.Tensor, gen: torch.Generator) -> tuple[torch.Tensor, torch.Tensor]:
+        """An action drawn from ``gen`` and its log-probability (one forward pass: the mean is computed once)."""
         mu = self.mean(obs)
         std = self.log_std.exp().expand_as(mu)
         action = mu + std * torch.randn(mu.shape, generator=gen)
-        logp, _ = self.log_prob_entropy(obs, action)
+        logp, _ = self._log_prob_entropy(mu, action)
         return action, logp
 
 
@@ -528,6 +531,9 @@ def train(config: PPOConfig, *, on_update: Callable[[dict[str, Any]], None] | No
     ended_buf = torch.zeros((T, R))
     val_buf = torch.zeros((T, R))
     label_buf = torch.zeros((T, R, 2)) if cfg.bc_coef else None
+    obs_np, cfeat_np, act_np, logp_np = obs_buf.numpy(), cfeat_buf.numpy(), act_buf.numpy(), logp_buf.numpy()
+    rew_np, ended_np, val_np = rew_buf.numpy(), ended_buf.numpy(), val_buf.numpy()
+    label_np = label_buf.numpy() if label_buf is not None else None
     resume_update = update if cfg.resume is not None else None
     progress = _CsvLog(out / "progress.csv", CURVE_FIELDS, resume_update)
     eval_log = _CsvLog(out / "eval.csv", EVAL_FIELDS, resume_update)
@@ -542,10 +548,12 @@ def train(config: PPOConfig, *, on_update: Callable[[dict[str, Any]], None] | No
     n_obs = layout_for(cfg.observation_mode).size
     col_collided = actor_input_names(layout.names, cfg.actor_inputs).index("collided") if cfg.bc_teacher else -1
 
+    def teacher_np(xn: np.ndarray) -> np.ndarray:
+        """The teacher's label for actor inputs ``xn`` (R, D + k): its rule on the observation and the bump flag."""
+        return BC_TEACHERS[cfg.bc_teacher](xn[:, :n_obs], xn[:, col_collided] > 0.5)
+
     def teacher(x: torch.Tensor) -> torch.Tensor:
-        """The teacher's label for actor inputs ``x`` (R, D + k): its rule on the observation and the bump flag."""
-        xn = x.numpy()
-        return torch.from_numpy(BC_TEACHERS[cfg.bc_teacher](xn[:, :n_obs], xn[:, col_collided] > 0.5))
+        return torch.from_numpy(teacher_np(x.numpy()))
 
     def evaluate(upd: int) -> None:
         nonlocal best_score
@@ -581,7 +589,8 @@ def train(config: PPOConfig, *, on_update: Callable[[dict[str, Any]], None] | No
                             label = actor(next_obs)
                     noisy = label + cfg.bc_noise * torch.randn(label.shape, generator=gen)
                     res = envs.step(noisy.numpy())
-                    next_obs, next_cfeat = torch.from_numpy(res["obs"]), torch.from_numpy(res["cfeat"])
+                    next_obs_np, next_cfeat_np = res["obs"], res["cfeat"]
+                    next_obs, next_cfeat = torch.from_numpy(next_obs_np), torch.from_numpy(next_cfeat_np)
                 bx, by = torch.cat(xs), torch.cat(ys)
                 m = min(BC_MINIBATCH, bx.shape[0])
                 for _epoch in range(cfg.bc_epochs):
@@ -604,25 +613,28 @@ def train(config: PPOConfig, *, on_update: Callable[[dict[str, Any]], None] | No
                 optimizer.param_groups[0]["lr"] = cfg.learning_rate * (1.0 - update / cfg.num_updates)
 
             # --- 3. rollout: every robot of every copy acts from its own observation --------------------------
+            # (the buffers are filled through their numpy views: one copy per array, no torch indexing per step)
             finished: list[dict[str, Any]] = []
-            for t in range(T):
-                with torch.no_grad():
+            with torch.no_grad():
+                for t in range(T):
                     action, logp = actor.sample(next_obs, gen)
                     value = critic(next_cfeat)
-                obs_buf[t], cfeat_buf[t], act_buf[t], logp_buf[t], val_buf[t] = (
-                    next_obs, next_cfeat, action, logp, value)
-                if cfg.bc_coef:
-                    label_buf[t] = teacher(next_obs)
-                res = envs.step(action.numpy())
-                reward = torch.from_numpy(res["reward"])
-                # Truncated episodes (max_cycles) did not end in the MDP: bootstrap their last reward with V(final).
-                for sl, final_cfeat in res["truncated"]:
-                    with torch.no_grad():
-                        reward[sl] += gamma * critic(torch.from_numpy(final_cfeat))
-                rew_buf[t] = reward
-                ended_buf[t] = torch.from_numpy(res["ended"].astype(np.float32))
-                next_obs, next_cfeat = torch.from_numpy(res["obs"]), torch.from_numpy(res["cfeat"])
-                finished += res["episodes"]
+                    obs_np[t], cfeat_np[t] = next_obs_np, next_cfeat_np
+                    act_np[t], logp_np[t], val_np[t] = action.numpy(), logp.numpy(), value.numpy()
+                    if label_np is not None:
+                        label_np[t] = teacher_np(next_obs_np)
+                    res = envs.step(act_np[t])
+                    if res["truncated"]:
+                        # Truncated episodes (max_cycles) did not end in the MDP: bootstrap their last reward
+                        # with V(final).
+                        reward = torch.from_numpy(res["reward"])
+                        for sl, final_cfeat in res["truncated"]:
+                            reward[sl] += gamma * critic(torch.from_numpy(final_cfeat))
+                    rew_np[t] = res["reward"]
+                    ended_np[t] = res["ended"]
+                    next_obs_np, next_cfeat_np = res["obs"], res["cfeat"]
+                    next_obs, next_cfeat = torch.from_numpy(next_obs_np), torch.from_numpy(next_cfeat_np)
+                    finished += res["episodes"]
             global_step += cfg.env_steps_per_update
             t_rollout = time.perf_counter() - t_update
 
@@ -663,11 +675,13 @@ def train(config: PPOConfig, *, on_update: Callable[[dict[str, Any]], None] | No
                     a = (a - a.mean()) / (a.std() + 1e-8)
                     pg_loss = torch.max(-a * ratio, -a * ratio.clamp(1 - cfg.clip_coef, 1 + cfg.clip_coef)).mean()
                     new_v = critic(b_cfeat[idx])
+                    mb_ret = b_ret[idx]
                     if cfg.clip_vloss:
-                        v_clipped = b_val[idx] + (new_v - b_val[idx]).clamp(-cfg.clip_coef, cfg.clip_coef)
-                        v_loss = 0.5 * torch.max((new_v - b_ret[idx]) ** 2, (v_clipped - b_ret[idx]) ** 2).mean()
+                        mb_val = b_val[idx]
+                        v_clipped = mb_val + (new_v - mb_val).clamp(-cfg.clip_coef, cfg.clip_coef)
+                        v_loss = 0.5 * torch.max((new_v - mb_ret) ** 2, (v_clipped - mb_ret) ** 2).mean()
                     else:
-                        v_loss = 0.5 * ((new_v - b_ret[idx]) ** 2).mean()
+                        v_loss = 0.5 * ((new_v - mb_ret) ** 2).mean()
                     entropy = ent.mean()
                     loss = pg_loss - cfg.ent_coef * entropy + cfg.vf_coef * v_loss
                     if b_label is not None:  # kickstarting: stay near the teacher's labels, less so over time
