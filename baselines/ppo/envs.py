@@ -384,7 +384,9 @@ class _Envs:
         for gi, g in enumerate(self.groups):
             b_ = len(g.copies)
             rows = g.rows_slice if g.rows_slice is not None else g.rows
-            act = np.ascontiguousarray(actions[rows].reshape(b_, g.n, 2))
+            # float64 once per decision: the env reads actions as float64 (float32 -> float64 is exact) and would
+            # convert them at each of the held steps
+            act = actions[rows].reshape(b_, g.n, 2).astype(np.float64)
             r = np.zeros((b_, g.n), dtype=np.float64)
             ended = np.zeros(b_, dtype=np.bool_)
             trunc = np.zeros(b_, dtype=np.bool_)
@@ -409,10 +411,10 @@ class _Envs:
                 r += self._discounts[i] * ri
                 step_rewards.append(ri)
                 term, tr = st.terminated, st.truncated
-                if term.any() or tr.any():
+                if np.count_nonzero(term) or np.count_nonzero(tr):  # (count_nonzero: a quarter of .any()'s cost)
                     trunc |= tr & ~term
                     ended |= term | tr
-                    if ended.all():
+                    if np.count_nonzero(ended) == b_:
                         break
             # the return: the mean over robots of each step's reward, added step by step (one numpy call for the
             # means of every step of the decision: the same row sums as one call per step)

@@ -489,7 +489,7 @@ def train(config: PPOConfig, *, on_update: Callable[[dict[str, Any]], None] | No
     actor = Actor(actor_in_dim(arch), cfg.actor_hidden, cfg.init_log_std, gen, cfg.init_forward)
     critic = Critic(arch["critic_dim"], cfg.critic_hidden, gen)
     params = [*actor.parameters(), *critic.parameters()]
-    optimizer = torch.optim.Adam(params, lr=cfg.learning_rate, eps=1e-5)
+    optimizer = torch.optim.Adam(params, lr=cfg.learning_rate, eps=1e-5, foreach=True)
     global_step, update, wall_before, episodes_started = 0, 0, 0.0, None
     if cfg.resume is not None:
         ck = load_checkpoint(cfg.resume, require_training_state=True, expect_obs_names=layout.names)
@@ -663,29 +663,34 @@ def train(config: PPOConfig, *, on_update: Callable[[dict[str, Any]], None] | No
             pg_loss = v_loss = entropy = torch.tensor(0.0)
             for _epoch in range(cfg.update_epochs):
                 perm = torch.randperm(n, generator=gen)
+                # the epoch's samples in minibatch order, one gather per buffer (a minibatch is then a slice)
+                e_obs, e_act, e_logp, e_adv = b_obs[perm], b_act[perm], b_logp[perm], b_adv[perm]
+                e_cfeat, e_ret, e_val = b_cfeat[perm], b_ret[perm], b_val[perm]
+                e_label = b_label[perm] if b_label is not None else None
                 for start in range(0, mb * cfg.num_minibatches, mb):
-                    idx = perm[start:start + mb]
-                    new_logp, ent = actor.log_prob_entropy(b_obs[idx], b_act[idx])
-                    log_ratio = new_logp - b_logp[idx]
+                    sl = slice(start, start + mb)
+                    mb_obs = e_obs[sl]
+                    new_logp, ent = actor.log_prob_entropy(mb_obs, e_act[sl])
+                    log_ratio = new_logp - e_logp[sl]
                     ratio = log_ratio.exp()
                     with torch.no_grad():
                         approx_kl = ((ratio - 1) - log_ratio).mean()  # Schulman's low-variance KL estimator
                         clipfracs.append(((ratio - 1.0).abs() > cfg.clip_coef).float().mean().item())
-                    a = b_adv[idx]
+                    a = e_adv[sl]
                     a = (a - a.mean()) / (a.std() + 1e-8)
                     pg_loss = torch.max(-a * ratio, -a * ratio.clamp(1 - cfg.clip_coef, 1 + cfg.clip_coef)).mean()
-                    new_v = critic(b_cfeat[idx])
-                    mb_ret = b_ret[idx]
+                    new_v = critic(e_cfeat[sl])
+                    mb_ret = e_ret[sl]
                     if cfg.clip_vloss:
-                        mb_val = b_val[idx]
+                        mb_val = e_val[sl]
                         v_clipped = mb_val + (new_v - mb_val).clamp(-cfg.clip_coef, cfg.clip_coef)
                         v_loss = 0.5 * torch.max((new_v - mb_ret) ** 2, (v_clipped - mb_ret) ** 2).mean()
                     else:
                         v_loss = 0.5 * ((new_v - mb_ret) ** 2).mean()
                     entropy = ent.mean()
                     loss = pg_loss - cfg.ent_coef * entropy + cfg.vf_coef * v_loss
-                    if b_label is not None:  # kickstarting: stay near the teacher's labels, less so over time
-                        loss = loss + bc_w * ((actor(b_obs[idx]) - b_label[idx]) ** 2).mean()
+                    if e_label is not None:  # kickstarting: stay near the teacher's labels, less so over time
+                        loss = loss + bc_w * ((actor(mb_obs) - e_label[sl]) ** 2).mean()
                     optimizer.zero_grad()
                     loss.backward()
                     nn.utils.clip_grad_norm_(params, cfg.max_grad_norm)
