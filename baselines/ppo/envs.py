@@ -238,6 +238,9 @@ class _Scenario:
         self._half_w, self._half_h = w / 2, h / 2
         self._extra = np.array([w / (w + h), self.n / 20.0]).astype(np.float32)
         self._sink = np.asarray(c.sink_xy, dtype=np.float64)
+        self._comm = float(c.comm_range_m)
+        self._diff_span = float(c.home_sink_distance_m - c.comm_range_m)  # as difference_potentials computes it
+        self._all_arenas = np.arange(len(copies), dtype=np.int64)
         self._span = float(np.hypot(*(self._sink - np.asarray(c.home_xy)))) - c.comm_range_m
 
     def potential(self, arenas: Sequence[int]) -> NDArray[np.float64]:
@@ -251,9 +254,15 @@ class _Scenario:
             out[j] = self.venv.network(b).home_component * np.clip(1.0 - (d - c.comm_range_m) / self._span, 0.0, 1.0)
         return out
 
-    def difference(self, arenas: Sequence[int]) -> NDArray[np.float64]:
-        """:func:`difference_potentials` of the given arenas after their last step, ``(len(arenas), N)``."""
+    def difference(self, arenas: Sequence[int] | None = None) -> NDArray[np.float64]:
+        """:func:`difference_potentials` of the given arenas (None: all) after their last step,
+        ``(len(arenas), N)``."""
         core = self.venv._core  # the batched env's live buffers, read only (no copies per env step)
+        if arenas is None:  # the common case, without difference_potentials' per-call set-up
+            out = np.zeros((len(self.copies), self.n))
+            _difference_potentials(core.adj, core.in_range[:, 0], core.poses, self._sink, self._comm,
+                                   self._diff_span, self._all_arenas, out)
+            return out
         return difference_potentials(core.adj, core.in_range[:, 0], core.poses, self.config, arenas)
 
     def cfeat(self, obs: NDArray[np.float32], out: NDArray[np.float32] | None = None) -> NDArray[np.float32]:
@@ -395,7 +404,12 @@ class _Envs:
             for i in range(self.repeat):
                 st = g.venv.step_arrays(act)
                 ri = st.rewards
-                if shaped:
+                if shaped and not np.count_nonzero(ended) and not self.w_ind:
+                    # every arena live (the common case): the same operations on whole arrays, no fancy indexing
+                    psi = g.difference()
+                    ri = ri + self.w_diff * (self.shaping_gamma * psi - self.psi[gi])
+                    self.psi[gi] = psi
+                elif shaped:
                     live = np.flatnonzero(~ended).tolist()
                     ri = ri.copy()
                     if self.w_ind:
