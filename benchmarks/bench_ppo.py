@@ -9,10 +9,17 @@ are compared: with ``torch_threads=1`` they must be identical.
 
 Reported per run: wall time of ``train()`` (after imports), steady-state throughput (env steps of updates 2..n over
 their rollout + update time, so the first update's JIT-cache load and worker start-up are left out) and the
-rollout part alone.
+rollout part alone. Before the timed rounds each path trains one untimed update (``--no-warmup``: not), so numba's
+cache of the old tree's copy is compiled outside the timings.
+
+``--default-recipe REV`` instead times ``swarm-relay train-ppo`` with its defaults (the shipped policy's run:
+cloning, 49 PPO updates, 6 periodic evaluations) on this tree against the tree of ``REV`` (its ``baselines/`` read
+from git, the same env code), alternating, and checks that both give the same curve, the same final weights and
+an exported policy with the weights of ``baselines/data/ppo_policy.pt``.
 
     python benchmarks/bench_ppo.py [--total-steps 30720] [--rounds 2] [--threads 1 2]
                                    [--variant num_envs=24,num_steps=32] [--json out.json]
+    python benchmarks/bench_ppo.py --default-recipe 46aaa31 [--rounds 2]
 """
 
 from __future__ import annotations
@@ -92,6 +99,73 @@ def _curve(res: dict) -> list[dict]:
     return [{k: v for k, v in r.items() if k not in TIMING} for r in res["curve"]]
 
 
+DEFAULT_RUNNER = r"""
+import csv, hashlib, json, subprocess, sys, time
+from pathlib import Path
+import torch
+out = Path(sys.argv[1])
+t = time.perf_counter()
+subprocess.run([sys.executable, "-m", "swarm_relay.cli", "train-ppo", "--out-dir", str(out), "--export",
+                str(out / "policy.pt"), "--no-progress"], check=True, capture_output=True)
+wall = time.perf_counter() - t
+rows = list(csv.DictReader(open(out / "progress.csv")))
+evals = list(csv.DictReader(open(out / "eval.csv")))
+timing = ("wall_time_s", "steps_per_s", "rollout_s", "update_s")
+
+def digest(path, key):
+    d = torch.load(path, weights_only=True)[key]
+    return hashlib.sha256(b"".join(d[k].numpy().tobytes() for k in sorted(d))).hexdigest()
+
+print("RESULT " + json.dumps({
+    "wall_s": wall, "rollout_s": sum(float(r["rollout_s"]) for r in rows),
+    "update_s": sum(float(r["update_s"]) for r in rows), "eval_s": sum(float(r["wall_time_s"]) for r in evals),
+    "curve": [{k: v for k, v in r.items() if k not in timing} for r in rows],
+    "evals": [{k: v for k, v in r.items() if k != "wall_time_s"} for r in evals],
+    "final": digest(out / "final.pt", "actor") + digest(out / "final.pt", "critic"),
+    "policy": digest(out / "policy.pt", "actor"), "shipped": digest(ROOT_POLICY, "actor")}))
+"""
+
+
+def default_recipe(rev: str, rounds: int, as_json: str | None) -> dict:
+    """Time ``swarm-relay train-ppo`` (defaults) on this tree against the tree of ``rev``; see the module doc."""
+    rows: dict[str, list[dict]] = {}
+    with tempfile.TemporaryDirectory() as tmp:
+        tmp_p = Path(tmp)
+        (tmp_p / "before").mkdir()
+        tar = subprocess.run(["git", "archive", rev, "baselines"], cwd=ROOT, check=True,
+                             capture_output=True).stdout
+        subprocess.run(["tar", "-x", "-C", str(tmp_p / "before")], input=tar, check=True)
+        runner = DEFAULT_RUNNER.replace("ROOT_POLICY", repr(str(ROOT / "baselines" / "data" / "ppo_policy.pt")))
+        paths = [("before", f"{tmp_p / 'before'}{os.pathsep}{ROOT}"), ("after", str(ROOT))]
+        for rnd in range(rounds):
+            for name, pp in paths:
+                out = tmp_p / f"{name}_{rnd}"
+                p = subprocess.run([sys.executable, "-c", runner, str(out)], check=False, cwd=tmp_p,
+                                   env={**os.environ, "PYTHONPATH": pp}, capture_output=True, text=True)
+                if p.returncode != 0:
+                    raise SystemExit(f"training failed ({name}):\n{p.stderr[-3000:]}")
+                res = json.loads(next(x for x in p.stdout.splitlines() if x.startswith("RESULT "))[7:])
+                rows.setdefault(name, []).append(res)
+                print(f"round {rnd} {name:6s} wall {res['wall_s']:6.1f} s  rollout {res['rollout_s']:5.1f} s  "
+                      f"update {res['update_s']:5.1f} s  evaluation {res['eval_s']:4.1f} s", flush=True)
+    every = rows["before"] + rows["after"]
+    same = {k: all(r[k] == every[0][k] for r in every) for k in ("curve", "evals", "final", "policy")}
+    same["policy_is_shipped"] = all(r["policy"] == r["shipped"] for r in every)
+    med = {name: {k: statistics.median(r[k] for r in rs) for k in ("wall_s", "rollout_s", "update_s", "eval_s")}
+           for name, rs in rows.items()}
+    summary = {"rev": _git("rev-parse", "--short", rev), "rounds": rounds, "identical": same, "paths": med}
+    print(f"\ntrain-ppo defaults, {_git('rev-parse', '--short', rev)} (before) vs this tree (after), median of "
+          f"{rounds} rounds; identical: {same}\n")
+    print("| tree | wall s | rollout s | update s | evaluation s | ratio (wall) |")
+    print("|---|---|---|---|---|---|")
+    for name, m in med.items():
+        print(f"| {name} | {m['wall_s']:.1f} | {m['rollout_s']:.1f} | {m['update_s']:.1f} | {m['eval_s']:.1f} | "
+              f"{med['before']['wall_s'] / m['wall_s']:.2f} |")
+    if as_json:
+        Path(as_json).write_text(json.dumps(summary, indent=1))
+    return summary
+
+
 def main(argv: list[str] | None = None) -> dict:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--total-steps", type=int, default=30_720, help="env steps per training (3,072 per update)")
@@ -103,8 +177,13 @@ def main(argv: list[str] | None = None) -> dict:
     ap.add_argument("--variant", action="append", default=[], metavar="K=V,K=V",
                     help="also time the new path with these PPOConfig overrides (e.g. num_envs=24,num_steps=32: "
                          "the same batch per update from four arenas per scenario; a different recipe)")
+    ap.add_argument("--no-warmup", action="store_true", help="time from the first round (no untimed update)")
+    ap.add_argument("--default-recipe", default=None, metavar="REV",
+                    help="time `swarm-relay train-ppo` (defaults) on this tree against the tree of REV instead")
     ap.add_argument("--json", default=None)
     args = ap.parse_args(argv)
+    if args.default_recipe:
+        return default_recipe(args.default_recipe, args.rounds, args.json)
 
     base = args.base or default_base()
     kw = {"total_steps": args.total_steps, "eval_interval": 0, "checkpoint_interval": 1000}
@@ -118,6 +197,9 @@ def main(argv: list[str] | None = None) -> dict:
         for v in args.variant:
             over = {k: json.loads(x) for k, x in (item.split("=", 1) for item in v.split(","))}
             runs.append((f"new {v}", new_pp, {**kw, **over}))
+        if not args.no_warmup:  # one update per path, untimed: numba's cache of the old tree's copy
+            for name, pp, k in runs:
+                run({**k, "total_steps": 1}, pp, tmp_p / f"warmup_{name.replace(' ', '_')}")
         for rnd in range(args.rounds):
             for name, pp, k in runs:
                 res = run(k, pp, tmp_p / f"{name.replace(' ', '_')}_{rnd}")
