@@ -578,7 +578,7 @@ def train(config: PPOConfig, *, on_update: Callable[[dict[str, Any]], None] | No
         # teacher, aggregated, and fitted again after each round)
         if cfg.bc_steps and update == 0:
             xs, ys = [], []
-            bc_opt = torch.optim.Adam(actor.mean.parameters(), lr=1e-3, eps=1e-5)
+            bc_opt = torch.optim.Adam(actor.mean.parameters(), lr=1e-3, eps=1e-5, foreach=True)
             for rnd in range(cfg.bc_rounds):
                 for _ in range(max(1, cfg.bc_steps // (cfg.num_envs * cfg.action_repeat))):
                     label = teacher(next_obs)
@@ -595,9 +595,9 @@ def train(config: PPOConfig, *, on_update: Callable[[dict[str, Any]], None] | No
                 m = min(BC_MINIBATCH, bx.shape[0])
                 for _epoch in range(cfg.bc_epochs):
                     perm = torch.randperm(bx.shape[0], generator=gen)
+                    ex, ey = bx[perm], by[perm]  # the epoch's samples in minibatch order: a minibatch is a slice
                     for start in range(0, bx.shape[0] - m + 1, m):
-                        idx = perm[start:start + m]
-                        bc_loss = ((actor(bx[idx]) - by[idx]) ** 2).mean()
+                        bc_loss = ((actor(ex[start:start + m]) - ey[start:start + m]) ** 2).mean()
                         bc_opt.zero_grad()
                         bc_loss.backward()
                         bc_opt.step()
