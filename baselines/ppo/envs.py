@@ -96,15 +96,25 @@ def actor_inputs(obs: NDArray[np.float32], collided: NDArray[np.bool_], prev_act
     ``prev_action`` ``(M, 2)``. With no ``extra`` the observation itself (no copy)."""
     if not extra:
         return obs
-    cols = [obs]
+    x = np.empty((obs.shape[0], obs.shape[1] + sum(len(ACTOR_EXTRA_INPUTS.get(e, ())) for e in extra)),
+                 dtype=np.float32)
+    x[:, :obs.shape[1]] = obs
+    return _write_extra(x, obs.shape[1], collided, prev_action, extra)
+
+
+def _write_extra(x: NDArray[np.float32], col: int, collided: NDArray[np.bool_], prev_action: NDArray[np.float32],
+                 extra: Sequence[str]) -> NDArray[np.float32]:
+    """Write the ``extra`` inputs into the columns of ``x`` from ``col`` on (the layout of :func:`actor_inputs`)."""
     for e in extra:
         if e == "collided":
-            cols.append(np.asarray(collided, dtype=np.float32).reshape(-1, 1))
+            x[:, col] = np.asarray(collided, dtype=np.float32).reshape(-1)
+            col += 1
         elif e == "prev_action":
-            cols.append(np.asarray(prev_action, dtype=np.float32).reshape(-1, 2))
+            x[:, col:col + 2] = np.asarray(prev_action, dtype=np.float32).reshape(-1, 2)
+            col += 2
         else:
             raise ValueError(f"actor input {e!r} is unknown: allowed are {', '.join(ACTOR_EXTRA_INPUTS)}")
-    return np.concatenate(cols, axis=1).astype(np.float32, copy=False)
+    return x
 
 
 # ======================================================================================= per-robot credit
@@ -357,16 +367,9 @@ class _Envs:
         return np.empty((self.num_robots, self._obs_dim + self._extra_dim), dtype=np.float32)
 
     def _fill_extra(self, x: NDArray[np.float32]) -> NDArray[np.float32]:
-        """Write the extra inputs (``actor_inputs``' columns after the observation) into the actor inputs ``x``."""
-        col = self._obs_dim
-        for e in self.extra:
-            if e == "collided":
-                x[:, col] = self.collided
-                col += 1
-            else:  # prev_action
-                x[:, col:col + 2] = self.prev_action
-                col += 2
-        return x
+        """Write the extra inputs (:func:`actor_inputs`' columns after the observation) into the actor inputs
+        ``x``."""
+        return _write_extra(x, self._obs_dim, self.collided, self.prev_action, self.extra)
 
     def reset(self) -> tuple[NDArray[np.float32], NDArray[np.float32]]:
         obs = self._new_obs()

@@ -92,6 +92,37 @@ def test_difference_reward_reaches_the_rewards(tiny_config):
 
 
 # ------------------------------------------------------------------------------------------ actor inputs
+def test_critic_features_of_the_batched_copies_are_critic_features_bit_for_bit():
+    """The compiled pass that pools the critic's features of every arena gives what ``critic_features`` gives on
+    each arena's ``env.state()``, down to the sign of zero (ties of +0 and -0 in the max, sums of -0 in the mean)."""
+    from baselines.ppo.envs import _Scenario
+    from swarm_relay_env import SwarmRelayEnv
+
+    cfg = dataclasses.replace(paper_preset("4x4", 6), max_cycles=50)
+    sc = _Scenario("4x4:6", cfg, [0, 1, 2], np.arange(18))
+    obs = sc.venv.reset_arrays(seed=[5, 6, 7]).observations
+    singles = [SwarmRelayEnv(cfg) for _ in range(3)]
+    for env, seed in zip(singles, [5, 6, 7]):
+        env.reset(seed=seed)
+    rng = np.random.default_rng(2)
+    for _ in range(12):
+        act = rng.uniform(-1, 1, (3, 6, 2))
+        obs = sc.venv.step_arrays(act).observations
+        for b, env in enumerate(singles):
+            env.step({a: act[b, i] for i, a in enumerate(env.agents)})
+        crafted = obs.copy()
+        crafted[0, :, 0] = -0.0  # every robot -0: max -0, mean +0
+        crafted[1, ::2, 1], crafted[1, 1::2, 1] = 0.0, -0.0  # ties of +0 and -0
+        for o in (obs, crafted):
+            got = sc.cfeat(o)
+            for b, env in enumerate(singles):
+                state = env.state()
+                state[4 * 6:] = o[b].reshape(-1)  # the observation part of the state: these observations
+                want = ppo.critic_features(state, 6, o.shape[2], cfg)
+                np.testing.assert_array_equal(got[b], want)
+                np.testing.assert_array_equal(np.signbit(got[b]), np.signbit(want))
+
+
 def test_actor_inputs_layout_and_values():
     names = actor_input_names(layout_for("ir+comm").names, ("collided", "prev_action"))
     assert names[-3:] == ("collided", "prev_left", "prev_right") and len(names) == 20
