@@ -850,7 +850,7 @@ class SwarmRelayVectorEnv(gym_vector.VectorEnv):
             core.isc[:, _f.IS_MODE] = _f.MODE_SKIP
             todo = np.flatnonzero(mask).tolist()
             starts = {b: core.initial_poses(b, poses[b]) for b in todo} if poses is not None else {}
-            for b in todo:  # every arena's poses were checked before any arena is reset
+            for b in todo:  # every arena's poses were checked (initial_poses) before any arena is reset
                 self._reset_arena(b, seeds[b], starts.get(b))
             obs, rewards = core.run(None)
             self._finish_call(obs, rewards, mask, [])
@@ -874,12 +874,13 @@ class SwarmRelayVectorEnv(gym_vector.VectorEnv):
                              f"got {p.shape}")
         return p
 
-    def _reset_arena(self, b: int, seed: int | None, poses: Any = None) -> None:
+    def _reset_arena(self, b: int, seed: int | None, start: NDArray[np.float64] | None = None) -> None:
+        """Arena b's next episode, from ``start`` (poses ``Core.initial_poses`` checked) or the placement draw."""
         core = self._core
         if self._live[b] or core.physics[b] is not None:
             core.episodes[b] += 1
         core.seed_arena(b, seed)
-        core.place_arena(b, core.initial_poses(b, poses), False)
+        core.place_arena(b, core.initial_poses(b) if start is None else start, False)
         self._live[b] = True
 
     def _finish_call(self, obs: NDArray[np.float32], rewards: NDArray[np.float64], reset: NDArray[np.bool_],
