@@ -166,7 +166,7 @@ def _adjacency_radio(pos, station, radio, shadow, adj, dist, in_station):  # pra
 
 
 @nb.njit(cache=True)
-def _adjacency(pos, station, comm_range, adj, dist, in_station):  # pragma: no cover
+def _adjacency(pos, station, comm_range, adj, dist, in_station, cells=True):  # pragma: no cover
     """The radio graph: CSR neighbour lists ``(ptr, nbr, nd)`` (robot i's neighbours ``nbr[ptr[i]:ptr[i+1]]`` in
     increasing id order, ``nd`` their distances), also written into the dense ``adj``/``dist`` (distances of
     neighbours; every other entry False / 0), and the station range flags. Up to ``_ALL_PAIRS_MAX`` robots
@@ -177,9 +177,12 @@ def _adjacency(pos, station, comm_range, adj, dist, in_station):  # pragma: no c
     time, ``dist`` zeroed where it was set): about 0.1 ns per entry of ``adj``, far less than the O(N^2)
     distance tests it replaces. A distance is computed as ``sqrt(dx^2 + dy^2)`` with ``dx = x_i - x_j`` for
     either order of the pair, so ``dist`` is symmetric bit for bit, as when each pair was visited once.
+    ``cells`` None: all pairs whatever N, and numba compiles no cell-list code (``physics.SMALL_MAX``).
     """
     n = pos.shape[0]
     r2 = comm_range * comm_range
+    if cells is None:  # (pruned when numba compiles: a test on the argument's type)
+        return _adjacency_all_pairs(pos, station, r2, adj, dist, in_station)
     if n <= _ALL_PAIRS_MAX:
         return _adjacency_all_pairs(pos, station, r2, adj, dist, in_station)
     for i in range(n):  # clear what this buffer held, 64 entries at a time
@@ -551,7 +554,7 @@ def _network_radio(pos, station, comm_range, opt_range, mode, route, length, new
 @nb.njit(cache=True)
 def _network_degrees(pos, station, comm_range, opt_range, mode, route, length, new_route, new_len,
                      adj, dist, in_station, on_longest, in_optimal, reach, degree, radio, shadow,
-                     lost, walls):  # pragma: no cover
+                     lost, walls, cells=True, routes=True):  # pragma: no cover
     """:func:`_network_kernel`, also writing each robot's number of neighbours into ``degree`` when it has N
     entries (from the neighbour lists: O(N), where counting the dense ``adj`` costs O(N^2)). ``radio`` empty:
     the disc model of ``comm_range``; ``[sink_range]``: the disc model, the Sink's range ``sink_range`` (robots
@@ -560,7 +563,11 @@ def _network_degrees(pos, station, comm_range, opt_range, mode, route, length, n
     per-pair shadowing ``shadow`` ((N + 2)(N + 1) / 2 unordered pairs, swarm_relay_env.radio). ``lost`` (N, N) or empty: the route
     messages lost this step (:func:`_route_step`). ``walls``: the interior walls that block links
     (``radio_blocked_by_walls``; (0, 5): none, nothing is tested). ``radio``, ``shadow``, ``lost``, ``walls`` may
-    each be None (the option is off): numba then compiles none of that option's code."""
+    each be None (the option is off): numba then compiles none of that option's code. ``cells`` None: at most
+    ``physics.SMALL_MAX`` robots (the caller checks), all-pairs links and the bit-mask routes, and numba compiles
+    neither the cell lists nor the general optimal-range and component kernels. ``routes`` None: ``mode`` 0 with
+    no loss, at most ``_BITS_MAX`` robots (the caller checks; more raise), the bit-mask routes only, and numba
+    compiles none of the other route kernels."""
     n = pos.shape[0]
     use_radio = False
     sink_r = -1.0
@@ -572,7 +579,7 @@ def _network_degrees(pos, station, comm_range, opt_range, mode, route, length, n
     if radio is not None and shadow is not None and use_radio:
         ptr, nbr, nd = _adjacency_radio(pos, station, radio, shadow, adj, dist, in_station)
     else:
-        ptr, nbr, nd = _adjacency(pos, station, comm_range, adj, dist, in_station)
+        ptr, nbr, nd = _adjacency(pos, station, comm_range, adj, dist, in_station, cells)
     if sink_r >= 0.0:  # the Sink's own range
         rs2 = sink_r * sink_r
         for i in range(n):
@@ -593,7 +600,13 @@ def _network_degrees(pos, station, comm_range, opt_range, mode, route, length, n
     lossy = False
     if lost is not None:
         lossy = lost.shape[0] == n and lost.shape[1] == n and n > 0
+    if (routes is None or cells is None) and not bits:
+        raise ValueError("_network_degrees: cells or routes None needs at most 64 robots (_BITS_MAX)")
     for s in range(2):
+        if routes is None:  # (pruned when numba compiles: a test on the argument's type)
+            _route_step_bits(rows, in_station[s], route[s], length[s], new_route[s], new_len[s], on_longest[s],
+                             work[2:])
+            continue
         if mode == 2:
             _route_bfs(ptr, nbr, in_station[s], new_route[s], new_len[s])
         elif mode == 0 and bits and not lossy:
@@ -603,7 +616,7 @@ def _network_degrees(pos, station, comm_range, opt_range, mode, route, length, n
         else:
             _route_step(ptr, nbr, in_station[s], route[s], length[s], new_route[s], new_len[s], mode == 1, lost)
         _longest(new_route[s], new_len[s], on_longest[s])
-    if bits:
+    if cells is None or bits:  # (pruned when numba compiles: at most SMALL_MAX robots, so bits)
         _optimal_component_bits(rows, close, on_longest[0], in_station[0], in_optimal, reach)
     else:
         _optimal(ptr, nbr, nd, on_longest[0], opt_range, in_optimal)

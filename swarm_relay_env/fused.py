@@ -29,11 +29,11 @@ from . import observations as _observations
 from . import obstacles as _obstacles
 from . import physics as _physics
 from . import sensors as _sensors
-from .comms import _ALL_PAIRS_MAX, HOME, SINK, _network_degrees, fill_neighbours
+from .comms import _ALL_PAIRS_MAX, _BITS_MAX, HOME, SINK, _network_degrees, fill_neighbours
 from .faults import apply_wheel_faults, has_silent, silenced_poses
 from .numba_cache import depend_on
 from .observations import fill_comm_features_degrees
-from .physics import _kinematic_kernel, _step_kernel
+from .physics import SMALL_MAX, _kinematic_kernel, _step_kernel
 from .sensors import _ir_kernel
 
 __all__ = [
@@ -74,6 +74,7 @@ def sense_route_observe(
     poses, mount_cs, ray_cs, radius, ir_range, top_k, half_w, half_h, detect_robots, do_ir, ir, rays,
     station, comm_range, opt_range, mode, prev_route, prev_len, route, length, adj, dist, in_range, on_longest,
     in_optimal, home_comp, contacts, use_contacts, flags, ibuf, dbuf, obs, radio, shadow, lost, segs, radio_walls,
+    cells=True, routes=True,
 ):  # pragma: no cover
     """IR readings (if ``do_ir``), the network, the observations and the arrays the infos are built from.
 
@@ -88,16 +89,19 @@ def sense_route_observe(
     ``shadow``, ``lost``: the radio model and the lost route messages (``comms._network_degrees``; empty or None:
     the disc model, nothing lost). ``segs``: the interior walls (obstacles.obstacle_array) the IR rays can hit;
     ``radio_walls``: those that block radio links (``segs`` with ``radio_blocked_by_walls``, else none). None for
-    any of these compiles none of that option's code (:func:`batch_step`).
+    any of these compiles none of that option's code (:func:`batch_step`). ``cells`` None: at most
+    ``physics.SMALL_MAX`` robots, no cell-list code compiled; ``routes`` None: the bit-mask routes of ``mode`` 0
+    only (``comms._network_degrees``).
     """
     n = poses.shape[0]
     if do_ir:
-        _ir_kernel(poses, mount_cs, ray_cs, radius, ir_range, top_k, half_w, half_h, detect_robots, ir, rays, segs)
+        _ir_kernel(poses, mount_cs, ray_cs, radius, ir_range, top_k, half_w, half_h, detect_robots, ir, rays, segs,
+                   cells)
     ns = ir.shape[1]
     degree = np.empty(n if obs.shape[1] > ns else 0, dtype=np.int64)
     connected, closest = _network_degrees(
         poses, station, comm_range, opt_range, mode, prev_route, prev_len, route, length, adj, dist, in_range,
-        on_longest, in_optimal, home_comp, degree, radio, shadow, lost, radio_walls,
+        on_longest, in_optimal, home_comp, degree, radio, shadow, lost, radio_walls, cells, routes,
     )
     for i in range(n):
         for s in range(ns):
@@ -318,27 +322,29 @@ def _silenced_impl(fault, b, poses):  # pragma: no cover - typing
     return lambda fault, b, poses: silenced_poses(poses, fault[b])
 
 
-def _arena_physics(U, b, wheels, nset, rec, set_rec, poses, start, contacts, distance, C, CI, segs):  # pragma: no cover
+def _arena_physics(U, b, wheels, nset, rec, set_rec, poses, start, contacts, distance, C, CI, segs,
+                   cells):  # pragma: no cover
     """Arena b's physics step: ``physics._kinematic_kernel`` for ``U`` None, else ``physics._step_kernel``
     through pymunk's addresses ``U[b]`` (chosen by ``U``'s type when numba compiles: an env compiles one)."""
     raise NotImplementedError("fused._arena_physics is used in compiled code only")
 
 
 @overload(_arena_physics, inline="always")
-def _arena_physics_impl(U, b, wheels, nset, rec, set_rec, poses, start, contacts, distance, C, CI, segs):  # pragma: no cover
+def _arena_physics_impl(U, b, wheels, nset, rec, set_rec, poses, start, contacts, distance, C, CI, segs,
+                        cells):  # pragma: no cover
     if isinstance(U, _nbt.NoneType):
-        def kinematic(U, b, wheels, nset, rec, set_rec, poses, start, contacts, distance, C, CI, segs):
+        def kinematic(U, b, wheels, nset, rec, set_rec, poses, start, contacts, distance, C, CI, segs, cells):
             return _kinematic_kernel(
                 wheels, C[C_DT], C[C_AXLE], C[C_RADIUS], C[C_HALF_W], C[C_HALF_H], CI[CI_REFERENCE], CI[CI_PASSES],
-                poses, start, contacts, distance, segs)
+                poses, start, contacts, distance, segs, cells)
         return kinematic
 
-    def pymunk(U, b, wheels, nset, rec, set_rec, poses, start, contacts, distance, C, CI, segs):
+    def pymunk(U, b, wheels, nset, rec, set_rec, poses, start, contacts, distance, C, CI, segs, cells):
         ca = C_ARRAYS + 2 * CI[CI_S] + 2 * CI[CI_S] * CI[CI_K] + 4  # pymunk's fparams, then its clamp limits
         return _step_kernel(
             wheels, U[b], nset, C[C_H], CI[CI_SUBSTEPS], rec, C[ca:ca + 5], CI[CI_IPARAMS:CI_IPARAMS + 7], set_rec,
             poses, start, CI[CI_REFERENCE] == 1, C[C_RADIUS], C[C_HALF_W], C[C_HALF_H], C[ca + 5:ca + 9], contacts,
-            distance, segs)
+            distance, segs, cells)
     return pymunk
 
 
@@ -441,7 +447,7 @@ def _options_ok(segs, radio_walls, radio, shadow, lost, fault, sink, CI):  # pra
 
 
 @nb.njit(cache=True)
-def batch_step(actions, obs, rewards, F, I, Bo, U, C, CI, X):  # pragma: no cover
+def batch_step(actions, obs, rewards, F, I, Bo, U, C, CI, X, cells, routes):  # pragma: no cover
     """One step of every arena, each as its ``IS_MODE`` says: ``MODE_STEP`` (the actions ``actions[b]``, the
     delay queue, motor noise, the physics, the IR sensors and their noise, the network, observations, flags,
     the infos' buffers if ``IS_INFOS``, metrics, rewards), ``MODE_RESET`` (the sensing of a freshly placed arena:
@@ -459,7 +465,12 @@ def batch_step(actions, obs, rewards, F, I, Bo, U, C, CI, X):  # pragma: no cove
     types and prunes the code of every None: the defaults (``U`` None or not, ``X`` None) compile none of the
     options' code and test none of them per step. ``vector.Core`` passes either None or every option's array
     (empty ones for the options that are off): two compiled variants per physics, whatever the combination
-    of options (tests and sweeps over many combinations compile one).
+    of options (tests and sweeps over many combinations compile one). ``cells``: None for an env of at most
+    ``physics.SMALL_MAX`` robots (refused otherwise): every kernel's all-pairs path, and numba compiles no
+    cell-list code; True: each kernel chooses by N. ``routes``: None when ``X`` is None, the routing is
+    'propagate' (``CI_ROUTING`` 0) and N is at most ``comms._BITS_MAX`` (refused otherwise): the bit-mask routes
+    only, and numba compiles no other route kernel; True: the routing ``CI`` names. Each is a cold start a few
+    seconds shorter for the envs most runs use (docs/performance.md).
 
     Noise is drawn by the caller into ``F_MOTOR_Z`` / ``F_IR_Z`` (standard normal) before the call, as are the
     radio's shadowing, the lost route messages and a moving Sink's position. Returns
@@ -470,6 +481,10 @@ def batch_step(actions, obs, rewards, F, I, Bo, U, C, CI, X):  # pragma: no cove
     are bit-identical to those of one env stepped alone.
     """
     if not _arrays_ok(actions, obs, rewards, F, I, Bo, U, C, CI):
+        return BAD_ARRAYS, -1
+    if cells is None and CI[CI_N] > SMALL_MAX:  # the all-pairs paths only: a handful of robots
+        return BAD_ARRAYS, -1
+    if routes is None and (X is not None or CI[CI_ROUTING] != 0 or CI[CI_N] > _BITS_MAX):  # mode 0's bits only
         return BAD_ARRAYS, -1
     segs, radio_walls, radio, shadow_all, lost_all, fault_all, sink_all = _options(X)
     if not _options_ok(segs, radio_walls, radio, shadow_all, lost_all, fault_all, sink_all, CI):
@@ -583,7 +598,7 @@ def batch_step(actions, obs, rewards, F, I, Bo, U, C, CI, X):  # pragma: no cove
                                     CI[CI_SINK] != 0)
         if mode == MODE_STEP:
             pen, n_out, fix, dist_sum = _arena_physics(U, b, wheels, isc[IS_NSET], rec_all[b], set_rec_all[b], poses,
-                                                 start_all[b], contacts, distance, C, CI, segs)
+                                                 start_all[b], contacts, distance, C, CI, segs, cells)
             # the physics' book-keeping (physics._ArenaState.finish_step; Python's max)
             fsc[FS_DSUM] = dist_sum
             if pen > fsc[FS_MAXPEN]:  # noqa: PLR1730 - exactly Python's max
@@ -594,7 +609,7 @@ def batch_step(actions, obs, rewards, F, I, Bo, U, C, CI, X):  # pragma: no cove
         do_ir = CI[CI_IR_NOISE] == 0
         if not do_ir:  # the readings, then their noise, before the network (as the staged step)
             _ir_kernel(poses, mount_cs, ray_cs, radius, ir_range, CI[CI_TOPK], half_w, half_h, detect, ir, rays,
-                       segs)
+                       segs, cells)
             iz = iz_all[b]
             for i in range(n):
                 for c in range(s):
@@ -619,14 +634,14 @@ def batch_step(actions, obs, rewards, F, I, Bo, U, C, CI, X):  # pragma: no cove
         if silent:  # silent radios: IR on the true poses, the network on poses where silent robots are NaN
             if do_ir:
                 _ir_kernel(poses, mount_cs, ray_cs, radius, ir_range, CI[CI_TOPK], half_w, half_h, detect, ir,
-                           rays, segs)
+                           rays, segs, cells)
                 do_ir = False
             net_poses = _silenced(fault_all, b, poses)
         connected, closest, n_coll, n_nb, n_ints = sense_route_observe(
             net_poses, mount_cs, ray_cs, radius, ir_range, CI[CI_TOPK], half_w, half_h, detect, do_ir, ir, rays,
             station, C[C_COMM], C[C_OPT], CI[CI_ROUTING], route[1 - p], length[1 - p], route[p], length[p],
             adj, dist, in_range, on_longest, in_optimal, home_comp, contacts, mode == MODE_STEP, flags, ibuf, dbuf,
-            obs[b], radio, _row(shadow_all, b), _row(lost_all, b), segs, radio_walls)
+            obs[b], radio, _row(shadow_all, b), _row(lost_all, b), segs, radio_walls, cells, routes)
         isc[IS_PARITY] = p
         isc[IS_NCOLL], isc[IS_NNB], isc[IS_NINTS] = n_coll, n_nb, n_ints
         isc[IS_CONNECTED] = 1 if connected else 0

@@ -283,14 +283,43 @@ _SET_POS = pb.BodyFields.POSITION | pb.BodyFields.ANGLE | pb.BodyFields.VELOCITY
 #: up to this many robots, ``contact_flags`` and ``resolve_overlaps`` visit all pairs (as a one-cell grid would)
 #: without building cell lists
 _ALL_PAIRS_MAX = 32
+#: The most robots an env may have whose compiled step leaves every cell-list path out (``cells`` None in
+#: :func:`contact_flags`, :func:`resolve_overlaps`, the physics kernels and ``comms._network_degrees``): at
+#: this size every kernel takes its all-pairs path anyway, so numba need not compile the others (docs/performance.md,
+#: cold start).
+SMALL_MAX = _ALL_PAIRS_MAX
 
 
 @nb.njit(cache=True)
-def contact_flags(pos, radius, half_w, half_h, tol, wall_out, robot_out):  # pragma: no cover
+def _robot_contacts_all_pairs(pos, d2min, robot_out):  # pragma: no cover
+    """:func:`contact_flags`' robot contacts for a handful of robots: every ordered pair (x_j - x_i is exactly
+    -(x_i - x_j): the same test both ways), a row at a time on contiguous copies of the centres, no branch: a
+    loop the compiler vectorises."""
+    n = pos.shape[0]
+    xy = np.empty((2, n), dtype=np.float64)
+    for i in range(n):
+        xy[0, i] = pos[i, 0]
+        xy[1, i] = pos[i, 1]
+    xs = xy[0]
+    ys = xy[1]
+    for i in range(n):
+        xi = xs[i]
+        yi = ys[i]
+        hits = 0
+        for j in range(n):
+            dx = xi - xs[j]
+            dy = yi - ys[j]
+            hits += np.int64(dx * dx + dy * dy <= d2min)
+        robot_out[i] |= hits > 1  # (itself: distance 0)
+
+
+@nb.njit(cache=True)
+def contact_flags(pos, radius, half_w, half_h, tol, wall_out, robot_out, cells=True):  # pragma: no cover
     """OR into ``wall_out``/``robot_out`` whether each robot touches a wall / another robot (within ``tol``).
 
     Robot pairs are found through cell lists (``_grid.build_cells``): O(N) at constant density (all pairs up to
-    ``_ALL_PAIRS_MAX`` robots).
+    ``_ALL_PAIRS_MAX`` robots). ``cells`` None: all pairs whatever N, and numba compiles no cell-list code (the
+    compiled step of an env of at most :data:`SMALL_MAX` robots).
     """
     n = pos.shape[0]
     lim_x = half_w - radius - tol
@@ -301,24 +330,11 @@ def contact_flags(pos, radius, half_w, half_h, tol, wall_out, robot_out):  # pra
         y = pos[i, 1]
         if x <= -lim_x or x >= lim_x or y <= -lim_y or y >= lim_y:
             wall_out[i] = True
+    if cells is None:  # (pruned when numba compiles: a test on the argument's type)
+        _robot_contacts_all_pairs(pos, d2min, robot_out)
+        return
     if n <= _ALL_PAIRS_MAX:  # a handful of robots: all pairs, no cells to build
-        # every ordered pair (x_j - x_i is exactly -(x_i - x_j): the same test both ways), a row at a time on
-        # contiguous copies of the centres, no branch: a loop the compiler vectorises
-        xy = np.empty((2, n), dtype=np.float64)
-        for i in range(n):
-            xy[0, i] = pos[i, 0]
-            xy[1, i] = pos[i, 1]
-        xs = xy[0]
-        ys = xy[1]
-        for i in range(n):
-            xi = xs[i]
-            yi = ys[i]
-            hits = 0
-            for j in range(n):
-                dx = xi - xs[j]
-                dy = yi - ys[j]
-                hits += np.int64(dx * dx + dy * dy <= d2min)
-            robot_out[i] |= hits > 1  # (itself: distance 0)
+        _robot_contacts_all_pairs(pos, d2min, robot_out)
         return
     _, _, _, ncx, ncy, g = build_cells(pos, 2.0 * radius + tol, 2 * n + 16)
     s0 = 2 * n
@@ -408,7 +424,7 @@ def _pre_step(rec, fparams, iparams, wheels, out, poses, start):  # pragma: no c
 
 @nb.njit(cache=True)
 def _post_step(rec, iparams, poses, start, reference, radius, half_w, half_h, lims, contacts,
-               distance, segs):  # pragma: no cover
+               distance, segs, cells=True):  # pragma: no cover
     """Everything after the substeps, in the order ArenaPhysics.step documents.
 
     Reads the poses from the batch records, sets the contact flags, undoes wall-contact translations
@@ -416,7 +432,7 @@ def _post_step(rec, iparams, poses, start, reference, radius, half_w, half_h, li
     ``distance``. ``lims`` = (lim_x, lim_y, clamp_x, clamp_y). Returns (penetration, clamped count, poses changed,
     ``distance.sum()`` (0.0 for more than ``_SUM_BLOCK`` robots: ``finish_step`` asks numpy then)). ``segs``: the
     interior walls (obstacles.obstacle_array; touching one is a wall contact), or None (none: numba compiles no
-    wall code).
+    wall code). ``cells``: as :func:`resolve_overlaps` takes it.
     """
     n = iparams[0]
     ang = iparams[1]
@@ -427,7 +443,7 @@ def _post_step(rec, iparams, poses, start, reference, radius, half_w, half_h, li
         poses[i, 2] = rec[i, ang]
         contacts[0, i] = False
         contacts[1, i] = False
-    contact_flags(poses, radius, half_w, half_h, _CONTACT_TOL, contacts[0], contacts[1])
+    contact_flags(poses, radius, half_w, half_h, _CONTACT_TOL, contacts[0], contacts[1], cells)
     if segs is not None and segs.shape[0] > 0:
         obstacle_contacts(poses, radius, segs, _CONTACT_TOL, contacts[0])
     fix = False
@@ -441,7 +457,7 @@ def _post_step(rec, iparams, poses, start, reference, radius, half_w, half_h, li
                 if contacts[0, i]:
                     poses[i, 0] = start[i, 0]
                     poses[i, 1] = start[i, 1]
-            resolve_overlaps(poses, radius, half_w, half_h, np.int64(10))  # an int64, not a literal: one compile
+            resolve_overlaps(poses, radius, half_w, half_h, np.int64(10), cells)  # an int64, not a literal
             fix = True
     lim_x, lim_y, clamp_x, clamp_y = lims[0], lims[1], lims[2], lims[3]
     mx = abs(poses[0, 0])
@@ -476,9 +492,10 @@ def _post_step(rec, iparams, poses, start, reference, radius, half_w, half_h, li
 
 @nb.njit(cache=True)
 def _step_kernel(wheels, addr, n_set, h, substeps, rec, fparams, iparams, set_rec, poses, start, reference,
-                 radius, half_w, half_h, lims, contacts, distance, segs):  # pragma: no cover
+                 radius, half_w, half_h, lims, contacts, distance, segs, cells=True):  # pragma: no cover
     """A whole control step in one compiled call: ``_pre_step``, the same pymunk C calls as
-    ``_BatchCalls.set_and_step`` and ``_BatchCalls.get`` (through the addresses ``addr``), ``_post_step``."""
+    ``_BatchCalls.set_and_step`` and ``_BatchCalls.get`` (through the addresses ``addr``), ``_post_step``
+    (``cells``: as :func:`resolve_overlaps` takes it)."""
     _pre_step(rec, fparams, iparams, wheels, set_rec, poses, start)
     space, each_body, space_step = addr[0], addr[1], addr[2]
     for _ in range(substeps):
@@ -489,7 +506,7 @@ def _step_kernel(wheels, addr, n_set, h, substeps, rec, fparams, iparams, set_re
     _c_store_int(addr[8], 0)
     _c_each_body(each_body, space, addr[6], addr[7])
     return _post_step(rec, iparams, poses, start, reference, radius, half_w, half_h, lims, contacts, distance,
-                      segs)
+                      segs, cells)
 
 
 @nb.njit(cache=True)
@@ -592,7 +609,7 @@ def _pass_piece(pos, radius, far2, reach, i0, after, cand, active, moved):  # pr
 
 
 @nb.njit(cache=True)
-def resolve_overlaps(pos, radius, half_w, half_h, max_iter=1000):  # pragma: no cover
+def resolve_overlaps(pos, radius, half_w, half_h, max_iter=1000, cells=True):  # pragma: no cover
     """Push overlapping discs apart (half the overlap each, in id order) and clamp them into the arena.
 
     Deterministic; used for the initial placement and by both physics. Returns the number of passes used.
@@ -608,7 +625,9 @@ def resolve_overlaps(pos, radius, half_w, half_h, max_iter=1000):  # pragma: no 
     active robots as the bits of one integer). The pairs skipped are exactly pairs the
     all-pairs loop finds apart (no effect), so the result is bit-identical to it, in O(N) per pass at constant
     density and O(moved robots) for later passes. Up to ``_ALL_PAIRS_MAX`` robots it loops over all pairs
-    directly (cheaper than building cells).
+    directly (cheaper than building cells). ``cells`` None: all pairs whatever N (at most 64 robots: the active
+    set is one 64-bit integer), and numba compiles no cell-list code (the step of an env of at most
+    :data:`SMALL_MAX` robots).
     """
     n = pos.shape[0]
     lo_x = -half_w + radius
@@ -617,7 +636,11 @@ def resolve_overlaps(pos, radius, half_w, half_h, max_iter=1000):  # pragma: no 
     # without the square root; every other pair is tested exactly as written below
     far2 = 4.0 * radius * radius * (1.0 + 1e-6)
     reach = math.sqrt(far2)
-    big = n > _ALL_PAIRS_MAX
+    big = False
+    if cells is not None:  # (pruned when numba compiles, as is the _pass_piece call below)
+        big = n > _ALL_PAIRS_MAX
+    elif n > 64:
+        raise ValueError("resolve_overlaps: cells None needs at most 64 robots (the active set is one integer)")
     cand = np.empty(n if big else 0, dtype=np.int64)
     active = np.ones(n if big else 0, dtype=np.bool_)  # first pass: every pair
     moved_now = np.zeros(n if big else 0, dtype=np.bool_)
@@ -643,7 +666,7 @@ def resolve_overlaps(pos, radius, half_w, half_h, max_iter=1000):  # pragma: no 
                         pushed |= bi | bj
                     j += 1
             act = pushed  # next pass: the robots pushed in this one, or clamped (below)
-        else:
+        elif cells is not None:
             i0 = np.int64(0)  # not literals: one compiled _pass_piece
             after = np.int64(0)
             while i0 >= 0:  # a pass, in pieces: each piece ends where the cells must be rebuilt
@@ -950,7 +973,7 @@ KINEMATIC_PASSES = 10
 
 @nb.njit(cache=True)
 def _kinematic_kernel(wheels, dt, axle, radius, half_w, half_h, reference, max_passes, poses, start, contacts,
-                      distance, segs):  # pragma: no cover
+                      distance, segs, cells=True):  # pragma: no cover
     """One control step of ``physics='kinematic'``; returns what ``_post_step`` returns.
 
     In order: every robot moves along the arc its wheel speeds drive for ``dt`` (exact for constant speeds: the
@@ -964,6 +987,7 @@ def _kinematic_kernel(wheels, dt, axle, radius, half_w, half_h, reference, max_p
     (obstacles.obstacle_array; empty or None: nothing of this is done, None: not even compiled): after the moves, with ``reference`` 1 / 2 the
     translation of a robot that touches / would overlap one is undone, then every robot still overlapping one is
     pushed out along its normal, and again after the robots are pushed apart; touching one is a wall contact.
+    ``cells``: as :func:`resolve_overlaps` takes it.
     """
     n = poses.shape[0]
     lim_x = half_w - radius
@@ -1004,11 +1028,11 @@ def _kinematic_kernel(wheels, dt, axle, radius, half_w, half_h, reference, max_p
             undo_obstacle_moves(poses, start, radius, segs, _CONTACT_TOL if reference == 1 else 0.0,
                                 contacts[0])
         push_out_of_obstacles(poses, radius, segs, half_w, half_h)
-    resolve_overlaps(poses, radius, half_w, half_h, max_passes)
+    resolve_overlaps(poses, radius, half_w, half_h, max_passes, cells)
     if segs is not None and segs.shape[0] > 0:
         push_out_of_obstacles(poses, radius, segs, half_w, half_h)
         obstacle_contacts(poses, radius, segs, _CONTACT_TOL, contacts[0])
-    contact_flags(poses, radius, half_w, half_h, _CONTACT_TOL, contacts[0], contacts[1])
+    contact_flags(poses, radius, half_w, half_h, _CONTACT_TOL, contacts[0], contacts[1], cells)
     pen = -math.inf
     for i in range(n):
         pen = max(pen, abs(poses[i, 0]) - lim_x, abs(poses[i, 1]) - lim_y)

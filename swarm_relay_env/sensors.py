@@ -23,10 +23,12 @@ from numpy.typing import NDArray
 
 from . import _grid
 from . import obstacles as _obstacles
+from . import physics as _physics
 from ._grid import build_cells
 from .config import IR_DIRECTION_DEG, IR_MOUNT_DEG, RelayConfig
 from .numba_cache import depend_on
 from .obstacles import obstacle_array, point_segment, ray_capsule
+from .physics import _ALL_PAIRS_MAX
 
 __all__ = ["SensorGeometry", "ir_readings", "ray_values"]
 
@@ -124,15 +126,34 @@ def _near_walls(x, y, segs, reach):  # pragma: no cover
 
 
 @nb.njit(cache=True)
-def _ir_kernel(poses, mount_cs, ray_cs, radius, rng_m, top_k, half_w, half_h, detect_robots, out, rays, segs):
+def _candidates_all_pairs(poses, i, side2, cand):  # pragma: no cover
+    """The robots other than ``i`` whose centres lie within ``sqrt(side2)`` of robot i's, in increasing id order,
+    into ``cand``; returns how many."""
+    x = poses[i, 0]
+    y = poses[i, 1]
+    m = np.int64(0)
+    for j in range(poses.shape[0]):
+        dx = poses[j, 0] - x
+        dy = poses[j, 1] - y
+        if j != i and dx * dx + dy * dy <= side2:
+            cand[m] = j
+            m += 1
+    return m
+
+
+@nb.njit(cache=True)
+def _ir_kernel(poses, mount_cs, ray_cs, radius, rng_m, top_k, half_w, half_h, detect_robots, out, rays, segs,
+               cells=True):
     """mount_cs: (S, 2) cos/sin of mount angles; ray_cs: (S, K, 2) cos/sin of every ray's angle (robot frame);
     segs: the (M, 5) interior walls (``obstacles.obstacle_array``; M = 0: none, nothing more is computed; None:
     none, and numba compiles none of the wall tests).
 
     With ``detect_robots``, a ray can only hit a robot whose centre lies within ``range + 2 r`` of the sensing
     robot's centre (the mount point is on its rim, the hit within ``range`` of it, on the other disc): those are
-    found through cell lists of that side (``_grid.build_cells``), so the cost is O(N) at constant density. The
-    nearest hit is a minimum, the same whatever order the candidates come in.
+    found through cell lists of that side (``_grid.build_cells``), so the cost is O(N) at constant density; up to
+    ``_ALL_PAIRS_MAX`` robots (and whatever N for ``cells`` None, when numba compiles no cell-list code) by testing
+    every other robot's distance (cheaper than building cells). The nearest hit is a minimum, the same whatever
+    order the candidates come in, and a candidate out of reach is a miss: both give the same readings bit for bit.
     """
     n = poses.shape[0]
     ns = mount_cs.shape[0]
@@ -146,8 +167,13 @@ def _ir_kernel(poses, mount_cs, ray_cs, radius, rng_m, top_k, half_w, half_h, de
     ncx = 1
     ncy = 1
     g = np.zeros(0, dtype=np.int64)
-    if detect_robots:
-        _, _, _, ncx, ncy, g = build_cells(poses, (rng_m + 2.0 * radius) * (1.0 + 1e-6), 2 * n + 16)
+    side = (rng_m + 2.0 * radius) * (1.0 + 1e-6)  # a robot farther than this cannot be hit
+    all_pairs = True
+    if cells is not None:  # (pruned when numba compiles: a test on the argument's type)
+        all_pairs = n <= _ALL_PAIRS_MAX
+        if detect_robots and not all_pairs:
+            _, _, _, ncx, ncy, g = build_cells(poses, side, 2 * n + 16)
+    side2 = side * side
     cand = np.empty(n if detect_robots else 0, dtype=np.int64)
     for i in range(n):
         x = poses[i, 0]
@@ -165,12 +191,17 @@ def _ir_kernel(poses, mount_cs, ray_cs, radius, rng_m, top_k, half_w, half_h, de
             continue
         m = np.int64(0)  # not a literal 0: one compiled _ray_hit
         if detect_robots:  # the robots this one's rays can hit
-            a = g[i] % ncx
-            for b in range(max(g[i] // ncx - 1, 0), min(g[i] // ncx + 2, ncy)):
-                for q in range(g[2 * n + b * ncx + max(a - 1, 0)], g[2 * n + b * ncx + min(a + 2, ncx)]):
-                    if g[n + q] != i:
-                        cand[m] = g[n + q]
-                        m += 1
+            if cells is None:
+                m = _candidates_all_pairs(poses, i, side2, cand)
+            elif all_pairs:
+                m = _candidates_all_pairs(poses, i, side2, cand)
+            else:
+                a = g[i] % ncx
+                for b in range(max(g[i] // ncx - 1, 0), min(g[i] // ncx + 2, ncy)):
+                    for q in range(g[2 * n + b * ncx + max(a - 1, 0)], g[2 * n + b * ncx + min(a + 2, ncx)]):
+                        if g[n + q] != i:
+                            cand[m] = g[n + q]
+                            m += 1
         ch = math.cos(poses[i, 2])
         sh = math.sin(poses[i, 2])
         for s in range(ns):
@@ -269,4 +300,4 @@ def ray_values(distance: float, range_m: float) -> float:
     return (range_m - distance) / range_m if distance < range_m else 0.0
 
 
-depend_on((_ir_kernel, _ray_walls, _near_walls), (_grid, _obstacles))
+depend_on((_ir_kernel, _ray_walls, _near_walls), (_grid, _obstacles, _physics))  # physics: _ALL_PAIRS_MAX

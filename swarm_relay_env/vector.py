@@ -54,13 +54,14 @@ from numpy.typing import NDArray
 
 from . import fused as _f
 from .channel import Inboxes
-from .comms import _ALL_PAIRS_MAX, ROUTING_CODES, NetworkState, neighbour_distances
+from .comms import _ALL_PAIRS_MAX, _BITS_MAX, ROUTING_CODES, NetworkState, neighbour_distances
 from .config import RelayConfig, make_config
 from .faults import FAULT_RADIO, FAULT_ROBOT, FaultInjector
 from .maintenance import MaintenanceTracker
 from .observations import layout_for
 from .physics import (
     KINEMATIC_PASSES,
+    SMALL_MAX,
     WALL_CODES,
     ArenaPhysics,
     ArenaViews,
@@ -236,6 +237,13 @@ class Core:
                       or cfg.fault_kind != "none" or self.sink_mover is not None)
         self._options = (segs, segs if cfg.radio_blocked_by_walls else segs[0:0], radio, self.shadow, self.lost,
                          self.fault, self.sink) if any_option else None
+        #: ``batch_step``'s compile-time variants (docs/performance.md, cold start): the envs most runs use (at most
+        #: ``SMALL_MAX`` robots, the 'propagate' routing, no scenario option) compile only the all-pairs paths and
+        #: the bit-mask routes; every other env one general variant (with or without the options' code), so a
+        #: process compiles at most three variants per physics
+        small = n <= SMALL_MAX and n <= _BITS_MAX and cfg.routing == "propagate" and self._options is None
+        self._cells = None if small else True
+        self._routes = None if small else True
         self._zero_actions = np.zeros((b_, n, 2), dtype=np.float64)
         self._obs_shape = (b_, n, d)
         self._rew_shape = (b_, n)
@@ -380,7 +388,7 @@ class Core:
         p[:, 0] = -hw + cfg.placement_offset_m + u[:, 0] * cfg.placement_span_m
         p[:, 1] = -hh + cfg.placement_offset_m + u[:, 1] * cfg.placement_span_m
         p[:, 2] = (u[:, 2] * 2.0 - 1.0) * math.pi
-        resolve_overlaps(p, r, hw, hh, 10_000)  # ours: deterministic pushing apart, no initial overlap
+        resolve_overlaps(p, r, hw, hh, 10_000, self._cells)  # ours: deterministic pushing apart, no overlap
         if self.segs.shape[0]:
             self._place_off_obstacles(p, rng)
         return p
@@ -402,7 +410,7 @@ class Core:
             u = rng.random((len(bad), 2))
             p[bad, 0] = -hw + cfg.placement_offset_m + u[:, 0] * cfg.placement_span_m
             p[bad, 1] = -hh + cfg.placement_offset_m + u[:, 1] * cfg.placement_span_m
-            resolve_overlaps(p, r, hw, hh, 10_000)
+            resolve_overlaps(p, r, hw, hh, 10_000, self._cells)
         raise ValueError(
             f"cannot place {self.n} robots of radius {r:g} m in the placement square (x, y from "
             f"{-hw + cfg.placement_offset_m:g}, {-hh + cfg.placement_offset_m:g}, side {cfg.placement_span_m:g} m) "
@@ -483,7 +491,7 @@ class Core:
         rewards = np.empty(self._rew_shape, dtype=np.float64)
         u = PymunkAddressTable.check(self._table, self.physics) if self.pymunk else None
         status, bad = _f.batch_step(actions, obs, rewards, self.F, self.I, self.Bo, u, self.C, self.CI,
-                                    self._options)
+                                    self._options, self._cells, self._routes)
         if status != _f.OK:
             if status == _f.BAD_ACTION:
                 self._raise_bad_action(actions, bad)

@@ -284,8 +284,10 @@ def test_scenario_option_arrays_are_checked_against_the_config():
         good = lossy._core._options
         n = 0
         plain._core._options = good  # the defaults' config has no options
+        plain._core._cells = plain._core._routes = True  # (the options' variant, as lossy's: no extra compile)
         n += refused(plain, act)
         plain._core._options = None
+        plain._core._cells = plain._core._routes = None
         lossy._core._options = None  # options on, none passed
         n += refused(lossy, act)
         segs, walls, radio, shadow, lost, fault, sink = good
@@ -304,3 +306,39 @@ def test_scenario_option_arrays_are_checked_against_the_config():
     """, timeout=600.0)  # on a cold cache it compiles the kinematic step's two variants
     assert out.returncode == 0, out.stderr[-2000:]
     assert "refused 8" in out.stdout
+
+
+def test_compile_time_variants_cannot_be_forged():
+    """``Core._cells`` / ``Core._routes`` choose which of ``batch_step``'s compiled variants runs (None: the
+    all-pairs and bit-mask paths only, for at most ``physics.SMALL_MAX`` robots, the 'propagate' routing and no
+    scenario option). Set to None on an env they do not fit (more robots; another routing), the step is refused,
+    not run on the wrong paths; restored, the env steps. The forged pairs reuse the defaults' variant."""
+    out = _run_isolated("""
+        import numpy as np
+        from swarm_relay_env import swarm_relay_v0
+        from swarm_relay_env.physics import SMALL_MAX
+
+        def refused(venv, act):
+            try:
+                venv.step_arrays(act)
+            except RuntimeError:
+                return 1
+            raise AssertionError("not refused")
+
+        n = 0
+        small = swarm_relay_v0.vector_env(num_envs=1, n_robots=4, physics="kinematic")
+        big = swarm_relay_v0.vector_env(num_envs=1, n_robots=SMALL_MAX + 8, physics="kinematic")
+        seq = swarm_relay_v0.vector_env(num_envs=1, n_robots=4, physics="kinematic", routing="sequential")
+        assert small._core._cells is None and small._core._routes is None
+        for venv in (big, seq):
+            assert venv._core._cells is True and venv._core._routes is True
+            venv.reset(seed=0)
+            act = np.zeros((1, venv._core.n, 2), dtype=np.float32)
+            venv._core._cells = venv._core._routes = None
+            n += refused(venv, act)
+            venv._core._cells = venv._core._routes = True
+            venv.step_arrays(act)
+        print("refused", n)
+    """, timeout=600.0)
+    assert out.returncode == 0, out.stderr[-2000:]
+    assert "refused 2" in out.stdout
