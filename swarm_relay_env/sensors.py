@@ -191,9 +191,7 @@ def _ir_kernel(poses, mount_cs, ray_cs, radius, rng_m, top_k, half_w, half_h, de
             continue
         m = np.int64(0)  # not a literal 0: one compiled _ray_hit
         if detect_robots:  # the robots this one's rays can hit
-            if cells is None:
-                m = _candidates_all_pairs(poses, i, side2, cand)
-            elif all_pairs:
+            if cells is None or all_pairs:
                 m = _candidates_all_pairs(poses, i, side2, cand)
             else:
                 a = g[i] % ncx
