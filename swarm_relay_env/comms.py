@@ -425,7 +425,7 @@ def _component(ptr, nbr, in_station, reach):  # pragma: no cover
 _BITS_MAX = 64
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, inline="always")
 def _bit_rows(adj, dist, opt_range, rows, close):  # pragma: no cover
     """``rows[i]``: robot i's neighbours (``adj[i]``); ``close[i]``: those at most ``opt_range`` away (as
     :func:`_optimal` tests them: ``dist`` is the neighbours' distance)."""
@@ -578,6 +578,8 @@ def _network_degrees(pos, station, comm_range, opt_range, mode, route, length, n
             sink_r = radio[0]
     if radio is not None and shadow is not None and use_radio:
         ptr, nbr, nd = _adjacency_radio(pos, station, radio, shadow, adj, dist, in_station)
+    elif cells is None:  # (pruned when numba compiles) all pairs, with no dispatcher between: one compile less
+        ptr, nbr, nd = _adjacency_all_pairs(pos, station, comm_range * comm_range, adj, dist, in_station)
     else:
         ptr, nbr, nd = _adjacency(pos, station, comm_range, adj, dist, in_station, cells)
     if sink_r >= 0.0:  # the Sink's own range
