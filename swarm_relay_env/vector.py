@@ -80,6 +80,9 @@ __all__ = ["Core", "InUseError", "SwarmRelayVectorEnv", "VectorStep"]
 
 _F32 = np.dtype(np.float32)
 _F64 = np.dtype(np.float64)
+#: the columns of terminated and truncated in an arena's int scalars (one slice when adjacent)
+_TERM_TRUNC: Any = (slice(_f.IS_TERM, _f.IS_TERM + 2) if _f.IS_TRUNC == _f.IS_TERM + 1
+               else [_f.IS_TERM, _f.IS_TRUNC])
 #: the longest array numba's and numpy's sums agree on without numpy (physics._SUM_BLOCK)
 _SUM_BLOCK = 128
 
@@ -909,43 +912,69 @@ class SwarmRelayVectorEnv(gym_vector.VectorEnv):
         clipped into [-1, 1]); arenas whose episode ended at the last step are reset instead (``next_step``
         autoreset: their actions are ignored) or left as they are (``disabled``)."""
         with self._guard:
-            if not self._reset_called:
-                raise RuntimeError("the vector env has not been reset: call env.reset(seed=...) first")
-            b_, n = self.num_envs, self._config.n_robots
-            arr = actions if type(actions) is np.ndarray else None
-            if arr is None or arr.shape != (b_, n, 2) or not (arr.dtype is _F32 or arr.dtype is _F64) \
-                    or not arr.flags.c_contiguous:
-                arr = _as_batch_actions(actions, b_, n)
+            obs, rewards, term, trunc, reset, inboxes = self._step(actions, True)
             core = self._core
-            reset = np.zeros(b_, dtype=np.bool_)
-            all_live = bool(self._live.all())
-            if not all_live and self.autoreset_mode == "next_step":
-                for b in np.flatnonzero(~self._live).tolist():
-                    self._reset_arena(b, None)
-                    reset[b] = True
-            modes = core.isc[:, _f.IS_MODE]
-            stepping = None if all_live else np.flatnonzero(modes == _f.MODE_STEP).tolist()
-            obs, rewards = core.run(arr, stepping)
-            isc, fsc = core.isc.copy(), core.fsc.copy()
-            term = isc[:, _f.IS_TERM] != 0
-            trunc = isc[:, _f.IS_TRUNC] != 0
-            if not all_live:
-                not_stepped = isc[:, _f.IS_MODE] != _f.MODE_STEP
-                term[not_stepped] = False
-                trunc[not_stepped] = False
-            inboxes: list[Inboxes | None] = [None] * b_
-            if any(core.outbox):
-                for b in range(b_) if stepping is None else stepping:
-                    if core.outbox[b]:
-                        inboxes[b] = core.deliver(b)
-            ended = term | trunc
-            if not all_live or ended.any():
-                self._live[ended] = False
-                self._finish_call(obs, rewards, reset, [])
-            else:
-                self._obs = obs
-            return VectorStep(obs, rewards, term, trunc, core.flags.copy(), inboxes, core.metrics_arrays(isc, fsc),
-                              reset)
+            return VectorStep(obs, rewards, term, trunc, core.flags.copy(), inboxes, core.metrics_arrays(), reset)
+
+    def step_lean(self, actions: Any) -> tuple[NDArray[np.float32], NDArray[np.float64], NDArray[np.bool_],
+                                               NDArray[np.bool_]]:
+        """:meth:`step_arrays` returning only (observations (B, N, D), rewards (B, N), terminated (B,), truncated
+        (B,)), new arrays as there: for learners that step millions of times and read the rest rarely
+        (:attr:`flags`, :attr:`metrics` give copies of what ``step_arrays`` returns; the rows of arenas reset by
+        ``next_step`` autoreset are those whose ``truncated`` or ``terminated`` was True at the step before). It
+        refuses (``ValueError``, nothing stepped) while a broadcast message waits: its delivery is in
+        ``step_arrays``' inboxes only."""
+        with self._guard:
+            obs, rewards, term, trunc, _, _ = self._step(actions, False)
+            return obs, rewards, term, trunc
+
+    def _step(self, actions: Any, deliver: bool) -> tuple[NDArray[np.float32], NDArray[np.float64],
+                                                         NDArray[np.bool_], NDArray[np.bool_], NDArray[np.bool_],
+                                                         list[Inboxes | None]]:
+        """The step of :meth:`step_arrays` (the guard held): observations, rewards, terminated, truncated, reset,
+        inboxes (``deliver``; else no messages may wait)."""
+        if not self._reset_called:
+            raise RuntimeError("the vector env has not been reset: call env.reset(seed=...) first")
+        b_, n = self.num_envs, self._config.n_robots
+        arr = actions if type(actions) is np.ndarray else None
+        if arr is None or arr.shape != (b_, n, 2) or not (arr.dtype is _F32 or arr.dtype is _F64) \
+                or not arr.flags.c_contiguous:
+            arr = _as_batch_actions(actions, b_, n)
+        core = self._core
+        if not deliver and any(core.outbox):
+            raise ValueError("a broadcast message waits for delivery: step with step_arrays (its inboxes), not "
+                             "step_lean")
+        reset = np.zeros(b_, dtype=np.bool_)
+        all_live = np.count_nonzero(self._live) == b_
+        if not all_live and self.autoreset_mode == "next_step":
+            for b in np.flatnonzero(~self._live).tolist():
+                self._reset_arena(b, None)
+                reset[b] = True
+        modes = core.isc[:, _f.IS_MODE]
+        stepping = None if all_live else np.flatnonzero(modes == _f.MODE_STEP).tolist()
+        obs, rewards = core.run(arr, stepping)
+        isc = core.isc
+        ends = np.not_equal(isc.T[_TERM_TRUNC], 0, order="C")  # (2, B), new: terminated, truncated
+        if not all_live:
+            ends[:, isc[:, _f.IS_MODE] != _f.MODE_STEP] = False
+        term, trunc = ends[0], ends[1]
+        inboxes: list[Inboxes | None] = [None] * b_
+        if deliver and any(core.outbox):
+            for b in range(b_) if stepping is None else stepping:
+                if core.outbox[b]:
+                    inboxes[b] = core.deliver(b)
+        if not all_live or np.count_nonzero(ends):
+            self._live[term | trunc] = False
+            self._finish_call(obs, rewards, reset, [])
+        else:
+            self._obs = obs
+        return obs, rewards, term, trunc, reset, inboxes
+
+    @property
+    def flags(self) -> NDArray[np.bool_]:
+        """(B, 8, N) every robot's flags after the last step (rows
+        :data:`~swarm_relay_env.relay_env.FLAG_NAMES`; a copy): what ``step_arrays`` returns as ``flags``."""
+        return self._core.flags.copy()
 
     @staticmethod
     def _infos(st: VectorStep) -> dict[str, Any]:

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import dataclasses
 from collections.abc import Sequence
+from concurrent.futures import ThreadPoolExecutor, wait
 from typing import TYPE_CHECKING, Any
 
 import numba as nb
@@ -118,7 +119,7 @@ def _write_extra(x: NDArray[np.float32], col: int, collided: NDArray[np.bool_], 
 
 
 # ======================================================================================= per-robot credit
-@nb.njit(cache=True)
+@nb.njit(cache=True, nogil=True)
 def _difference_potentials(adj, in_home, poses, sink, comm, span, arenas, out):  # pragma: no cover
     """out[j, i] = phi(G) - phi(G without robot i) for arena ``arenas[j]``; phi is the env's connectivity
     progress (``swarm_relay_env.rewards``): how close Home's component of the radio graph reaches to Sink."""
@@ -197,7 +198,7 @@ def critic_features(state: NDArray[np.float32], n: int, obs_dim: int, env_config
 
 
 # ================================================================================================ vector env
-@nb.njit(cache=True)
+@nb.njit(cache=True, nogil=True)
 def _critic_features_kernel(poses, cos_h, sin_h, obs, half_w, half_h, extra, out):  # pragma: no cover
     """out[b] = :func:`critic_features` of arena b, bit for bit: the pose columns as ``SwarmRelayEnv.state()``
     gives them (x / (W/2), y / (H/2), cos h, sin h clipped to [-1, 1], then float32), the observation, the mean
@@ -287,6 +288,22 @@ class _Scenario:
         return out
 
 
+def _split_groups(work: Sequence[int]) -> tuple[list[int], list[int]]:
+    """Scenario indices in two lists whose ``work`` sums are as close as can be (greedy, heaviest first; ties
+    keep index order); both non-empty for two or more scenarios, each in index order."""
+    a: list[int] = []
+    b: list[int] = []
+    sa = sb = 0
+    for i in sorted(range(len(work)), key=lambda i: (-work[i], i)):
+        if sa <= sb:
+            a.append(i)
+            sa += work[i]
+        else:
+            b.append(i)
+            sb += work[i]
+    return sorted(a), sorted(b)
+
+
 class _Envs:
     """``num_envs`` env copies stepped in lock-step in this process; the robots of all copies, in copy order, are
     the R rows of the learner's batch.
@@ -330,6 +347,13 @@ class _Envs:
         self._cfeat_dim = 3 * (4 + self._obs_dim) + 2
         #: gamma ** i, the discount of a decision's i-th env step
         self._discounts = [self.gamma**i for i in range(self.repeat)]
+        #: ``env_threads`` 2: the scenarios of each thread (the caller's first, the worker's second), split so
+        #: both step about as many robots; None: one thread
+        self._pool: ThreadPoolExecutor | None = None
+        self._split: tuple[list[int], list[int]] = (list(range(len(self.groups))), [])
+        if cfg.env_threads > 1 and len(self.groups) > 1:
+            self._split = _split_groups([len(g.copies) * g.n for g in self.groups])
+            self._pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="ppo-envs")
 
     def _episode_seed(self, copy: int) -> int:
         return int(np.random.SeedSequence([self.seed, copy, self.episodes[copy]]).generate_state(1)[0])
@@ -385,91 +409,119 @@ class _Envs:
 
     def step(self, actions: NDArray[np.float32]) -> dict[str, Any]:
         """Hold ``actions`` (R, 2) for ``action_repeat`` env steps (fewer for a copy whose episode ends); a copy's
-        reward of the decision is sum_i gamma^i r_i over its steps. Copies whose episode ended are reset."""
+        reward of the decision is sum_i gamma^i r_i over its steps. Copies whose episode ended are reset.
+
+        With ``env_threads`` 2 the scenarios are stepped in two threads (each scenario's batched env in one of
+        them, always the same; the compiled step releases the GIL): every scenario's work reads and writes only
+        its own env, state and rows, so the results are those of the serial loop, bit for bit."""
         obs_out = self._new_obs()
         cfeat_out = np.empty((self.num_robots, self._cfeat_dim), dtype=np.float32)
         reward = np.empty(self.num_robots, dtype=np.float32)
         ended_rows = np.zeros(self.num_robots, dtype=np.bool_)
-        trunc_rows: list[tuple[slice, NDArray[np.float32]]] = []
-        episodes: list[tuple[int, dict[str, Any]]] = []
-        shaped = bool(self.w_ind or self.w_diff)
-        for gi, g in enumerate(self.groups):
-            b_ = len(g.copies)
-            rows = g.rows_slice if g.rows_slice is not None else g.rows
-            # float64 once per decision: the env reads actions as float64 (float32 -> float64 is exact) and would
-            # convert them at each of the held steps
-            act = actions[rows].reshape(b_, g.n, 2).astype(np.float64)
-            r = np.zeros((b_, g.n), dtype=np.float64)
-            ended = np.zeros(b_, dtype=np.bool_)
-            trunc = np.zeros(b_, dtype=np.bool_)
-            ep_ret = self.ep_return[gi]
-            step_rewards = []
-            for i in range(self.repeat):
-                st = g.venv.step_arrays(act)
-                ri = st.rewards
-                if shaped and not np.count_nonzero(ended) and not self.w_ind:
-                    # every arena live (the common case): the same operations on whole arrays, no fancy indexing
-                    psi = g.difference()
-                    ri = ri + self.w_diff * (self.shaping_gamma * psi - self.psi[gi])
-                    self.psi[gi] = psi
-                elif shaped:
-                    live = np.flatnonzero(~ended).tolist()
-                    ri = ri.copy()
-                    if self.w_ind:
-                        phi = g.potential(live)
-                        ri[live] += self.w_ind * (phi - self.phi[gi][live])
-                        self.phi[gi][live] = phi
-                    if self.w_diff:  # per-robot credit: potential-based shaping on each robot's share of phi
-                        psi = g.difference(live)
-                        ri[live] += self.w_diff * (self.shaping_gamma * psi - self.psi[gi][live])
-                        self.psi[gi][live] = psi
-                # Arenas whose episode ended earlier in this decision are skipped by the env (autoreset off): their
-                # rewards are 0.0, so adding them changes neither r nor the return (both are never -0.0).
-                r += self._discounts[i] * ri
-                step_rewards.append(ri)
-                term, tr = st.terminated, st.truncated
-                if np.count_nonzero(term) or np.count_nonzero(tr):  # (count_nonzero: a quarter of .any()'s cost)
-                    trunc |= tr & ~term
-                    ended |= term | tr
-                    if np.count_nonzero(ended) == b_:
-                        break
-            # the return: the mean over robots of each step's reward, added step by step (one numpy call for the
-            # means of every step of the decision: the same row sums as one call per step)
-            for m in np.stack(step_rewards).mean(axis=2):
-                ep_ret += m
-            obs = st.observations
-            reward[rows] = r.astype(np.float32).reshape(-1)
-            if self.extra:
-                self.prev_action[rows] = np.clip(actions[rows], -1.0, 1.0)
-                self.collided[rows] = st.flags[:, COLLIDED_ROW].reshape(-1)
-            done = np.flatnonzero(ended).tolist()
-            # contiguous rows: the critic features are written in place
-            cf_view = cfeat_out[rows].reshape(b_, g.n, -1) if g.rows_slice is not None and not done else None
-            if done:
-                m = g.venv.metrics
-                final_cfeat = g.cfeat(obs)
-                for b in done:
-                    i = g.copies[b]
-                    sl = slice(int(self.offsets[i]), int(self.offsets[i + 1]))
-                    ended_rows[sl] = True
-                    first = int(m["first_connection_step"][b])
-                    episodes.append((i, {"scenario": g.spec, "connected": first >= 0,
-                                         "time": first if first >= 0 else int(g.config.max_cycles),
-                                         "return": float(ep_ret[b])}))
-                    if trunc[b]:
-                        trunc_rows.append((sl, final_cfeat[b]))
-                obs, cfeat = self._reset(g, done)
-            else:
-                cfeat = g.cfeat(obs, cf_view)
-            obs_out[rows, :obs.shape[2]] = obs.reshape(-1, obs.shape[2])
-            if cf_view is None:
-                cfeat_out[rows] = cfeat.reshape(-1, cfeat.shape[2])
+        out = (actions, obs_out, cfeat_out, reward, ended_rows)
+        if self._pool is None:
+            done = [self._step_group(gi, *out) for gi in range(len(self.groups))]
+        else:
+            other = self._pool.submit(self._step_groups, self._split[1], out)
+            try:
+                done = self._step_groups(self._split[0], out)
+            except BaseException:
+                wait([other])  # the worker's scenarios finish their step before the error goes up
+                raise
+            done += other.result()
+        trunc_rows = [t for d in done for t in d[0]]
+        episodes = [e for d in done for e in d[1]]
         # copy order, as the learner's rows
         trunc_rows.sort(key=lambda t: t[0].start)
         episodes.sort(key=lambda e: e[0])
         return {"obs": self._fill_extra(obs_out), "cfeat": cfeat_out, "reward": reward, "ended": ended_rows,
                 "truncated": trunc_rows, "episodes": [e for _, e in episodes]}
 
+    def _step_groups(self, groups: Sequence[int], out: tuple[NDArray[Any], ...]
+                     ) -> list[tuple[list[tuple[slice, NDArray[np.float32]]], list[tuple[int, dict[str, Any]]]]]:
+        return [self._step_group(gi, *out) for gi in groups]
+
+    def _step_group(self, gi: int, actions: NDArray[np.float32], obs_out: NDArray[np.float32],
+                    cfeat_out: NDArray[np.float32], reward: NDArray[np.float32], ended_rows: NDArray[np.bool_]
+                    ) -> tuple[list[tuple[slice, NDArray[np.float32]]], list[tuple[int, dict[str, Any]]]]:
+        """:meth:`step` of scenario ``gi``: writes its rows of the outputs; returns its truncated copies' (rows,
+        final critic features) and its finished episodes (copy, record)."""
+        g = self.groups[gi]
+        trunc_rows: list[tuple[slice, NDArray[np.float32]]] = []
+        episodes: list[tuple[int, dict[str, Any]]] = []
+        shaped = bool(self.w_ind or self.w_diff)
+        b_ = len(g.copies)
+        rows = g.rows_slice if g.rows_slice is not None else g.rows
+        # float64 once per decision: the env reads actions as float64 (float32 -> float64 is exact) and would
+        # convert them at each of the held steps
+        act = actions[rows].reshape(b_, g.n, 2).astype(np.float64)
+        r = np.zeros((b_, g.n), dtype=np.float64)
+        ended = np.zeros(b_, dtype=np.bool_)
+        trunc = np.zeros(b_, dtype=np.bool_)
+        ep_ret = self.ep_return[gi]
+        step_rewards = []
+        for i in range(self.repeat):
+            obs, ri, term, tr = g.venv.step_lean(act)  # (no flags, metrics, inboxes: read when needed)
+            if shaped and not np.count_nonzero(ended) and not self.w_ind:
+                # every arena live (the common case): the same operations on whole arrays, no fancy indexing
+                psi = g.difference()
+                ri = ri + self.w_diff * (self.shaping_gamma * psi - self.psi[gi])
+                self.psi[gi] = psi
+            elif shaped:
+                live = np.flatnonzero(~ended).tolist()
+                ri = ri.copy()
+                if self.w_ind:
+                    phi = g.potential(live)
+                    ri[live] += self.w_ind * (phi - self.phi[gi][live])
+                    self.phi[gi][live] = phi
+                if self.w_diff:  # per-robot credit: potential-based shaping on each robot's share of phi
+                    psi = g.difference(live)
+                    ri[live] += self.w_diff * (self.shaping_gamma * psi - self.psi[gi][live])
+                    self.psi[gi][live] = psi
+            # Arenas whose episode ended earlier in this decision are skipped by the env (autoreset off): their
+            # rewards are 0.0, so adding them changes neither r nor the return (both are never -0.0).
+            r += self._discounts[i] * ri
+            step_rewards.append(ri)
+            if np.count_nonzero(term) or np.count_nonzero(tr):  # (count_nonzero: a quarter of .any()'s cost)
+                trunc |= tr & ~term
+                ended |= term | tr
+                if np.count_nonzero(ended) == b_:
+                    break
+        # the return: the mean over robots of each step's reward, added step by step (one numpy call for the
+        # means of every step of the decision: the same row sums as one call per step)
+        for m in np.stack(step_rewards).mean(axis=2):
+            ep_ret += m
+        reward[rows] = r.astype(np.float32).reshape(-1)
+        if self.extra:
+            self.prev_action[rows] = np.clip(actions[rows], -1.0, 1.0)
+            self.collided[rows] = g.venv.flags[:, COLLIDED_ROW].reshape(-1)  # (the last step's flags)
+        done = np.flatnonzero(ended).tolist()
+        # contiguous rows: the critic features are written in place
+        cf_view = cfeat_out[rows].reshape(b_, g.n, -1) if g.rows_slice is not None and not done else None
+        if done:
+            m = g.venv.metrics
+            final_cfeat = g.cfeat(obs)
+            for b in done:
+                i = g.copies[b]
+                sl = slice(int(self.offsets[i]), int(self.offsets[i + 1]))
+                ended_rows[sl] = True
+                first = int(m["first_connection_step"][b])
+                episodes.append((i, {"scenario": g.spec, "connected": first >= 0,
+                                     "time": first if first >= 0 else int(g.config.max_cycles),
+                                     "return": float(ep_ret[b])}))
+                if trunc[b]:
+                    trunc_rows.append((sl, final_cfeat[b]))
+            obs, cfeat = self._reset(g, done)
+        else:
+            cfeat = g.cfeat(obs, cf_view)
+        obs_out[rows, :obs.shape[2]] = obs.reshape(-1, obs.shape[2])
+        if cf_view is None:
+            cfeat_out[rows] = cfeat.reshape(-1, cfeat.shape[2])
+        return trunc_rows, episodes
+
     def close(self) -> None:
+        if self._pool is not None:
+            self._pool.shutdown(wait=True)
+            self._pool = None
         for g in self.groups:
             g.venv.close()

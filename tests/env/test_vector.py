@@ -231,3 +231,61 @@ def test_start_poses_per_arena(physics):
     with pytest.raises(ValueError, match="overlap"):
         venv.reset(seed=0, options={"poses": bad})
     assert np.array_equal(venv.snapshot(0).poses, before)  # nothing was reset
+
+
+@pytest.mark.parametrize("autoreset", ["next_step", "disabled"])
+@pytest.mark.parametrize("physics", ["kinematic", "pymunk"])
+def test_step_lean_is_step_arrays_without_the_extras(physics, autoreset):
+    """Two envs seeded alike, one stepped with step_arrays, the other with step_lean: the same observations,
+    rewards, terminations and truncations (dtype, shape, bits, contiguous new arrays), the same flags and metrics
+    through the properties, through episode ends (connectivity and max_cycles) and resets."""
+    kw = {"num_envs": 3, "physics": physics, "n_robots": 6, "arena": "2x5", "max_cycles": 13, "comm_range_m": 2.2,
+          "autoreset_mode": autoreset}
+    full, lean = swarm_relay_v0.vector_env(**kw), swarm_relay_v0.vector_env(**kw)
+    full.reset(seed=[3, 4, 5])
+    lean.reset(seed=[3, 4, 5])
+    rng = np.random.default_rng(0)
+    ends = 0
+    for k in range(40):
+        act = _actions(rng, 3, 6, k)
+        st = full.step_arrays(act)
+        out = lean.step_lean(act)
+        assert len(out) == 4
+        for a, b in zip((st.observations, st.rewards, st.terminated, st.truncated), out):
+            assert a.dtype == b.dtype and a.shape == b.shape and a.tobytes() == b.tobytes()
+            assert b.flags.c_contiguous and (b.flags.owndata or b.base.flags.owndata)  # a new array (or a row)
+        np.testing.assert_array_equal(lean.flags, st.flags)
+        for key, v in st.metrics.items():
+            np.testing.assert_array_equal(lean.metrics[key], v)
+        ends += int(st.terminated.sum() + st.truncated.sum())
+        if autoreset == "disabled" and (st.terminated | st.truncated).any():
+            mask = st.terminated | st.truncated
+            full.reset(seed=[None] * 3, options={"reset_mask": mask})
+            lean.reset(seed=[None] * 3, options={"reset_mask": mask})
+    assert ends >= 3  # episodes ended (and restarted) along the way
+    # what step_lean returns is the caller's: writing it changes neither env's next step
+    obs, rew, term, trunc = lean.step_lean(np.zeros((3, 6, 2)))
+    st = full.step_arrays(np.zeros((3, 6, 2)))
+    obs[:], rew[:], term[:], trunc[:] = 7.0, 7.0, True, True
+    f = lean.flags
+    f[:] = True
+    nxt = lean.step_lean(np.ones((3, 6, 2)))[0]
+    assert nxt.tobytes() == full.step_arrays(np.ones((3, 6, 2))).observations.tobytes()
+    assert not lean.flags.all()
+
+
+def test_step_lean_refuses_while_a_broadcast_waits():
+    venv = swarm_relay_v0.vector_env(num_envs=2, physics="kinematic", n_robots=3)
+    with pytest.raises(RuntimeError, match="reset"):
+        venv.step_lean(np.zeros((2, 3, 2)))
+    venv.reset(seed=0)
+    venv.broadcast(1, 0, "hello")
+    before = venv.metrics["step"].copy()
+    with pytest.raises(ValueError, match="step_arrays"):
+        venv.step_lean(np.zeros((2, 3, 2)))
+    np.testing.assert_array_equal(venv.metrics["step"], before)  # nothing stepped
+    st = venv.step_arrays(np.zeros((2, 3, 2)))
+    assert st.inboxes[1] is not None and st.inboxes[0] is None
+    with pytest.raises(ValueError, match="shape"):
+        venv.step_lean(np.zeros((2, 4, 2)))
+    assert venv.step_lean(np.zeros((2, 3, 2)))[1].shape == (2, 3)
