@@ -326,8 +326,16 @@ def _positive_int(cfg: PPOConfig, *names: str) -> None:
 
 # ================================================================================================== networks
 def _linear(n_in: int, n_out: int, gain: float, gen: torch.Generator) -> nn.Linear:
-    """A Linear layer with orthogonal weights drawn from ``gen`` and zero bias (no global RNG touched)."""
-    layer = torch.nn.utils.skip_init(nn.Linear, n_in, n_out)
+    """A Linear layer with orthogonal weights drawn from ``gen`` and zero bias (no global RNG touched).
+
+    The layer is built without ``nn.Linear``'s own initialisation (which draws from the global RNG), then
+    filled: the same as ``torch.nn.utils.skip_init(nn.Linear, ...)``, which builds on the meta device, whose
+    first use imports about 1 s of torch's Python decompositions."""
+    layer = nn.Linear.__new__(nn.Linear)
+    nn.Module.__init__(layer)
+    layer.in_features, layer.out_features = n_in, n_out
+    layer.weight = nn.Parameter(torch.empty(n_out, n_in))
+    layer.bias = nn.Parameter(torch.empty(n_out))
     nn.init.orthogonal_(layer.weight, gain, generator=gen)
     nn.init.zeros_(layer.bias)
     return layer
