@@ -440,7 +440,7 @@ def _options_ok(segs, radio_walls, radio, shadow, lost, fault, sink, CI):  # pra
     return True
 
 
-@nb.njit(cache=True, nogil=True)  # no Python objects inside: threads stepping other envs run meanwhile
+@nb.njit(cache=True)
 def batch_step(actions, obs, rewards, F, I, Bo, U, C, CI, X):  # pragma: no cover
     """One step of every arena, each as its ``IS_MODE`` says: ``MODE_STEP`` (the actions ``actions[b]``, the
     delay queue, motor noise, the physics, the IR sensors and their noise, the network, observations, flags,

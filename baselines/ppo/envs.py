@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import dataclasses
 from collections.abc import Sequence
-from concurrent.futures import ThreadPoolExecutor, wait
 from typing import TYPE_CHECKING, Any
 
 import numba as nb
@@ -119,7 +118,7 @@ def _write_extra(x: NDArray[np.float32], col: int, collided: NDArray[np.bool_], 
 
 
 # ======================================================================================= per-robot credit
-@nb.njit(cache=True, nogil=True)
+@nb.njit(cache=True)
 def _difference_potentials(adj, in_home, poses, sink, comm, span, arenas, out):  # pragma: no cover
     """out[j, i] = phi(G) - phi(G without robot i) for arena ``arenas[j]``; phi is the env's connectivity
     progress (``swarm_relay_env.rewards``): how close Home's component of the radio graph reaches to Sink."""
@@ -198,7 +197,7 @@ def critic_features(state: NDArray[np.float32], n: int, obs_dim: int, env_config
 
 
 # ================================================================================================ vector env
-@nb.njit(cache=True, nogil=True)
+@nb.njit(cache=True)
 def _critic_features_kernel(poses, cos_h, sin_h, obs, half_w, half_h, extra, out):  # pragma: no cover
     """out[b] = :func:`critic_features` of arena b, bit for bit: the pose columns as ``SwarmRelayEnv.state()``
     gives them (x / (W/2), y / (H/2), cos h, sin h clipped to [-1, 1], then float32), the observation, the mean
@@ -288,22 +287,6 @@ class _Scenario:
         return out
 
 
-def _split_groups(work: Sequence[int]) -> tuple[list[int], list[int]]:
-    """Scenario indices in two lists whose ``work`` sums are as close as can be (greedy, heaviest first; ties
-    keep index order); both non-empty for two or more scenarios, each in index order."""
-    a: list[int] = []
-    b: list[int] = []
-    sa = sb = 0
-    for i in sorted(range(len(work)), key=lambda i: (-work[i], i)):
-        if sa <= sb:
-            a.append(i)
-            sa += work[i]
-        else:
-            b.append(i)
-            sb += work[i]
-    return sorted(a), sorted(b)
-
-
 class _Envs:
     """``num_envs`` env copies stepped in lock-step in this process; the robots of all copies, in copy order, are
     the R rows of the learner's batch.
@@ -347,13 +330,6 @@ class _Envs:
         self._cfeat_dim = 3 * (4 + self._obs_dim) + 2
         #: gamma ** i, the discount of a decision's i-th env step
         self._discounts = [self.gamma**i for i in range(self.repeat)]
-        #: ``env_threads`` 2: the scenarios of each thread (the caller's first, the worker's second), split so
-        #: both step about as many robots; None: one thread
-        self._pool: ThreadPoolExecutor | None = None
-        self._split: tuple[list[int], list[int]] = (list(range(len(self.groups))), [])
-        if cfg.env_threads > 1 and len(self.groups) > 1:
-            self._split = _split_groups([len(g.copies) * g.n for g in self.groups])
-            self._pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="ppo-envs")
 
     def _episode_seed(self, copy: int) -> int:
         return int(np.random.SeedSequence([self.seed, copy, self.episodes[copy]]).generate_state(1)[0])
@@ -409,26 +385,13 @@ class _Envs:
 
     def step(self, actions: NDArray[np.float32]) -> dict[str, Any]:
         """Hold ``actions`` (R, 2) for ``action_repeat`` env steps (fewer for a copy whose episode ends); a copy's
-        reward of the decision is sum_i gamma^i r_i over its steps. Copies whose episode ended are reset.
-
-        With ``env_threads`` 2 the scenarios are stepped in two threads (each scenario's batched env in one of
-        them, always the same; the compiled step releases the GIL): every scenario's work reads and writes only
-        its own env, state and rows, so the results are those of the serial loop, bit for bit."""
+        reward of the decision is sum_i gamma^i r_i over its steps. Copies whose episode ended are reset."""
         obs_out = self._new_obs()
         cfeat_out = np.empty((self.num_robots, self._cfeat_dim), dtype=np.float32)
         reward = np.empty(self.num_robots, dtype=np.float32)
         ended_rows = np.zeros(self.num_robots, dtype=np.bool_)
-        out = (actions, obs_out, cfeat_out, reward, ended_rows)
-        if self._pool is None:
-            done = [self._step_group(gi, *out) for gi in range(len(self.groups))]
-        else:
-            other = self._pool.submit(self._step_groups, self._split[1], out)
-            try:
-                done = self._step_groups(self._split[0], out)
-            except BaseException:
-                wait([other])  # the worker's scenarios finish their step before the error goes up
-                raise
-            done += other.result()
+        done = [self._step_group(gi, actions, obs_out, cfeat_out, reward, ended_rows)
+                for gi in range(len(self.groups))]
         trunc_rows = [t for d in done for t in d[0]]
         episodes = [e for d in done for e in d[1]]
         # copy order, as the learner's rows
@@ -436,10 +399,6 @@ class _Envs:
         episodes.sort(key=lambda e: e[0])
         return {"obs": self._fill_extra(obs_out), "cfeat": cfeat_out, "reward": reward, "ended": ended_rows,
                 "truncated": trunc_rows, "episodes": [e for _, e in episodes]}
-
-    def _step_groups(self, groups: Sequence[int], out: tuple[NDArray[Any], ...]
-                     ) -> list[tuple[list[tuple[slice, NDArray[np.float32]]], list[tuple[int, dict[str, Any]]]]]:
-        return [self._step_group(gi, *out) for gi in groups]
 
     def _step_group(self, gi: int, actions: NDArray[np.float32], obs_out: NDArray[np.float32],
                     cfeat_out: NDArray[np.float32], reward: NDArray[np.float32], ended_rows: NDArray[np.bool_]
@@ -520,8 +479,5 @@ class _Envs:
         return trunc_rows, episodes
 
     def close(self) -> None:
-        if self._pool is not None:
-            self._pool.shutdown(wait=True)
-            self._pool = None
         for g in self.groups:
             g.venv.close()

@@ -104,9 +104,6 @@ class PPOConfig:
     torch_threads: int = 1
     """Threads for torch in the learner (a run is bit-reproducible for a given count; 1 gives the curves of earlier
     versions)."""
-    env_threads: int = 2
-    """Threads stepping the env copies in the rollout (1 or 2: the scenarios split in two halves, each stepped by
-    one thread; the compiled env step releases the GIL). The curve does not depend on it."""
 
     # --- environments
     scenarios: tuple[str, ...] = PAPER_SCENARIOS
@@ -209,10 +206,7 @@ class PPOConfig:
 
     def __post_init__(self) -> None:
         _positive_int(self, "bc_epochs", "bc_rounds", "total_steps", "num_envs", "max_cycles", "action_repeat", "num_steps", "update_epochs",
-                      "num_minibatches", "checkpoint_interval", "torch_threads", "env_threads", "eval_seeds", "eval_max_cycles")
-        if self.env_threads > 2:
-            raise ValueError(f"PPOConfig.env_threads={self.env_threads} must be 1 or 2 (the rollout splits the "
-                             "scenarios in at most two halves)")
+                      "num_minibatches", "checkpoint_interval", "torch_threads", "eval_seeds", "eval_max_cycles")
         for name in ("eval_interval", "seed", "eval_first_seed"):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, int) or v < 0:

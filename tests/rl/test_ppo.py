@@ -96,35 +96,6 @@ def test_one_seed_reproduces_the_curve(tiny_config, tmp_path):
     assert _curve(c) != _curve(a)
 
 
-@pytest.mark.parametrize("recipe", ["legacy", "learned-arm"])
-def test_threaded_rollout_gives_the_serial_curve(tiny_config, tmp_path, recipe):
-    """env_threads=2 (the scenarios stepped in two threads) against 1: the same curve, episode counters and final
-    weights, bit for bit; with the learned arm's per-robot credit and actor inputs too. Three scenarios, one with
-    two copies (split 2 + 1 scenarios over the threads), action repeat, episode ends inside a decision."""
-    over = {"num_envs": 4, "scenarios": ("2x5:4", "4x4:3", "2x5:3"), "action_repeat": 2, "total_steps": 256,
-            "eval_interval": 0}
-    if recipe == "learned-arm":
-        over.update(actor_inputs=("collided", "prev_action"), reward_difference=10.0, fidelity="paper")
-    runs = {t: ppo.train(tiny_config(**over, env_threads=t, out_dir=str(tmp_path / f"t{t}"))) for t in (1, 2)}
-    _same(_curve(runs[1]), _curve(runs[2]))
-    assert sum(r["episodes"] for r in runs[1].curve) > 0
-    c1, c2 = (ppo.load_checkpoint(runs[t].checkpoint, require_training_state=True) for t in (1, 2))
-    assert c1["env_episodes"] == c2["env_episodes"]
-    for net in ("actor", "critic"):
-        assert all(torch.equal(c1[net][k], c2[net][k]) for k in c1[net])
-
-
-def test_env_threads_split_and_bounds(tiny_config):
-    from baselines.ppo.envs import _split_groups
-
-    assert _split_groups([60, 90, 120, 60, 90, 120]) == ([0, 1, 2], [3, 4, 5])  # the paper's six: 270 each
-    assert _split_groups([5, 1]) == ([0], [1]) and _split_groups([1, 1, 1]) == ([0, 2], [1])
-    with pytest.raises(ValueError, match="env_threads"):
-        tiny_config(env_threads=3)
-    with pytest.raises(ValueError, match="env_threads"):
-        tiny_config(env_threads=0)
-
-
 def test_curves_equal_those_of_the_subprocess_vector_env(tmp_path):
     """Training on the batched env gives, bit for bit, the curves and weights the earlier sub-process vector env
     (one SwarmRelayEnv per copy, ``VecRelay`` of commit 86c0dae) recorded for the same configs: one with
