@@ -446,9 +446,10 @@ class _Envs:
                 ended |= term | tr
                 if np.count_nonzero(ended) == b_:
                     break
-        # the return: the mean over robots of each step's reward, added step by step (one numpy call for the
-        # means of every step of the decision: the same row sums as one call per step)
-        for m in np.stack(step_rewards).mean(axis=2):
+        # the return: the mean over robots of each step's reward, added step by step (one numpy sum for every
+        # step of the decision: the same row sums, divided by N, as numpy's mean of each step)
+        means = (np.add.reduce(np.concatenate(step_rewards), axis=1) / g.n).reshape(len(step_rewards), b_)
+        for m in means:
             ep_ret += m
         reward[rows] = r.astype(np.float32).reshape(-1)
         if self.extra:
