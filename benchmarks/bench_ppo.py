@@ -5,7 +5,10 @@ The old path is ``baselines/ppo.py`` of ``--base`` (default: the parent of the c
 run from a temporary copy of this tree's ``baselines/`` with that one file swapped in, so both paths step the same
 env (this tree's ``swarm_relay_env``). Each training runs in its own process (the old one spawns its workers), the
 paths alternate for ``--rounds`` rounds, and the learning curves (every ``progress.csv`` column but the timings)
-are compared: with ``torch_threads=1`` they must be identical.
+are compared: with ``torch_threads=1`` they must be identical. ``--new-at REV`` also times the new path of REV's
+``baselines/`` (read from git, on this tree's env code): a before/after of a learner change in the same run, its
+curve checked with the others. ``--new-tree DIR`` times the new path of another checkout (its ``baselines/`` and its
+env code, e.g. a ``git worktree`` of the commit before a change to both), its curve checked too.
 
 Reported per run: wall time of ``train()`` (after imports), steady-state throughput (env steps of updates 2..n over
 their rollout + update time, so the first update's JIT-cache load and worker start-up are left out) and the
@@ -18,7 +21,8 @@ from git, the same env code), alternating, and checks that both give the same cu
 an exported policy with the weights of ``baselines/data/ppo_policy.pt``.
 
     python benchmarks/bench_ppo.py [--total-steps 30720] [--rounds 2] [--threads 1 2]
-                                   [--variant num_envs=24,num_steps=32] [--json out.json]
+                                   [--variant num_envs=24,num_steps=32] [--new-at REV] [--new-tree DIR]
+                                   [--json out.json]
     python benchmarks/bench_ppo.py --default-recipe 46aaa31 [--rounds 2]
 """
 
@@ -177,6 +181,12 @@ def main(argv: list[str] | None = None) -> dict:
     ap.add_argument("--variant", action="append", default=[], metavar="K=V,K=V",
                     help="also time the new path with these PPOConfig overrides (e.g. num_envs=24,num_steps=32: "
                          "the same batch per update from four arenas per scenario; a different recipe)")
+    ap.add_argument("--new-at", action="append", default=[], metavar="REV",
+                    help="also time the new path of REV's baselines/ (read from git; this tree's env code), e.g. "
+                         "the commit before a change to baselines/ppo")
+    ap.add_argument("--new-tree", action="append", default=[], metavar="DIR",
+                    help="also time the new path of the checkout DIR (its baselines/ and swarm_relay_env), e.g. a "
+                         "git worktree of the commit before a change to the env and the learner")
     ap.add_argument("--no-warmup", action="store_true", help="time from the first round (no untimed update)")
     ap.add_argument("--default-recipe", default=None, metavar="REV",
                     help="time `swarm-relay train-ppo` (defaults) on this tree against the tree of REV instead")
@@ -194,6 +204,18 @@ def main(argv: list[str] | None = None) -> dict:
         new_pp = str(ROOT)
         runs = [("old", old_pp, {**kw, "num_workers": args.old_workers})]
         runs += [(f"new t{t}", new_pp, {**kw, "torch_threads": t}) for t in args.threads]
+        for rev in args.new_at:
+            where = tmp_p / f"at_{rev}"
+            where.mkdir()
+            tar = subprocess.run(["git", "archive", rev, "baselines"], cwd=ROOT, check=True,
+                                 capture_output=True).stdout
+            subprocess.run(["tar", "-x", "-C", str(where)], input=tar, check=True)
+            runs.append((f"new at {rev}", f"{where}{os.pathsep}{ROOT}", {**kw, "torch_threads": 1}))
+        for d in args.new_tree:
+            tree = Path(d).resolve()
+            if not (tree / "baselines" / "ppo").is_dir() or not (tree / "swarm_relay_env").is_dir():
+                raise SystemExit(f"{tree} is no checkout with baselines/ppo/ and swarm_relay_env/")
+            runs.append((f"new tree {tree.name}", str(tree), {**kw, "torch_threads": 1}))
         for v in args.variant:
             over = {k: json.loads(x) for k, x in (item.split("=", 1) for item in v.split(","))}
             runs.append((f"new {v}", new_pp, {**kw, **over}))
@@ -208,7 +230,8 @@ def main(argv: list[str] | None = None) -> dict:
                       f"steady {res['steady_steps_per_s']:7.0f} steps/s  rollout {res['rollout_steps_per_s']:7.0f} "
                       f"steps/s  update {res['update_s']:.3f} s", flush=True)
     old, new = rows["old"][0], rows["new t1"][0]
-    same = _curve(old) == _curve(new) and all(_curve(r) == _curve(old) for r in rows["old"] + rows["new t1"])
+    checked = [name for name in rows if name in ("old", "new t1") or name.startswith(("new at ", "new tree "))]
+    same = _curve(old) == _curve(new) and all(_curve(r) == _curve(old) for name in checked for r in rows[name])
     summary = {"base": _git("rev-parse", "--short", base), "total_steps": args.total_steps, "rounds": args.rounds,
                "old_workers": args.old_workers, "curves_identical_threads_1": same, "paths": {}}
     print(f"\nbase {summary['base']}, {args.total_steps} env steps per training, median of {args.rounds} rounds; "
