@@ -363,17 +363,20 @@ class Actor(nn.Module):
 
     def _log_prob_entropy(self, mu: torch.Tensor, action: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         log_std = self.log_std.expand_as(mu)
-        logp = (-0.5 * ((action - mu) / log_std.exp()) ** 2 - log_std - 0.5 * math.log(2 * math.pi)).sum(-1)
-        entropy = (0.5 + 0.5 * math.log(2 * math.pi) + log_std).sum(-1)
-        return logp, entropy
+        # (logp before entropy: the order of their graphs is the order in which backward sums log_std's gradient)
+        logp = self._log_prob(mu, action, log_std)
+        return logp, (0.5 + 0.5 * math.log(2 * math.pi) + log_std).sum(-1)
+
+    @staticmethod
+    def _log_prob(mu: torch.Tensor, action: torch.Tensor, log_std: torch.Tensor) -> torch.Tensor:
+        return (-0.5 * ((action - mu) / log_std.exp()) ** 2 - log_std - 0.5 * math.log(2 * math.pi)).sum(-1)
 
     def sample(self, obs: torch.Tensor, gen: torch.Generator) -> tuple[torch.Tensor, torch.Tensor]:
         """An action drawn from ``gen`` and its log-probability (one forward pass: the mean is computed once)."""
         mu = self.mean(obs)
         std = self.log_std.exp().expand_as(mu)
         action = mu + std * torch.randn(mu.shape, generator=gen)
-        logp, _ = self._log_prob_entropy(mu, action)
-        return action, logp
+        return action, self._log_prob(mu, action, self.log_std.expand_as(mu))  # (no entropy: not needed here)
 
 
 class Critic(nn.Module):
@@ -603,7 +606,8 @@ def train(config: PPOConfig, *, on_update: Callable[[dict[str, Any]], None] | No
                 m = min(BC_MINIBATCH, bx.shape[0])
                 for _epoch in range(cfg.bc_epochs):
                     perm = torch.randperm(bx.shape[0], generator=gen)
-                    ex, ey = bx[perm], by[perm]  # the epoch's samples in minibatch order: a minibatch is a slice
+                    # the epoch's samples in minibatch order: a minibatch is a slice
+                    ex, ey = torch.index_select(bx, 0, perm), torch.index_select(by, 0, perm)
                     for start in range(0, bx.shape[0] - m + 1, m):
                         bc_loss = ((actor(ex[start:start + m]) - ey[start:start + m]) ** 2).mean()
                         bc_opt.zero_grad()
@@ -671,10 +675,11 @@ def train(config: PPOConfig, *, on_update: Callable[[dict[str, Any]], None] | No
             pg_loss = v_loss = entropy = torch.tensor(0.0)
             for _epoch in range(cfg.update_epochs):
                 perm = torch.randperm(n, generator=gen)
-                # the epoch's samples in minibatch order, one gather per buffer (a minibatch is then a slice)
-                e_obs, e_act, e_logp, e_adv = b_obs[perm], b_act[perm], b_logp[perm], b_adv[perm]
-                e_cfeat, e_ret, e_val = b_cfeat[perm], b_ret[perm], b_val[perm]
-                e_label = b_label[perm] if b_label is not None else None
+                # the epoch's samples in minibatch order, one gather per buffer (a minibatch is then a slice;
+                # index_select: the rows of b[perm], at a third of advanced indexing's cost)
+                e_obs, e_act, e_logp, e_adv, e_cfeat, e_ret, e_val = (
+                    torch.index_select(b, 0, perm) for b in (b_obs, b_act, b_logp, b_adv, b_cfeat, b_ret, b_val))
+                e_label = torch.index_select(b_label, 0, perm) if b_label is not None else None
                 for start in range(0, mb * cfg.num_minibatches, mb):
                     sl = slice(start, start + mb)
                     mb_obs = e_obs[sl]
