@@ -20,6 +20,10 @@ from numpy.typing import NDArray
 
 from swarm_relay_env import RelayConfig, SwarmRelayVectorEnv, paper_preset
 from swarm_relay_env.observations import layout_for
+from swarm_relay_env.physics import numpy_block_sum
+
+#: the longest row numpy sums as one block (physics.numpy_block_sum's limit)
+_SUM_BLOCK = 128
 
 if TYPE_CHECKING:
     from .ppo import PPOConfig
@@ -229,11 +233,50 @@ def _critic_features_kernel(poses, cos_h, sin_h, obs, half_w, half_h, extra, out
             out[b, i, 3 * p + 1] = extra[1]
 
 
+@nb.njit(cache=True)
+def _decision_sums(step_rewards, steps, discounts, r, ep_return):  # pragma: no cover
+    """A decision's rewards from its held steps' rewards ``step_rewards[:steps]`` (S, B, N), bit for bit as
+    numpy computes them: ``r[b, i]`` = 0.0 + d_0 r_0[b, i] + d_1 r_1[b, i] + ... added in step order (``r +=
+    d * r_s``), and ``ep_return[b]`` += the mean over robots of each step's reward in step order (numpy's mean: its
+    block sum of the row divided by N; N <= 128)."""
+    b_, n = step_rewards.shape[1], step_rewards.shape[2]
+    for b in range(b_):
+        for i in range(n):
+            acc = 0.0
+            for s in range(steps):
+                acc += discounts[s] * step_rewards[s, b, i]
+            r[b, i] = acc
+        ret = ep_return[b]
+        for s in range(steps):
+            ret += numpy_block_sum(step_rewards[s, b], n) / n
+        ep_return[b] = ret
+
+
+def decision_rewards(step_rewards: NDArray[np.float64], steps: int, discounts: NDArray[np.float64],
+                     ep_return: NDArray[np.float64]) -> NDArray[np.float64]:
+    """A decision's reward ``r`` (B, N) = sum_s discounts[s] r_s from its held steps' rewards
+    ``step_rewards[:steps]`` (S, B, N), and each arena's return ``ep_return`` (B,) advanced by the mean over robots
+    of every step's reward, step by step; as ``r = 0; r += d_s * r_s`` and ``ep_return += r_s.mean(axis=1)`` in
+    step order, bit for bit (one compiled call for up to 128 robots)."""
+    n = step_rewards.shape[2]
+    r = np.empty(step_rewards.shape[1:])
+    if n <= _SUM_BLOCK:
+        _decision_sums(step_rewards, steps, discounts, r, ep_return)
+        return r
+    r[:] = 0.0  # (numpy halves longer rows: its own sums)
+    for s in range(steps):
+        r += discounts[s] * step_rewards[s]
+    for m in np.add.reduce(step_rewards[:steps], axis=2) / n:
+        ep_return += m
+    return r
+
+
 class _Scenario:
     """The env copies of one scenario: one batched env (``swarm_relay_v0.vector_env``, no autoreset) whose arena
     b is env copy ``copies[b]``; ``rows`` are those copies' robot rows in the learner's batch."""
 
-    def __init__(self, spec: str, env_config: RelayConfig, copies: list[int], rows: NDArray[np.int64]) -> None:
+    def __init__(self, spec: str, env_config: RelayConfig, copies: list[int], rows: NDArray[np.int64],
+                 repeat: int = 1) -> None:
         self.spec = spec
         self.config = env_config
         self.copies = copies
@@ -251,6 +294,8 @@ class _Scenario:
         self._comm = float(c.comm_range_m)
         self._diff_span = float(c.home_sink_distance_m - c.comm_range_m)  # as difference_potentials computes it
         self._all_arenas = np.arange(len(copies), dtype=np.int64)
+        #: the rewards of a decision's ``repeat`` held steps (``_Envs.step``'s scratch: (repeat, B, N))
+        self.step_rewards = np.empty((repeat, len(copies), self.n))
         self._span = float(np.hypot(*(self._sink - np.asarray(c.home_xy)))) - c.comm_range_m
 
     def potential(self, arenas: Sequence[int]) -> NDArray[np.float64]:
@@ -313,7 +358,7 @@ class _Envs:
         for spec in dict.fromkeys(specs):
             copies = [i for i, s in enumerate(specs) if s == spec]
             rows = np.concatenate([np.arange(self.offsets[i], self.offsets[i + 1]) for i in copies])
-            self.groups.append(_Scenario(spec, _env_config(spec, cfg), copies, rows))
+            self.groups.append(_Scenario(spec, _env_config(spec, cfg), copies, rows, cfg.action_repeat))
         #: per scenario: the return (mean over robots) of each arena's episode so far
         self.ep_return = [np.zeros(len(g.copies)) for g in self.groups]
         self.phi = [np.zeros((len(g.copies), g.n)) for g in self.groups]
@@ -329,7 +374,7 @@ class _Envs:
         self._extra_dim = sum(len(ACTOR_EXTRA_INPUTS[e]) for e in self.extra)
         self._cfeat_dim = 3 * (4 + self._obs_dim) + 2
         #: gamma ** i, the discount of a decision's i-th env step
-        self._discounts = [self.gamma**i for i in range(self.repeat)]
+        self._discounts = np.array([self.gamma**i for i in range(self.repeat)], dtype=np.float64)
 
     def _episode_seed(self, copy: int) -> int:
         return int(np.random.SeedSequence([self.seed, copy, self.episodes[copy]]).generate_state(1)[0])
@@ -414,20 +459,19 @@ class _Envs:
         # float64 once per decision: the env reads actions as float64 (float32 -> float64 is exact) and would
         # convert them at each of the held steps
         act = actions[rows].reshape(b_, g.n, 2).astype(np.float64)
-        r = np.zeros((b_, g.n), dtype=np.float64)
-        ended = np.zeros(b_, dtype=np.bool_)
-        trunc = np.zeros(b_, dtype=np.bool_)
+        ended = trunc = None  # (created at the first episode end: most decisions end none)
         ep_ret = self.ep_return[gi]
-        step_rewards = []
+        step_rewards = g.step_rewards
+        steps = 0
         for i in range(self.repeat):
             obs, ri, term, tr = g.venv.step_lean(act)  # (no flags, metrics, inboxes: read when needed)
-            if shaped and not np.count_nonzero(ended) and not self.w_ind:
+            if shaped and ended is None and not self.w_ind:
                 # every arena live (the common case): the same operations on whole arrays, no fancy indexing
                 psi = g.difference()
                 ri = ri + self.w_diff * (self.shaping_gamma * psi - self.psi[gi])
                 self.psi[gi] = psi
             elif shaped:
-                live = np.flatnonzero(~ended).tolist()
+                live = list(range(b_)) if ended is None else np.flatnonzero(~ended).tolist()
                 ri = ri.copy()
                 if self.w_ind:
                     phi = g.potential(live)
@@ -439,23 +483,21 @@ class _Envs:
                     self.psi[gi][live] = psi
             # Arenas whose episode ended earlier in this decision are skipped by the env (autoreset off): their
             # rewards are 0.0, so adding them changes neither r nor the return (both are never -0.0).
-            r += self._discounts[i] * ri
-            step_rewards.append(ri)
+            step_rewards[i] = ri
+            steps += 1
             if np.count_nonzero(term) or np.count_nonzero(tr):  # (count_nonzero: a quarter of .any()'s cost)
+                if ended is None:
+                    ended, trunc = np.zeros(b_, dtype=np.bool_), np.zeros(b_, dtype=np.bool_)
                 trunc |= tr & ~term
                 ended |= term | tr
                 if np.count_nonzero(ended) == b_:
                     break
-        # the return: the mean over robots of each step's reward, added step by step (one numpy sum for every
-        # step of the decision: the same row sums, divided by N, as numpy's mean of each step)
-        means = (np.add.reduce(np.concatenate(step_rewards), axis=1) / g.n).reshape(len(step_rewards), b_)
-        for m in means:
-            ep_ret += m
+        r = decision_rewards(step_rewards, steps, self._discounts, ep_ret)
         reward[rows] = r.astype(np.float32).reshape(-1)
         if self.extra:
             self.prev_action[rows] = np.clip(actions[rows], -1.0, 1.0)
             self.collided[rows] = g.venv.flags[:, COLLIDED_ROW].reshape(-1)  # (the last step's flags)
-        done = np.flatnonzero(ended).tolist()
+        done = np.flatnonzero(ended).tolist() if ended is not None else []
         # contiguous rows: the critic features are written in place
         cf_view = cfeat_out[rows].reshape(b_, g.n, -1) if g.rows_slice is not None and not done else None
         if done:
@@ -469,7 +511,7 @@ class _Envs:
                 episodes.append((i, {"scenario": g.spec, "connected": first >= 0,
                                      "time": first if first >= 0 else int(g.config.max_cycles),
                                      "return": float(ep_ret[b])}))
-                if trunc[b]:
+                if trunc is not None and trunc[b]:
                     trunc_rows.append((sl, final_cfeat[b]))
             obs, cfeat = self._reset(g, done)
         else:

@@ -482,6 +482,32 @@ def test_batched_copies_step_as_single_envs(tiny_config, monkeypatch):
     assert ends["term"] > 3 and ends["trunc"] > 3 and ends["mid_decision"] > 0, ends
 
 
+@pytest.mark.parametrize("n", [1, 7, 8, 9, 20, 127, 128, 129, 300])
+def test_decision_rewards_are_numpys_sums_bit_for_bit(n):
+    """envs.decision_rewards (compiled up to 128 robots, numpy above) against numpy's operations: the discounted
+    sum of the held steps' rewards and the return advanced by each step's mean, for fewer steps than the buffer
+    holds (an episode ended mid-decision), with zeros of both signs."""
+    from baselines.ppo.envs import decision_rewards
+
+    rng = np.random.default_rng(n)
+    b_, repeat = 3, 4
+    disc = np.array([0.995**i for i in range(repeat)])
+    for steps in (1, 3, 4):
+        rs = rng.normal(0.0, 1.0, (repeat, b_, n)) * rng.choice([1e-3, 1.0, 1e3], (repeat, b_, n))
+        rs[:, 0, : n // 2] = 0.0
+        rs[:, 1, ::3] = -0.0
+        rs[steps:] = np.nan  # (not read)
+        start = rng.normal(0.0, 10.0, b_)
+        want_r = np.zeros((b_, n))
+        want_ret = start.copy()
+        for s in range(steps):
+            want_r += disc[s] * rs[s]
+            want_ret += rs[s].mean(axis=1)
+        got_ret = start.copy()
+        got_r = decision_rewards(rs, steps, disc, got_ret)
+        assert got_r.tobytes() == want_r.tobytes() and got_ret.tobytes() == want_ret.tobytes(), steps
+
+
 @pytest.mark.parametrize("deterministic", [True, False])
 def test_array_loop_equals_dict_loop(deterministic):
     """run_episode drives PPO through env.step_arrays + act_arrays; the dict loop gives the same episode."""
