@@ -290,7 +290,7 @@ _ALL_PAIRS_MAX = 32
 SMALL_MAX = _ALL_PAIRS_MAX
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, inline="always")
 def _robot_contacts_all_pairs(pos, d2min, robot_out):  # pragma: no cover
     """:func:`contact_flags`' robot contacts for a handful of robots: every ordered pair (x_j - x_i is exactly
     -(x_i - x_j): the same test both ways), a row at a time on contiguous copies of the centres, no branch: a
@@ -354,7 +354,7 @@ def contact_flags(pos, radius, half_w, half_h, tol, wall_out, robot_out, cells=T
                     robot_out[j] = True
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, inline="always")
 def _motor_kernel(rec, fparams, iparams, wheels, out):  # pragma: no cover
     """Force and torque, held for the whole control step, that drive each body at its wheel-commanded velocity.
 
@@ -381,7 +381,7 @@ def _motor_kernel(rec, fparams, iparams, wheels, out):  # pragma: no cover
 _SUM_BLOCK = 128
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, inline="always")
 def numpy_block_sum(a, n):  # pragma: no cover
     """``a[:n].sum()`` for n <= 128, bit for bit as numpy adds a block (8 interleaved partial sums, combined
     pairwise, then the remainder in order). tests/env/test_speed_refactor_equivalence.py checks it against the
@@ -509,7 +509,7 @@ def _step_kernel(wheels, addr, n_set, h, substeps, rec, fparams, iparams, set_re
                       segs, cells)
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, inline="always")
 def _push_pair(pos, i, j, radius, far2):  # pragma: no cover
     """Push robots i < j apart by half their overlap each if they overlap; return whether they were pushed."""
     dx = pos[j, 0] - pos[i, 0]

@@ -59,7 +59,7 @@ class SensorGeometry:
         return int(self.mount_rad.shape[0])
 
 
-@nb.njit(cache=True, fastmath=False)
+@nb.njit(cache=True, fastmath=False, inline="always")
 def _ray_hit(ox, oy, dx, dy, half_w, half_h, poses, cand, m, radius, max_d):  # pragma: no cover
     """Distance along the unit ray (ox, oy) + t (dx, dy) to the nearest obstacle, or max_d if none nearer: the
     walls and the robots ``cand[:m]`` (interior walls: :func:`_ray_walls`)."""
@@ -125,7 +125,7 @@ def _near_walls(x, y, segs, reach):  # pragma: no cover
     return False
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, inline="always")
 def _candidates_all_pairs(poses, i, side2, cand):  # pragma: no cover
     """The robots other than ``i`` whose centres lie within ``sqrt(side2)`` of robot i's, in increasing id order,
     into ``cand``; returns how many."""
