@@ -77,6 +77,17 @@ class SwarmController(abc.ABC):
     def __call__(self, observations: Mapping[str, NDArray[np.float32]], infos: Mapping[str, dict]) -> dict[str, Action]:
         return self.act(observations, infos)
 
+    def compile_kernels(self) -> bool:
+        """Compile (or load from numba's disk cache) the compiled kernels of this controller's own, without an env:
+        an episode on made-up inputs, enough steps to reach every kernel a real episode runs. Returns False when
+        the controller has none (the default); the controller must be :meth:`reset` again before real use.
+
+        The cold-start warm-up (:mod:`swarm_relay.warmup`) runs this in a process of its own while another one
+        compiles the env's kernels, so it must call no kernel of the env's (nor of another controller's): only
+        the controller's own.
+        """
+        return False
+
 
 class RobotController(abc.ABC):
     """Per-robot logic; one instance per robot, each with its own generator."""

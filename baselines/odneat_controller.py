@@ -67,6 +67,7 @@ from odneat.network import REFERENCE_WHEEL_LIMIT_MPS
 from odneat.numba_cache import depend_on as _depend_on
 from odneat.swarm import quiet_cycle
 from swarm_relay_env import FLAG_NAMES
+from swarm_relay_env.channel import Inboxes
 from swarm_relay_env.observations import IR_NAMES
 
 from .base import CONTROLLER_SPAWN_KEY, Action, SwarmController
@@ -391,6 +392,45 @@ class OdneatController(SwarmController):
         self._started = True
         # 2. act: every network steps once on its IR readings; the stand-still rule overrides the motors
         return self._actions(swarm.act_all(inputs), held)
+
+    #: the longest made-up episode :meth:`compile_kernels` runs (a ``maturation_cycles`` beyond it leaves the
+    #: replacement kernels to the real episodes)
+    COMPILE_STEPS_MAX = 3000
+
+    def compile_kernels(self) -> bool:
+        """Every compiled kernel of odNEAT's that a real episode runs, compiled (or loaded from the disk cache)
+        without an env: 8 robots driven through :meth:`act_arrays` for ``maturation_cycles`` + 300 steps (at most
+        :data:`COMPILE_STEPS_MAX`) on made-up IR readings and flags (half the robots collided, a fifth held,
+        drawn each step), every broadcast genome delivered to most of the others (as ``env.step_arrays``' inboxes,
+        and every other time as plain lists), so that broadcasts, receipt, tabu, speciation and replacement
+        (selection, crossover, mutation) all run (:meth:`summary` counts them). Calls no kernel of the env's.
+        The controller must be :meth:`reset` before real use."""
+        n = 8
+        rng = np.random.default_rng(0)
+        agents = [f"robot_{i}" for i in range(n)]
+        self.reset(agents, 0, None)
+        obs = np.zeros((n, N_INPUTS + 3), dtype=np.float32)
+        flags = np.zeros((len(FLAG_NAMES), n), dtype=np.bool_)
+        held_rows = (FLAG_NAMES.index("on_longest_home_route"), FLAG_NAMES.index("in_optimal_range"))
+        collided = FLAG_NAMES.index("collided")
+        inboxes: Any = None
+        packed = True
+        for _ in range(min(self.COMPILE_STEPS_MAX, int(self.config.maturation_cycles) + 300)):
+            obs[:, :N_INPUTS] = rng.random((n, N_INPUTS), dtype=np.float32)
+            held = rng.random(n) < 0.2
+            flags[held_rows[0]] = held
+            flags[held_rows[1]] = held
+            flags[collided] = ~held & (rng.random(n) < 0.5)
+            self.act_arrays(obs, flags, inboxes)
+            sent = [(agents.index(a), msg) for a, msg in self.outgoing().items()]
+            inboxes = None
+            if sent:
+                received = rng.random((len(sent), n)) < 0.7
+                received[np.arange(len(sent)), [s for s, _ in sent]] = False
+                box = Inboxes(sent, received)
+                inboxes = box if packed else [list(b) for b in box]
+                packed = not packed
+        return True
 
     def _sent_dict(self, sent: list[GenomeMessage | None]) -> dict[str, GenomeMessage]:
         agents = self._agents

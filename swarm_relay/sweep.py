@@ -594,7 +594,7 @@ def _iter_pool(batches: Sequence[list[Task]], workers: int, start_method: str, *
     from .warmup import warm_up
 
     # compile every kernel once, here, so the spawned workers load them from numba's disk cache
-    warm_up([t for batch in batches for t in batch], run_task)
+    warm_up([t for batch in batches for t in batch], run_task, workers=workers, start_method=start_method)
     ctx = mp.get_context(start_method)
     tasks = [list(b) for b in batches]  # grows when a batch is split
     todo = collections.deque(range(len(tasks)))
