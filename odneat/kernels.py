@@ -195,14 +195,6 @@ def _insert(r, slot, protect, rng, pid, pfit, pspid, plinks, pnl, sp_id, sp_n, s
     return evicted
 
 
-@numba.njit(cache=True)
-def _insert_r(r, slot, protect, rngs, pid, pfit, pspid, plinks, pnl, sp_id, sp_n, sp_mem, n_sp, next_sp, n_pop, ip,
-              fp):  # pragma: no cover - compiled
-    """:func:`_insert` with robot ``r``'s generator taken from the swarm's generator list."""
-    return _insert(r, slot, protect, rngs[r], pid, pfit, pspid, plinks, pnl, sp_id, sp_n, sp_mem, n_sp, next_sp,
-                   n_pop, ip, fp)
-
-
 # ------------------------------------------------------------------------------ parent selection
 @numba.njit(cache=True)
 def _choose_species(r, rng, pfit, sp_n, sp_mem, n_sp, mean_norm):  # pragma: no cover - compiled
@@ -243,12 +235,6 @@ def _select_parents(r, rng, pfit, sp_n, sp_mem, n_sp, mean_norm, out):  # pragma
     for k in range(2):
         out[k] = _tournament(r, q, rng, pfit, sp_n, sp_mem)
     return 2
-
-
-@numba.njit(cache=True)
-def _select_parents_r(r, rngs, pfit, sp_n, sp_mem, n_sp, mean_norm, out):  # pragma: no cover - compiled
-    """:func:`_select_parents` with robot ``r``'s generator taken from the swarm's generator list."""
-    return _select_parents(r, rngs[r], pfit, sp_n, sp_mem, n_sp, mean_norm, out)
 
 
 # ------------------------------------------------------------------------------ the tabu list
@@ -511,7 +497,8 @@ def quiet_cycle(values, is_delta, e_lim, energy, age, cycle, flags, act, pfit, p
     flagged = _energy_tick(values, is_delta, e_lim, energy, age, cycle, flags, act, pfit, pcnt, e_min,
                            maturation_cycles, sample_every, broadcast_period)
     if flagged == 0:
-        _forward(x, out, bact, order, bias, ptr, src, weight, n_eval, 0, slope)
+        # lo as an int64, not the literal 0: the argument types of NetworkBank.forward's call (one compiled version)
+        _forward(x, out, bact, order, bias, ptr, src, weight, n_eval, np.int64(0), slope)
     return flagged
 
 
@@ -554,6 +541,6 @@ def rng_list(rngs: list[np.random.Generator]) -> List:
 # the kernels compile in odneat.distance._distance and odneat.network._forward: recompile them when those files
 # change
 _depend_on_modules(
-    (_speciate, _insert, _insert_r, _tabu_find, _tabu_check, _receive, _receive_all, quiet_cycle),
+    (_speciate, _insert, _tabu_find, _tabu_check, _receive, _receive_all, quiet_cycle),
     (_distance_module, _network_module),
 )

@@ -19,6 +19,7 @@ from __future__ import annotations
 
 from collections import deque
 from dataclasses import dataclass
+from typing import Any
 
 import numba
 import numpy as np
@@ -146,6 +147,13 @@ def compile_genome(genome: Genome) -> CompiledNetwork:
     return net
 
 
+def _read_only(a: NDArray[Any]) -> NDArray[Any]:
+    """A read-only view of ``a``."""
+    v = a.view()
+    v.flags.writeable = False
+    return v
+
+
 @numba.njit(cache=True)
 def _forward(
     x: np.ndarray,
@@ -204,6 +212,22 @@ class NetworkBank:
         self.src = np.zeros((n, links), dtype=np.int64)
         self.weight = np.zeros((n, links), dtype=np.float64)
         self.n_eval = np.zeros(n, dtype=np.int64)
+        self._views()
+
+    def _views(self) -> None:
+        # what _forward only reads, as read-only views: the argument types of odneat.kernels.quiet_cycle's call,
+        # so that one compiled version of _forward serves both
+        self._read_views = tuple(_read_only(a) for a in (self.order, self.bias, self.ptr, self.src, self.weight,
+                                                         self.n_eval))
+
+    def __getstate__(self) -> dict[str, Any]:
+        state = self.__dict__.copy()
+        del state["_read_views"]  # views of the arrays: a pickled copy would not follow them
+        return state
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        self.__dict__.update(state)
+        self._views()
 
     def _grow(self, net: CompiledNetwork) -> None:
         slots = max(self.act.shape[1], 2 * net.n_slots)
@@ -249,19 +273,7 @@ class NetworkBank:
     def forward(self, x: NDArray[np.float64], lo: int = 0) -> NDArray[np.float64]:
         """Step rows ``lo .. lo + len(x) - 1`` on inputs ``x`` (``(rows, n_inputs)``); returns the outputs."""
         out = np.empty((x.shape[0], self.n_outputs), dtype=np.float64)
-        _forward(
-            x,
-            out,
-            self.act,
-            self.order,
-            self.bias,
-            self.ptr,
-            self.src,
-            self.weight,
-            self.n_eval,
-            lo,
-            self.slope,
-        )
+        _forward(x, out, self.act, *self._read_views, lo, self.slope)
         return out
 
     def values(self, row: int) -> dict[int, float]:

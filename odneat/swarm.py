@@ -33,7 +33,7 @@ from odneat.genome import Genome, genome_id_for, initial_genome
 from odneat.innovation import InnovationCounter, check_io_sizes
 from odneat.kernels import quiet_cycle
 from odneat.mutation import mutate
-from odneat.network import NetworkBank, as_inputs, compile_genome
+from odneat.network import NetworkBank, _read_only, as_inputs, compile_genome
 from odneat.population import Population
 from odneat.state import SwarmArrays, SwarmState
 from odneat.tabu import TabuList
@@ -60,12 +60,6 @@ def check_robot_ids(n_robots: int, robot_ids: Sequence[int] | None) -> list[int]
     if len(ids) != n_robots or len(set(ids)) != n_robots:
         raise ValueError(f"robot_ids must be {n_robots} distinct ints, got {robot_ids!r}")
     return ids
-
-
-def _read_only(a: NDArray[Any]) -> NDArray[Any]:
-    v = a.view()
-    v.flags.writeable = False
-    return v
 
 
 class OdneatSwarm:
@@ -380,8 +374,8 @@ class OdneatSwarm:
                 boxes[r] = list(received)
                 self._receive_packed(*self._pack_lists(boxes))
         a, sl = self._a, slice(r, r + 1)
-        if not K._tick(a.energy[sl], a.age[sl], a.cycle[sl], a.flags[sl], a.act[sl], a.pfit[sl], a.pcnt[sl],
-                       *self._tick_args):
+        if not K._tick(a.energy[sl], a.age[sl], a.cycle[sl], a.flags[sl], _read_only(a.act[sl]), a.pfit[sl],
+                       a.pcnt[sl], *self._tick_args):
             return None
         return self._after_rows(np.array([r], dtype=np.int64))[r]
 
@@ -408,7 +402,8 @@ class OdneatSwarm:
                 self.update_energies(energy_or_deltas, is_delta=is_delta)
             if packed is not None:
                 self._receive_packed(*packed)
-            flagged = K._tick(a.energy, a.age, a.cycle, a.flags, a.act, a.pfit, a.pcnt, *self._tick_args)
+            # act read-only, as quiet_cycle passes it: one compiled version of _tick serves both
+            flagged = K._tick(a.energy, a.age, a.cycle, a.flags, _read_only(a.act), a.pfit, a.pcnt, *self._tick_args)
         return self._after_tick(flagged)
 
     def _after_tick(self, flagged: int) -> list[GenomeMessage | None]:
@@ -436,8 +431,9 @@ class OdneatSwarm:
 
     def _insert(self, r: int, slot: int, protect: int) -> int:
         a = self._a
-        return int(K._insert_r(r, slot, protect, self._rng_list, a.pid, a.pfit, a.pspid, a.plinks, a.pnl, a.sp_id,
-                               a.sp_n, a.sp_mem, a.n_sp, a.next_sp, a.n_pop, a.ip, a.fp))
+        # robot r's own generator (the object in the generator list): the argument types of _receive's call
+        return int(K._insert(r, slot, protect, self.rngs[r], a.pid, a.pfit, a.pspid, a.plinks, a.pnl, a.sp_id,
+                             a.sp_n, a.sp_mem, a.n_sp, a.next_sp, a.n_pop, a.ip, a.fp))
 
     def _tabu_add_slot(self, r: int, slot: int, now: int) -> None:
         a = self._a
@@ -536,8 +532,7 @@ class OdneatSwarm:
         a.ctr[r, K._K] += 1
         child_id = genome_id_for(self.robot_ids[r], int(a.ctr[r, K._K]))
         out = np.empty(2, dtype=np.int64)
-        k = K._select_parents_r(r, self._rng_list, a.pfit, a.sp_n, a.sp_mem, a.n_sp,
-                                cfg.reference_mean_normalisation, out)
+        k = K._select_parents(r, rng, a.pfit, a.sp_n, a.sp_mem, a.n_sp, cfg.reference_mean_normalisation, out)
         parents = out[:k].tolist()
         crossed = False
         if len(parents) == 2 and cfg.p_crossover > 0.0 and rng.random() < cfg.p_crossover:
