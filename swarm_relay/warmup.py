@@ -106,7 +106,6 @@ class WarmUpPlan:
                 f"3. episodes: {kinds_of(self.episodes)}")
 
 
-
 def _has_kernels(name: str, options: tuple[tuple[str, Any], ...]) -> bool:
     from baselines import make_controller
     from baselines.base import SwarmController

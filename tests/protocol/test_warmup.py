@@ -97,9 +97,10 @@ def test_odneat_compile_kernels_reaches_every_part_and_leaves_episodes_unchanged
     assert make_controller("home-route").compile_kernels() is False
 
 
-def test_the_two_parallel_parts_call_disjoint_kernels() -> None:
-    """Parts 1 and 2, each in a fresh process (on this machine's cache, cold or warm): the compiled functions each
-    called share none, and part 2 calls only odNEAT's."""
+def test_the_two_parallel_parts_call_disjoint_kernels(tmp_path: Path) -> None:
+    """Parts 1 and 2 at the same time, each in a fresh process, on a new empty numba cache (as the warm-up runs them
+    on a cold one, so that every function compiled on the way counts, callees included): the compiled functions
+    each called share none, and part 2 calls only odNEAT's."""
     prog = ("import json, sys, relay_warm_probe\n"
             "from swarm_relay import sweep, warmup\n"
             "p = warmup.plan(sweep.make_tasks(sweep.SweepSpec(controllers=('random-walk', 'odneat'), runs=1, "
@@ -109,14 +110,17 @@ def test_the_two_parallel_parts_call_disjoint_kernels() -> None:
             "else:\n"
             "    warmup.compile_controller_kernels(p.controllers)\n"
             "print(json.dumps(relay_warm_probe.called_kernels()))\n")
-    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(REPO), str(REPO / "tests" / "helpers"),
-                                                         os.environ.get("PYTHONPATH", "")])}
-    parts = [set(json.loads(subprocess.run([sys.executable, "-c", prog, part], check=True, capture_output=True,
-                                           text=True, env=env, cwd=REPO).stdout.splitlines()[-1]))
-             for part in ("1", "2")]
-    env_part, kernels_part = parts
-    assert any(k.startswith("swarm_relay_env.") for k in env_part)
-    assert "baselines.odneat_controller._quiet_act" in kernels_part
+    env = {**os.environ, "NUMBA_CACHE_DIR": str(tmp_path / "numba"),
+           "PYTHONPATH": os.pathsep.join([str(REPO), str(REPO / "tests" / "helpers"), os.environ.get("PYTHONPATH", "")])}
+    procs = [subprocess.Popen([sys.executable, "-c", prog, part], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                              text=True, env=env, cwd=REPO) for part in ("1", "2")]
+    outs = [p.communicate() for p in procs]
+    assert [p.returncode for p in procs] == [0, 0], [err[-2000:] for _, err in outs]
+    env_part, kernels_part = (set(json.loads(out.splitlines()[-1])) for out, _ in outs)
+    assert "swarm_relay_env.fused.batch_step" in env_part
+    assert any(k.startswith("swarm_relay_env.comms.") for k in env_part)  # a callee: compiled here, not loaded
+    assert {"baselines.odneat_controller._quiet_act", "odneat.network._forward", "odneat.kernels._receive",
+            "odneat.kernels._select_parents"} <= kernels_part
     assert not env_part & kernels_part
     assert all(k.startswith(("odneat.", "baselines.odneat_controller.")) for k in kernels_part)
 
