@@ -310,9 +310,9 @@ def test_scenario_option_arrays_are_checked_against_the_config():
 
 def test_compile_time_variants_cannot_be_forged():
     """``Core._cells`` / ``Core._routes`` choose which of ``batch_step``'s compiled variants runs (None: the
-    all-pairs and bit-mask paths only, for at most ``physics.SMALL_MAX`` robots, the 'propagate' routing and no
-    scenario option). Set to None on an env they do not fit (more robots; another routing), the step is refused,
-    not run on the wrong paths; restored, the env steps. The forged pairs reuse the defaults' variant."""
+    all-pairs paths for at most ``physics.SMALL_MAX`` robots and no scenario option; the bit-mask routes for the
+    'propagate' routing too). Set to None on an env they do not fit (more robots; another routing), the step is
+    refused, not run on the wrong paths; restored, the env steps. The forged pairs reuse the defaults' variant."""
     out = _run_isolated("""
         import numpy as np
         from swarm_relay_env import swarm_relay_v0
@@ -330,13 +330,15 @@ def test_compile_time_variants_cannot_be_forged():
         big = swarm_relay_v0.vector_env(num_envs=1, n_robots=SMALL_MAX + 8, physics="kinematic")
         seq = swarm_relay_v0.vector_env(num_envs=1, n_robots=4, physics="kinematic", routing="sequential")
         assert small._core._cells is None and small._core._routes is None
+        assert big._core._cells is True and big._core._routes is True
+        assert seq._core._cells is None and seq._core._routes is True  # all pairs, every route kernel
         for venv in (big, seq):
-            assert venv._core._cells is True and venv._core._routes is True
             venv.reset(seed=0)
             act = np.zeros((1, venv._core.n, 2), dtype=np.float32)
+            cells, routes = venv._core._cells, venv._core._routes
             venv._core._cells = venv._core._routes = None
             n += refused(venv, act)
-            venv._core._cells = venv._core._routes = True
+            venv._core._cells, venv._core._routes = cells, routes
             venv.step_arrays(act)
         print("refused", n)
     """, timeout=600.0)
