@@ -9,12 +9,11 @@ import sys
 from collections.abc import Sequence
 from typing import Any
 
-PROBE_ENV = "RELAY_WARM_PROBE"
 
-
-def note_kernels_call(controllers: Sequence[Any]) -> None:
-    """Part 2's stand-in: append this process's id and ``controllers`` to the file named by $RELAY_WARM_PROBE."""
-    with open(os.environ[PROBE_ENV], "a", encoding="utf-8") as fh:
+def note_kernels_call(controllers: Sequence[Any], path: str) -> None:
+    """Part 2's stand-in: append this process's id and ``controllers`` to the file ``path`` (given as an argument,
+    not through the environment: a forkserver started earlier in the test session has the environment of then)."""
+    with open(path, "a", encoding="utf-8") as fh:
         fh.write(json.dumps({"pid": os.getpid(), "controllers": [list(c[:1]) for c in controllers]}) + "\n")
 
 

@@ -3,6 +3,7 @@ records of a sweep it ran before."""
 
 from __future__ import annotations
 
+import functools
 import json
 import os
 import subprocess
@@ -60,23 +61,21 @@ def test_the_plan_compiles_the_env_beside_the_controllers_kernels() -> None:
 
 
 @pytest.mark.parametrize("start_method", ["spawn", "forkserver", "fork"])
-def test_parallel_warm_up_runs_part_2_once_in_a_helper_process(tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
-                                                               start_method: str) -> None:
+def test_parallel_warm_up_runs_part_2_once_in_a_helper_process(tmp_path: Path, start_method: str) -> None:
     import relay_warm_probe
 
     probe = tmp_path / "probe.jsonl"
-    monkeypatch.setenv(relay_warm_probe.PROBE_ENV, str(probe))
+    note = functools.partial(relay_warm_probe.note_kernels_call, path=str(probe))
     ran = []
     warmup.warm_up(_reproduce_tasks(overrides={"max_cycles": 5}), ran.append, workers=2, start_method=start_method,
-                   compile_kernels=relay_warm_probe.note_kernels_call)
+                   compile_kernels=note)
     calls = [json.loads(line) for line in probe.read_text().splitlines()]
     assert [c["controllers"] for c in calls] == [[["odneat"]]]  # once, all controllers with kernels
     assert calls[0]["pid"] != os.getpid()
     assert [t.controller for t in ran] == ["random-walk", "random-walk", "home-route", "odneat"]
     probe.unlink()
     ran.clear()
-    warmup.warm_up(_reproduce_tasks(overrides={"max_cycles": 5}), ran.append, workers=1,
-                   compile_kernels=relay_warm_probe.note_kernels_call)
+    warmup.warm_up(_reproduce_tasks(overrides={"max_cycles": 5}), ran.append, workers=1, compile_kernels=note)
     assert json.loads(probe.read_text())["pid"] == os.getpid()  # workers=1: all here
     assert len(ran) == 4
 
