@@ -166,7 +166,7 @@ def _adjacency_radio(pos, station, radio, shadow, adj, dist, in_station):  # pra
 
 
 @nb.njit(cache=True)
-def _adjacency(pos, station, comm_range, adj, dist, in_station, cells=True):  # pragma: no cover
+def _adjacency(pos, station, comm_range, adj, dist, in_station):  # pragma: no cover
     """The radio graph: CSR neighbour lists ``(ptr, nbr, nd)`` (robot i's neighbours ``nbr[ptr[i]:ptr[i+1]]`` in
     increasing id order, ``nd`` their distances), also written into the dense ``adj``/``dist`` (distances of
     neighbours; every other entry False / 0), and the station range flags. Up to ``_ALL_PAIRS_MAX`` robots
@@ -177,12 +177,9 @@ def _adjacency(pos, station, comm_range, adj, dist, in_station, cells=True):  # 
     time, ``dist`` zeroed where it was set): about 0.1 ns per entry of ``adj``, far less than the O(N^2)
     distance tests it replaces. A distance is computed as ``sqrt(dx^2 + dy^2)`` with ``dx = x_i - x_j`` for
     either order of the pair, so ``dist`` is symmetric bit for bit, as when each pair was visited once.
-    ``cells`` None: all pairs whatever N, and numba compiles no cell-list code (``physics.SMALL_MAX``).
     """
     n = pos.shape[0]
     r2 = comm_range * comm_range
-    if cells is None:  # (pruned when numba compiles: a test on the argument's type)
-        return _adjacency_all_pairs(pos, station, r2, adj, dist, in_station)
     if n <= _ALL_PAIRS_MAX:
         return _adjacency_all_pairs(pos, station, r2, adj, dist, in_station)
     for i in range(n):  # clear what this buffer held, 64 entries at a time
@@ -564,8 +561,9 @@ def _network_degrees(pos, station, comm_range, opt_range, mode, route, length, n
     messages lost this step (:func:`_route_step`). ``walls``: the interior walls that block links
     (``radio_blocked_by_walls``; (0, 5): none, nothing is tested). ``radio``, ``shadow``, ``lost``, ``walls`` may
     each be None (the option is off): numba then compiles none of that option's code. ``cells`` None: at most
-    ``physics.SMALL_MAX`` robots (the caller checks), all-pairs links and the bit-mask routes, and numba compiles
-    neither the cell lists nor the general optimal-range and component kernels. ``routes`` None: ``mode`` 0 with
+    ``physics.SMALL_MAX`` robots (the caller checks; more than 64 raise), all-pairs links and the bit-mask optimal
+    range and component, and numba compiles neither the cell lists nor the general optimal-range and component
+    kernels. ``routes`` None: ``mode`` 0 with
     no loss, at most ``_BITS_MAX`` robots (the caller checks; more raise), the bit-mask routes only, and numba
     compiles none of the other route kernels."""
     n = pos.shape[0]
@@ -581,7 +579,7 @@ def _network_degrees(pos, station, comm_range, opt_range, mode, route, length, n
     elif cells is None:  # (pruned when numba compiles) all pairs, with no dispatcher between: one compile less
         ptr, nbr, nd = _adjacency_all_pairs(pos, station, comm_range * comm_range, adj, dist, in_station)
     else:
-        ptr, nbr, nd = _adjacency(pos, station, comm_range, adj, dist, in_station, cells)
+        ptr, nbr, nd = _adjacency(pos, station, comm_range, adj, dist, in_station)
     if sink_r >= 0.0:  # the Sink's own range
         rs2 = sink_r * sink_r
         for i in range(n):

@@ -464,10 +464,11 @@ def batch_step(actions, obs, rewards, F, I, Bo, U, C, CI, X, cells, routes):  # 
     (:func:`_options_ok`). numba compiles ``batch_step`` and the kernels it calls once per combination of these
     types and prunes the code of every None: the defaults (``U`` None or not, ``X`` None) compile none of the
     options' code and test none of them per step. ``vector.Core`` passes either None or every option's array
-    (empty ones for the options that are off): two compiled variants per physics, whatever the combination
-    of options (tests and sweeps over many combinations compile one). ``cells``: None for an env of at most
-    ``physics.SMALL_MAX`` robots (refused otherwise): every kernel's all-pairs path, and numba compiles no
-    cell-list code; True: each kernel chooses by N. ``routes``: None when ``X`` is None, the routing is
+    (empty ones for the options that are off): one compiled variant per physics for every combination of
+    options (tests and sweeps over many combinations compile one). ``cells``: None for an env of at most
+    ``physics.SMALL_MAX`` robots (refused otherwise; ``vector.Core`` passes it only with ``X`` None): every
+    kernel's all-pairs path, and numba compiles no cell-list code; True: each kernel chooses by N. Together,
+    at most four variants per physics. ``routes``: None when ``X`` is None, the routing is
     'propagate' (``CI_ROUTING`` 0) and N is at most ``comms._BITS_MAX`` (refused otherwise): the bit-mask routes
     only, and numba compiles no other route kernel; True: the routing ``CI`` names. Each is a cold start a few
     seconds shorter for the envs most runs use (docs/performance.md).

@@ -54,7 +54,7 @@ from numpy.typing import NDArray
 
 from . import fused as _f
 from .channel import Inboxes
-from .comms import _ALL_PAIRS_MAX, _BITS_MAX, ROUTING_CODES, NetworkState, neighbour_distances
+from .comms import _ALL_PAIRS_MAX, ROUTING_CODES, NetworkState, neighbour_distances
 from .config import RelayConfig, make_config
 from .faults import FAULT_RADIO, FAULT_ROBOT, FaultInjector
 from .maintenance import MaintenanceTracker
@@ -244,7 +244,7 @@ class Core:
         #: ``SMALL_MAX`` robots, no scenario option) compile only the all-pairs paths, and with the 'propagate'
         #: routing only the bit-mask routes; every other env one general variant (with or without the options'
         #: code), so a process compiles at most four variants per physics
-        small = n <= SMALL_MAX and n <= _BITS_MAX and self._options is None
+        small = n <= SMALL_MAX and self._options is None
         self._cells = None if small else True
         self._routes = None if small and cfg.routing == "propagate" else True
         self._zero_actions = np.zeros((b_, n, 2), dtype=np.float64)

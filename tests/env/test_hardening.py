@@ -16,9 +16,20 @@ import pytest
 from swarm_relay_env import make_config, swarm_relay_v0
 
 
-def _run_isolated(code: str, timeout: float = 120.0) -> subprocess.CompletedProcess[str]:
-    return subprocess.run([sys.executable, "-c", textwrap.dedent(code)], capture_output=True, text=True,
+def _run_isolated(code: str, timeout: float = 120.0, prelude: str = "") -> subprocess.CompletedProcess[str]:
+    return subprocess.run([sys.executable, "-c", prelude + textwrap.dedent(code)], capture_output=True, text=True,
                           timeout=timeout, check=False)
+
+
+#: a prelude for _run_isolated: ``refused(venv, act)`` is 1 if ``venv.step_arrays(act)`` raises RuntimeError
+_REFUSED = """
+def refused(venv, act):
+    try:
+        venv.step_arrays(act)
+    except RuntimeError:
+        return 1
+    raise AssertionError("not refused")
+"""
 
 
 @pytest.mark.parametrize("physics", ["kinematic", "pymunk"])
@@ -268,13 +279,6 @@ def test_scenario_option_arrays_are_checked_against_the_config():
         import numpy as np
         from swarm_relay_env import swarm_relay_v0
 
-        def refused(venv, act):
-            try:
-                venv.step_arrays(act)
-            except RuntimeError:
-                return 1
-            raise AssertionError("not refused")
-
         act = np.zeros((2, 4, 2), dtype=np.float32)
         plain = swarm_relay_v0.vector_env(num_envs=2, n_robots=4, physics="kinematic")
         lossy = swarm_relay_v0.vector_env(num_envs=2, n_robots=4, physics="kinematic", radio_model="log-distance",
@@ -303,7 +307,7 @@ def test_scenario_option_arrays_are_checked_against_the_config():
         lossy.step_arrays(act)
         plain.step_arrays(act)
         print("refused", n)
-    """, timeout=600.0)  # on a cold cache it compiles the kinematic step's two variants
+    """, timeout=600.0, prelude=_REFUSED)  # on a cold cache it compiles the kinematic step's two variants
     assert out.returncode == 0, out.stderr[-2000:]
     assert "refused 8" in out.stdout
 
@@ -317,13 +321,6 @@ def test_compile_time_variants_cannot_be_forged():
         import numpy as np
         from swarm_relay_env import swarm_relay_v0
         from swarm_relay_env.physics import SMALL_MAX
-
-        def refused(venv, act):
-            try:
-                venv.step_arrays(act)
-            except RuntimeError:
-                return 1
-            raise AssertionError("not refused")
 
         n = 0
         small = swarm_relay_v0.vector_env(num_envs=1, n_robots=4, physics="kinematic")
@@ -341,6 +338,6 @@ def test_compile_time_variants_cannot_be_forged():
             venv._core._cells, venv._core._routes = cells, routes
             venv.step_arrays(act)
         print("refused", n)
-    """, timeout=600.0)
+    """, timeout=600.0, prelude=_REFUSED)
     assert out.returncode == 0, out.stderr[-2000:]
     assert "refused 2" in out.stdout
