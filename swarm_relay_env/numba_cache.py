@@ -6,17 +6,28 @@ the content of those modules into the stamp numba checks, so an edit anywhere a 
 stale. It relies on numba internals (``dispatcher._cache._cache_file._source_stamp``); where they differ it does
 nothing and caching stays as numba does it. (:mod:`odneat.numba_cache` is the same guard for the odneat package,
 which does not import this one.)
+
+It also pauses Python's cyclic garbage collector while numba compiles a kernel of this project
+(:func:`pause_gc_while_compiling`, on from import): numba's compiler allocates millions of short-lived objects, and
+the collector's passes over them were about a tenth of a cold start's compile time (docs/performance.md).
 """
 
 from __future__ import annotations
 
+import gc
 import hashlib
+import threading
 from collections.abc import Iterable
 from pathlib import Path
 from types import ModuleType
 from typing import Any
 
-__all__ = ["depend_on"]
+from numba.core import event as _event
+
+__all__ = ["PROJECT_PACKAGES", "depend_on", "pause_gc_while_compiling"]
+
+#: the packages whose kernels compile with the garbage collector paused (:func:`pause_gc_while_compiling`)
+PROJECT_PACKAGES = ("swarm_relay_env", "swarm_relay", "odneat", "baselines")
 
 
 def depend_on(kernels: Iterable[Any], modules: Iterable[ModuleType]) -> None:
@@ -26,3 +37,47 @@ def depend_on(kernels: Iterable[Any], modules: Iterable[ModuleType]) -> None:
         cache_file = getattr(getattr(kernel, "_cache", None), "_cache_file", None)
         if cache_file is not None and hasattr(cache_file, "_source_stamp"):
             cache_file._source_stamp = (cache_file._source_stamp, stamp)
+
+
+class _GcPause(_event.Listener):
+    """Listens to numba's ``numba:compile`` events (numba's public event API). The outermost compile of a function
+    defined in one of :data:`PROJECT_PACKAGES` disables the collector, if it was on, and its end (numba sends it
+    whether the compile succeeded or raised) turns it back on; compiles nested in it (the kernels it calls, numba's
+    own overloads) only count depth. numba sends these events while it holds its compiler lock, one compile at a
+    time per process; the depth is kept per thread all the same."""
+
+    def __init__(self) -> None:
+        self.enabled = True
+        self._local = threading.local()
+
+    def on_start(self, ev: _event.Event) -> None:
+        loc = self._local
+        depth = getattr(loc, "depth", 0)
+        loc.depth = depth + 1
+        if depth == 0:
+            func = getattr(ev.data.get("dispatcher"), "py_func", None) if isinstance(ev.data, dict) else None
+            module = getattr(func, "__module__", None) or ""
+            loc.paused = (self.enabled and module.split(".", 1)[0] in PROJECT_PACKAGES and gc.isenabled())
+            if loc.paused:
+                gc.disable()
+
+    def on_end(self, ev: _event.Event) -> None:
+        loc = self._local
+        loc.depth = getattr(loc, "depth", 1) - 1
+        if loc.depth == 0 and getattr(loc, "paused", False):
+            loc.paused = False
+            gc.enable()
+
+
+_GC_PAUSE = _GcPause()
+_event.register("numba:compile", _GC_PAUSE)
+
+
+def pause_gc_while_compiling(on: bool = True) -> None:
+    """Whether numba compiles the project's kernels with Python's cyclic garbage collector paused (on from import).
+
+    About a tenth less compile time on a cold cache (the first step of an env, the first ``swarm-relay`` run
+    after an install), for a peak memory about 90 MB higher during that compile; the collector runs again as
+    soon as the compile ends (or raises), and a collector someone else turned off stays off. ``False``: numba
+    compiles with the collector as it is. Process-wide; it changes nothing a kernel computes."""
+    _GC_PAUSE.enabled = bool(on)
