@@ -449,20 +449,24 @@ def _station_bits(flags):  # pragma: no cover
 
 
 @nb.njit(cache=True)
-def _route_step_bits(rows, in_station, old_route, old_len, new_route, new_len, on_longest, work):  # pragma: no cover
-    """:func:`_route_step` (not in place, nothing lost) then :func:`_longest`, for up to 64 robots: robot i takes,
-    among its neighbours with a route of 0 <= hops < N - 1 that does not contain i, one with the fewest hops
-    (``hops[L]``: the robots with L hops), the lowest id (the lowest bit) among those. ``work``: (4, N) uint64
-    scratch."""
+def _route_step_bits(rows, in_station, old_route, old_len, new_route, new_len, on_longest, work,
+                     in_place=False):  # pragma: no cover
+    """:func:`_route_step` (nothing lost) then :func:`_longest`, for up to 64 robots: robot i takes, among its
+    neighbours with a route of 0 <= hops < N - 1 that does not contain i, one with the fewest hops (``hops[L]``:
+    the robots with a usable route of L hops), the lowest id (the lowest bit) among those. ``in_place`` (the
+    'sequential' routing): as :func:`_route_step` with ``in_place``, the robots are visited in id order and each
+    reads the routes written before it in this pass: its old route leaves the sets (``hops``, ``holds``) when its
+    turn comes and its new one enters them, so the sets always describe the routes the reference loop reads.
+    ``work``: (4, N) uint64 scratch. Returns the longest route's robot (-1: none)."""
     n = in_station.shape[0]
     hops = work[0]  # hops[L]: the usable routes of L hops
     holds = work[1]  # holds[r]: the robots whose usable route contains r
-    mask = work[2]  # mask[j]: the robots on j's (old) route
-    new_mask = work[3]
+    mask = work[2]  # mask[j]: the robots on j's route (old; in place: the one the pass reads)
+    new_mask = work[3] if not in_place else work[2]  # in place, each robot's new mask replaces its old one
     for j in range(n):
         hops[j] = 0
         holds[j] = 0
-        new_mask[j] = 0
+        work[3, j] = 0
     for j in range(n):
         lj = old_len[j]
         ok = (lj >= 0) & (lj < n - 1)
@@ -475,9 +479,28 @@ def _route_step_bits(rows, in_station, old_route, old_len, new_route, new_len, o
                 holds[r] |= bit
                 m |= np.uint64(1) << np.uint64(r)
         mask[j] = m
+    if in_place:  # the pass reads new_route: the routes not yet rewritten are the old ones (as _route_step)
+        for i in range(n):
+            new_len[i] = old_len[i]
+            for k in range(old_len[i]):
+                new_route[i, k] = old_route[i, k]
+    src_route = new_route if in_place else old_route
     for i in range(n):
+        bit_i = np.uint64(1) << np.uint64(i)
+        if in_place:  # i's route (the old one) leaves the sets before i chooses
+            li = old_len[i]
+            if (li >= 0) & (li < n - 1):
+                hops[li] &= ~bit_i
+                m = mask[i]
+                while m != 0:
+                    holds[np.int64(trailing_zeros(m))] &= ~bit_i
+                    m &= m - np.uint64(1)
         if in_station[i]:
             new_len[i] = 0
+            if in_place:
+                mask[i] = 0
+                if n > 1:  # 0 hops is usable (0 < N - 1): a route through nobody
+                    hops[0] |= bit_i
             continue
         cand = rows[i] & ~holds[i]
         best = -1
@@ -491,12 +514,21 @@ def _route_step_bits(rows, in_station, old_route, old_len, new_route, new_len, o
                     break
         if best < 0:
             new_len[i] = -1
+            if in_place:
+                mask[i] = 0
         else:
             for k in range(best_len):
-                new_route[i, k] = old_route[best, k]
+                new_route[i, k] = src_route[best, k]
             new_route[i, best_len] = best
-            new_len[i] = best_len + 1
-            new_mask[i] = mask[best] | (np.uint64(1) << np.uint64(best))
+            ln = best_len + 1
+            new_len[i] = ln
+            m = mask[best] | (np.uint64(1) << np.uint64(best))
+            new_mask[i] = m
+            if in_place and ln < n - 1:  # the new route is usable: it enters the sets
+                hops[ln] |= bit_i
+                while m != 0:
+                    holds[np.int64(trailing_zeros(m))] |= bit_i
+                    m &= m - np.uint64(1)
     # the longest route (ties: lowest id) and its robots
     best = -1
     best_len = -1
@@ -563,9 +595,10 @@ def _network_degrees(pos, station, comm_range, opt_range, mode, route, length, n
     each be None (the option is off): numba then compiles none of that option's code. ``cells`` None: at most
     ``physics.SMALL_MAX`` robots (the caller checks; more than 64 raise), all-pairs links and the bit-mask optimal
     range and component, and numba compiles neither the cell lists nor the general optimal-range and component
-    kernels. ``routes`` None: ``mode`` 0 with
-    no loss, at most ``_BITS_MAX`` robots (the caller checks; more raise), the bit-mask routes only, and numba
-    compiles none of the other route kernels."""
+    kernels. ``routes`` None: ``mode`` 0 or 1
+    ('propagate' or 'sequential') with no loss, at most ``_BITS_MAX`` robots (the caller checks; more raise, as
+    does mode 2), the bit-mask routes only, and numba compiles none of the other route kernels. With ``routes``
+    True, modes 0 and 1 also take the bit-mask routes up to ``_BITS_MAX`` robots when no message is lost."""
     n = pos.shape[0]
     use_radio = False
     sink_r = -1.0
@@ -602,16 +635,18 @@ def _network_degrees(pos, station, comm_range, opt_range, mode, route, length, n
         lossy = lost.shape[0] == n and lost.shape[1] == n and n > 0
     if (routes is None or cells is None) and not bits:
         raise ValueError("_network_degrees: cells or routes None needs at most 64 robots (_BITS_MAX)")
+    if routes is None and mode == 2:
+        raise ValueError("_network_degrees: routes None needs routing 'propagate' or 'sequential' (mode 0 or 1)")
     for s in range(2):
         if routes is None:  # (pruned when numba compiles: a test on the argument's type)
             _route_step_bits(rows, in_station[s], route[s], length[s], new_route[s], new_len[s], on_longest[s],
-                             work[2:])
+                             work[2:], mode == 1)
             continue
         if mode == 2:
             _route_bfs(ptr, nbr, in_station[s], new_route[s], new_len[s])
-        elif mode == 0 and bits and not lossy:
+        elif bits and not lossy:  # 'propagate' or 'sequential'
             _route_step_bits(rows, in_station[s], route[s], length[s], new_route[s], new_len[s], on_longest[s],
-                             work[2:])
+                             work[2:], mode == 1)
             continue
         else:
             _route_step(ptr, nbr, in_station[s], route[s], length[s], new_route[s], new_len[s], mode == 1, lost)

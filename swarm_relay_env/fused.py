@@ -91,7 +91,7 @@ def sense_route_observe(
     ``radio_walls``: those that block radio links (``segs`` with ``radio_blocked_by_walls``, else none). None for
     any of these compiles none of that option's code (:func:`batch_step`). ``cells`` None: at most
     ``physics.SMALL_MAX`` robots, no cell-list code compiled; ``routes`` None: the bit-mask routes of ``mode`` 0
-    only (``comms._network_degrees``).
+    or 1 only (``comms._network_degrees``).
     """
     n = poses.shape[0]
     if do_ir:
@@ -469,7 +469,7 @@ def batch_step(actions, obs, rewards, F, I, Bo, U, C, CI, X, cells, routes):  # 
     ``physics.SMALL_MAX`` robots (refused otherwise; ``vector.Core`` passes it only with ``X`` None): every
     kernel's all-pairs path, and numba compiles no cell-list code; True: each kernel chooses by N. Together,
     at most four variants per physics. ``routes``: None when ``X`` is None, the routing is
-    'propagate' (``CI_ROUTING`` 0) and N is at most ``comms._BITS_MAX`` (refused otherwise): the bit-mask routes
+    'propagate' or 'sequential' (``CI_ROUTING`` 0 or 1) and N is at most ``comms._BITS_MAX`` (refused otherwise): the bit-mask routes
     only, and numba compiles no other route kernel; True: the routing ``CI`` names. Each is a cold start a few
     seconds shorter for the envs most runs use (docs/performance.md).
 
@@ -485,7 +485,7 @@ def batch_step(actions, obs, rewards, F, I, Bo, U, C, CI, X, cells, routes):  # 
         return BAD_ARRAYS, -1
     if cells is None and CI[CI_N] > SMALL_MAX:  # the all-pairs paths only: a handful of robots
         return BAD_ARRAYS, -1
-    if routes is None and (X is not None or CI[CI_ROUTING] != 0 or CI[CI_N] > _BITS_MAX):  # mode 0's bits only
+    if routes is None and (X is not None or CI[CI_ROUTING] > 1 or CI[CI_N] > _BITS_MAX):  # modes 0, 1: bits only
         return BAD_ARRAYS, -1
     segs, radio_walls, radio, shadow_all, lost_all, fault_all, sink_all = _options(X)
     if not _options_ok(segs, radio_walls, radio, shadow_all, lost_all, fault_all, sink_all, CI):

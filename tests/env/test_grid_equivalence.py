@@ -512,3 +512,55 @@ def test_push_apart_counts_clamp_only_passes_as_the_dense_kernel():
     pos_b = pos_a.copy()
     assert dense_resolve_overlaps(pos_a, 0.08, 2.0, 2.0, 10) == resolve_overlaps(pos_b, 0.08, 2.0, 2.0, 10) == 0
     assert pos_a.tobytes() == pos_b.tobytes() and np.abs(pos_b[:, :2]).max() == 2.0 - 0.08
+
+
+# ---------------------------------------------------------------- the bit-mask route pass against the CSR one
+
+
+def _csr(adj):
+    n = adj.shape[0]
+    ptr = np.zeros(n + 1, dtype=np.int64)
+    nbr = []
+    for i in range(n):
+        js = np.flatnonzero(adj[i])
+        nbr.extend(js.tolist())
+        ptr[i + 1] = len(nbr)
+    return ptr, np.array(nbr, dtype=np.int64)
+
+
+@pytest.mark.parametrize("in_place", [False, True], ids=["propagate", "sequential"])
+@pytest.mark.parametrize("n", [1, 2, 3, 9, 20, 63, 64])
+def test_bit_mask_route_pass_equals_the_csr_pass(in_place, n):
+    """``comms._route_step_bits`` (the only route pass of envs of at most 64 robots with routing 'propagate' or
+    'sequential') writes the same routes, the whole buffer (entries past a route's length too), the same lengths
+    and the same longest route as ``comms._route_step`` then ``comms._longest``, on random graphs, over passes
+    that start from the previous pass's routes (and, every third pass, from routes with stale hops and too-long
+    lengths, as after a reset of the graph)."""
+    from swarm_relay_env.comms import _bit_rows, _longest, _route_step, _route_step_bits
+
+    rng = np.random.default_rng(100 + n + 1000 * in_place)
+    route = rng.integers(0, max(n, 1), (n, max(n, 1))).astype(np.int16)
+    length = np.full(n, -1, dtype=np.int64)
+    for step in range(40):
+        density = rng.choice([0.05, 0.15, 0.4])
+        upper = np.triu(rng.random((n, n)) < density, 1)
+        adj = upper | upper.T
+        in_station = rng.random(n) < 0.15
+        if step % 3 == 2:  # stale routes: random hops and lengths up to N (some unusable, some not routes at all)
+            length = rng.integers(-1, n + 1, n).astype(np.int64)
+            route = rng.integers(0, max(n, 1), (n, max(n, 1))).astype(np.int16)
+        ptr, nbr = _csr(adj)
+        a_route, a_len = route.copy(), np.empty(n, dtype=np.int64)
+        a_route[:] = rng.integers(0, max(n, 1), a_route.shape)  # both outputs start from the same garbage
+        b_route, b_len = a_route.copy(), a_len.copy()
+        a_on, b_on = np.zeros(n, dtype=np.bool_), np.ones(n, dtype=np.bool_)
+        _route_step(ptr, nbr, in_station, route, length, a_route, a_len, in_place, None)
+        a_best = _longest(a_route, a_len, a_on)
+        rows, close = np.empty(n, dtype=np.uint64), np.empty(n, dtype=np.uint64)
+        _bit_rows(adj, np.zeros((n, n)), 0.0, rows, close)
+        work = np.full((4, n), 12345, dtype=np.uint64)
+        b_best = _route_step_bits(rows, in_station, route, length, b_route, b_len, b_on, work, in_place)
+        assert a_len.tolist() == b_len.tolist(), step
+        assert a_route.tobytes() == b_route.tobytes(), step
+        assert a_on.tolist() == b_on.tolist() and a_best == b_best, step
+        route, length = a_route, a_len

@@ -315,7 +315,7 @@ def test_scenario_option_arrays_are_checked_against_the_config():
 def test_compile_time_variants_cannot_be_forged():
     """``Core._cells`` / ``Core._routes`` choose which of ``batch_step``'s compiled variants runs (None: the
     all-pairs paths for at most ``physics.SMALL_MAX`` robots and no scenario option; the bit-mask routes for the
-    'propagate' routing too). Set to None on an env they do not fit (more robots; another routing), the step is
+    'propagate' and 'sequential' routings too). Set to None on an env they do not fit (more robots; another routing), the step is
     refused, not run on the wrong paths; restored, the env steps. The forged pairs reuse the defaults' variant."""
     out = _run_isolated("""
         import numpy as np
@@ -326,10 +326,12 @@ def test_compile_time_variants_cannot_be_forged():
         small = swarm_relay_v0.vector_env(num_envs=1, n_robots=4, physics="kinematic")
         big = swarm_relay_v0.vector_env(num_envs=1, n_robots=SMALL_MAX + 8, physics="kinematic")
         seq = swarm_relay_v0.vector_env(num_envs=1, n_robots=4, physics="kinematic", routing="sequential")
+        exact = swarm_relay_v0.vector_env(num_envs=1, n_robots=4, physics="kinematic", routing="exact")
         assert small._core._cells is None and small._core._routes is None
+        assert seq._core._cells is None and seq._core._routes is None  # the bit-mask routes, in place
         assert big._core._cells is True and big._core._routes is True
-        assert seq._core._cells is None and seq._core._routes is True  # all pairs, every route kernel
-        for venv in (big, seq):
+        assert exact._core._cells is None and exact._core._routes is True  # all pairs, every route kernel
+        for venv in (big, exact):
             venv.reset(seed=0)
             act = np.zeros((1, venv._core.n, 2), dtype=np.float32)
             cells, routes = venv._core._cells, venv._core._routes
