@@ -468,9 +468,9 @@ def batch_step(actions, obs, rewards, F, I, Bo, U, C, CI, X, cells, routes):  # 
     options (tests and sweeps over many combinations compile one). ``cells``: None for an env of at most
     ``physics.SMALL_MAX`` robots (refused otherwise; ``vector.Core`` passes it only with ``X`` None): every
     kernel's all-pairs path, and numba compiles no cell-list code; True: each kernel chooses by N. Together,
-    at most four variants per physics. ``routes``: None when ``X`` is None, the routing is
-    'propagate' or 'sequential' (``CI_ROUTING`` 0 or 1) and N is at most ``comms._BITS_MAX`` (refused otherwise): the bit-mask routes
-    only, and numba compiles no other route kernel; True: the routing ``CI`` names. Each is a cold start a few
+    at most four variants per physics. ``routes``: None when ``X`` is None, the routing is 'propagate' or
+    'sequential' (``CI_ROUTING`` 0 or 1) and N is at most ``comms._BITS_MAX`` (refused otherwise): the bit-mask
+    routes only, and numba compiles no other route kernel; True: the routing ``CI`` names. Each is a cold start a few
     seconds shorter for the envs most runs use (docs/performance.md).
 
     Noise is drawn by the caller into ``F_MOTOR_Z`` / ``F_IR_Z`` (standard normal) before the call, as are the

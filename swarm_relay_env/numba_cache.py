@@ -9,7 +9,7 @@ which does not import this one.)
 
 It also pauses Python's cyclic garbage collector while numba compiles a kernel of this project
 (:func:`pause_gc_while_compiling`, on from import): numba's compiler allocates millions of short-lived objects, and
-the collector's passes over them were about a tenth of a cold start's compile time (docs/performance.md).
+the collector's passes over them were 7-8 % of a cold first step's CPU time (docs/performance.md).
 """
 
 from __future__ import annotations
@@ -76,8 +76,9 @@ _event.register("numba:compile", _GC_PAUSE)
 def pause_gc_while_compiling(on: bool = True) -> None:
     """Whether numba compiles the project's kernels with Python's cyclic garbage collector paused (on from import).
 
-    About a tenth less compile time on a cold cache (the first step of an env, the first ``swarm-relay`` run
-    after an install), for a peak memory about 90 MB higher during that compile; the collector runs again as
+    About 1 s less CPU on a cold cache (the collector's own time in an env's first step: 1.4-1.7 s before, 0.4-0.55
+    s after; the first ``swarm-relay`` run after an install gains as much per process that compiles), for a peak
+    memory about 80 MB higher during that compile; the collector runs again as
     soon as the compile ends (or raises), and a collector someone else turned off stays off. ``False``: numba
     compiles with the collector as it is. Process-wide; it changes nothing a kernel computes."""
     _GC_PAUSE.enabled = bool(on)

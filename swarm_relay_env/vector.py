@@ -242,8 +242,8 @@ class Core:
                          self.fault, self.sink) if any_option else None
         #: ``batch_step``'s compile-time variants (docs/performance.md, cold start): the envs most runs use (at most
         #: ``SMALL_MAX`` robots, no scenario option) compile only the all-pairs paths, and with the 'propagate'
-        #: or 'sequential' routing only the bit-mask routes; every other env one general variant (with or without the options'
-        #: code), so a process compiles at most four variants per physics
+        #: or 'sequential' routing only the bit-mask routes; every other env one general variant (with or
+        #: without the options' code), so a process compiles at most four variants per physics
         small = n <= SMALL_MAX and self._options is None
         self._cells = None if small else True
         self._routes = None if small and cfg.routing in ("propagate", "sequential") else True

@@ -315,8 +315,8 @@ def test_scenario_option_arrays_are_checked_against_the_config():
 def test_compile_time_variants_cannot_be_forged():
     """``Core._cells`` / ``Core._routes`` choose which of ``batch_step``'s compiled variants runs (None: the
     all-pairs paths for at most ``physics.SMALL_MAX`` robots and no scenario option; the bit-mask routes for the
-    'propagate' and 'sequential' routings too). Set to None on an env they do not fit (more robots; another routing), the step is
-    refused, not run on the wrong paths; restored, the env steps. The forged pairs reuse the defaults' variant."""
+    'propagate' and 'sequential' routings too). Set to None on an env they do not fit (more robots; the 'exact'
+    routing), the step is refused, not run on the wrong paths; restored, the env steps. The forged pairs reuse the defaults' variant."""
     out = _run_isolated("""
         import numpy as np
         from swarm_relay_env import swarm_relay_v0
