@@ -39,6 +39,7 @@ from __future__ import annotations
 
 import dataclasses
 import time
+import warnings
 from collections.abc import Callable, Sequence
 from typing import Any
 
@@ -166,7 +167,9 @@ def warm_up(tasks: Sequence[Any], run_task: Callable[[Any], Any], steps: int = W
     With ``workers >= 2`` the controllers' kernels compile in a helper process (``start_method``: 'spawn',
     'forkserver' or 'fork', as the sweep's workers) while this one compiles the env's; with 1, everything runs
     here, one after the other. The episodes' results are discarded; a part that fails is skipped (the workers
-    will report the error with the task's label). ``compile_kernels``: what part 2 runs (tests replace it).
+    will report the error with the task's label); a helper that exits with a non-zero status is reported
+    (``RuntimeWarning``: part 3 then compiles what it left, here). ``compile_kernels``: what part 2 runs (tests
+    replace it).
     """
     import multiprocessing as mp
 
@@ -189,5 +192,11 @@ def warm_up(tasks: Sequence[Any], run_task: Callable[[Any], Any], steps: int = W
     finally:
         if helper is not None:
             helper.join()
+    if helper is not None and helper.exitcode != 0:  # part 3 compiles what it left, here: slower, the same results
+        names = ", ".join(name for name, _ in p.controllers)
+        warnings.warn(f"the warm-up's helper process ({names}'s kernels) exited with status {helper.exitcode}; "
+                      "they compile in this process instead (a slower cold start, the same results). A script "
+                      "that starts a sweep must run it under `if __name__ == '__main__':` (spawned processes "
+                      "import the script)", RuntimeWarning, stacklevel=2)
     _run_all(run_task, p.episodes)
     return time.perf_counter() - t0

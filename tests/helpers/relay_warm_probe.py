@@ -17,6 +17,12 @@ def note_kernels_call(controllers: Sequence[Any], path: str) -> None:
         fh.write(json.dumps({"pid": os.getpid(), "controllers": [list(c[:1]) for c in controllers]}) + "\n")
 
 
+def exit_with_status(controllers: Sequence[Any], status: int) -> None:
+    """Part 2's stand-in for a helper that dies (as one does when the script that started the sweep re-runs in it
+    and exits): exit with ``status`` at once."""
+    sys.exit(status)
+
+
 def called_kernels(prefixes: Sequence[str] = ("swarm_relay_env", "odneat", "baselines", "swarm_relay")) -> list[str]:
     """``module.function`` of every numba dispatcher in the loaded modules under ``prefixes`` that has a compiled
     version in this process (compiled here or loaded from the disk cache), sorted."""

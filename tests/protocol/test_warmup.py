@@ -80,6 +80,17 @@ def test_parallel_warm_up_runs_part_2_once_in_a_helper_process(tmp_path: Path, s
     assert len(ran) == 4
 
 
+def test_a_helper_that_dies_is_reported_and_its_part_runs_here() -> None:
+    import relay_warm_probe
+
+    ran = []
+    dies = functools.partial(relay_warm_probe.exit_with_status, status=3)
+    with pytest.warns(RuntimeWarning, match=r"helper process \(odneat's kernels\) exited with status 3"):
+        warmup.warm_up(_reproduce_tasks(overrides={"max_cycles": 5}), ran.append, workers=2, start_method="spawn",
+                       compile_kernels=dies)
+    assert [t.controller for t in ran] == ["random-walk", "random-walk", "home-route", "odneat"]  # part 3 as ever
+
+
 def test_odneat_compile_kernels_reaches_every_part_and_leaves_episodes_unchanged() -> None:
     from baselines import make_controller
     from baselines.evaluate import run_episode
