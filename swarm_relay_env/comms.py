@@ -462,11 +462,11 @@ def _route_step_bits(rows, in_station, old_route, old_len, new_route, new_len, o
     hops = work[0]  # hops[L]: the usable routes of L hops
     holds = work[1]  # holds[r]: the robots whose usable route contains r
     mask = work[2]  # mask[j]: the robots on j's route (old; in place: the one the pass reads)
-    new_mask = work[3] if not in_place else work[2]  # in place, each robot's new mask replaces its old one
+    new_mask = mask if in_place else work[3]  # in place, each robot's new mask replaces its old one
     for j in range(n):
         hops[j] = 0
         holds[j] = 0
-        work[3, j] = 0
+        new_mask[j] = 0  # (in place: mask, written in full below)
     for j in range(n):
         lj = old_len[j]
         ok = (lj >= 0) & (lj < n - 1)

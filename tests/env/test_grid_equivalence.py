@@ -517,17 +517,6 @@ def test_push_apart_counts_clamp_only_passes_as_the_dense_kernel():
 # ---------------------------------------------------------------- the bit-mask route pass against the CSR one
 
 
-def _csr(adj):
-    n = adj.shape[0]
-    ptr = np.zeros(n + 1, dtype=np.int64)
-    nbr = []
-    for i in range(n):
-        js = np.flatnonzero(adj[i])
-        nbr.extend(js.tolist())
-        ptr[i + 1] = len(nbr)
-    return ptr, np.array(nbr, dtype=np.int64)
-
-
 @pytest.mark.parametrize("in_place", [False, True], ids=["propagate", "sequential"])
 @pytest.mark.parametrize("n", [1, 2, 3, 9, 20, 63, 64])
 def test_bit_mask_route_pass_equals_the_csr_pass(in_place, n):
@@ -536,7 +525,7 @@ def test_bit_mask_route_pass_equals_the_csr_pass(in_place, n):
     and the same longest route as ``comms._route_step`` then ``comms._longest``, on random graphs, over passes
     that start from the previous pass's routes (and, every third pass, from routes with stale hops and too-long
     lengths, as after a reset of the graph)."""
-    from swarm_relay_env.comms import _bit_rows, _longest, _route_step, _route_step_bits
+    from swarm_relay_env.comms import _bit_rows, _longest, _route_step, _route_step_bits, neighbour_lists
 
     rng = np.random.default_rng(100 + n + 1000 * in_place)
     route = rng.integers(0, max(n, 1), (n, max(n, 1))).astype(np.int16)
@@ -549,7 +538,7 @@ def test_bit_mask_route_pass_equals_the_csr_pass(in_place, n):
         if step % 3 == 2:  # stale routes: random hops and lengths up to N (some unusable, some not routes at all)
             length = rng.integers(-1, n + 1, n).astype(np.int64)
             route = rng.integers(0, max(n, 1), (n, max(n, 1))).astype(np.int16)
-        ptr, nbr = _csr(adj)
+        ptr, nbr, _ = neighbour_lists(adj, np.zeros((n, n)))
         a_route, a_len = route.copy(), np.empty(n, dtype=np.int64)
         a_route[:] = rng.integers(0, max(n, 1), a_route.shape)  # both outputs start from the same garbage
         b_route, b_len = a_route.copy(), a_len.copy()
