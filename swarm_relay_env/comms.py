@@ -440,6 +440,52 @@ def _bit_rows(adj, dist, opt_range, rows, close):  # pragma: no cover
 
 
 @nb.njit(cache=True)
+def _adjacency_bit_rows(pos, station, r2, opt_range, adj, dist, in_station, rows, close, xy, degree
+                        ):  # pragma: no cover
+    """:func:`_adjacency_all_pairs` then :func:`_bit_rows` in one pass, for up to ``_BITS_MAX`` robots, without
+    the CSR lists (the small variant of the step reads only the bit masks): ``adj``, ``dist``, ``in_station``,
+    ``rows`` and ``close`` receive the same values bit for bit (the same operations on the same operands), and
+    ``degree`` (when it has N entries) each robot's number of neighbours. ``xy``: (2, N) float64 scratch (the
+    centres, contiguous, so the compiler vectorises each row)."""
+    n = pos.shape[0]
+    for i in range(n):
+        for s in range(2):
+            dx = pos[i, 0] - station[s, 0]
+            dy = pos[i, 1] - station[s, 1]
+            in_station[s, i] = dx * dx + dy * dy <= r2
+    xs = xy[0]
+    ys = xy[1]
+    for j in range(n):
+        xs[j] = pos[j, 0]
+        ys[j] = pos[j, 1]
+    for i in range(n):
+        xi = xs[i]
+        yi = ys[i]
+        r = np.uint64(0)
+        c = np.uint64(0)
+        for j in range(n):
+            dx = xi - xs[j]
+            dy = yi - ys[j]
+            d2 = dx * dx + dy * dy
+            a = (d2 <= r2) & (j != i)
+            d = np.sqrt(d2)
+            dd = d if a else 0.0
+            adj[i, j] = a
+            dist[i, j] = dd
+            bit = np.uint64(1) << np.uint64(j)
+            r |= bit * np.uint64(a)
+            c |= bit * np.uint64(a & (dd <= opt_range))
+        rows[i] = r
+        close[i] = c
+    if degree.shape[0] == n:
+        for i in range(n):
+            k = np.int64(0)
+            for j in range(n):
+                k += np.int64(adj[i, j])
+            degree[i] = k
+
+
+@nb.njit(cache=True)
 def _station_bits(flags):  # pragma: no cover
     """The robots whose ``flags`` entry is set, as a bit mask."""
     m = np.uint64(0)
@@ -457,28 +503,31 @@ def _route_step_bits(rows, in_station, old_route, old_len, new_route, new_len, o
     'sequential' routing): as :func:`_route_step` with ``in_place``, the robots are visited in id order and each
     reads the routes written before it in this pass: its old route leaves the sets (``hops``, ``holds``) when its
     turn comes and its new one enters them, so the sets always describe the routes the reference loop reads.
-    ``work``: (4, N) uint64 scratch. Returns the longest route's robot (-1: none)."""
+    ``work``: (4, N) uint64 scratch (at least; else ValueError). Returns the longest route's robot (-1: none)."""
     n = in_station.shape[0]
-    hops = work[0]  # hops[L]: the usable routes of L hops
-    holds = work[1]  # holds[r]: the robots whose usable route contains r
-    mask = work[2]  # mask[j]: the robots on j's route (old; in place: the one the pass reads)
-    new_mask = mask if in_place else work[3]  # in place, each robot's new mask replaces its old one
+    if work.shape[0] < 4 or work.shape[1] < n:
+        raise ValueError("_route_step_bits: work must be (4, N) or larger")
+    # rows of ``work`` (indexed directly: no views, so no reference counting per call): HOPS: ``hops``; HOLDS:
+    # ``holds[r]``, the robots whose usable route contains r; MASK[j]: the robots on j's route (old; in place: the
+    # one the pass reads); NEW[j]: j's new mask (in place: MASK itself, each new mask replacing the old one)
+    HOPS, HOLDS, MASK = 0, 1, 2
+    NEW = 2 if in_place else 3
     for j in range(n):
-        hops[j] = 0
-        holds[j] = 0
-        new_mask[j] = 0  # (in place: mask, written in full below)
+        work[HOPS, j] = 0
+        work[HOLDS, j] = 0
+        work[NEW, j] = 0  # (in place: mask, written in full below)
     for j in range(n):
         lj = old_len[j]
         ok = (lj >= 0) & (lj < n - 1)
         bit = np.uint64(1) << np.uint64(j)
-        hops[lj if ok else 0] |= bit * np.uint64(ok)
+        work[HOPS, lj if ok else 0] |= bit * np.uint64(ok)
         m = np.uint64(0)
         for k in range(lj if ok else 0):
             r = old_route[j, k]
             if 0 <= r < n:
-                holds[r] |= bit
+                work[HOLDS, r] |= bit
                 m |= np.uint64(1) << np.uint64(r)
-        mask[j] = m
+        work[MASK, j] = m
     if in_place:  # the pass reads new_route: the routes not yet rewritten are the old ones (as _route_step)
         for i in range(n):
             new_len[i] = old_len[i]
@@ -490,24 +539,24 @@ def _route_step_bits(rows, in_station, old_route, old_len, new_route, new_len, o
         if in_place:  # i's route (the old one) leaves the sets before i chooses
             li = old_len[i]
             if (li >= 0) & (li < n - 1):
-                hops[li] &= ~bit_i
-                m = mask[i]
+                work[HOPS, li] &= ~bit_i
+                m = work[MASK, i]
                 while m != 0:
-                    holds[np.int64(trailing_zeros(m))] &= ~bit_i
+                    work[HOLDS, np.int64(trailing_zeros(m))] &= ~bit_i
                     m &= m - np.uint64(1)
         if in_station[i]:
             new_len[i] = 0
             if in_place:
-                mask[i] = 0
+                work[MASK, i] = 0
                 if n > 1:  # 0 hops is usable (0 < N - 1): a route through nobody
-                    hops[0] |= bit_i
+                    work[HOPS, 0] |= bit_i
             continue
-        cand = rows[i] & ~holds[i]
+        cand = rows[i] & ~work[HOLDS, i]
         best = -1
         best_len = 0
         if cand != 0:
             for lv in range(n - 1):
-                m = cand & hops[lv]
+                m = cand & work[HOPS, lv]
                 if m != 0:
                     best = np.int64(trailing_zeros(m))
                     best_len = lv
@@ -515,19 +564,19 @@ def _route_step_bits(rows, in_station, old_route, old_len, new_route, new_len, o
         if best < 0:
             new_len[i] = -1
             if in_place:
-                mask[i] = 0
+                work[MASK, i] = 0
         else:
             for k in range(best_len):
                 new_route[i, k] = src_route[best, k]
             new_route[i, best_len] = best
             ln = best_len + 1
             new_len[i] = ln
-            m = mask[best] | (np.uint64(1) << np.uint64(best))
-            new_mask[i] = m
+            m = work[MASK, best] | (np.uint64(1) << np.uint64(best))
+            work[NEW, i] = m
             if in_place and ln < n - 1:  # the new route is usable: it enters the sets
-                hops[ln] |= bit_i
+                work[HOPS, ln] |= bit_i
                 while m != 0:
-                    holds[np.int64(trailing_zeros(m))] |= bit_i
+                    work[HOLDS, np.int64(trailing_zeros(m))] |= bit_i
                     m &= m - np.uint64(1)
     # the longest route (ties: lowest id) and its robots
     best = -1
@@ -536,7 +585,7 @@ def _route_step_bits(rows, in_station, old_route, old_len, new_route, new_len, o
         take = new_len[i] > best_len  # (so new_len[i] >= 0: best_len >= -1)
         best = i if take else best
         best_len = new_len[i] if take else best_len
-    on = np.uint64(0) if best < 0 else new_mask[best] | (np.uint64(1) << np.uint64(best))
+    on = np.uint64(0) if best < 0 else work[NEW, best] | (np.uint64(1) << np.uint64(best))
     for i in range(n):
         on_longest[i] = (on >> np.uint64(i)) & np.uint64(1) != 0
     return best
@@ -607,55 +656,69 @@ def _network_degrees(pos, station, comm_range, opt_range, mode, route, length, n
             use_radio = radio.shape[0] >= 4 and shadow.shape[0] == (n + 2) * (n + 1) // 2
         if radio.shape[0] == 1:
             sink_r = radio[0]
-    if radio is not None and shadow is not None and use_radio:
-        ptr, nbr, nd = _adjacency_radio(pos, station, radio, shadow, adj, dist, in_station)
-    elif cells is None:  # (pruned when numba compiles) all pairs, with no dispatcher between: one compile less
-        ptr, nbr, nd = _adjacency_all_pairs(pos, station, comm_range * comm_range, adj, dist, in_station)
-    else:
-        ptr, nbr, nd = _adjacency(pos, station, comm_range, adj, dist, in_station)
-    if sink_r >= 0.0:  # the Sink's own range
-        rs2 = sink_r * sink_r
-        for i in range(n):
-            dx = pos[i, 0] - station[1, 0]
-            dy = pos[i, 1] - station[1, 1]
-            in_station[1, i] = dx * dx + dy * dy <= rs2
-    if walls is not None and walls.shape[0] > 0:
-        block_links(pos, station, walls, ptr, nbr, nd, adj, dist, in_station)  # in place: same array types
-    if degree.shape[0] == pos.shape[0]:
-        for i in range(pos.shape[0]):
-            degree[i] = ptr[i + 1] - ptr[i]
     bits = n <= _BITS_MAX
     work = np.empty((6, n) if bits else (6, 0), dtype=np.uint64)  # rows, close, _route_step_bits' scratch
     rows = work[0]
     close = work[1]
-    if bits:
-        _bit_rows(adj, dist, opt_range, rows, close)
-    lossy = False
-    if lost is not None:
-        lossy = lost.shape[0] == n and lost.shape[1] == n and n > 0
-    if (routes is None or cells is None) and not bits:
-        raise ValueError("_network_degrees: cells or routes None needs at most 64 robots (_BITS_MAX)")
-    if routes is None and mode == 2:
-        raise ValueError("_network_degrees: routes None needs routing 'propagate' or 'sequential' (mode 0 or 1)")
-    for s in range(2):
-        if routes is None:  # (pruned when numba compiles: a test on the argument's type)
-            _route_step_bits(rows, in_station[s], route[s], length[s], new_route[s], new_len[s], on_longest[s],
-                             work[2:], mode == 1)
-            continue
+    if cells is None and routes is None and radio is None and walls is None and lost is None:
+        # (pruned when numba compiles: the small variant of the step) the bit masks only, no CSR lists
+        if not bits:
+            raise ValueError("_network_degrees: cells or routes None needs at most 64 robots (_BITS_MAX)")
+        xy = np.empty((2, n), dtype=np.float64)
+        _adjacency_bit_rows(pos, station, comm_range * comm_range, opt_range, adj, dist, in_station, rows, close,
+                            xy, degree)
         if mode == 2:
-            _route_bfs(ptr, nbr, in_station[s], new_route[s], new_len[s])
-        elif bits and not lossy:  # 'propagate' or 'sequential'
+            raise ValueError("_network_degrees: routes None needs routing 'propagate' or 'sequential' (mode 0 or 1)")
+        for s in range(2):
             _route_step_bits(rows, in_station[s], route[s], length[s], new_route[s], new_len[s], on_longest[s],
                              work[2:], mode == 1)
-            continue
-        else:
-            _route_step(ptr, nbr, in_station[s], route[s], length[s], new_route[s], new_len[s], mode == 1, lost)
-        _longest(new_route[s], new_len[s], on_longest[s])
-    if cells is None or bits:  # (pruned when numba compiles: at most SMALL_MAX robots, so bits)
         _optimal_component_bits(rows, close, on_longest[0], in_station[0], in_optimal, reach)
     else:
-        _optimal(ptr, nbr, nd, on_longest[0], opt_range, in_optimal)
-        _component(ptr, nbr, in_station[0], reach)
+        if radio is not None and shadow is not None and use_radio:
+            ptr, nbr, nd = _adjacency_radio(pos, station, radio, shadow, adj, dist, in_station)
+        elif cells is None:  # (pruned when numba compiles) all pairs, with no dispatcher between: one compile less
+            ptr, nbr, nd = _adjacency_all_pairs(pos, station, comm_range * comm_range, adj, dist, in_station)
+        else:
+            ptr, nbr, nd = _adjacency(pos, station, comm_range, adj, dist, in_station)
+        if sink_r >= 0.0:  # the Sink's own range
+            rs2 = sink_r * sink_r
+            for i in range(n):
+                dx = pos[i, 0] - station[1, 0]
+                dy = pos[i, 1] - station[1, 1]
+                in_station[1, i] = dx * dx + dy * dy <= rs2
+        if walls is not None and walls.shape[0] > 0:
+            block_links(pos, station, walls, ptr, nbr, nd, adj, dist, in_station)  # in place: same array types
+        if degree.shape[0] == pos.shape[0]:
+            for i in range(pos.shape[0]):
+                degree[i] = ptr[i + 1] - ptr[i]
+        if bits:
+            _bit_rows(adj, dist, opt_range, rows, close)
+        lossy = False
+        if lost is not None:
+            lossy = lost.shape[0] == n and lost.shape[1] == n and n > 0
+        if (routes is None or cells is None) and not bits:
+            raise ValueError("_network_degrees: cells or routes None needs at most 64 robots (_BITS_MAX)")
+        if routes is None and mode == 2:
+            raise ValueError("_network_degrees: routes None needs routing 'propagate' or 'sequential' (mode 0 or 1)")
+        for s in range(2):
+            if routes is None:  # (pruned when numba compiles: a test on the argument's type)
+                _route_step_bits(rows, in_station[s], route[s], length[s], new_route[s], new_len[s], on_longest[s],
+                                 work[2:], mode == 1)
+                continue
+            if mode == 2:
+                _route_bfs(ptr, nbr, in_station[s], new_route[s], new_len[s])
+            elif bits and not lossy:  # 'propagate' or 'sequential'
+                _route_step_bits(rows, in_station[s], route[s], length[s], new_route[s], new_len[s], on_longest[s],
+                                 work[2:], mode == 1)
+                continue
+            else:
+                _route_step(ptr, nbr, in_station[s], route[s], length[s], new_route[s], new_len[s], mode == 1, lost)
+            _longest(new_route[s], new_len[s], on_longest[s])
+        if cells is None or bits:  # (pruned when numba compiles: at most SMALL_MAX robots, so bits)
+            _optimal_component_bits(rows, close, on_longest[0], in_station[0], in_optimal, reach)
+        else:
+            _optimal(ptr, nbr, nd, on_longest[0], opt_range, in_optimal)
+            _component(ptr, nbr, in_station[0], reach)
     connected = False
     for i in range(pos.shape[0]):
         connected |= reach[i] & in_station[1, i]

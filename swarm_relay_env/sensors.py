@@ -174,21 +174,18 @@ def _ir_kernel(poses, mount_cs, ray_cs, radius, rng_m, top_k, half_w, half_h, de
         if detect_robots and not all_pairs:
             _, _, _, ncx, ncy, g = build_cells(poses, side, 2 * n + 16)
     side2 = side * side
-    cand = np.empty(n if detect_robots else 0, dtype=np.int64)
+    # a ray of sensor s can hit only a robot whose centre lies within range + r of the sensor's mount point (the hit
+    # is within range of it, on the other disc); the margin covers the rounding of _ray_hit's t (about 1e-8 where a
+    # ray grazes a disc), so every robot left out is one _ray_hit would find at t > range: the same readings
+    reach_s2 = (rng_m + radius + 1e-6) ** 2
+    cand = np.empty(2 * n if detect_robots else 0, dtype=np.int64)  # the robot's candidates, then the sensor's
+    cand_s = cand[n:]
     for i in range(n):
         x = poses[i, 0]
         y = poses[i, 1]
         near = False
         if segs is not None:
             near = segs.shape[0] > 0 and _near_walls(x, y, segs, reach)  # a wall within reach: no shortcut
-        if not detect_robots and not near and (half_w - abs(x)) > reach and (half_h - abs(y)) > reach:
-            # no wall within reach of any sensor: every ray misses (the common case, and the cheap one)
-            for s in range(ns):
-                out[i, s] = 0.0
-                if keep:
-                    for k in range(nr):
-                        rays[i, s, k] = rng_m
-            continue
         m = np.int64(0)  # not a literal 0: one compiled _ray_hit
         if detect_robots:  # the robots this one's rays can hit
             if cells is None or all_pairs:
@@ -200,6 +197,14 @@ def _ir_kernel(poses, mount_cs, ray_cs, radius, rng_m, top_k, half_w, half_h, de
                         if g[n + q] != i:
                             cand[m] = g[n + q]
                             m += 1
+        if m == 0 and not near and (half_w - abs(x)) > reach and (half_h - abs(y)) > reach:
+            # no robot and no wall within reach of any sensor: every ray misses (the common case, and the cheap one)
+            for s in range(ns):
+                out[i, s] = 0.0
+                if keep:
+                    for k in range(nr):
+                        rays[i, s, k] = rng_m
+            continue
         ch = math.cos(poses[i, 2])
         sh = math.sin(poses[i, 2])
         for s in range(ns):
@@ -210,15 +215,25 @@ def _ir_kernel(poses, mount_cs, ray_cs, radius, rng_m, top_k, half_w, half_h, de
             near_s = False
             if segs is not None:
                 near_s = near and _near_walls(ox, oy, segs, far)  # a wall within range of this sensor
-            if not detect_robots and not near_s and (half_w - abs(ox)) > far and (half_h - abs(oy)) > far:
-                # every wall is farther than the range from this mount point: every ray misses, exactly as
-                # _ray_hit would find (a wall's t is its distance over |direction| <= 1, so t > range)
+            n_s = np.int64(0)  # the robot's candidates within reach of this sensor, in the same (id) order
+            for q in range(m):
+                j = cand[q]
+                cx = poses[j, 0] - ox
+                cy = poses[j, 1] - oy
+                cand_s[n_s] = j
+                n_s += np.int64(cx * cx + cy * cy <= reach_s2)
+            if n_s == 0 and not near_s and (half_w - abs(ox)) > far and (half_h - abs(oy)) > far:
+                # no robot within reach and every wall farther than the range from this mount point: every ray
+                # misses, exactly as _ray_hit would find (a wall's t is its distance over |direction| <= 1, so
+                # t > range)
                 out[i, s] = 0.0
                 if keep:
                     for k in range(nr):
                         rays[i, s, k] = rng_m
                 continue
-            if m == 0 and not near_s:
+            hits = np.int64(0)  # rays that hit something within range (value > 0), and the largest value
+            vmax = 0.0
+            if n_s == 0 and not near_s:
                 # only the arena's walls to hit: _ray_hit's wall tests with selects, no call and no branch (a loop
                 # the compiler vectorises); the same operations on the same values
                 for k in range(nr):
@@ -231,20 +246,28 @@ def _ir_kernel(poses, mount_cs, ray_cs, radius, rng_m, top_k, half_w, half_h, de
                     d = tx if use_x & (tx < rng_m) else rng_m
                     d = ty if use_y & (ty < d) else d
                     d = 0.0 if d < 0.0 else d  # noqa: FURB136 - a select, as _ray_hit
-                    vals[k] = (rng_m - d) / rng_m if d < rng_m else 0.0
+                    v = (rng_m - d) / rng_m if d < rng_m else 0.0
+                    vals[k] = v
+                    hits += np.int64(d < rng_m)
+                    vmax = v if v > vmax else vmax  # noqa: FURB136 - a select
                     if keep:
                         rays[i, s, k] = d
             else:
                 for k in range(nr):
                     dx = ray_cs[s, k, 0] * ch - ray_cs[s, k, 1] * sh
                     dy = ray_cs[s, k, 1] * ch + ray_cs[s, k, 0] * sh
-                    d = _ray_hit(ox, oy, dx, dy, half_w, half_h, poses, cand, m, radius, rng_m)
+                    d = _ray_hit(ox, oy, dx, dy, half_w, half_h, poses, cand_s, n_s, radius, rng_m)
                     if segs is not None and near_s:
                         d = _ray_walls(ox, oy, dx, dy, segs, d)
                     v = (rng_m - d) / rng_m if d < rng_m else 0.0
                     vals[k] = v
+                    hits += np.int64(d < rng_m)
+                    vmax = v if v > vmax else vmax  # noqa: FURB136 - a select
                     if keep:
                         rays[i, s, k] = d
+            if hits <= 1:  # every other value is 0.0, and adding 0.0 to a value in [0, 1] changes none of its bits
+                out[i, s] = vmax / top_k
+                continue
             # mean of the top_k largest values, added largest first: each value goes down a sorted list of the
             # top_k largest so far with min / max only (no branch on the data; the values are in [0, 1], no NaN)
             for m2 in range(top_k):
