@@ -2,6 +2,7 @@
 
 Usage: python benchmarks/bench_vector.py [--robots 20] [--batches 1 16 64 256] [--robot-steps 400000]
                                          [--repeats 3] [--physics kinematic pymunk] [--baseline DIR]
+                                         [--set KEY=VALUE ...]
 
 For each physics: ``single``: one env driven through ``env.step_arrays`` (now a batch of one arena through the
 same compiled step); ``B=k``: ``swarm_relay_v0.vector_env(num_envs=k)`` driven through ``step_arrays`` with
@@ -13,12 +14,14 @@ run steps about ``--robot-steps`` robot-steps after a warm-up (random actions, a
 ``terminate_on_connection=False``, episodes long enough that no run resets); the runs alternate, ``--repeats``
 times, and the best of each is reported (with ``--baseline``, the ratios of the best and of the median times too). numba runs single-threaded: one core. Numbers vary with machine load:
 compare within one run (``--clock cpu`` times the stepping thread's CPU time, which leaves out the time it waits
-for a core on a shared machine).
+for a core on a shared machine). ``--set`` gives every env (this tree's and the baseline's) a config field, read
+as a Python literal (``--set ir_detects_robots=True``).
 """
 
 from __future__ import annotations
 
 import argparse
+import ast
 import importlib.util
 import sys
 import time
@@ -31,6 +34,8 @@ from swarm_relay_env import swarm_relay_v0
 
 #: the clock the runs are timed with (``--clock``)
 CLOCK = [time.perf_counter]
+#: config fields every env gets (``--set``)
+EXTRA: dict[str, Any] = {}
 
 
 def load_baseline(path: str) -> Any:
@@ -47,7 +52,7 @@ def load_baseline(path: str) -> Any:
 
 
 def _single_runner(v0: Any, physics: str, n: int, steps: int):
-    env = v0.parallel_env(n_robots=n, physics=physics, terminate_on_connection=False, max_cycles=10**7)
+    env = v0.parallel_env(n_robots=n, physics=physics, terminate_on_connection=False, max_cycles=10**7, **EXTRA)
     env.reset_arrays(seed=0)
     rng = np.random.default_rng(0)
     pool = [rng.uniform(-1, 1, (n, 2)).astype(np.float32) for _ in range(16)]
@@ -66,7 +71,7 @@ def _single_runner(v0: Any, physics: str, n: int, steps: int):
 
 def _vector_runner(v0: Any, physics: str, n: int, b_: int, steps: int):
     venv = v0.vector_env(num_envs=b_, n_robots=n, physics=physics, terminate_on_connection=False,
-                                     max_cycles=10**7)
+                         max_cycles=10**7, **EXTRA)
     venv.reset(seed=0)
     rng = np.random.default_rng(0)
     pool = [rng.uniform(-1, 1, (b_, n, 2)).astype(np.float32) for _ in range(4)]
@@ -94,13 +99,22 @@ def main() -> None:
     ap.add_argument("--clock", default="wall", choices=["wall", "cpu"],
                     help="wall: elapsed time; cpu: the stepping thread's CPU time (time.thread_time: on a shared "
                          "machine, time the process waits for a core is left out)")
+    ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="a RelayConfig field")
     args = ap.parse_args()
+    for item in args.set:
+        key, sep, value = item.partition("=")
+        if not sep:
+            ap.error(f"--set takes KEY=VALUE, got {item!r}")
+        try:
+            EXTRA[key] = ast.literal_eval(value)
+        except (ValueError, SyntaxError):
+            EXTRA[key] = value
     if args.clock == "cpu":
         CLOCK[0] = time.thread_time
     n = args.robots
     base = load_baseline(args.baseline) if args.baseline else None
     print(f"N = {n} robots, one core; robot-steps per second (best of {args.repeats}, {args.clock} clock), "
-          "us per call in brackets\n")
+          f"us per call in brackets{'; ' + str(EXTRA) if EXTRA else ''}\n")
     print("| physics | baseline single | single (step_arrays) | " + " | ".join(f"B={b}" for b in args.batches)
           + " |")
     print("|---|---|---|" + "---|" * len(args.batches))
