@@ -439,7 +439,7 @@ def _bit_rows(adj, dist, opt_range, rows, close):  # pragma: no cover
         close[i] = c
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, inline="always")
 def _adjacency_bit_rows(pos, station, r2, opt_range, adj, dist, in_station, rows, close, xy, degree
                         ):  # pragma: no cover
     """:func:`_adjacency_all_pairs` then :func:`_bit_rows` in one pass, for up to ``_BITS_MAX`` robots, without
@@ -485,7 +485,7 @@ def _adjacency_bit_rows(pos, station, r2, opt_range, adj, dist, in_station, rows
             degree[i] = k
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, inline="always")
 def _station_bits(flags):  # pragma: no cover
     """The robots whose ``flags`` entry is set, as a bit mask."""
     m = np.uint64(0)
@@ -494,7 +494,7 @@ def _station_bits(flags):  # pragma: no cover
     return m
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, inline="always")
 def _route_step_bits(rows, in_station, old_route, old_len, new_route, new_len, on_longest, work,
                      in_place=False):  # pragma: no cover
     """:func:`_route_step` (nothing lost) then :func:`_longest`, for up to 64 robots: robot i takes, among its
@@ -591,7 +591,7 @@ def _route_step_bits(rows, in_station, old_route, old_len, new_route, new_len, o
     return best
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, inline="always")
 def _optimal_component_bits(rows, close, on_longest, in_station, in_optimal, reach):  # pragma: no cover
     """:func:`_optimal` and :func:`_component` for up to 64 robots, from the bit masks of :func:`_bit_rows`."""
     n = on_longest.shape[0]
