@@ -553,3 +553,35 @@ def test_bit_mask_route_pass_equals_the_csr_pass(in_place, n):
         assert a_route.tobytes() == b_route.tobytes(), step
         assert a_on.tolist() == b_on.tolist() and a_best == b_best, step
         route, length = a_route, a_len
+
+
+def test_ir_robot_at_the_edge_of_a_sensors_reach_reads_as_the_dense_kernel():
+    """A ray tests only the robots within range + r (+ 1e-6) of its sensor's mount point: a robot just inside or
+    just outside that distance, in the sensor's field of view, gives the readings of the kernel that tests every
+    robot with every ray."""
+    env = swarm_relay_v0.parallel_env(n_robots=2, ir_detects_robots=True)
+    geom = SensorGeometry(env.config)
+    r, rng_m = geom.radius, geom.range
+    gen = np.random.default_rng(7)
+    spread = float(np.abs(geom.ray_offsets_rad).max())
+    checked = hit = 0
+    for s in range(7):
+        for eps in (-3e-6, -1e-6, -1e-7, 0.0, 1e-7, 1e-6, 3e-6):
+            for q in range(4):  # along one of the sensor's rays (the robot is hit when eps < 0), or between rays
+                th = gen.uniform(-math.pi, math.pi)
+                mount = th + geom.mount_rad[s]
+                ox, oy = r * math.cos(mount), r * math.sin(mount)
+                off = gen.choice(geom.ray_offsets_rad) if q % 2 == 0 else gen.uniform(-spread, spread)
+                a = th + geom.direction_rad[s] + off
+                d = rng_m + r + eps
+                poses = np.array([(0.0, 0.0, th), (ox + d * math.cos(a), oy + d * math.sin(a), 0.0)])
+                rays_a = np.empty((2, 7, env.config.ir_rays_per_sensor))
+                ir_a = np.empty((2, 7))
+                dense_ir_kernel(poses, geom.mount_cs, geom.ray_cs, r, rng_m, geom.top_k, geom.half_w, geom.half_h,
+                                True, ir_a, rays_a)
+                rays_b = np.empty_like(rays_a)
+                ir_b = ir_readings(poses, geom, rays_out=rays_b)
+                assert ir_b.tobytes() == ir_a.tobytes() and rays_b.tobytes() == rays_a.tobytes()
+                checked += 1
+                hit += int(ir_a[0, s] > 0.0)
+    assert checked == 196 and hit >= 7 * 3  # every sensor sees the robot a ray points at from within range
