@@ -440,13 +440,34 @@ def _bit_rows(adj, dist, opt_range, rows, close):  # pragma: no cover
 
 
 @nb.njit(cache=True, inline="always")
+def _sqrt_le_bound(v):  # pragma: no cover
+    """The largest float64 x with ``np.sqrt(x) <= v``: np.sqrt is correctly rounded, so monotonic, and for every
+    x >= 0, ``np.sqrt(x) <= v`` exactly when ``x <= _sqrt_le_bound(v)`` (-1.0 when no x qualifies: v < 0 or NaN;
+    inf for v = inf)."""
+    if not v >= 0.0:
+        return -1.0
+    if v == np.inf:
+        return np.inf
+    x = v * v  # within an ulp or so of the bound
+    while np.sqrt(x) > v:
+        x = np.nextafter(x, -np.inf)
+    while True:
+        y = np.nextafter(x, np.inf)
+        if y == np.inf or np.sqrt(y) > v:
+            return x
+        x = y
+
+
+@nb.njit(cache=True, inline="always")
 def _adjacency_bit_rows(pos, station, r2, opt_range, adj, dist, in_station, rows, close, xy, degree
                         ):  # pragma: no cover
     """:func:`_adjacency_all_pairs` then :func:`_bit_rows` in one pass, for up to ``_BITS_MAX`` robots, without
-    the CSR lists (the small variant of the step reads only the bit masks): ``adj``, ``dist``, ``in_station``,
-    ``rows`` and ``close`` receive the same values bit for bit (the same operations on the same operands), and
-    ``degree`` (when it has N entries) each robot's number of neighbours. ``xy``: (2, N) float64 scratch (the
-    centres, contiguous, so the compiler vectorises each row)."""
+    the CSR lists (the small variant of the step reads only the bit masks): ``adj``, ``in_station``, ``rows`` and
+    ``close`` receive the same values bit for bit, and ``dist`` too when it is (N, N) (an empty one: the distances
+    are not wanted, and no square root is taken: a neighbour is within ``opt_range`` exactly when its squared
+    distance is at most :func:`_sqrt_le_bound` of it). ``degree`` (when it has N entries) receives each robot's
+    number of neighbours. ``xy``: (2, N) float64 scratch (the centres, contiguous, so the compiler vectorises
+    each row)."""
     n = pos.shape[0]
     for i in range(n):
         for s in range(2):
@@ -458,23 +479,35 @@ def _adjacency_bit_rows(pos, station, r2, opt_range, adj, dist, in_station, rows
     for j in range(n):
         xs[j] = pos[j, 0]
         ys[j] = pos[j, 1]
+    opt2 = _sqrt_le_bound(opt_range)
+    write = dist.shape[0] == n and dist.shape[1] == n
     for i in range(n):
         xi = xs[i]
         yi = ys[i]
         r = np.uint64(0)
         c = np.uint64(0)
-        for j in range(n):
-            dx = xi - xs[j]
-            dy = yi - ys[j]
-            d2 = dx * dx + dy * dy
-            a = (d2 <= r2) & (j != i)
-            d = np.sqrt(d2)
-            dd = d if a else 0.0
-            adj[i, j] = a
-            dist[i, j] = dd
-            bit = np.uint64(1) << np.uint64(j)
-            r |= bit * np.uint64(a)
-            c |= bit * np.uint64(a & (dd <= opt_range))
+        if write:
+            for j in range(n):
+                dx = xi - xs[j]
+                dy = yi - ys[j]
+                d2 = dx * dx + dy * dy
+                a = (d2 <= r2) & (j != i)
+                d = np.sqrt(d2)
+                adj[i, j] = a
+                dist[i, j] = d if a else 0.0
+                bit = np.uint64(1) << np.uint64(j)
+                r |= bit * np.uint64(a)
+                c |= bit * np.uint64(a & (d2 <= opt2))
+        else:
+            for j in range(n):
+                dx = xi - xs[j]
+                dy = yi - ys[j]
+                d2 = dx * dx + dy * dy
+                a = (d2 <= r2) & (j != i)
+                adj[i, j] = a
+                bit = np.uint64(1) << np.uint64(j)
+                r |= bit * np.uint64(a)
+                c |= bit * np.uint64(a & (d2 <= opt2))
         rows[i] = r
         close[i] = c
     if degree.shape[0] == n:
@@ -674,6 +707,8 @@ def _network_degrees(pos, station, comm_range, opt_range, mode, route, length, n
                              work[2:], mode == 1)
         _optimal_component_bits(rows, close, on_longest[0], in_station[0], in_optimal, reach)
     else:
+        if dist.shape[0] != n or dist.shape[1] != n:
+            raise ValueError("_network_degrees: dist must be (N, N) (an empty one only in the small variant)")
         if radio is not None and shadow is not None and use_radio:
             ptr, nbr, nd = _adjacency_radio(pos, station, radio, shadow, adj, dist, in_station)
         elif cells is None:  # (pruned when numba compiles) all pairs, with no dispatcher between: one compile less

@@ -99,8 +99,14 @@ def sense_route_observe(
                    cells)
     ns = ir.shape[1]
     degree = np.empty(n if obs.shape[1] > ns else 0, dtype=np.int64)
+    net_dist = dist
+    # the small variant (its tests on None are pruned when numba compiles) wants the robot distances only for the
+    # infos' neighbour lists
+    if cells is None and routes is None and radio is None and radio_walls is None and lost is None \
+            and ibuf.shape[0] == 0:
+        net_dist = dist[:0]
     connected, closest = _network_degrees(
-        poses, station, comm_range, opt_range, mode, prev_route, prev_len, route, length, adj, dist, in_range,
+        poses, station, comm_range, opt_range, mode, prev_route, prev_len, route, length, adj, net_dist, in_range,
         on_longest, in_optimal, home_comp, degree, radio, shadow, lost, radio_walls, cells, routes,
     )
     for i in range(n):

@@ -102,3 +102,27 @@ def test_connectivity_progress_values():
     assert connectivity_progress(0.2, d, 1.0) == 1.0
     # robot at (-1.5, -1.5) in Home's range: 4.949747 m from Sink -> 1 - 3.949747 / 4.656854 = 0.151843
     assert connectivity_progress(math.hypot(3.5, 3.5), d, 1.0) == pytest.approx(0.151843, abs=1e-6)
+
+
+def test_squared_distance_bound_decides_as_the_square_root():
+    """``sqrt(x) <= v`` exactly when ``x <= _sqrt_le_bound(v)``: at the bound and its neighbours, around v^2 for
+    random v, and at the edge cases (the small step tests the optimal range on squared distances)."""
+    from swarm_relay_env.comms import _sqrt_le_bound
+
+    gen = np.random.default_rng(3)
+    vs = list(gen.uniform(0.0, 3.0, 300)) + list(10.0 ** gen.uniform(-150, 150, 300)) + [0.0, 0.7, 1.0, 5e-324]
+    for v in vs:
+        b = _sqrt_le_bound(v)
+        assert math.sqrt(b) <= v < math.sqrt(np.nextafter(b, np.inf))
+        x = v * v
+        for _ in range(6):
+            if x < 0.0:
+                break
+            assert (math.sqrt(x) <= v) == (x <= b)
+            x = np.nextafter(x, -np.inf)
+        x = v * v
+        for _ in range(6):
+            assert (math.sqrt(x) <= v) == (x <= b)
+            x = np.nextafter(x, np.inf)
+    assert _sqrt_le_bound(-1.0) == -1.0 and _sqrt_le_bound(math.nan) == -1.0 and _sqrt_le_bound(math.inf) == math.inf
+    assert _sqrt_le_bound(0.0) == 0.0
