@@ -160,10 +160,9 @@ def _ir_kernel(poses, mount_cs, ray_cs, radius, rng_m, top_k, half_w, half_h, de
     nr = ray_cs.shape[1]
     # the ray distances are written only into a (N, S, K) ``rays``; an empty one: not wanted (fused.batch_step)
     keep = rays.shape[0] == n and rays.shape[1] == ns and rays.shape[2] == nr
-    fbuf = np.empty(2 * nr + top_k)  # a sensor's ray values, its ray distances, the top_k largest values
+    fbuf = np.empty(nr + top_k)  # a sensor's ray values, then the top_k largest
     vals = fbuf[:nr]
-    dk = fbuf[nr:2 * nr]
-    top = fbuf[2 * nr:]
+    top = fbuf[nr:]
     reach = radius + rng_m + 1e-9
     far = rng_m + 1e-9
     ncx = 1
@@ -233,8 +232,6 @@ def _ir_kernel(poses, mount_cs, ray_cs, radius, rng_m, top_k, half_w, half_h, de
                     for k in range(nr):
                         rays[i, s, k] = rng_m
                 continue
-            # each ray's distance (at most the range) and value; (range - d) / range is 0.0 for a miss (d = range),
-            # as ray_values' formula gives it: one expression without a branch, so the loops vectorise
             hits = np.int64(0)  # rays that hit something within range (value > 0)
             if n_s == 0 and not near_s:
                 # only the arena's walls to hit: _ray_hit's wall tests with selects, no call and no branch (a loop
@@ -249,9 +246,10 @@ def _ir_kernel(poses, mount_cs, ray_cs, radius, rng_m, top_k, half_w, half_h, de
                     d = tx if use_x & (tx < rng_m) else rng_m
                     d = ty if use_y & (ty < d) else d
                     d = 0.0 if d < 0.0 else d  # noqa: FURB136 - a select, as _ray_hit
-                    dk[k] = d
-                    vals[k] = (rng_m - d) / rng_m
+                    vals[k] = (rng_m - d) / rng_m if d < rng_m else 0.0
                     hits += np.int64(d < rng_m)
+                    if keep:
+                        rays[i, s, k] = d
             else:
                 for k in range(nr):
                     dx = ray_cs[s, k, 0] * ch - ray_cs[s, k, 1] * sh
@@ -259,12 +257,10 @@ def _ir_kernel(poses, mount_cs, ray_cs, radius, rng_m, top_k, half_w, half_h, de
                     d = _ray_hit(ox, oy, dx, dy, half_w, half_h, poses, cand_s, n_s, radius, rng_m)
                     if segs is not None and near_s:
                         d = _ray_walls(ox, oy, dx, dy, segs, d)
-                    dk[k] = d
-                    vals[k] = (rng_m - d) / rng_m
+                    vals[k] = (rng_m - d) / rng_m if d < rng_m else 0.0
                     hits += np.int64(d < rng_m)
-            if keep:
-                for k in range(nr):
-                    rays[i, s, k] = dk[k]
+                    if keep:
+                        rays[i, s, k] = d
             if hits <= 1:  # every other value is 0.0, and adding 0.0 to a value in [0, 1] changes none of its bits
                 vmax = 0.0
                 for k in range(nr):
