@@ -467,8 +467,12 @@ def _adjacency_bit_rows(pos, station, r2, opt_range, adj, dist, in_station, rows
     are not wanted, and no square root is taken: a neighbour is within ``opt_range`` exactly when its squared
     distance is at most :func:`_sqrt_le_bound` of it). ``degree`` (when it has N entries) receives each robot's
     number of neighbours. ``xy``: (2, N) float64 scratch (the centres, contiguous, so the compiler vectorises
-    each row)."""
+    each row). Arrays too small for N robots (or more than 64 robots) raise ValueError."""
     n = pos.shape[0]
+    if (n > _BITS_MAX or pos.shape[1] < 2 or station.shape[0] < 2 or station.shape[1] < 2 or adj.shape[0] != n
+            or adj.shape[1] != n or in_station.shape[0] < 2 or in_station.shape[1] < n or rows.shape[0] < n
+            or close.shape[0] < n or xy.shape[0] < 2 or xy.shape[1] < n):
+        raise ValueError("_adjacency_bit_rows: an array does not fit N robots (at most 64)")
     for i in range(n):
         for s in range(2):
             dx = pos[i, 0] - station[s, 0]
@@ -680,7 +684,10 @@ def _network_degrees(pos, station, comm_range, opt_range, mode, route, length, n
     kernels. ``routes`` None: ``mode`` 0 or 1
     ('propagate' or 'sequential') with no loss, at most ``_BITS_MAX`` robots (the caller checks; more raise, as
     does mode 2), the bit-mask routes only, and numba compiles none of the other route kernels. With ``routes``
-    True, modes 0 and 1 also take the bit-mask routes up to ``_BITS_MAX`` robots when no message is lost."""
+    True, modes 0 and 1 also take the bit-mask routes up to ``_BITS_MAX`` robots when no message is lost. ``dist``
+    is (N, N); only when ``cells``, ``routes``, ``radio``, ``walls`` and ``lost`` are all None (the small variant:
+    one pass of :func:`_adjacency_bit_rows`, no CSR lists) may it be empty: the distances are then not computed
+    (``fused.sense_route_observe`` passes an empty one when it builds no infos)."""
     n = pos.shape[0]
     use_radio = False
     sink_r = -1.0
@@ -697,11 +704,11 @@ def _network_degrees(pos, station, comm_range, opt_range, mode, route, length, n
         # (pruned when numba compiles: the small variant of the step) the bit masks only, no CSR lists
         if not bits:
             raise ValueError("_network_degrees: cells or routes None needs at most 64 robots (_BITS_MAX)")
+        if mode == 2:
+            raise ValueError("_network_degrees: routes None needs routing 'propagate' or 'sequential' (mode 0 or 1)")
         xy = np.empty((2, n), dtype=np.float64)
         _adjacency_bit_rows(pos, station, comm_range * comm_range, opt_range, adj, dist, in_station, rows, close,
                             xy, degree)
-        if mode == 2:
-            raise ValueError("_network_degrees: routes None needs routing 'propagate' or 'sequential' (mode 0 or 1)")
         for s in range(2):
             _route_step_bits(rows, in_station[s], route[s], length[s], new_route[s], new_len[s], on_longest[s],
                              work[2:], mode == 1)

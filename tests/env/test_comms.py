@@ -126,3 +126,28 @@ def test_squared_distance_bound_decides_as_the_square_root():
             x = np.nextafter(x, np.inf)
     assert _sqrt_le_bound(-1.0) == -1.0 and _sqrt_le_bound(math.nan) == -1.0 and _sqrt_le_bound(math.inf) == math.inf
     assert _sqrt_le_bound(0.0) == 0.0
+
+
+def test_bit_mask_kernels_refuse_arrays_too_small_for_the_robots():
+    """The compiled bit-mask kernels check their arrays' sizes before they write (no out-of-bounds writes from a
+    direct call with the wrong arrays)."""
+    from swarm_relay_env.comms import _adjacency_bit_rows, _route_step_bits
+
+    n = 5
+    pos = np.zeros((n, 3))
+    station = np.array([(-1.0, -1.0), (1.0, 1.0)])
+    ok = {"adj": np.zeros((n, n), np.bool_), "dist": np.zeros((n, n)), "in_station": np.zeros((2, n), np.bool_),
+          "rows": np.zeros(n, np.uint64), "close": np.zeros(n, np.uint64), "xy": np.zeros((2, n))}
+    args = ("adj", "dist", "in_station", "rows", "close", "xy")
+    _adjacency_bit_rows(pos, station, 1.0, 0.5, *(ok[a] for a in args), np.zeros(n, np.int64))
+    assert ok["adj"].sum() == n * (n - 1)  # all at one point: every pair linked
+    for bad in ("adj", "in_station", "rows", "close", "xy"):
+        arrays = dict(ok)
+        arrays[bad] = ok[bad][:, :2] if ok[bad].ndim == 2 else ok[bad][:2]
+        with pytest.raises(ValueError, match="does not fit N robots"):
+            _adjacency_bit_rows(pos, station, 1.0, 0.5, *(arrays[a] for a in args), np.zeros(n, np.int64))
+    route = np.zeros((n, n), np.int16)
+    length = np.full(n, -1, np.int64)
+    with pytest.raises(ValueError, match=r"work must be \(4, N\)"):
+        _route_step_bits(ok["rows"], ok["in_station"][0], route, length, route.copy(), length.copy(),
+                         np.zeros(n, np.bool_), np.zeros((3, n), np.uint64))
