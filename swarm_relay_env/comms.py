@@ -67,17 +67,40 @@ ROUTING_CODES = {"propagate": 0, "sequential": 1, "exact": 2}
 _ALL_PAIRS_MAX = 48
 
 
+@nb.njit(cache=True, inline="always")
+def _in_station_range(pos, station, r2, in_station):  # pragma: no cover
+    """``in_station[s, i]``: robot i within sqrt(``r2``) of station s (0 Home, 1 Sink)."""
+    for i in range(pos.shape[0]):
+        for s in range(2):
+            dx = pos[i, 0] - station[s, 0]
+            dy = pos[i, 1] - station[s, 1]
+            in_station[s, i] = dx * dx + dy * dy <= r2
+
+
+@nb.njit(cache=True, inline="always")
+def _link_row(i, xs, ys, r2, adj, dist):  # pragma: no cover
+    """Row i of the all-pairs radio graph from the centres ``xs``, ``ys`` (contiguous): ``adj[i, j]`` whether j is
+    within sqrt(``r2``) (never i itself), ``dist[i, j]`` its distance where linked, else 0. No branch (every square
+    root taken, kept where linked; contiguous operands), so the compiler vectorises the loop."""
+    xi = xs[i]
+    yi = ys[i]
+    for j in range(xs.shape[0]):
+        dx = xi - xs[j]
+        dy = yi - ys[j]
+        d2 = dx * dx + dy * dy
+        c = (d2 <= r2) & (j != i)
+        d = np.sqrt(d2)
+        adj[i, j] = c
+        dist[i, j] = d if c else 0.0
+
+
 @nb.njit(cache=True)
 def _adjacency_all_pairs(pos, station, r2, adj, dist, in_station):  # pragma: no cover
     """:func:`_adjacency` for a few robots: every ordered pair, every entry of ``adj``/``dist`` written (the
     diagonal False / 0), no branch on whether a pair is linked. The same pairs in the same order, and the same
     operations on each (``dx = x_i - x_j`` for robot i's list), so the result is bit-identical to the grid's."""
     n = pos.shape[0]
-    for i in range(n):
-        for s in range(2):
-            dx = pos[i, 0] - station[s, 0]
-            dy = pos[i, 1] - station[s, 1]
-            in_station[s, i] = dx * dx + dy * dy <= r2
+    _in_station_range(pos, station, r2, in_station)
     ints = np.empty(n + 1 + n * n, dtype=np.int64)  # ptr, then nbr (one spare slot per row: branch-free writes)
     floats = np.empty(n * n + 2 * n, dtype=np.float64)  # nd, then the centres' x and y (contiguous)
     nd_all = floats[:n * n]
@@ -90,18 +113,7 @@ def _adjacency_all_pairs(pos, station, r2, adj, dist, in_station):  # pragma: no
     q = 0
     ints[0] = 0
     for i in range(n):
-        xi = xs[i]
-        yi = ys[i]
-        # a row's tests and distances (no branch: every square root taken, kept where linked; contiguous
-        # operands, so the compiler vectorises the loop), then the row's list from them
-        for j in range(n):
-            dx = xi - xs[j]
-            dy = yi - ys[j]
-            d2 = dx * dx + dy * dy
-            c = (d2 <= r2) & (j != i)
-            d = np.sqrt(d2)
-            adj[i, j] = c
-            dist[i, j] = d if c else 0.0
+        _link_row(i, xs, ys, r2, adj, dist)  # the row's tests and distances, then its list from them
         for j in range(n):
             nbr_all[q] = j
             nd_all[q] = dist[i, j]
@@ -193,11 +205,7 @@ def _adjacency(pos, station, comm_range, adj, dist, in_station):  # pragma: no c
                     if adj[i, j]:
                         adj[i, j] = False
                         dist[i, j] = 0.0
-    for i in range(n):
-        for s in range(2):
-            dx = pos[i, 0] - station[s, 0]
-            dy = pos[i, 1] - station[s, 1]
-            in_station[s, i] = dx * dx + dy * dy <= r2
+    _in_station_range(pos, station, r2, in_station)
     _, _, _, ncx, ncy, g = build_cells(pos, comm_range, 2 * n + 16)
     s0 = 2 * n
     cap = 0  # candidate pairs: an upper bound on the directed links
@@ -473,11 +481,7 @@ def _adjacency_bit_rows(pos, station, r2, opt_range, adj, dist, in_station, rows
             or adj.shape[1] != n or in_station.shape[0] < 2 or in_station.shape[1] < n or rows.shape[0] < n
             or close.shape[0] < n or xy.shape[0] < 2 or xy.shape[1] < n):
         raise ValueError("_adjacency_bit_rows: an array does not fit N robots (at most 64)")
-    for i in range(n):
-        for s in range(2):
-            dx = pos[i, 0] - station[s, 0]
-            dy = pos[i, 1] - station[s, 1]
-            in_station[s, i] = dx * dx + dy * dy <= r2
+    _in_station_range(pos, station, r2, in_station)
     xs = xy[0]
     ys = xy[1]
     for j in range(n):
@@ -490,19 +494,14 @@ def _adjacency_bit_rows(pos, station, r2, opt_range, adj, dist, in_station, rows
         yi = ys[i]
         r = np.uint64(0)
         c = np.uint64(0)
-        if write:
+        if write:  # the row with its distances, then its masks from them (as _bit_rows)
+            _link_row(i, xs, ys, r2, adj, dist)
             for j in range(n):
-                dx = xi - xs[j]
-                dy = yi - ys[j]
-                d2 = dx * dx + dy * dy
-                a = (d2 <= r2) & (j != i)
-                d = np.sqrt(d2)
-                adj[i, j] = a
-                dist[i, j] = d if a else 0.0
+                a = adj[i, j]
                 bit = np.uint64(1) << np.uint64(j)
                 r |= bit * np.uint64(a)
-                c |= bit * np.uint64(a & (d2 <= opt2))
-        else:
+                c |= bit * np.uint64(a & (dist[i, j] <= opt_range))
+        else:  # no distances: no square root (sqrt(d2) <= opt_range exactly when d2 <= opt2)
             for j in range(n):
                 dx = xi - xs[j]
                 dy = yi - ys[j]
