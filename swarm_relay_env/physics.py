@@ -833,14 +833,18 @@ class ArenaPhysics(_ArenaState):
         # The read array has one spare record so that pymunk never needs to grow (reallocate) it.
         if (self.n_records, self._stride, self._set_stride) != pymunk_record_layout(n):  # pragma: no cover
             raise RuntimeError("pymunk.batch's record layout differs from pymunk_record_layout")
+        # The buffers are bound to the numpy arrays themselves, never to a memoryview of them: this physics is
+        # freed by the cyclic GC (its address table refers back to it), and CPython 3.11's GC can clear a
+        # memoryview that cffi still holds an export of, after which freeing the memoryview dereferences NULL (a
+        # segfault). numpy arrays are not tracked by the GC, so they are never cleared early.
         self._rec = self.views.rec
         self._rec[:] = 0.0
         self._buf = pb.Buffer()
-        self._buf.set_float_buf(memoryview(self._rec.reshape(-1)))
+        self._buf.set_float_buf(self._rec.reshape(-1))
         self._set_rec = self.views.set_rec
         self._set_rec[:] = 0.0
         self._set_buf = pb.Buffer()
-        self._set_buf.set_float_buf(memoryview(self._set_rec.reshape(-1)))
+        self._set_buf.set_float_buf(self._set_rec.reshape(-1))
         self._fparams = _frozen([cfg.wheel_axle_m, mass, moment, self.h, cfg.dt_s], np.float64)
         self._calls = _BatchCalls(space, self._buf, self._set_buf)
         self._iparams = _frozen([n, self._ang_off, self._pos_off, self._vel_off, self._angvel_off,
@@ -869,7 +873,7 @@ class ArenaPhysics(_ArenaState):
     def _check_order(self) -> int:
         buf = pb.Buffer()
         pb.get_space_bodies(self.space, pb.BodyFields.BODY_ID, buf)
-        ids = list(memoryview(buf.int_buf()).cast("P"))
+        ids = np.frombuffer(buf.int_buf(), dtype=np.uintp).tolist()
         # pymunk.batch also lists the static body (after the robots); its records stay zero.
         if ids[: self.n] != [b.id for b in self.bodies]:  # pragma: no cover - pymunk invariant
             raise RuntimeError("pymunk.batch body order differs from insertion order")
@@ -895,7 +899,7 @@ class ArenaPhysics(_ArenaState):
         rec[:n, p + 1] = poses[:, 1]
         rec[:n, lay[pb.BodyFields.ANGLE][0]] = poses[:, 2]
         buf = pb.Buffer()
-        buf.set_float_buf(memoryview(rec).cast("B"))
+        buf.set_float_buf(rec.reshape(-1))  # the array, not a memoryview (see __init__)
         pb.set_space_bodies(self.space, _SET_POS, buf)
         for b in self.bodies:  # positions changed by hand: let pymunk refresh its spatial index
             self.space.reindex_shapes_for_body(b)

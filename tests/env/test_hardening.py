@@ -69,6 +69,22 @@ def test_reset_in_one_thread_while_another_steps_is_refused_not_a_crash(physics)
     assert out.stdout.startswith("ok")
 
 
+def test_pymunk_buffers_export_from_arrays_the_gc_cannot_clear():
+    # CPython 3.11's GC clears a memoryview in an unreachable cycle even while cffi holds an export of it;
+    # freeing it afterwards dereferences NULL (a segfault, seen once in the threaded test above: "Exception
+    # ignored in tp_clear of: <class 'memoryview'>"). Every pymunk.batch buffer of a physics (which the GC frees:
+    # its address table refers back to it) must export from an object the GC does not track (a numpy array).
+    import gc
+
+    env = swarm_relay_v0.parallel_env(n_robots=5, physics="pymunk")
+    env.reset(seed=0)
+    phys = env._core.physics[0]
+    exporters = [o for buf in (phys._buf, phys._set_buf) for o in gc.get_referents(buf._float_buf)]
+    assert len(exporters) == 2
+    assert all(type(o) is np.ndarray and not gc.is_tracked(o) for o in exporters), exporters
+    assert exporters[0].ctypes.data == phys._rec.ctypes.data and exporters[1].ctypes.data == phys._set_rec.ctypes.data
+
+
 def test_config_is_fixed_for_the_env_life():
     env = swarm_relay_v0.parallel_env(n_robots=2, physics="kinematic")
     env.reset(seed=0)
