@@ -648,18 +648,11 @@ def _optimal_component_bits(rows, close, on_longest, in_station, in_optimal, rea
 
 @nb.njit(cache=True)
 def _network_kernel(pos, station, comm_range, opt_range, mode, route, length, new_route, new_len,
-                    adj, dist, in_station, on_longest, in_optimal, reach, walls):  # pragma: no cover
-    return _network_degrees(pos, station, comm_range, opt_range, mode, route, length, new_route, new_len,
-                            adj, dist, in_station, on_longest, in_optimal, reach, np.empty(0, dtype=np.int64),
-                            None, None, None, walls)
-
-
-@nb.njit(cache=True)
-def _network_radio(pos, station, comm_range, opt_range, mode, route, length, new_route, new_len,
-                   adj, dist, in_station, on_longest, in_optimal, reach, radio, shadow, lost,
-                   walls):  # pragma: no cover
-    """:func:`_network_kernel` with a radio model and route loss (``radio`` / ``shadow`` / ``lost`` as
-    :func:`_network_degrees` takes them)."""
+                    adj, dist, in_station, on_longest, in_optimal, reach, radio, shadow, lost,
+                    walls):  # pragma: no cover
+    """:func:`compute_network`'s kernel: :func:`_network_degrees` with every option's array, empty where the
+    option is off (``radio`` (0,), ``shadow`` (0,), ``lost`` (0, 0), ``walls`` (0, 5)), so one compiled
+    signature serves every combination of options (the step compiles its own variants, in ``fused``)."""
     return _network_degrees(pos, station, comm_range, opt_range, mode, route, length, new_route, new_len,
                             adj, dist, in_station, on_longest, in_optimal, reach, np.empty(0, dtype=np.int64),
                             radio, shadow, lost, walls)
@@ -852,7 +845,9 @@ def compute_network(
     model (swarm_relay_env.radio; ``comm_range`` then only scales the progress potential); ``radio``
     ``[sink_range_m]``: the disc model with the Sink's own range; ``lost`` (N, N) bool:
     route messages lost this step (``lost[i, j]``: i did not hear j's routes); ``walls`` (M, 5)
-    (``obstacles.obstacle_array``) block the links they cross (``radio_blocked_by_walls``)."""
+    (``obstacles.obstacle_array``) block the links they cross (``radio_blocked_by_walls``). ``shadow`` is read
+    only with ``radio``. Every combination of these runs one compiled kernel (each absent option is passed as an
+    empty array), so the first call compiles it once for all."""
     if routing not in ROUTING_CODES:
         raise ValueError(f"routing={routing!r} is unknown: allowed values are {', '.join(map(repr, ROUTING_CODES))}")
     pos = np.ascontiguousarray(positions[:, :2], dtype=np.float64)
@@ -860,31 +855,26 @@ def compute_network(
     prev = previous if previous is not None else NetworkState.empty(n)
     res = out if out is not None else NetworkState.empty(n)
     station = np.array([home_xy, sink_xy], dtype=np.float64)
-    wl = None if walls is None else _checked_walls(walls)
-    if wl is not None and wl.shape[0] == 0:
-        wl = None  # no walls: the kernel compiled without the line-of-sight tests
-    if radio is None and lost is None:
-        connected, closest = _network_kernel(
-            pos, station, float(comm_range), float(optimal_range), ROUTING_CODES[routing], prev.route, prev.length,
-            res.route, res.length, res.adj, res.dist, res.in_range, res.on_longest, res.in_optimal_range,
-            res.home_component, wl,
-        )
+    # every option as an array, empty where it is off: one compiled signature of _network_kernel for all
+    wl = _checked_walls(np.zeros((0, 5)) if walls is None else walls)  # read-only, as the kernel is compiled for
+    rad = np.empty(0) if radio is None else np.ascontiguousarray(radio, dtype=np.float64).reshape(-1)
+    if radio is None:
+        sh = np.empty(0)  # the disc model of comm_range: no shadowing is read
     else:
-        rad = np.empty(0) if radio is None else np.ascontiguousarray(radio, dtype=np.float64).reshape(-1)
         sh = np.zeros((n + 2, n + 2)) if shadow is None else np.asarray(shadow, dtype=np.float64)
         if sh.shape == (n + 2, n + 2):
             sh = sh[np.triu_indices(n + 2, 1)]
         sh = np.ascontiguousarray(sh)
         if rad.shape[0] not in (0, 1, 4) or sh.shape != ((n + 2) * (n + 1) // 2,):
             raise ValueError(f"radio must hold 1 (the Sink's range) or 4 numbers and shadow have shape {(n + 2, n + 2)}")
-        ls = None if lost is None else np.ascontiguousarray(lost, dtype=np.bool_)
-        if ls is not None and ls.shape not in ((0, 0), (n, n)):
-            raise ValueError(f"lost must have shape {(n, n)}, got {ls.shape}")
-        connected, closest = _network_radio(
-            pos, station, float(comm_range), float(optimal_range), ROUTING_CODES[routing], prev.route, prev.length,
-            res.route, res.length, res.adj, res.dist, res.in_range, res.on_longest, res.in_optimal_range,
-            res.home_component, rad, sh, ls, wl,
-        )
+    ls = np.zeros((0, 0), dtype=np.bool_) if lost is None else np.ascontiguousarray(lost, dtype=np.bool_)
+    if ls.shape not in ((0, 0), (n, n)):
+        raise ValueError(f"lost must have shape {(n, n)}, got {ls.shape}")
+    connected, closest = _network_kernel(
+        pos, station, float(comm_range), float(optimal_range), ROUTING_CODES[routing], prev.route, prev.length,
+        res.route, res.length, res.adj, res.dist, res.in_range, res.on_longest, res.in_optimal_range,
+        res.home_component, rad, sh, ls, wl,
+    )
     res.connected = bool(connected)
     res.closest_to_sink_m = float(closest)
     return res
@@ -958,4 +948,4 @@ def neighbour_lists(adj, dist):  # pragma: no cover
     return ptr, idx, d
 
 
-depend_on((_adjacency, _adjacency_radio, _network_kernel, _network_radio, _network_degrees), (_grid, _obstacles))
+depend_on((_adjacency, _adjacency_radio, _network_kernel, _network_degrees), (_grid, _obstacles))

@@ -290,7 +290,8 @@ def test_pymunk_addresses_cannot_be_forged_written_or_replaced():
 def test_scenario_option_arrays_are_checked_against_the_config():
     """The compiled step's option arrays (``Core._options``) must agree with the config it was built for: a missing,
     extra or wrongly sized array is refused before anything is stepped (the process survives, the env steps once
-    they are restored)."""
+    they are restored). The wrong arrays have the right ones' numba types (dtype, dimensions, layout, read-only
+    flag), so the variant every env with options runs checks them, and no other variant is compiled for them."""
     out = _run_isolated("""
         import numpy as np
         from swarm_relay_env import swarm_relay_v0
@@ -311,12 +312,16 @@ def test_scenario_option_arrays_are_checked_against_the_config():
         lossy._core._options = None  # options on, none passed
         n += refused(lossy, act)
         segs, walls, radio, shadow, lost, fault, sink = good
-        for bad in ((np.zeros((1, 5)), walls, radio, shadow, lost, fault, sink),
+        def like(a, good):  # a wrongly sized array of good's numba type: the same compiled variant checks it
+            a = np.ascontiguousarray(a)
+            a.flags.writeable = good.flags.writeable
+            return a
+        for bad in ((like(np.zeros((1, 5)), segs), walls, radio, shadow, lost, fault, sink),
                     (segs, walls, radio[:2], shadow, lost, fault, sink),
-                    (segs, walls, radio, shadow[:, :3], lost, fault, sink),
+                    (segs, walls, radio, like(shadow[:, :3], shadow), lost, fault, sink),
                     (segs, walls, radio, shadow[:1], lost, fault, sink),
-                    (segs, walls, radio, shadow, lost[:, :2, :2], fault, sink),
-                    (segs, walls, radio, shadow, lost, fault[:, :2], sink)):
+                    (segs, walls, radio, shadow, like(lost[:, :2, :2], lost), fault, sink),
+                    (segs, walls, radio, shadow, lost, like(fault[:, :2], fault), sink)):
             lossy._core._options = bad
             n += refused(lossy, act)
         lossy._core._options = good
