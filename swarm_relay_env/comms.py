@@ -850,24 +850,24 @@ def compute_network(
     empty array), so the first call compiles it once for all."""
     if routing not in ROUTING_CODES:
         raise ValueError(f"routing={routing!r} is unknown: allowed values are {', '.join(map(repr, ROUTING_CODES))}")
-    pos = np.ascontiguousarray(positions[:, :2], dtype=np.float64)
+    pos = np.array(positions[:, :2], dtype=np.float64)  # copies (writable, C order): one kernel signature
     n = pos.shape[0]
     prev = previous if previous is not None else NetworkState.empty(n)
     res = out if out is not None else NetworkState.empty(n)
     station = np.array([home_xy, sink_xy], dtype=np.float64)
     # every option as an array, empty where it is off: one compiled signature of _network_kernel for all
     wl = _checked_walls(np.zeros((0, 5)) if walls is None else walls)  # read-only, as the kernel is compiled for
-    rad = np.empty(0) if radio is None else np.ascontiguousarray(radio, dtype=np.float64).reshape(-1)
+    rad = np.empty(0) if radio is None else np.array(radio, dtype=np.float64).reshape(-1)
     if radio is None:
         sh = np.empty(0)  # the disc model of comm_range: no shadowing is read
     else:
         sh = np.zeros((n + 2, n + 2)) if shadow is None else np.asarray(shadow, dtype=np.float64)
         if sh.shape == (n + 2, n + 2):
             sh = sh[np.triu_indices(n + 2, 1)]
-        sh = np.ascontiguousarray(sh)
+        sh = np.array(sh)
         if rad.shape[0] not in (0, 1, 4) or sh.shape != ((n + 2) * (n + 1) // 2,):
             raise ValueError(f"radio must hold 1 (the Sink's range) or 4 numbers and shadow have shape {(n + 2, n + 2)}")
-    ls = np.zeros((0, 0), dtype=np.bool_) if lost is None else np.ascontiguousarray(lost, dtype=np.bool_)
+    ls = np.zeros((0, 0), dtype=np.bool_) if lost is None else np.array(lost, dtype=np.bool_)
     if ls.shape not in ((0, 0), (n, n)):
         raise ValueError(f"lost must have shape {(n, n)}, got {ls.shape}")
     connected, closest = _network_kernel(

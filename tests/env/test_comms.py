@@ -151,3 +151,29 @@ def test_bit_mask_kernels_refuse_arrays_too_small_for_the_robots():
     with pytest.raises(ValueError, match=r"work must be \(4, N\)"):
         _route_step_bits(ok["rows"], ok["in_station"][0], route, length, route.copy(), length.copy(),
                          np.zeros(n, np.bool_), np.zeros((3, n), np.uint64))
+
+
+def test_every_combination_of_options_runs_one_compiled_kernel():
+    """compute_network passes absent options as empty arrays and copies its inputs, so radio / shadow / lost /
+    walls in any combination, read-only inputs included, run one signature of its kernel (each is ~20 s to
+    compile); the options still act: the wall cuts the chain, lost messages drop the routes."""
+    from swarm_relay_env import comms
+
+    ro = CHAIN.copy()
+    ro.flags.writeable = False
+    n = len(CHAIN)
+    wall = np.array([[-1.0, -0.5, -0.5, -1.0, 0.02]])  # across the chain's second link (between robots 0 and 1)
+    lost = np.ones((n, n), dtype=bool)
+    lost.flags.writeable = False
+    shadow = np.zeros((n + 2, n + 2))
+    radio = np.array([-40.0, 2.0, 1.0, -40.0])  # threshold at d0 = 1 m: the disc model's links
+    states = [net(CHAIN), net(ro), compute_network(CHAIN, HOME_XY, SINK_XY, walls=wall),
+              compute_network(CHAIN, HOME_XY, SINK_XY, routing="propagate", previous=net(CHAIN), lost=lost),
+              compute_network(CHAIN, HOME_XY, SINK_XY, radio=radio, shadow=shadow),
+              compute_network(CHAIN, HOME_XY, SINK_XY, radio=np.array([0.5]), lost=lost, walls=wall)]
+    assert len(comms._network_kernel.signatures) == 1
+    assert states[0].connected and states[1].connected and states[4].connected
+    assert not states[2].connected and not states[2].adj[0, 1]
+    kept = compute_network(CHAIN, HOME_XY, SINK_XY, routing="propagate", previous=net(CHAIN))
+    assert kept.home_route(3) == (HOME, 0, 1, 2) and states[3].home_route(3) == ()  # no route message heard
+    assert len(comms._network_kernel.signatures) == 1

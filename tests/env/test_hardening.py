@@ -312,9 +312,9 @@ def test_scenario_option_arrays_are_checked_against_the_config():
         lossy._core._options = None  # options on, none passed
         n += refused(lossy, act)
         segs, walls, radio, shadow, lost, fault, sink = good
-        def like(a, good):  # a wrongly sized array of good's numba type: the same compiled variant checks it
-            a = np.ascontiguousarray(a)
-            a.flags.writeable = good.flags.writeable
+        def like(a, ref):  # a wrongly sized array of ref's numba type: the same compiled variant checks it
+            a = np.array(a)  # a C-contiguous, writable copy
+            a.flags.writeable = ref.flags.writeable
             return a
         for bad in ((like(np.zeros((1, 5)), segs), walls, radio, shadow, lost, fault, sink),
                     (segs, walls, radio[:2], shadow, lost, fault, sink),
