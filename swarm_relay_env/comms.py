@@ -692,12 +692,13 @@ def _network_degrees(pos, station, comm_range, opt_range, mode, route, length, n
     work = np.empty((6, n) if bits else (6, 0), dtype=np.uint64)  # rows, close, _route_step_bits' scratch
     rows = work[0]
     close = work[1]
+    # (both before anything is written)
+    if (routes is None or cells is None) and not bits:
+        raise ValueError("_network_degrees: cells or routes None needs at most 64 robots (_BITS_MAX)")
+    if routes is None and mode == 2:
+        raise ValueError("_network_degrees: routes None needs routing 'propagate' or 'sequential' (mode 0 or 1)")
     if cells is None and routes is None and radio is None and walls is None and lost is None:
         # (pruned when numba compiles: the small variant of the step) the bit masks only, no CSR lists
-        if not bits:
-            raise ValueError("_network_degrees: cells or routes None needs at most 64 robots (_BITS_MAX)")
-        if mode == 2:
-            raise ValueError("_network_degrees: routes None needs routing 'propagate' or 'sequential' (mode 0 or 1)")
         xy = np.empty((2, n), dtype=np.float64)
         _adjacency_bit_rows(pos, station, comm_range * comm_range, opt_range, adj, dist, in_station, rows, close,
                             xy, degree)
@@ -730,10 +731,6 @@ def _network_degrees(pos, station, comm_range, opt_range, mode, route, length, n
         lossy = False
         if lost is not None:
             lossy = lost.shape[0] == n and lost.shape[1] == n and n > 0
-        if (routes is None or cells is None) and not bits:
-            raise ValueError("_network_degrees: cells or routes None needs at most 64 robots (_BITS_MAX)")
-        if routes is None and mode == 2:
-            raise ValueError("_network_degrees: routes None needs routing 'propagate' or 'sequential' (mode 0 or 1)")
         for s in range(2):
             if routes is None:  # (pruned when numba compiles: a test on the argument's type)
                 _route_step_bits(rows, in_station[s], route[s], length[s], new_route[s], new_len[s], on_longest[s],
