@@ -68,6 +68,7 @@ from odneat.numba_cache import depend_on as _depend_on
 from odneat.swarm import quiet_cycle
 from swarm_relay_env import FLAG_NAMES
 from swarm_relay_env.channel import Inboxes
+from swarm_relay_env.numba_cache import compile_on_fresh_stack
 from swarm_relay_env.observations import IR_NAMES
 
 from .base import CONTROLLER_SPAWN_KEY, Action, SwarmController
@@ -531,3 +532,5 @@ class OdneatController(SwarmController):
             })
         self._saved[moment] = rows
         (d / "networks.json").write_text(json.dumps(self._saved, indent=1) + "\n", encoding="utf-8")
+
+compile_on_fresh_stack(globals())

@@ -23,6 +23,7 @@ import numpy as np
 
 from odneat.config import OdneatConfig
 from odneat.genome import Genome
+from odneat.numba_cache import compile_on_fresh_stack as _compile_on_fresh_stack
 
 __all__ = ["DistanceTerms", "compatibility_distance", "compatibility_terms"]
 
@@ -108,3 +109,5 @@ def compatibility_distance(g1: Genome, g2: Genome, config: OdneatConfig) -> floa
             config.reference_nan_distance,
         )
     )
+
+_compile_on_fresh_stack(globals())

@@ -32,6 +32,7 @@ from odneat import distance as _distance_module
 from odneat import network as _network_module
 from odneat.distance import _distance
 from odneat.network import _forward
+from odneat.numba_cache import compile_on_fresh_stack as _compile_on_fresh_stack
 from odneat.numba_cache import depend_on as _depend_on_modules
 
 __all__ = ["COUNTERS", "FLAG_BROADCAST", "FLAG_REPLACE", "quiet_cycle"]
@@ -544,3 +545,5 @@ _depend_on_modules(
     (_speciate, _insert, _tabu_find, _tabu_check, _receive, _receive_all, quiet_cycle),
     (_distance_module, _network_module),
 )
+
+_compile_on_fresh_stack(globals())

@@ -27,6 +27,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from odneat.config import OdneatConfig
 from odneat.genome import Genome
+from odneat.numba_cache import compile_on_fresh_stack as _compile_on_fresh_stack
 
 __all__ = [
     "REFERENCE_WHEEL_GAIN",
@@ -340,3 +341,5 @@ def outputs_to_wheel_speeds(outputs: ArrayLike, config: OdneatConfig) -> NDArray
             REFERENCE_WHEEL_LIMIT_MPS,
         )
     return (2.0 * o - 1.0) * config.max_wheel_speed_mps
+
+_compile_on_fresh_stack(globals())

@@ -23,6 +23,8 @@ import math
 import numba as nb
 import numpy as np
 
+from .numba_cache import compile_on_fresh_stack
+
 __all__ = ["build_cells"]
 
 
@@ -91,3 +93,5 @@ def build_cells(pos, reach, max_cells):  # pragma: no cover
         g[n + g[f0 + c]] = i
         g[f0 + c] += 1
     return x0, y0, side, ncx, ncy, g
+
+compile_on_fresh_stack(globals())

@@ -43,7 +43,7 @@ from numpy.typing import NDArray
 from . import _grid
 from . import obstacles as _obstacles
 from ._grid import build_cells
-from .numba_cache import depend_on
+from .numba_cache import compile_on_fresh_stack, depend_on
 from .obstacles import block_links
 
 __all__ = [
@@ -946,3 +946,5 @@ def neighbour_lists(adj, dist):  # pragma: no cover
 
 
 depend_on((_adjacency, _adjacency_radio, _network_kernel, _network_degrees), (_grid, _obstacles))
+
+compile_on_fresh_stack(globals())

@@ -36,6 +36,8 @@ import numba as nb
 import numpy as np
 from numpy.typing import NDArray
 
+from .numba_cache import compile_on_fresh_stack
+
 __all__ = ["FAULT_NAMES", "FaultInjector", "apply_wheel_faults", "has_silent", "silenced_poses"]
 
 FAULT_NONE, FAULT_ROBOT, FAULT_RADIO, FAULT_WHEEL_LEFT, FAULT_WHEEL_RIGHT = range(5)
@@ -153,3 +155,5 @@ class FaultInjector:
         for i in failed:
             codes[i] = self.kind if self.kind != FAULT_WHEEL_LEFT else FAULT_WHEEL_LEFT + int(rng.integers(2))
         return failed
+
+compile_on_fresh_stack(globals())

@@ -31,7 +31,7 @@ from . import physics as _physics
 from . import sensors as _sensors
 from .comms import _ALL_PAIRS_MAX, _BITS_MAX, HOME, SINK, _network_degrees, fill_neighbours
 from .faults import apply_wheel_faults, has_silent, silenced_poses
-from .numba_cache import depend_on
+from .numba_cache import compile_on_fresh_stack, depend_on
 from .observations import fill_comm_features_degrees
 from .physics import SMALL_MAX, _kinematic_kernel, _step_kernel
 from .sensors import _ir_kernel
@@ -688,3 +688,5 @@ depend_on(
     (sense_route_observe, batch_step, _arrays_ok, _options_ok, _arena_options),
     (_comms, _faults, _grid, _obstacles, _observations, _physics, _sensors),
 )
+
+compile_on_fresh_stack(globals())

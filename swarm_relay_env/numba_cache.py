@@ -10,21 +10,29 @@ which does not import this one.)
 It also pauses Python's cyclic garbage collector while numba compiles a kernel of this project
 (:func:`pause_gc_while_compiling`, on from import): numba's compiler allocates millions of short-lived objects, and
 the collector's passes over them were 7-8 % of a cold first step's CPU time (docs/performance.md).
+
+And it runs each compile that a call from Python starts on a fresh stretch of CPython's frame stack
+(:func:`compile_on_fresh_stack`): CPython 3.11 and 3.12 keep Python frames in 16 KB chunks and free a chunk as soon
+as its first frame returns, so a deep recursion that keeps crossing a chunk's end (numba's IR copies do) maps and
+unmaps memory at every crossing (CPython issue gh-142183, fixed in later 3.13 and 3.14 releases). Whether that
+happens depended on how deep the caller's stack was, and cost 1-5 s of a cold first step (docs/performance.md).
 """
 
 from __future__ import annotations
 
+import functools
 import gc
 import hashlib
 import threading
-from collections.abc import Iterable
+from collections.abc import Iterable, Mapping
 from pathlib import Path
 from types import ModuleType
 from typing import Any
 
 from numba.core import event as _event
+from numba.core.dispatcher import Dispatcher as _Dispatcher
 
-__all__ = ["PROJECT_PACKAGES", "depend_on", "pause_gc_while_compiling"]
+__all__ = ["PROJECT_PACKAGES", "compile_on_fresh_stack", "depend_on", "pause_gc_while_compiling"]
 
 #: the packages whose kernels compile with the garbage collector paused (:func:`pause_gc_while_compiling`)
 PROJECT_PACKAGES = ("swarm_relay_env", "swarm_relay", "odneat", "baselines")
@@ -82,3 +90,37 @@ def pause_gc_while_compiling(on: bool = True) -> None:
     soon as the compile ends (or raises), and a collector someone else turned off stays off. ``False``: numba
     compiles with the collector as it is. Process-wide; it changes nothing a kernel computes."""
     _GC_PAUSE.enabled = bool(on)
+
+
+#: value-stack slots given to :func:`_on_fresh_stack`'s frame (8 bytes each): more than a 16 KB chunk holds, so
+#: CPython 3.11-3.12 put the frame at the start of a new chunk of 256 KB (the next power of two), and the compile
+#: called from it has about 120 KB of that chunk to itself: no chunk's end inside numba's recursions. (A larger
+#: stack size than the code needs is always safe; the unused pages are never touched.)
+FRESH_STACK_SLOTS = 17_000
+
+
+def _on_fresh_stack(compile_for_args: Any, /, *args: Any, **kwargs: Any) -> Any:
+    """Call ``compile_for_args(*args, **kwargs)`` from a frame too big for the current stack chunk."""
+    return compile_for_args(*args, **kwargs)
+
+
+_on_fresh_stack.__code__ = _on_fresh_stack.__code__.replace(
+    co_stacksize=max(_on_fresh_stack.__code__.co_stacksize, FRESH_STACK_SLOTS))
+
+
+def compile_on_fresh_stack(namespace: Mapping[str, Any]) -> None:
+    """Make the numba dispatchers among ``namespace``'s values that are defined in :data:`PROJECT_PACKAGES` (a
+    kernel module passes its ``globals()``) compile on a fresh stack chunk when a call from Python finds no
+    compiled version for its argument types.
+
+    numba's C dispatcher looks ``_compile_for_args`` up on the dispatcher object when a call matches no compiled
+    version, so an attribute of the instance wraps it: calls that find a compiled version do not pass through it
+    (no cost per call), and the compiles nested in a compile (the kernels a kernel calls) run in the outer one's
+    stack. Idempotent; where numba's internals differ it does nothing. It changes nothing a kernel computes."""
+    for obj in list(namespace.values()):
+        if not isinstance(obj, _Dispatcher) or "_compile_for_args" in vars(obj):
+            continue
+        module = getattr(getattr(obj, "py_func", None), "__module__", None) or ""
+        bound = getattr(obj, "_compile_for_args", None)
+        if module.split(".", 1)[0] in PROJECT_PACKAGES and callable(bound):
+            obj._compile_for_args = functools.partial(_on_fresh_stack, bound)

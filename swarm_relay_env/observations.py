@@ -29,6 +29,8 @@ import numba as nb
 import numpy as np
 from numpy.typing import NDArray
 
+from .numba_cache import compile_on_fresh_stack
+
 __all__ = ["COMM_NAMES", "IR_NAMES", "ObsLayout", "fill_comm_features", "fill_comm_features_degrees",
            "layout_for"]
 
@@ -111,3 +113,5 @@ def fill_comm_features_degrees(out, col0, in_range, length, degree, on_longest, 
         out[i, col0 + 7] = 1.0 if on_longest[0, i] else 0.0
         out[i, col0 + 8] = 1.0 if in_optimal[i] else 0.0
         out[i, col0 + 9] = 1.0 if (hh >= 0 and sh >= 0) else 0.0
+
+compile_on_fresh_stack(globals())

@@ -29,6 +29,8 @@ import numba as nb
 import numpy as np
 from numpy.typing import NDArray
 
+from .numba_cache import compile_on_fresh_stack
+
 __all__ = ["NO_OBSTACLES", "block_links", "obstacle_array", "obstacle_contacts", "point_segment", "push_out_of_obstacles",
            "ray_capsule", "rectangle", "segment_blocked"]
 
@@ -397,3 +399,5 @@ def line_of_sight_distance(
                     best[(j, sj)] = nd
                     heapq.heappush(heap, (nd, j, sj))
     return math.inf
+
+compile_on_fresh_stack(globals())

@@ -39,7 +39,7 @@ from . import _grid
 from . import obstacles as _obstacles
 from ._grid import build_cells
 from .config import RelayConfig
-from .numba_cache import depend_on
+from .numba_cache import compile_on_fresh_stack, depend_on
 from .obstacles import obstacle_array, obstacle_contacts, push_out_of_obstacles, undo_obstacle_moves
 
 __all__ = ["ArenaPhysics", "ArenaViews", "KinematicPhysics", "PymunkAddressTable", "contact_flags", "make_physics",
@@ -1084,3 +1084,5 @@ def make_physics(cfg: RelayConfig, poses: NDArray[np.float64], views: ArenaViews
     if cfg.physics == "kinematic":
         return KinematicPhysics(cfg, poses, views)
     return ArenaPhysics(cfg, poses, views)
+
+compile_on_fresh_stack(globals())

@@ -26,7 +26,7 @@ from . import obstacles as _obstacles
 from . import physics as _physics
 from ._grid import build_cells
 from .config import IR_DIRECTION_DEG, IR_MOUNT_DEG, RelayConfig
-from .numba_cache import depend_on
+from .numba_cache import compile_on_fresh_stack, depend_on
 from .obstacles import obstacle_array, point_segment, ray_capsule
 from .physics import _ALL_PAIRS_MAX
 
@@ -322,3 +322,5 @@ def ray_values(distance: float, range_m: float) -> float:
 
 
 depend_on((_ir_kernel, _ray_walls, _near_walls), (_grid, _obstacles, _physics))  # physics: _ALL_PAIRS_MAX
+
+compile_on_fresh_stack(globals())

@@ -19,6 +19,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from swarm_relay_env import RelayConfig, SwarmRelayVectorEnv, paper_preset
+from swarm_relay_env.numba_cache import compile_on_fresh_stack
 from swarm_relay_env.observations import layout_for
 from swarm_relay_env.physics import numpy_block_sum
 
@@ -524,3 +525,5 @@ class _Envs:
     def close(self) -> None:
         for g in self.groups:
             g.venv.close()
+
+compile_on_fresh_stack(globals())
