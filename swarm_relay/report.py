@@ -240,12 +240,21 @@ def _variant_labels(records: Sequence[Mapping[str, Any]]) -> dict[tuple[str, str
     return out
 
 
+def _run_order(r: Mapping[str, Any]) -> tuple[int, int]:
+    """A cell's records in run order: a sweep's workers append them in the order they finish, and the means'
+    rounding and the bootstrap's resamples depend on the order (the report of one set of runs must not)."""
+    return int(r.get("run", -1)), int(r.get("seed", -1))
+
+
 def _group(records: Sequence[Mapping[str, Any]]) -> dict[tuple[str, str, int, str], list[Mapping[str, Any]]]:
+    """The records of each cell (variant, arena, robots, controller), cells in report order, runs in run order."""
     labels = _variant_labels(records)
     groups: dict[tuple[str, str, int, str], list[Mapping[str, Any]]] = {}
     for r in records:
         key = (labels[(r["fidelity"], _env_v(r))], r["arena"], int(r["n_robots"]), _controller_key(r))
         groups.setdefault(key, []).append(r)
+    for rs in groups.values():
+        rs.sort(key=_run_order)
     return dict(sorted(groups.items(), key=lambda kv: (kv[0][0], kv[0][1], kv[0][2], _controller_sort_key(kv[0][3]))))
 
 
@@ -431,6 +440,7 @@ def _maintenance_table(records: Sequence[Mapping[str, Any]], variant: str, arena
           and r["arena"] == arena and int(r["n_robots"]) == n]
     if not rs:
         return []
+    rs.sort(key=_run_order)
     lines = [("Maintenance (means over the runs that connected; the chain's measures are sampled, see "
               "`swarm_relay_env.maintenance`):"), "",
              ("| controller | runs connected | connected after first (%) | disconnections | mean break (steps) "

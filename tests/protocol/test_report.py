@@ -6,6 +6,7 @@ import csv
 import math
 from pathlib import Path
 
+import numpy as np
 import pytest
 from relay_testing import record, write_results
 
@@ -175,3 +176,23 @@ def test_odneat_vs_pre_programmed_beside_the_papers_p_values() -> None:
     assert f"| 2x5 | 20 | 200 | 500 | -3.674 | {p:.4g} | 2.603e-07 |" in text
     # identical samples: t = 0, p = 1; the paper found no significant difference at 10 robots
     assert "| 4x4 | 10 | 200 | 200 | 0.000 | 1 | > 0.05 (not significant) |" in text
+
+
+def test_the_report_of_a_set_of_runs_does_not_depend_on_their_order(tmp_path: Path) -> None:
+    """A sweep's workers append records as they finish, so two sweeps of the same runs store them in different
+    orders; the summary (means, bootstrap CIs) and the tests must be the same, digit for digit."""
+    rng = np.random.default_rng(5)
+    times = rng.integers(50, 10_000, size=30)
+    dists = rng.random(30) * 300.0  # floats whose sums round by order
+    recs = [record("random-walk", "2x5", 10, 2 + i, int(t), connected=t < 9_000, distance=float(d))
+            for i, (t, d) in enumerate(zip(times, dists, strict=True))]
+    recs += [record("home-route", "2x5", 10, 2 + i, int(t) // 2, distance=float(d) / 3.0)
+             for i, (t, d) in enumerate(zip(times, dists, strict=True))]
+    shuffled = [recs[i] for i in rng.permutation(len(recs))]
+    assert shuffled != recs
+    a = write_report(recs, tmp_path / "a", plots=False)
+    b = write_report(shuffled, tmp_path / "b", plots=False)
+    assert a.summary_csv.read_text() == b.summary_csv.read_text()
+    assert a.welch_csv.read_text() == b.welch_csv.read_text()
+    assert (tmp_path / "a" / "mannwhitney.csv").read_text() == (tmp_path / "b" / "mannwhitney.csv").read_text()
+    assert a.text == b.text
