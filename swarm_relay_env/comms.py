@@ -812,6 +812,20 @@ def route_tuple(route: NDArray[np.int64], length: int, station: int) -> tuple[in
     return (station, *route[:length].tolist())
 
 
+def _check_state(state: NetworkState, n: int, name: str, *, writable: bool) -> None:
+    """``ValueError`` unless every array of ``state`` has the shape and dtype of ``NetworkState.empty(n)`` (and,
+    with ``writable``, can be written): the kernel indexes them by robot without bounds checks."""
+    ref = NetworkState.empty(n)
+    for f in ("adj", "dist", "in_range", "route", "length", "on_longest", "in_optimal_range", "home_component"):
+        a, r = getattr(state, f, None), getattr(ref, f)
+        if not isinstance(a, np.ndarray) or a.shape != r.shape or a.dtype != r.dtype:
+            got = f"{a.dtype} {a.shape}" if isinstance(a, np.ndarray) else type(a).__name__
+            raise ValueError(f"{name}.{f} must have dtype {r.dtype} and shape {r.shape} for {n} robots, got {got}")
+        if writable and (not a.flags.writeable or not a.flags.c_contiguous):
+            raise ValueError(f"{name}.{f} must be writable and C-contiguous (the result is written into it; an "
+                             "env's network is read-only: pass out=None for new arrays)")
+
+
 def _checked_walls(walls: object) -> NDArray[np.float64]:
     """``walls`` as a read-only (M, 5) float64 array (the kernel indexes its rows), or ``ValueError``."""
     a = np.array(walls, dtype=np.float64)
@@ -849,8 +863,15 @@ def compute_network(
         raise ValueError(f"routing={routing!r} is unknown: allowed values are {', '.join(map(repr, ROUTING_CODES))}")
     pos = np.array(positions[:, :2], dtype=np.float64)  # copies (writable, C order): one kernel signature
     n = pos.shape[0]
-    prev = previous if previous is not None else NetworkState.empty(n)
+    if previous is None:
+        none_yet = NetworkState.empty(n)
+        prev_route, prev_length = none_yet.route, none_yet.length
+    else:  # copies (an env's network is read-only): one kernel signature, and the kernel never writes them
+        _check_state(previous, n, "previous", writable=False)
+        prev_route, prev_length = np.array(previous.route), np.array(previous.length)
     res = out if out is not None else NetworkState.empty(n)
+    if out is not None:
+        _check_state(out, n, "out", writable=True)
     station = np.array([home_xy, sink_xy], dtype=np.float64)
     # every option as an array, empty where it is off: one compiled signature of _network_kernel for all
     wl = _checked_walls(np.zeros((0, 5)) if walls is None else walls)  # read-only, as the kernel is compiled for
@@ -868,7 +889,7 @@ def compute_network(
     if ls.shape not in ((0, 0), (n, n)):
         raise ValueError(f"lost must have shape {(n, n)}, got {ls.shape}")
     connected, closest = _network_kernel(
-        pos, station, float(comm_range), float(optimal_range), ROUTING_CODES[routing], prev.route, prev.length,
+        pos, station, float(comm_range), float(optimal_range), ROUTING_CODES[routing], prev_route, prev_length,
         res.route, res.length, res.adj, res.dist, res.in_range, res.on_longest, res.in_optimal_range,
         res.home_component, rad, sh, ls, wl,
     )

@@ -176,4 +176,37 @@ def test_every_combination_of_options_runs_one_compiled_kernel():
     assert not states[2].connected and not states[2].adj[0, 1]
     kept = compute_network(CHAIN, HOME_XY, SINK_XY, routing="propagate", previous=net(CHAIN))
     assert kept.home_route(3) == (HOME, 0, 1, 2) and states[3].home_route(3) == ()  # no route message heard
+    # a read-only previous state (an env's network is): copied, the same signature, the same routes
+    frozen = net(CHAIN)
+    for f in ("route", "length"):
+        getattr(frozen, f).flags.writeable = False
+    again = compute_network(CHAIN, HOME_XY, SINK_XY, routing="propagate", previous=frozen)
+    assert again.home_route(3) == (HOME, 0, 1, 2)
     assert len(comms._network_kernel.signatures) == 1
+
+
+def test_previous_and_out_states_of_another_size_or_read_only_are_refused():
+    """The kernel indexes these arrays by robot without bounds checks: a state for another number of robots
+    (it read past a 3-robot previous state's arrays for 6 robots before), a wrong dtype, or a read-only ``out``
+    is a ValueError, not memory read or written out of bounds."""
+    from swarm_relay_env.comms import NetworkState
+
+    n = len(CHAIN)
+    with pytest.raises(ValueError, match=r"previous\.adj must have dtype bool and shape \(6, 6\) for 6 robots, got bool \(3, 3\)"):
+        compute_network(CHAIN, HOME_XY, SINK_XY, routing="propagate", previous=NetworkState.empty(3))
+    with pytest.raises(ValueError, match=r"out\.adj must have dtype bool and shape \(6, 6\)"):
+        compute_network(CHAIN, HOME_XY, SINK_XY, out=NetworkState.empty(n + 1))
+    bad = NetworkState.empty(n)
+    bad.route = bad.route[:, :, :2]
+    with pytest.raises(ValueError, match=r"out\.route must have dtype int64 and shape \(2, 6, 6\) for 6 robots, got int64 \(2, 6, 2\)"):
+        compute_network(CHAIN, HOME_XY, SINK_XY, out=bad)
+    bad = NetworkState.empty(n)
+    bad.length = bad.length.astype(np.int32)
+    with pytest.raises(ValueError, match=r"previous\.length must have dtype int64 .* got int32"):
+        compute_network(CHAIN, HOME_XY, SINK_XY, previous=bad)
+    ro = NetworkState.empty(n)
+    ro.dist.flags.writeable = False
+    with pytest.raises(ValueError, match=r"out\.dist must be writable"):
+        compute_network(CHAIN, HOME_XY, SINK_XY, out=ro)
+    ok = NetworkState.empty(n)
+    assert compute_network(CHAIN, HOME_XY, SINK_XY, out=ok) is ok and ok.connected
