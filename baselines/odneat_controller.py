@@ -533,4 +533,5 @@ class OdneatController(SwarmController):
         self._saved[moment] = rows
         (d / "networks.json").write_text(json.dumps(self._saved, indent=1) + "\n", encoding="utf-8")
 
+
 compile_on_fresh_stack(globals())

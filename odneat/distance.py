@@ -110,4 +110,5 @@ def compatibility_distance(g1: Genome, g2: Genome, config: OdneatConfig) -> floa
         )
     )
 
+
 _compile_on_fresh_stack(globals())

@@ -546,4 +546,5 @@ _depend_on_modules(
     (_distance_module, _network_module),
 )
 
+
 _compile_on_fresh_stack(globals())

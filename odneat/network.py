@@ -342,4 +342,5 @@ def outputs_to_wheel_speeds(outputs: ArrayLike, config: OdneatConfig) -> NDArray
         )
     return (2.0 * o - 1.0) * config.max_wheel_speed_mps
 
+
 _compile_on_fresh_stack(globals())

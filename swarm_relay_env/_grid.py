@@ -94,4 +94,5 @@ def build_cells(pos, reach, max_cells):  # pragma: no cover
         g[f0 + c] += 1
     return x0, y0, side, ncx, ncy, g
 
+
 compile_on_fresh_stack(globals())

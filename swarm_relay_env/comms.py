@@ -968,4 +968,5 @@ def neighbour_lists(adj, dist):  # pragma: no cover
 
 depend_on((_adjacency, _adjacency_radio, _network_kernel, _network_degrees), (_grid, _obstacles))
 
+
 compile_on_fresh_stack(globals())

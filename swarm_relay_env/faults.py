@@ -156,4 +156,5 @@ class FaultInjector:
             codes[i] = self.kind if self.kind != FAULT_WHEEL_LEFT else FAULT_WHEEL_LEFT + int(rng.integers(2))
         return failed
 
+
 compile_on_fresh_stack(globals())

@@ -689,4 +689,5 @@ depend_on(
     (_comms, _faults, _grid, _obstacles, _observations, _physics, _sensors),
 )
 
+
 compile_on_fresh_stack(globals())

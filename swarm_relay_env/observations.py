@@ -114,4 +114,5 @@ def fill_comm_features_degrees(out, col0, in_range, length, degree, on_longest, 
         out[i, col0 + 8] = 1.0 if in_optimal[i] else 0.0
         out[i, col0 + 9] = 1.0 if (hh >= 0 and sh >= 0) else 0.0
 
+
 compile_on_fresh_stack(globals())

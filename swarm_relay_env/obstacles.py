@@ -400,4 +400,5 @@ def line_of_sight_distance(
                     heapq.heappush(heap, (nd, j, sj))
     return math.inf
 
+
 compile_on_fresh_stack(globals())

@@ -1085,4 +1085,5 @@ def make_physics(cfg: RelayConfig, poses: NDArray[np.float64], views: ArenaViews
         return KinematicPhysics(cfg, poses, views)
     return ArenaPhysics(cfg, poses, views)
 
+
 compile_on_fresh_stack(globals())

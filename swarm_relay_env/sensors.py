@@ -323,4 +323,5 @@ def ray_values(distance: float, range_m: float) -> float:
 
 depend_on((_ir_kernel, _ray_walls, _near_walls), (_grid, _obstacles, _physics))  # physics: _ALL_PAIRS_MAX
 
+
 compile_on_fresh_stack(globals())

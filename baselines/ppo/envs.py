@@ -526,4 +526,5 @@ class _Envs:
         for g in self.groups:
             g.venv.close()
 
+
 compile_on_fresh_stack(globals())
