@@ -36,8 +36,11 @@ def build_cells(pos, reach, max_cells):  # pragma: no cover
     ``[x0 + a side, x0 + (a + 1) side) x [y0 + b side, y0 + (b + 1) side)``. One int64 array ``g`` holds it all
     (one allocation, and light to compile): ``g[i]`` is robot i's cell, ``g[n + k]`` (k < n) the robots sorted by
     cell and within a cell by id, and cell c's robots are ``g[n + g[2n + c]] .. g[n + g[2n + c + 1] - 1]``.
+    ``pos`` needs at least 2 columns (else ValueError).
     """
     n = pos.shape[0]
+    if pos.shape[1] < 2:
+        raise ValueError("build_cells: pos must be (N, >= 2) (x, y in columns 0 and 1)")
     x0 = math.inf
     y0 = math.inf
     x1 = -math.inf

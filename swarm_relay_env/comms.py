@@ -912,8 +912,27 @@ def connectivity_progress(closest_to_sink_m: float, home_sink_m: float, comm_ran
 
 @nb.njit(cache=True)
 def fill_neighbours(adj, dist, idx, d):  # pragma: no cover
-    """Write robot 0's neighbour ids and distances, then robot 1's, ... into ``idx`` and ``d``; return how many."""
+    """Write robot 0's neighbour ids and distances, then robot 1's, ... into ``idx`` and ``d``; return how many.
+
+    ``adj`` must be square, ``dist`` at least its shape, and ``idx``/``d`` long enough for every link of ``adj``
+    (else ValueError, nothing written): N (N - 1) entries hold any ``adj`` with a False diagonal (O(N) to check);
+    shorter buffers or self-links are checked against the links counted."""
     n = adj.shape[0]
+    if adj.shape[1] != n or dist.shape[0] < n or dist.shape[1] < n:
+        raise ValueError("fill_neighbours: adj must be (N, N) and dist at least (N, N)")
+    cnt = n * (n - 1)
+    for i in range(n):
+        if adj[i, i]:
+            cnt = n * n
+            break
+    if idx.shape[0] < cnt or d.shape[0] < cnt:
+        cnt = 0
+        for i in range(n):
+            for j in range(n):
+                if adj[i, j]:
+                    cnt += 1
+    if idx.shape[0] < cnt or d.shape[0] < cnt:
+        raise ValueError("fill_neighbours: idx and d must hold every link of adj (its number of True entries)")
     q = 0
     for i in range(n):
         for j in range(n):
@@ -951,8 +970,11 @@ def _neighbour_distances(pos, adj, out):  # pragma: no cover
 
 @nb.njit(cache=True)
 def neighbour_lists(adj, dist):  # pragma: no cover
-    """Neighbour lists in CSR form: ``idx[ptr[i]:ptr[i+1]]`` are robot i's neighbours, ``d`` their distances."""
+    """Neighbour lists in CSR form: ``idx[ptr[i]:ptr[i+1]]`` are robot i's neighbours, ``d`` their distances.
+    ``adj`` must be (N, N) and ``dist`` at least that (else ValueError)."""
     n = adj.shape[0]
+    if adj.shape[1] != n or dist.shape[0] < n or dist.shape[1] < n:
+        raise ValueError("neighbour_lists: adj must be (N, N) and dist at least (N, N)")
     ptr = np.zeros(n + 1, dtype=np.int64)
     cnt = 0
     for i in range(n):

@@ -48,7 +48,10 @@ _KIND_CODE = {"robot": FAULT_ROBOT, "radio": FAULT_RADIO, "wheel": FAULT_WHEEL_L
 
 @nb.njit(cache=True)
 def apply_wheel_faults(codes, wheels):  # pragma: no cover
-    """Wheel speeds of failed robots: both 0 for a failed robot, the stuck one 0 for a stuck wheel."""
+    """Wheel speeds of failed robots: both 0 for a failed robot, the stuck one 0 for a stuck wheel (the first
+    min(len(codes), len(wheels)) robots). ``wheels`` must have 2 columns or more (else ValueError)."""
+    if wheels.shape[1] < 2:
+        raise ValueError("apply_wheel_faults: wheels must be (N, >= 2) (left, right)")
     n = min(codes.shape[0], wheels.shape[0])
     for i in range(n):
         c = codes[i]
@@ -72,7 +75,10 @@ def has_silent(codes):  # pragma: no cover
 
 @nb.njit(cache=True)
 def silenced_poses(poses, codes):  # pragma: no cover
-    """A copy of ``poses`` in which silent robots sit at NaN (the radio network links nothing to them)."""
+    """A copy of ``poses`` in which silent robots sit at NaN (the radio network links nothing to them): the first
+    min(len(codes), len(poses)) robots. ``poses`` must have 2 columns or more (else ValueError)."""
+    if poses.shape[1] < 2:
+        raise ValueError("silenced_poses: poses must be (N, >= 2) (x, y in columns 0 and 1)")
     out = poses.copy()
     n = min(codes.shape[0], poses.shape[0])
     for i in range(n):

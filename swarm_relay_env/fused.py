@@ -47,9 +47,12 @@ def prepare_actions(arr, max_speed, wheels):  # pragma: no cover
     """``wheels = clip(float64(arr), -1, 1) * max_speed``; False (and ``wheels`` undefined) if any value is NaN/inf.
 
     Same operations as ``np.clip(arr.astype(np.float64), -1, 1) * max_speed`` (no value can tie with a bound and
-    differ in sign, so the comparison order of the clip does not matter).
+    differ in sign, so the comparison order of the clip does not matter). ``arr`` must be (N, >= 2) and
+    ``wheels`` at least (N, 2) (else ValueError, nothing written).
     """
     n = arr.shape[0]
+    if arr.shape[1] < 2 or wheels.shape[0] < n or wheels.shape[1] < 2:
+        raise ValueError("prepare_actions: arr must be (N, >= 2) and wheels at least (N, 2)")
     for i in range(n):
         for k in range(2):
             v = float(arr[i, k])
@@ -92,12 +95,54 @@ def sense_route_observe(
     any of these compiles none of that option's code (:func:`batch_step`). ``cells`` None: at most
     ``physics.SMALL_MAX`` robots, no cell-list code compiled; ``routes`` None: the bit-mask routes of ``mode`` 0
     or 1 only (``comms._network_degrees``).
+
+    Checked before anything is written (else ValueError), with N = ``poses.shape[0]`` and S = ``ir.shape[1]``:
+    ``poses`` (N, >= 2) ((N, >= 3) with ``do_ir``; then also ``mount_cs`` (<= S, >= 2), ``ray_cs`` (>= that, K,
+    >= 2), ``top_k >= 1`` and ``segs`` (M, >= 5) or empty), ``ir`` and ``obs`` at least N rows, ``obs`` S or S + 10
+    columns or more (the radio columns), ``station`` at least (2, 2), ``route``/``prev_route`` at least (2, N, N),
+    ``length``/``prev_len``, ``in_range``, ``on_longest`` and (``use_contacts``) ``contacts`` at least (2, N),
+    ``adj`` at least (N, N), ``in_optimal``/``home_comp`` at least N, ``flags`` (6 or >= 8, >= N), ``ibuf``
+    empty or at least :func:`int_buffer_size` (N), and every previous route length ``prev_len`` in [-1, N]
+    (one O(N) pass); ``dist``, ``dbuf`` and the option arrays as the kernels they go to check.
     """
     n = poses.shape[0]
+    ns = ir.shape[1]
+    if poses.shape[1] < (3 if do_ir else 2) or ir.shape[0] < n or obs.shape[0] < n or obs.shape[1] < ns:
+        raise ValueError("sense_route_observe: poses must be (N, >= 2) ((N, >= 3) with do_ir), ir and obs at "
+                         "least N rows, obs at least ir.shape[1] columns")
+    if obs.shape[1] > ns and obs.shape[1] < ns + 10:
+        raise ValueError("sense_route_observe: obs must have ir.shape[1] columns, or 10 (the radio columns) more")
+    if do_ir:
+        if mount_cs.shape[0] > ns or mount_cs.shape[1] < 2 or ray_cs.shape[0] < mount_cs.shape[0] \
+                or ray_cs.shape[2] < 2 or top_k < 1:
+            raise ValueError("sense_route_observe: do_ir needs mount_cs (<= S, >= 2), ray_cs (>= S, K, >= 2) and "
+                             "top_k >= 1 (S = ir.shape[1])")
+        if segs is not None and segs.shape[0] > 0 and segs.shape[1] < 5:
+            raise ValueError("sense_route_observe: segs must be (M, >= 5) (x0, y0, x1, y1, half thickness)")
+    if station.shape[0] < 2 or station.shape[1] < 2:
+        raise ValueError("sense_route_observe: station must be at least (2, 2) (Home, Sink)")
+    if route.shape[0] < 2 or route.shape[1] < n or route.shape[2] < n or prev_route.shape[0] < 2 \
+            or prev_route.shape[1] < n or prev_route.shape[2] < n:
+        raise ValueError("sense_route_observe: route and prev_route must be at least (2, N, N)")
+    if length.shape[0] < 2 or length.shape[1] < n or prev_len.shape[0] < 2 or prev_len.shape[1] < n \
+            or in_range.shape[0] < 2 or in_range.shape[1] < n or on_longest.shape[0] < 2 \
+            or on_longest.shape[1] < n:
+        raise ValueError("sense_route_observe: length, prev_len, in_range and on_longest must be at least (2, N)")
+    if use_contacts and (contacts.shape[0] < 2 or contacts.shape[1] < n):
+        raise ValueError("sense_route_observe: contacts must be at least (2, N) (wall, robot)")
+    if adj.shape[0] < n or adj.shape[1] < n or in_optimal.shape[0] < n or home_comp.shape[0] < n:
+        raise ValueError("sense_route_observe: adj must be at least (N, N), in_optimal and home_comp at least (N,)")
+    if (flags.shape[0] != 6 and flags.shape[0] < 8) or flags.shape[1] < n:
+        raise ValueError("sense_route_observe: flags must be (6, >= N) or (>= 8, >= N)")
+    if ibuf.shape[0] != 0 and ibuf.shape[0] < n * max(n - 1, 0) + 2 * n * n + 3 * n + 2:
+        raise ValueError("sense_route_observe: ibuf must be empty or hold int_buffer_size(N) ints")
+    for s in range(2):
+        for i in range(n):
+            if prev_len[s, i] < -1 or prev_len[s, i] > n:
+                raise ValueError("sense_route_observe: every prev_len must be in [-1, N] (-1: no route)")
     if do_ir:
         _ir_kernel(poses, mount_cs, ray_cs, radius, ir_range, top_k, half_w, half_h, detect_robots, ir, rays, segs,
                    cells)
-    ns = ir.shape[1]
     degree = np.empty(n if obs.shape[1] > ns else 0, dtype=np.int64)
     net_dist = dist
     # the small variant (its tests on None are pruned when numba compiles) wants the robot distances only for the

@@ -84,8 +84,12 @@ def layout_for(mode: str) -> ObsLayout:
 
 @nb.njit(cache=True)
 def fill_comm_features(out, col0, in_range, length, adj, on_longest, in_optimal):  # pragma: no cover
-    """Write the 10 radio columns (starting at ``col0``) of every robot into ``out``."""
+    """Write the 10 radio columns (starting at ``col0``) of every robot into ``out``. ``adj`` must be at least
+    (N, N) for N = ``length.shape[1]``; the other arrays as :func:`fill_comm_features_degrees` checks (else
+    ValueError)."""
     n = length.shape[1]
+    if adj.shape[0] < n or adj.shape[1] < n:
+        raise ValueError("fill_comm_features: adj must be at least (N, N), N = length.shape[1]")
     degree = np.zeros(n, dtype=np.int64)
     for i in range(n):
         for j in range(n):
@@ -97,8 +101,19 @@ def fill_comm_features(out, col0, in_range, length, adj, on_longest, in_optimal)
 @nb.njit(cache=True)
 def fill_comm_features_degrees(out, col0, in_range, length, degree, on_longest, in_optimal):  # pragma: no cover
     """:func:`fill_comm_features` with every robot's number of neighbours given (``degree``), as the step has
-    them from its neighbour lists (counting them in the dense ``adj`` reads N^2 entries)."""
+    them from its neighbour lists (counting them in the dense ``adj`` reads N^2 entries).
+
+    Checked (else ValueError, nothing written), with N = ``length.shape[1]``: ``length``, ``in_range`` and
+    ``on_longest`` have 2 rows (home, sink) of at least N, ``degree`` and ``in_optimal`` at least N entries, ``out``
+    at least N rows and ``0 <= col0`` with ``col0 + 10 <= out.shape[1]``."""
     n = length.shape[1]
+    if length.shape[0] < 2 or in_range.shape[0] < 2 or in_range.shape[1] < n or on_longest.shape[0] < 2 \
+            or on_longest.shape[1] < n or degree.shape[0] < n or in_optimal.shape[0] < n:
+        raise ValueError("fill_comm_features_degrees: length, in_range, on_longest must be at least (2, N), "
+                         "degree and in_optimal at least (N,), N = length.shape[1]")
+    if out.shape[0] < n or col0 < 0 or col0 + 10 > out.shape[1]:
+        raise ValueError("fill_comm_features_degrees: out must have at least N rows and columns col0 .. col0 + 9 "
+                         "(0 <= col0 <= out.shape[1] - 10)")
     for i in range(n):
         cnt = degree[i]
         hh = length[0, i]

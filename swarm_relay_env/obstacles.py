@@ -86,7 +86,10 @@ def check_obstacles(value: Any, *, half_w: float, half_h: float, name: str = "Re
 
 @nb.njit(cache=True)
 def point_segment(px, py, seg):  # pragma: no cover
-    """(distance, closest x, closest y) from the point (px, py) to the segment ``seg`` (x0, y0, x1, y1, ...)."""
+    """(distance, closest x, closest y) from the point (px, py) to the segment ``seg`` (x0, y0, x1, y1, ...):
+    at least 4 numbers (else ValueError)."""
+    if seg.shape[0] < 4:
+        raise ValueError("point_segment: seg must hold at least 4 numbers (x0, y0, x1, y1)")
     ax, ay, bx, by = seg[0], seg[1], seg[2], seg[3]
     ex = bx - ax
     ey = by - ay
@@ -122,7 +125,10 @@ def ray_capsule(ox, oy, dx, dy, seg):  # pragma: no cover
     ``seg[4]`` around the segment); inf if it misses, 0 if it starts inside.
 
     The capsule is a rectangle and two end discs: its entry is the nearest of the rectangle's two long sides (hit
-    within the segment's extent) and the discs' entries (the rectangle's short ends lie inside the discs)."""
+    within the segment's extent) and the discs' entries (the rectangle's short ends lie inside the discs).
+    ``seg`` must hold at least 5 numbers (x0, y0, x1, y1, half thickness; else ValueError)."""
+    if seg.shape[0] < 5:
+        raise ValueError("ray_capsule: seg must hold at least 5 numbers (x0, y0, x1, y1, half thickness)")
     ax, ay, bx, by, t = seg[0], seg[1], seg[2], seg[3], seg[4]
     ex = bx - ax
     ey = by - ay
@@ -154,10 +160,13 @@ def ray_capsule(ox, oy, dx, dy, seg):  # pragma: no cover
 def push_out_of_obstacles(poses, radius, segs, half_w, half_h):  # pragma: no cover
     """Move every robot that overlaps a wall out along the wall's normal at the nearest point (to a gap of
     1e-7 m), a few passes so that a robot in a corner clears both walls; centres stay in the arena. Returns
-    whether any robot was moved."""
+    whether any robot was moved. With walls, ``poses`` must be (N, >= 2) and ``segs`` (M, >= 5) (else
+    ValueError)."""
     m = segs.shape[0]
     if m == 0:
         return False
+    if poses.shape[1] < 2 or segs.shape[1] < 5:
+        raise ValueError("push_out_of_obstacles: poses must be (N, >= 2) and segs (M, >= 5)")
     n = poses.shape[0]
     lim_x = half_w - radius
     lim_y = half_h - radius
@@ -195,7 +204,13 @@ def push_out_of_obstacles(poses, radius, segs, half_w, half_h):  # pragma: no co
 def undo_obstacle_moves(poses, start, radius, segs, tol, wall_out):  # pragma: no cover
     """``wall_contact='reference'`` (``tol`` 1 mm) / ``'reference-overlap'`` (``tol`` 0) for walls: a robot whose
     new centre lies within ``radius + half thickness + tol`` of a wall gets its translation undone, and is in wall
-    contact (``wall_out``), as at the arena's walls."""
+    contact (``wall_out``), as at the arena's walls. Checked (else ValueError, nothing written): ``poses`` (N, >= 2),
+    ``start`` at least (N, 2), ``wall_out`` at least N, ``segs`` (M, >= 5) (any width when M is 0)."""
+    n = poses.shape[0]
+    if poses.shape[1] < 2 or start.shape[0] < n or start.shape[1] < 2 or wall_out.shape[0] < n:
+        raise ValueError("undo_obstacle_moves: poses must be (N, >= 2), start at least (N, 2), wall_out at least (N,)")
+    if segs.shape[0] > 0 and segs.shape[1] < 5:
+        raise ValueError("undo_obstacle_moves: segs must be (M, >= 5) (x0, y0, x1, y1, half thickness)")
     for i in range(poses.shape[0]):
         for q in range(segs.shape[0]):
             d, _, _ = point_segment(poses[i, 0], poses[i, 1], segs[q])
@@ -208,7 +223,12 @@ def undo_obstacle_moves(poses, start, radius, segs, tol, wall_out):  # pragma: n
 
 @nb.njit(cache=True)
 def obstacle_contacts(poses, radius, segs, tol, wall_out):  # pragma: no cover
-    """OR into ``wall_out`` whether each robot touches a wall (within ``tol``)."""
+    """OR into ``wall_out`` whether each robot touches a wall (within ``tol``). Checked (else ValueError): ``poses``
+    (N, >= 2), ``wall_out`` at least N, ``segs`` (M, >= 5) (any width when M is 0)."""
+    if poses.shape[1] < 2 or wall_out.shape[0] < poses.shape[0]:
+        raise ValueError("obstacle_contacts: poses must be (N, >= 2) and wall_out at least (N,)")
+    if segs.shape[0] > 0 and segs.shape[1] < 5:
+        raise ValueError("obstacle_contacts: segs must be (M, >= 5) (x0, y0, x1, y1, half thickness)")
     for i in range(poses.shape[0]):
         for q in range(segs.shape[0]):
             d, _, _ = point_segment(poses[i, 0], poses[i, 1], segs[q])
@@ -220,7 +240,9 @@ def obstacle_contacts(poses, radius, segs, tol, wall_out):  # pragma: no cover
 @nb.njit(cache=True)
 def segment_blocked(ax, ay, bx, by, segs):  # pragma: no cover
     """Whether the straight line from (ax, ay) to (bx, by) crosses a wall's centre line (line of sight; the
-    wall's thickness is ignored)."""
+    wall's thickness is ignored). ``segs`` must be (M, >= 4) (any width when M is 0; else ValueError)."""
+    if segs.shape[0] > 0 and segs.shape[1] < 4:
+        raise ValueError("segment_blocked: segs must be (M, >= 4) (x0, y0, x1, y1)")
     for q in range(segs.shape[0]):
         cx, cy, dx, dy = segs[q, 0], segs[q, 1], segs[q, 2], segs[q, 3]
         rx = bx - ax
@@ -245,8 +267,30 @@ def block_links(pos, station, segs, ptr, nbr, nd, adj, dist, in_station):  # pra
     ``segs`` (robot-robot links from the CSR lists ``ptr``/``nbr``/``nd``, compacted in place, and from
     ``adj``/``dist``; robot-station links from ``in_station``). A pair is tested once, lower id first, so the
     graph stays symmetric. The lists are compacted in place: entries past ``ptr[n]`` are left over (readers index
-    through ``ptr``). Returns the number of links kept."""
+    through ``ptr``). Returns the number of links kept.
+
+    Checked before anything is written (else ValueError): ``pos`` (N, >= 2), ``station`` at least (2, 2), ``segs``
+    (M, >= 4) (any width when M is 0), ``adj``/``dist`` at least (N, N), ``in_station`` at least (2, N), ``ptr``
+    at least N + 1 entries, non-decreasing from ``ptr[0] >= 0`` to ``ptr[n]`` <= the length of ``nbr`` and ``nd``,
+    and every listed neighbour ``nbr[ptr[0]:ptr[n]]`` in [0, N) (one pass over the lists)."""
     n = pos.shape[0]
+    if pos.shape[1] < 2 or station.shape[0] < 2 or station.shape[1] < 2:
+        raise ValueError("block_links: pos must be (N, >= 2) and station at least (2, 2)")
+    if segs.shape[0] > 0 and segs.shape[1] < 4:
+        raise ValueError("block_links: segs must be (M, >= 4) (x0, y0, x1, y1)")
+    if adj.shape[0] < n or adj.shape[1] < n or dist.shape[0] < n or dist.shape[1] < n \
+            or in_station.shape[0] < 2 or in_station.shape[1] < n:
+        raise ValueError("block_links: adj and dist must be at least (N, N) and in_station at least (2, N)")
+    if ptr.shape[0] < n + 1 or ptr[0] < 0:
+        raise ValueError("block_links: ptr must hold N + 1 pointers, from ptr[0] >= 0")
+    for i in range(n):
+        if ptr[i + 1] < ptr[i]:
+            raise ValueError("block_links: ptr must be non-decreasing")
+    if ptr[n] > nbr.shape[0] or ptr[n] > nd.shape[0]:
+        raise ValueError("block_links: ptr[N] must be at most the length of nbr and nd")
+    for k in range(ptr[0], ptr[n]):
+        if nbr[k] < 0 or nbr[k] >= n:
+            raise ValueError("block_links: every neighbour id nbr[ptr[0]:ptr[N]] must be in [0, N)")
     for s in range(2):
         for i in range(n):
             if in_station[s, i] and segment_blocked(station[s, 0], station[s, 1], pos[i, 0], pos[i, 1], segs):

@@ -319,9 +319,12 @@ def contact_flags(pos, radius, half_w, half_h, tol, wall_out, robot_out, cells=T
 
     Robot pairs are found through cell lists (``_grid.build_cells``): O(N) at constant density (all pairs up to
     ``_ALL_PAIRS_MAX`` robots). ``cells`` None: all pairs whatever N, and numba compiles no cell-list code (the
-    compiled step of an env of at most :data:`SMALL_MAX` robots).
+    compiled step of an env of at most :data:`SMALL_MAX` robots). ``pos`` must be (N, >= 2) and ``wall_out``,
+    ``robot_out`` at least N long (else ValueError, nothing written).
     """
     n = pos.shape[0]
+    if pos.shape[1] < 2 or wall_out.shape[0] < n or robot_out.shape[0] < n:
+        raise ValueError("contact_flags: pos must be (N, >= 2) and wall_out, robot_out at least (N,)")
     lim_x = half_w - radius - tol
     lim_y = half_h - radius - tol
     d2min = (2.0 * radius + tol) ** 2
@@ -385,8 +388,11 @@ _SUM_BLOCK = 128
 def numpy_block_sum(a, n):  # pragma: no cover
     """``a[:n].sum()`` for n <= 128, bit for bit as numpy adds a block (8 interleaved partial sums, combined
     pairwise, then the remainder in order). tests/env/test_speed_refactor_equivalence.py checks it against the
-    installed numpy. (Longer arrays numpy halves recursively; callers use numpy for those.)
+    installed numpy. (Longer arrays numpy halves recursively; callers use numpy for those.) ``0 <= n <= len(a)``
+    (else ValueError).
     """
+    if n < 0 or n > a.shape[0]:
+        raise ValueError("numpy_block_sum: n must be in [0, len(a)]")
     if n < 8:
         res = 0.0
         for i in range(n):
@@ -627,9 +633,11 @@ def resolve_overlaps(pos, radius, half_w, half_h, max_iter=1000, cells=True):  #
     density and O(moved robots) for later passes. Up to ``_ALL_PAIRS_MAX`` robots it loops over all pairs
     directly (cheaper than building cells). ``cells`` None: all pairs whatever N (at most 64 robots: the active
     set is one 64-bit integer), and numba compiles no cell-list code (the step of an env of at most
-    :data:`SMALL_MAX` robots).
+    :data:`SMALL_MAX` robots). ``pos`` must be (N, >= 2) (else ValueError).
     """
     n = pos.shape[0]
+    if pos.shape[1] < 2:
+        raise ValueError("resolve_overlaps: pos must be (N, >= 2) (x, y in columns 0 and 1)")
     lo_x = -half_w + radius
     lo_y = -half_h + radius
     # pairs clearly apart (squared distance above (2r)^2 by a relative margin far above rounding) are skipped
