@@ -494,7 +494,45 @@ def quiet_cycle(values, is_delta, e_lim, energy, age, cycle, flags, act, pfit, p
 
     The public compiled entry point of :meth:`odneat.swarm.OdneatSwarm.quiet_step`: call it as
     ``quiet_cycle(values, is_delta, *a[:12], x, out, *a[12:])`` with ``a = swarm.quiet_args()``, then hand a
-    non-zero result to ``swarm.quiet_flagged`` (and call ``swarm.finish_flagged()``)."""
+    non-zero result to ``swarm.quiet_flagged`` (and call ``swarm.finish_flagged()``).
+
+    Checked before anything is written (else ValueError), with R = ``energy.shape[0]`` robots and X = ``x.shape[0]``
+    network rows: ``values``, ``is_delta``, ``age``, ``cycle``, ``flags``, ``act`` at least R long, ``e_lim`` at
+    least 2, ``pfit``/``pcnt`` at least R rows and every ``act[i]`` a column of both; ``out`` and the bank's arrays
+    at least X rows, ``bact`` at least ``x.shape[1] + out.shape[1]`` columns; for each row k < X: ``n_eval[k]`` in
+    [0, columns of ``order``, ``bias``, ``ptr`` - 1], the pointers ``ptr[k, :n_eval[k] + 1]`` in [0, columns of
+    ``src`` and ``weight``] and the node indices they reach (``order[k, :n_eval[k]]``, ``src[k, ptr...]``) columns
+    of ``bact`` (one pass over the networks' index arrays, about the cost of a step)."""
+    r_n = energy.shape[0]
+    if values.shape[0] < r_n or is_delta.shape[0] < r_n or e_lim.shape[0] < 2 or age.shape[0] < r_n \
+            or cycle.shape[0] < r_n or flags.shape[0] < r_n or act.shape[0] < r_n or pfit.shape[0] < r_n \
+            or pcnt.shape[0] < r_n:
+        raise ValueError("quiet_cycle: values, is_delta, age, cycle, flags, act, pfit, pcnt must have a row per "
+                         "robot (energy.shape[0]) and e_lim 2 entries")
+    for i in range(r_n):
+        if act[i] < 0 or act[i] >= pfit.shape[1] or act[i] >= pcnt.shape[1]:
+            raise ValueError("quiet_cycle: every act[i] must be a column of pfit and pcnt")
+    x_n = x.shape[0]
+    n_nodes = bact.shape[1]
+    if out.shape[0] < x_n or bact.shape[0] < x_n or order.shape[0] < x_n or bias.shape[0] < x_n \
+            or ptr.shape[0] < x_n or src.shape[0] < x_n or weight.shape[0] < x_n or n_eval.shape[0] < x_n \
+            or n_nodes < x.shape[1] + out.shape[1]:
+        raise ValueError("quiet_cycle: out and the bank's arrays must have a row per row of x, bact a column per "
+                         "input and output")
+    for k in range(x_n):
+        ne = n_eval[k]
+        if ne < 0 or ne > order.shape[1] or ne > bias.shape[1] or ne >= ptr.shape[1]:
+            raise ValueError("quiet_cycle: every n_eval[k] must be in [0, columns of order, bias and ptr - 1]")
+        for e in range(ne + 1):
+            if ptr[k, e] < 0 or ptr[k, e] > src.shape[1] or ptr[k, e] > weight.shape[1]:
+                raise ValueError("quiet_cycle: the pointers ptr[k, :n_eval[k] + 1] must be in [0, columns of src "
+                                 "and weight]")
+        for e in range(ne):
+            if order[k, e] < 0 or order[k, e] >= n_nodes:
+                raise ValueError("quiet_cycle: every order[k, e] (e < n_eval[k]) must be a column of bact")
+            for m in range(ptr[k, e], ptr[k, e + 1]):
+                if src[k, m] < 0 or src[k, m] >= n_nodes:
+                    raise ValueError("quiet_cycle: every src[k, m] a row's pointers reach must be a column of bact")
     flagged = _energy_tick(values, is_delta, e_lim, energy, age, cycle, flags, act, pfit, pcnt, e_min,
                            maturation_cycles, sample_every, broadcast_period)
     if flagged == 0:

@@ -245,7 +245,8 @@ class OdneatSwarm:
         outputs (cached; rebuilt when the network bank reallocates; the arrays the kernel indexes with are
         read-only views). For a caller that fuses more work into one compiled call: ``flagged = quiet_cycle(values, is_delta, *args[:12], inputs, out, *args[12:])`` on
         C-contiguous float64 ``(n_robots,)``, bool ``(n_robots,)``, float64 ``(n_robots, n_inputs)`` and
-        ``(n_robots, n_outputs)`` arrays (the kernel does not check them), then :meth:`quiet_flagged`."""
+        ``(n_robots, n_outputs)`` arrays (the kernel checks their shapes and raises ValueError), then
+        :meth:`quiet_flagged`."""
         bank = self._bank
         if self._quiet_cache is None or self._quiet_cache[0] != bank.generation:
             a = self._a

@@ -287,3 +287,51 @@ def test_the_removed_second_implementation_names_say_what_replaced_them() -> Non
                         ("BACKENDS", "one implementation")):
         with pytest.raises(AttributeError, match=match):
             getattr(odneat, name)
+
+
+def test_quiet_cycle_checks_its_arrays() -> None:
+    """``odneat.kernels.quiet_cycle`` called directly (as a fused caller does): arrays too small for the robots or
+    the networks, or an index past an array's end, raise ValueError before anything is written."""
+    from odneat.kernels import quiet_cycle
+
+    def ro(a: np.ndarray) -> np.ndarray:  # a copy as the swarm hands it (same writability: one compiled version)
+        b = np.array(a)
+        b.flags.writeable = a.flags.writeable
+        return b
+
+    e, d, x = np.full(N, 0.5), np.ones(N, dtype=bool), np.full((N, I), 0.25)
+    a, b = OdneatSwarm(N, I, O, OdneatConfig(), 3), OdneatSwarm(N, I, O, OdneatConfig(), 3)
+    want = np.zeros((N, O))
+    assert a.quiet_step(np.zeros(N), d, x, want) == 0
+    args = list(b.quiet_args())
+    age = args[2].copy()
+    out = np.zeros((N, O))
+    assert quiet_cycle(np.zeros(N), d, *args[:12], x, out, *args[12:]) == 0
+    assert out.tobytes() == want.tobytes() and (args[2] == age + 1).all()
+    state = [ro(v) if isinstance(v, np.ndarray) else v for v in args]  # the swarm's arrays are not touched below
+    k_act, k_pfit, k_bact, k_order, k_ptr, k_src, k_neval = 5, 6, 12, 13, 15, 16, 18
+    ptr, n_eval = args[k_ptr], args[k_neval]
+    e_edge = next(j for j in range(n_eval[0]) if ptr[0, j] < ptr[0, j + 1])  # a node with an input link
+
+    def bad(match: str, values: np.ndarray = e, out: np.ndarray = out, **change: Any) -> None:
+        s = list(state)
+        for k, (idx, v) in change.items():
+            arr = np.array(s[int(k[1:])])
+            arr[idx] = v
+            arr.flags.writeable = s[int(k[1:])].flags.writeable
+            s[int(k[1:])] = arr
+        before = [v.copy() for v in s if isinstance(v, np.ndarray)]
+        with pytest.raises(ValueError, match="quiet_cycle: " + match):
+            quiet_cycle(values, d, *s[:12], x, out, *s[12:])
+        assert all((v == w).all() for v, w in zip([v for v in s if isinstance(v, np.ndarray)], before, strict=True))
+
+    bad("values, is_delta", values=e[:-1])
+    bad("every act", **{f"a{k_act}": (2, state[k_pfit].shape[1])})
+    bad("every act", **{f"a{k_act}": (0, -1)})
+    bad("out and the bank's arrays", out=np.zeros((N - 1, O)))
+    bad("every n_eval", **{f"a{k_neval}": (1, state[k_order].shape[1] + 1)})
+    bad("every n_eval", **{f"a{k_neval}": (1, -1)})
+    bad("the pointers", **{f"a{k_ptr}": ((0, 1), state[k_src].shape[1] + 1)})
+    bad("every order", **{f"a{k_order}": ((0, 0), state[k_bact].shape[1])})
+    bad("every src", **{f"a{k_src}": ((0, ptr[0, e_edge]), state[k_bact].shape[1])})
+    bad("every src", **{f"a{k_src}": ((0, ptr[0, e_edge]), -1)})
