@@ -68,8 +68,15 @@ def prepare_actions(arr, max_speed, wheels):  # pragma: no cover
 
 def int_buffer_size(n: int) -> int:
     """Length of the int buffer :func:`sense_route_observe` fills for ``n`` robots (its worst case)."""
+    return _int_buffer_len(n)
+
+
+def _int_buffer_len(n):  # plain Python and, through _int_buffer_len_jit, compiled code: the one formula
     # neighbour ids (<= n (n - 1)), routes with their station marker (<= 2 n n), pointers (n + 1 + 2 n + 1)
     return n * max(n - 1, 0) + 2 * n * n + 3 * n + 2
+
+
+_int_buffer_len_jit = nb.njit(cache=True, inline="always")(_int_buffer_len)
 
 
 @nb.njit(cache=True)
@@ -134,7 +141,7 @@ def sense_route_observe(
         raise ValueError("sense_route_observe: adj must be at least (N, N), in_optimal and home_comp at least (N,)")
     if (flags.shape[0] != 6 and flags.shape[0] < 8) or flags.shape[1] < n:
         raise ValueError("sense_route_observe: flags must be (6, >= N) or (>= 8, >= N)")
-    if ibuf.shape[0] != 0 and ibuf.shape[0] < n * max(n - 1, 0) + 2 * n * n + 3 * n + 2:
+    if ibuf.shape[0] != 0 and ibuf.shape[0] < _int_buffer_len_jit(n):
         raise ValueError("sense_route_observe: ibuf must be empty or hold int_buffer_size(N) ints")
     for s in range(2):
         for i in range(n):
@@ -426,6 +433,8 @@ def _arrays_ok(actions, obs, rewards, F, I, Bo, U, C, CI):  # pragma: no cover
     if n < 1 or s < 1 or k < 1 or not (d == s or d == s + 10) or not 1 <= CI[CI_TOPK] <= k:
         return False
     if not 0 <= CI[CI_ROUTING] <= 2 or CI[CI_DELAY] < 0 or CI[CI_IBUF] < 0:
+        return False
+    if CI[CI_IBUF] != 0 and CI[CI_IBUF] < _int_buffer_len_jit(CI[CI_N]):  # (sense_route_observe would raise)
         return False
     if nb_ < 1 or actions.shape[0] != nb_ or obs.shape[0] != nb_:
         return False

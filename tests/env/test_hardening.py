@@ -364,3 +364,30 @@ def test_compile_time_variants_cannot_be_forged():
     """, timeout=600.0, prelude=_REFUSED)
     assert out.returncode == 0, out.stderr[-2000:]
     assert "refused 2" in out.stdout
+
+
+def test_a_forged_int_buffer_length_is_refused_before_any_arena_moves():
+    """``CI[CI_IBUF]`` sizes each arena's infos buffer: one smaller than ``int_buffer_size(N)`` would let the
+    infos' lists run past it. The batched step refuses it (RuntimeError, nothing stepped), as every other
+    inconsistent buffer; restored, the env steps."""
+    out = _run_isolated("""
+        import numpy as np
+        from swarm_relay_env import swarm_relay_v0, fused
+
+        venv = swarm_relay_v0.vector_env(num_envs=2, n_robots=5, physics="kinematic")
+        venv.reset(seed=0)
+        core = venv._core
+        act = np.full((2, 5, 2), 0.5, dtype=np.float32)
+        poses = core.poses.copy()
+        good = int(core.CI[fused.CI_IBUF])
+        assert good == fused.int_buffer_size(5)
+        core.CI.flags.writeable = True
+        core.CI[fused.CI_IBUF] = good - 1
+        n = refused(venv, act)
+        same = bool(np.array_equal(core.poses, poses))
+        core.CI[fused.CI_IBUF] = good
+        venv.step_arrays(act)
+        print("refused", n, "unmoved", same, "moved after", not np.array_equal(core.poses, poses))
+    """, timeout=600.0, prelude=_REFUSED)
+    assert out.returncode == 0, out.stderr[-2000:]
+    assert "refused 1 unmoved True moved after True" in out.stdout
