@@ -89,8 +89,10 @@ def _project_modules() -> list[ModuleType]:
         for info in pkgutil.walk_packages(pkg.__path__, pkg.__name__ + "."):
             try:
                 mods.append(importlib.import_module(info.name))
-            except ModuleNotFoundError as exc:  # the optional extras (torch, pygame, ...)
-                if exc.name is not None and exc.name.split(".")[0] in {"swarm_relay_env", "odneat", "baselines"}:
+            except ImportError as exc:  # an optional extra missing (torch, pygame, ...): that module is skipped
+                missing = exc if isinstance(exc, ModuleNotFoundError) else (exc.__cause__ or exc.__context__)
+                name = getattr(missing, "name", None) if isinstance(missing, ModuleNotFoundError) else None
+                if name is None or name.split(".")[0] in {"swarm_relay_env", "odneat", "baselines"}:
                     raise
     return mods
 
