@@ -147,6 +147,24 @@ def sense_route_observe(
         for i in range(n):
             if prev_len[s, i] < -1 or prev_len[s, i] > n:
                 raise ValueError("sense_route_observe: every prev_len must be in [-1, N] (-1: no route)")
+    return _sense_route_observe(
+        poses, mount_cs, ray_cs, radius, ir_range, top_k, half_w, half_h, detect_robots, do_ir, ir, rays,
+        station, comm_range, opt_range, mode, prev_route, prev_len, route, length, adj, dist, in_range,
+        on_longest, in_optimal, home_comp, contacts, use_contacts, flags, ibuf, dbuf, obs, radio, shadow, lost,
+        segs, radio_walls, cells, routes)
+
+
+@nb.njit(cache=True)
+def _sense_route_observe(
+    poses, mount_cs, ray_cs, radius, ir_range, top_k, half_w, half_h, detect_robots, do_ir, ir, rays,
+    station, comm_range, opt_range, mode, prev_route, prev_len, route, length, adj, dist, in_range, on_longest,
+    in_optimal, home_comp, contacts, use_contacts, flags, ibuf, dbuf, obs, radio, shadow, lost, segs, radio_walls,
+    cells=True, routes=True,
+):  # pragma: no cover
+    """:func:`sense_route_observe` without its argument checks: :func:`batch_step` calls it on views of buffers
+    whose sizes :func:`_arrays_ok` has checked (the same facts; not tested again per arena-step)."""
+    n = poses.shape[0]
+    ns = ir.shape[1]
     if do_ir:
         _ir_kernel(poses, mount_cs, ray_cs, radius, ir_range, top_k, half_w, half_h, detect_robots, ir, rays, segs,
                    cells)
@@ -434,7 +452,7 @@ def _arrays_ok(actions, obs, rewards, F, I, Bo, U, C, CI):  # pragma: no cover
         return False
     if not 0 <= CI[CI_ROUTING] <= 2 or CI[CI_DELAY] < 0 or CI[CI_IBUF] < 0:
         return False
-    if CI[CI_IBUF] != 0 and CI[CI_IBUF] < _int_buffer_len_jit(CI[CI_N]):  # (sense_route_observe would raise)
+    if CI[CI_IBUF] != 0 and CI[CI_IBUF] < _int_buffer_len_jit(CI[CI_N]):  # (the infos' lists need it)
         return False
     if nb_ < 1 or actions.shape[0] != nb_ or obs.shape[0] != nb_:
         return False
@@ -698,7 +716,7 @@ def batch_step(actions, obs, rewards, F, I, Bo, U, C, CI, X, cells, routes):  # 
                            rays, segs, cells)
                 do_ir = False
             net_poses = _silenced(fault_all, b, poses)
-        connected, closest, n_coll, n_nb, n_ints = sense_route_observe(
+        connected, closest, n_coll, n_nb, n_ints = _sense_route_observe(
             net_poses, mount_cs, ray_cs, radius, ir_range, CI[CI_TOPK], half_w, half_h, detect, do_ir, ir, rays,
             station, C[C_COMM], C[C_OPT], CI[CI_ROUTING], route[1 - p], length[1 - p], route[p], length[p],
             adj, dist, in_range, on_longest, in_optimal, home_comp, contacts, mode == MODE_STEP, flags, ibuf, dbuf,
@@ -739,7 +757,7 @@ def batch_step(actions, obs, rewards, F, I, Bo, U, C, CI, X, cells, routes):  # 
 
 
 depend_on(
-    (sense_route_observe, batch_step, _arrays_ok, _options_ok, _arena_options),
+    (sense_route_observe, _sense_route_observe, batch_step, _arrays_ok, _options_ok, _arena_options),
     (_comms, _faults, _grid, _obstacles, _observations, _physics, _sensors),
 )
 
