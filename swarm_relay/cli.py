@@ -246,6 +246,7 @@ def _check_cell(arena: str, robots: int) -> None:
 
 def cmd_run(args: argparse.Namespace) -> int:
     from baselines.evaluate import run_episode
+    from swarm_relay_env.numba_cache import project_compile_seconds
 
     from .results import code_version
     from .sweep import build_config
@@ -294,6 +295,7 @@ def cmd_run(args: argparse.Namespace) -> int:
                 video_error.append(_describe_error(exc))
     elif args.render == "human":
         render_mode = "human"
+    compiled_before = project_compile_seconds()
     try:
         result = run_episode(controller, cfg, args.seed, render_mode=render_mode, on_step=on_step)
     except BaseException as exc:
@@ -330,7 +332,10 @@ def cmd_run(args: argparse.Namespace) -> int:
     print(f"  time to connectivity: {result.time_to_connectivity} steps ({status})")
     print(f"  distance travelled:   {result.distance_m:.2f} m")
     print(f"  collisions:           {result.collisions} robot-steps")
-    print(f"  wall time:            {result.wall_time_s:.2f} s for {result.steps} steps")
+    compiled = project_compile_seconds() - compiled_before
+    note = (f" ({compiled:.2f} s of it compiling numba kernels: once, later runs load them)"
+            if compiled >= 0.05 else "")
+    print(f"  wall time:            {result.wall_time_s:.2f} s for {result.steps} steps{note}")
     if result.maintenance is not None:
         for line in _maintenance_lines(result.maintenance):
             print(line)
@@ -591,15 +596,36 @@ def main(argv: Sequence[str] | None = None) -> int:
         return _main(argv, debug, (CLIError, ResultsFileError, SweepError))
 
 
+#: printed (to stderr) when a command starts compiling the project's numba kernels: on a cold cache a first run
+#: spends most of its time there, silently otherwise
+COMPILE_NOTICE = ("swarm-relay: compiling numba kernels for this machine (a first run after an install or an update: "
+                  "about half a minute; they are cached, and later runs load them)")
+
+
+def _announce_compiles() -> None:
+    """Print :data:`COMPILE_NOTICE` once, when this process first compiles a kernel of the project (never when
+    every kernel loads from numba's disk cache)."""
+    from swarm_relay_env.numba_cache import on_first_compile
+
+    on_first_compile(_print_compile_notice)  # (the same function each time: waiting once, printed once)
+
+
+def _print_compile_notice() -> None:
+    print(COMPILE_NOTICE, file=sys.stderr, flush=True)
+
+
 def _main(argv: list[str], debug: bool, clean_errors: tuple[type[BaseException], ...]) -> int:
     try:
         if argv and argv[0] == "train-ppo":
+            _announce_compiles()
             return cmd_train_ppo(argv[1:])
         parser = build_parser()
         args = parser.parse_args(argv)
         if args.command is None:
             parser.print_help()
             return 2
+        if args.command in ("run", "sweep", "reproduce"):
+            _announce_compiles()
         if getattr(args, "fidelity", None) is not None:
             from .sweep import FIDELITY_MODES
 

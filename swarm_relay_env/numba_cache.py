@@ -9,7 +9,9 @@ which does not import this one.)
 
 It also pauses Python's cyclic garbage collector while numba compiles a kernel of this project
 (:func:`pause_gc_while_compiling`, on from import): numba's compiler allocates millions of short-lived objects, and
-the collector's passes over them were 7-8 % of a cold first step's CPU time (docs/performance.md).
+the collector's passes over them were 7-8 % of a cold first step's CPU time (docs/performance.md). The same
+listener counts the time those compiles take (:func:`project_compile_seconds`) and calls the callbacks of
+:func:`on_first_compile` before the first: the ``swarm-relay`` commands say so when a run starts compiling.
 
 And it runs each compile that a call from Python starts on a fresh stretch of CPython's frame stack
 (:func:`compile_on_fresh_stack`): CPython 3.11 and 3.12 keep Python frames in 16 KB chunks and free a chunk as soon
@@ -24,7 +26,8 @@ import functools
 import gc
 import hashlib
 import threading
-from collections.abc import Iterable, Mapping
+import time
+from collections.abc import Callable, Iterable, Mapping
 from pathlib import Path
 from types import ModuleType
 from typing import Any
@@ -32,7 +35,8 @@ from typing import Any
 from numba.core import event as _event
 from numba.core.dispatcher import Dispatcher as _Dispatcher
 
-__all__ = ["PROJECT_PACKAGES", "compile_on_fresh_stack", "depend_on", "pause_gc_while_compiling"]
+__all__ = ["PROJECT_PACKAGES", "compile_on_fresh_stack", "depend_on", "on_first_compile", "pause_gc_while_compiling",
+           "project_compile_seconds"]
 
 #: the packages whose kernels compile with the garbage collector paused (:func:`pause_gc_while_compiling`)
 PROJECT_PACKAGES = ("swarm_relay_env", "swarm_relay", "odneat", "baselines")
@@ -47,15 +51,19 @@ def depend_on(kernels: Iterable[Any], modules: Iterable[ModuleType]) -> None:
             cache_file._source_stamp = (cache_file._source_stamp, stamp)
 
 
-class _GcPause(_event.Listener):
-    """Listens to numba's ``numba:compile`` events (numba's public event API). The outermost compile of a function
-    defined in one of :data:`PROJECT_PACKAGES` disables the collector, if it was on, and its end (numba sends it
-    whether the compile succeeded or raised) turns it back on; compiles nested in it (the kernels it calls, numba's
-    own overloads) only count depth. numba sends these events while it holds its compiler lock, one compile at a
-    time per process; the depth is kept per thread all the same."""
+class _CompileWatch(_event.Listener):
+    """Listens to numba's ``numba:compile`` events (numba's public event API) for the outermost compile of a function
+    defined in one of :data:`PROJECT_PACKAGES`: its start disables the collector, if it was on
+    (:func:`pause_gc_while_compiling`), and first calls the callbacks of :func:`on_first_compile`; its end (numba
+    sends it whether the compile succeeded or raised) turns the collector back on and adds the compile's wall time
+    to :func:`project_compile_seconds`. Compiles nested in it (the kernels it calls, numba's own overloads) only
+    count depth. numba sends these events while it holds its compiler lock, one compile at a time per process; the
+    depth is kept per thread all the same."""
 
     def __init__(self) -> None:
         self.enabled = True
+        self.seconds = 0.0
+        self.first: list[Callable[[], object]] = []
         self._local = threading.local()
 
     def on_start(self, ev: _event.Event) -> None:
@@ -65,20 +73,33 @@ class _GcPause(_event.Listener):
         if depth == 0:
             func = getattr(ev.data.get("dispatcher"), "py_func", None) if isinstance(ev.data, dict) else None
             module = getattr(func, "__module__", None) or ""
-            loc.paused = (self.enabled and module.split(".", 1)[0] in PROJECT_PACKAGES and gc.isenabled())
+            loc.ours = module.split(".", 1)[0] in PROJECT_PACKAGES
+            if loc.ours and self.first:
+                callbacks, self.first = self.first, []
+                for callback in callbacks:
+                    try:
+                        callback()
+                    except Exception:  # noqa: BLE001, S110 - a notice must never fail the compile it announces
+                        pass
+            loc.paused = loc.ours and self.enabled and gc.isenabled()
             if loc.paused:
                 gc.disable()
+            loc.t0 = time.perf_counter()
 
     def on_end(self, ev: _event.Event) -> None:
         loc = self._local
         loc.depth = getattr(loc, "depth", 1) - 1
-        if loc.depth == 0 and getattr(loc, "paused", False):
-            loc.paused = False
-            gc.enable()
+        if loc.depth == 0:
+            if getattr(loc, "ours", False):
+                loc.ours = False
+                self.seconds += time.perf_counter() - loc.t0
+            if getattr(loc, "paused", False):
+                loc.paused = False
+                gc.enable()
 
 
-_GC_PAUSE = _GcPause()
-_event.register("numba:compile", _GC_PAUSE)
+_WATCH = _CompileWatch()
+_event.register("numba:compile", _WATCH)
 
 
 def pause_gc_while_compiling(on: bool = True) -> None:
@@ -89,7 +110,25 @@ def pause_gc_while_compiling(on: bool = True) -> None:
     memory about 80 MB higher during that compile; the collector runs again as
     soon as the compile ends (or raises), and a collector someone else turned off stays off. ``False``: numba
     compiles with the collector as it is. Process-wide; it changes nothing a kernel computes."""
-    _GC_PAUSE.enabled = bool(on)
+    _WATCH.enabled = bool(on)
+
+
+def project_compile_seconds() -> float:
+    """Wall seconds this process has spent so far in numba compiles of the kernels of :data:`PROJECT_PACKAGES`
+    (outermost compiles only, so nothing is counted twice; loads from numba's disk cache are not compiles).
+    ``swarm-relay run`` reports it beside an episode's wall time: on a cold cache most of a first run's."""
+    return _WATCH.seconds
+
+
+def on_first_compile(callback: Callable[[], object]) -> None:
+    """Call ``callback()`` once, just before the next compile of a kernel of :data:`PROJECT_PACKAGES` in this
+    process starts (never if every kernel loads from numba's disk cache): the ``swarm-relay`` commands print a
+    notice then, so that a first run's half a minute of compiling is not taken for a hang. An exception it raises is
+    ignored (a notice must not fail the compile). A callback already waiting is not added again."""
+    if not callable(callback):
+        raise TypeError(f"on_first_compile: callback must be callable, got {type(callback).__name__}")
+    if callback not in _WATCH.first:
+        _WATCH.first.append(callback)
 
 
 #: value-stack slots given to :func:`_on_fresh_stack`'s frame (8 bytes each): more than a 16 KB chunk holds, so
