@@ -2,7 +2,7 @@
 
 Usage: python benchmarks/bench_vector.py [--robots 20] [--batches 1 16 64 256] [--robot-steps 400000]
                                          [--repeats 3] [--physics kinematic pymunk] [--baseline DIR]
-                                         [--set KEY=VALUE ...] [--workload random|constant|CONTROLLER]
+                                         [--set KEY=VALUE ...] [--workload random constant CONTROLLER ...]
 
 For each physics: ``single``: one env driven through ``env.step_arrays`` (now a batch of one arena through the
 same compiled step); ``B=k``: ``swarm_relay_v0.vector_env(num_envs=k)`` driven through ``step_arrays`` with
@@ -176,13 +176,13 @@ def main() -> None:
                     help="wall: elapsed time; cpu: the stepping thread's CPU time (time.thread_time: on a shared "
                          "machine, time the process waits for a core is left out)")
     ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="a RelayConfig field")
-    ap.add_argument("--workload", default="random",
+    ap.add_argument("--workload", nargs="+", default=["random"],
                     help="what drives the arenas: 'random' (uniform random wheel commands, a new draw every 100 "
                          "steps; the default), 'constant' (one draw for the whole run), or a controller name "
                          "(random-walk, home-route, wall-chain, odneat, ...: its actions are recorded on an env of "
-                         "their own first, then replayed, so only the env is timed)")
+                         "their own first, then replayed, so only the env is timed); several: a row each, all "
+                         "timed alternately in one run")
     args = ap.parse_args()
-    WORKLOAD[0] = args.workload
     REPEATS[0] = args.repeats
     for item in args.set:
         key, sep, value = item.partition("=")
@@ -196,39 +196,42 @@ def main() -> None:
         CLOCK[0] = time.thread_time
     n = args.robots
     base = load_baseline(args.baseline) if args.baseline else None
-    print(f"N = {n} robots, one core, workload {args.workload}; robot-steps per second (best of {args.repeats}, "
-          f"{args.clock} clock), us per call in brackets{'; ' + str(EXTRA) if EXTRA else ''}\n")
-    print("| physics | baseline single | single (step_arrays) | " + " | ".join(f"B={b}" for b in args.batches)
-          + " |")
-    print("|---|---|---|" + "---|" * len(args.batches))
+    print(f"N = {n} robots, one core; robot-steps per second (best of {args.repeats}, {args.clock} clock), us per "
+          f"call in brackets{'; ' + str(EXTRA) if EXTRA else ''}\n")
+    print("| physics | workload | baseline single | single (step_arrays) | "
+          + " | ".join(f"B={b}" for b in args.batches) + " |")
+    print("|---|---|---|---|" + "---|" * len(args.batches))
     for physics in args.physics:
-        runners: dict[str, tuple[Any, int]] = {}
+        runners: dict[tuple[str, str], tuple[Any, int]] = {}
         single_steps = max(200, args.robot_steps // n)
-        if base is not None:
-            runners["baseline"] = (_single_runner(base, physics, n, single_steps), 1)
-        runners["single"] = (_single_runner(swarm_relay_v0, physics, n, single_steps), 1)
-        for b_ in args.batches:
-            steps = max(20, args.robot_steps // (n * b_))
+        for w in args.workload:  # (each runner takes its actions when it is built)
+            WORKLOAD[0] = w
             if base is not None:
-                runners[f"base B={b_}"] = (_vector_runner(base, physics, n, b_, steps), b_)
-            runners[f"B={b_}"] = (_vector_runner(swarm_relay_v0, physics, n, b_, steps), b_)
-        times: dict[str, list[float]] = {key: [] for key in runners}
+                runners[(w, "baseline")] = (_single_runner(base, physics, n, single_steps), 1)
+            runners[(w, "single")] = (_single_runner(swarm_relay_v0, physics, n, single_steps), 1)
+            for b_ in args.batches:
+                steps = max(20, args.robot_steps // (n * b_))
+                if base is not None:
+                    runners[(w, f"base B={b_}")] = (_vector_runner(base, physics, n, b_, steps), b_)
+                runners[(w, f"B={b_}")] = (_vector_runner(swarm_relay_v0, physics, n, b_, steps), b_)
+        times: dict[tuple[str, str], list[float]] = {key: [] for key in runners}
         for _ in range(args.repeats):  # alternating, so that all see the same machine load
             for key, (run, _b) in runners.items():
                 times[key].append(run())
         best = {key: min(t) for key, t in times.items()}
 
         cells = {key: f"{runners[key][1] * n / t:,.0f} ({t * 1e6:.1f} us)" for key, t in best.items()}
-        print(f"| {physics} | {cells.get('baseline', '-')} | {cells['single']} | "
-              + " | ".join(cells[f"B={b}"] for b in args.batches) + " |")
-        if base is not None:
-            print("| " + physics + " (baseline) | | | "
-                  + " | ".join(cells[f"base B={b}"] for b in args.batches) + " |")
-            ratios = [("single", "baseline")] + [(f"B={b}", f"base B={b}") for b in args.batches]
-            print(f"<!-- {physics}: baseline time / this time, best of {args.repeats} (median): "
-                  + ", ".join(f"{new} {best[old] / best[new]:.2f} "
-                              f"({float(np.median(times[old])) / float(np.median(times[new])):.2f})"
-                              for new, old in ratios) + " -->")
+        for w in args.workload:
+            print(f"| {physics} | {w} | {cells.get((w, 'baseline'), '-')} | {cells[(w, 'single')]} | "
+                  + " | ".join(cells[(w, f"B={b}")] for b in args.batches) + " |")
+            if base is not None:
+                print(f"| {physics} (baseline) | {w} | | | "
+                      + " | ".join(cells[(w, f"base B={b}")] for b in args.batches) + " |")
+                ratios = [("single", "baseline")] + [(f"B={b}", f"base B={b}") for b in args.batches]
+                print(f"<!-- {physics}, {w}: baseline time / this time, best of {args.repeats} (median): "
+                      + ", ".join(f"{new} {best[(w, old)] / best[(w, new)]:.2f} "
+                                  f"({float(np.median(times[(w, old)])) / float(np.median(times[(w, new)])):.2f})"
+                                  for new, old in ratios) + " -->")
 
 
 if __name__ == "__main__":
