@@ -60,48 +60,59 @@ class SensorGeometry:
 
 
 @nb.njit(cache=True, fastmath=False, inline="always")
+def _ray_hit_rel(ox, oy, dx, dy, half_w, half_h, walls, rel, m, radius, max_d):  # pragma: no cover
+    """Distance along the unit ray (ox, oy) + t (dx, dy) to the nearest obstacle, or max_d if none nearer: the
+    arena's walls (only when ``walls``: else the caller knows them farther than ``max_d`` from (ox, oy), where every
+    wall's t exceeds max_d as the direction has length at most 1) and the robots whose centres, relative to (ox,
+    oy), are ``rel[0, :m]``, ``rel[1, :m]``, with squared distances ``rel[2, :m]`` (computed once per sensor: the same
+    operations on the same values as per ray). Interior walls: :func:`_ray_walls`."""
+    best = max_d
+    if walls:  # the ray starts inside (or on the boundary of) the free area: exactly one wall per axis faces it
+        if dx > 1e-12:
+            t = (half_w - ox) / dx
+            if t < best:
+                best = t
+        elif dx < -1e-12:
+            t = (-half_w - ox) / dx
+            if t < best:
+                best = t
+        if dy > 1e-12:
+            t = (half_h - oy) / dy
+            if t < best:
+                best = t
+        elif dy < -1e-12:
+            t = (-half_h - oy) / dy
+            if t < best:
+                best = t
+        if best < 0.0:
+            best = 0.0
+    r2 = radius * radius
+    for q in range(m):  # selects, no branch on the data (which disc a ray meets is a coin toss in a crowd)
+        cx = rel[0, q]
+        cy = rel[1, q]
+        c2 = rel[2, q]
+        proj = cx * dx + cy * dy
+        perp2 = c2 - proj * proj
+        meets = (proj >= -radius) & (perp2 <= r2)  # the ray's line meets the disc, not behind the ray's start
+        root = math.sqrt(r2 - perp2) if meets else 0.0
+        t = 0.0 if c2 <= r2 else proj - root  # 0: the ray starts inside the disc
+        best = t if meets & (0.0 <= t) & (t < best) else best
+    return best
+
+
+@nb.njit(cache=True, fastmath=False)
 def _ray_hit(ox, oy, dx, dy, half_w, half_h, poses, cand, m, radius, max_d):  # pragma: no cover
     """Distance along the unit ray (ox, oy) + t (dx, dy) to the nearest obstacle, or max_d if none nearer: the
-    walls and the robots ``cand[:m]`` (interior walls: :func:`_ray_walls`)."""
-    best = max_d
-    # Walls: the ray starts inside (or on the boundary of) the free area, so exactly one wall per axis faces it.
-    if dx > 1e-12:
-        t = (half_w - ox) / dx
-        if t < best:
-            best = t
-    elif dx < -1e-12:
-        t = (-half_w - ox) / dx
-        if t < best:
-            best = t
-    if dy > 1e-12:
-        t = (half_h - oy) / dy
-        if t < best:
-            best = t
-    elif dy < -1e-12:
-        t = (-half_h - oy) / dy
-        if t < best:
-            best = t
-    if best < 0.0:
-        best = 0.0
-    r2 = radius * radius
+    walls and the robots ``cand[:m]`` (one ray on its own: what :func:`_ir_kernel` computes per ray, through
+    :func:`_ray_hit_rel`; the tests' ray-by-ray oracle calls it)."""
+    rel = np.empty((3, m))
     for q in range(m):
-        j = cand[q]
-        cx = poses[j, 0] - ox
-        cy = poses[j, 1] - oy
-        proj = cx * dx + cy * dy
-        if proj < -radius:
-            continue
-        perp2 = cx * cx + cy * cy - proj * proj
-        if perp2 > r2:
-            continue
-        inside = cx * cx + cy * cy <= r2
-        if inside:
-            t = 0.0
-        else:
-            t = proj - math.sqrt(r2 - perp2)
-        if 0.0 <= t < best:
-            best = t
-    return best
+        cx = poses[cand[q], 0] - ox
+        cy = poses[cand[q], 1] - oy
+        rel[0, q] = cx
+        rel[1, q] = cy
+        rel[2, q] = cx * cx + cy * cy
+    return _ray_hit_rel(ox, oy, dx, dy, half_w, half_h, True, rel, m, radius, max_d)
 
 
 @nb.njit(cache=True)
@@ -176,18 +187,18 @@ def _ir_kernel(poses, mount_cs, ray_cs, radius, rng_m, top_k, half_w, half_h, de
             _, _, _, ncx, ncy, g = build_cells(poses, side, 2 * n + 16)
     side2 = side * side
     # a ray of sensor s can hit only a robot whose centre lies within range + r of the sensor's mount point (the hit
-    # is within range of it, on the other disc); the margin covers the rounding of _ray_hit's t (about 1e-8 where a
-    # ray grazes a disc), so every robot left out is one _ray_hit would find at t > range: the same readings
+    # is within range of it, on the other disc); the margin covers the rounding of _ray_hit_rel's t (about 1e-8 where
+    # a ray grazes a disc), so every robot left out is one _ray_hit_rel would find at t > range: the same readings
     reach_s2 = (rng_m + radius + 1e-6) ** 2
-    cand = np.empty(2 * n if detect_robots else 0, dtype=np.int64)  # the robot's candidates, then the sensor's
-    cand_s = cand[n:]
+    cand = np.empty(n if detect_robots else 0, dtype=np.int64)  # the robot's candidates
+    rel = np.empty((3, n if detect_robots else 0))  # a sensor's: centres relative to its mount point, squared distances
     for i in range(n):
         x = poses[i, 0]
         y = poses[i, 1]
         near = False
         if segs is not None:
             near = segs.shape[0] > 0 and _near_walls(x, y, segs, reach)  # a wall within reach: no shortcut
-        m = np.int64(0)  # not a literal 0: one compiled _ray_hit
+        m = np.int64(0)  # not a literal 0: one type for the candidate counts
         if detect_robots:  # the robots this one's rays can hit
             if cells is None or all_pairs:
                 m = _candidates_all_pairs(poses, i, side2, cand)
@@ -221,12 +232,17 @@ def _ir_kernel(poses, mount_cs, ray_cs, radius, rng_m, top_k, half_w, half_h, de
                 j = cand[q]
                 cx = poses[j, 0] - ox
                 cy = poses[j, 1] - oy
-                cand_s[n_s] = j
-                n_s += np.int64(cx * cx + cy * cy <= reach_s2)
-            if n_s == 0 and not near_s and (half_w - abs(ox)) > far and (half_h - abs(oy)) > far:
+                c2 = cx * cx + cy * cy
+                rel[0, n_s] = cx
+                rel[1, n_s] = cy
+                rel[2, n_s] = c2
+                n_s += np.int64(c2 <= reach_s2)
+            # every arena wall farther than the range from this mount point: no ray can hit one (a wall's t is its
+            # distance over |direction| <= 1, so t > range), as _ray_hit_rel would find
+            walls_far = (half_w - abs(ox)) > far and (half_h - abs(oy)) > far
+            if n_s == 0 and not near_s and walls_far:
                 # no robot within reach and every wall farther than the range from this mount point: every ray
-                # misses, exactly as _ray_hit would find (a wall's t is its distance over |direction| <= 1, so
-                # t > range)
+                # misses, exactly as _ray_hit_rel would find
                 out[i, s] = 0.0
                 if keep:
                     for k in range(nr):
@@ -234,7 +250,7 @@ def _ir_kernel(poses, mount_cs, ray_cs, radius, rng_m, top_k, half_w, half_h, de
                 continue
             hits = np.int64(0)  # rays that hit something within range (value > 0)
             if n_s == 0 and not near_s:
-                # only the arena's walls to hit: _ray_hit's wall tests with selects, no call and no branch (a loop
+                # only the arena's walls to hit: _ray_hit_rel's wall tests with selects, no call and no branch (a loop
                 # the compiler vectorises); the same operations on the same values
                 for k in range(nr):
                     dx = ray_cs[s, k, 0] * ch - ray_cs[s, k, 1] * sh
@@ -245,7 +261,7 @@ def _ir_kernel(poses, mount_cs, ray_cs, radius, rng_m, top_k, half_w, half_h, de
                     ty = ((half_h if dy > 0.0 else -half_h) - oy) / (dy if use_y else 1.0)
                     d = tx if use_x & (tx < rng_m) else rng_m
                     d = ty if use_y & (ty < d) else d
-                    d = 0.0 if d < 0.0 else d  # noqa: FURB136 - a select, as _ray_hit
+                    d = 0.0 if d < 0.0 else d  # noqa: FURB136 - a select, as _ray_hit_rel
                     vals[k] = (rng_m - d) / rng_m if d < rng_m else 0.0
                     hits += np.int64(d < rng_m)
                     if keep:
@@ -254,7 +270,7 @@ def _ir_kernel(poses, mount_cs, ray_cs, radius, rng_m, top_k, half_w, half_h, de
                 for k in range(nr):
                     dx = ray_cs[s, k, 0] * ch - ray_cs[s, k, 1] * sh
                     dy = ray_cs[s, k, 1] * ch + ray_cs[s, k, 0] * sh
-                    d = _ray_hit(ox, oy, dx, dy, half_w, half_h, poses, cand_s, n_s, radius, rng_m)
+                    d = _ray_hit_rel(ox, oy, dx, dy, half_w, half_h, not walls_far, rel, n_s, radius, rng_m)
                     if segs is not None and near_s:
                         d = _ray_walls(ox, oy, dx, dy, segs, d)
                     vals[k] = (rng_m - d) / rng_m if d < rng_m else 0.0

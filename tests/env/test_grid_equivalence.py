@@ -483,6 +483,16 @@ def test_push_apart_placement_crowd_equals_dense():
         assert pos_a.tobytes() == pos_b.tobytes()
 
 
+def _corner_crowd(rng, n, side, r):
+    """Robots packed in rows from a corner, touching each other and the walls (spacing 2r, +-2 %: some overlap, so
+    that rays start inside discs), as controllers leave them near Home."""
+    h = side / 2.0
+    per_row = max(1, int(math.sqrt(n)))
+    k = np.arange(n)
+    xy = np.column_stack([-h + r + 2 * r * (k % per_row) + r * (k // per_row % 2), -h + r + 1.75 * r * (k // per_row)])
+    return xy * (1.0 + rng.uniform(-0.02, 0.02, (n, 2)))
+
+
 @pytest.mark.parametrize("detect_robots", [False, True])
 @pytest.mark.parametrize("n", [20, 120, 400])
 def test_ir_equals_dense_kernel(detect_robots, n):
@@ -492,7 +502,7 @@ def test_ir_equals_dense_kernel(detect_robots, n):
     geom = SensorGeometry(env.config)
     rng = np.random.default_rng(n)
     h = side / 2 - geom.radius
-    for xy in _layouts(rng, n, side) + [rng.uniform(-0.6, 0.6, (n, 2))]:
+    for xy in _layouts(rng, n, side) + [rng.uniform(-0.6, 0.6, (n, 2)), _corner_crowd(rng, n, side, geom.radius)]:
         poses = _poses(np.clip(xy, -h, h), rng)
         rays_a = np.empty((n, 7, env.config.ir_rays_per_sensor))
         ir_a = np.empty((n, 7))
