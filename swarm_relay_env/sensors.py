@@ -250,17 +250,23 @@ def _ir_kernel(poses, mount_cs, ray_cs, radius, rng_m, top_k, half_w, half_h, de
                 continue
             hits = np.int64(0)  # rays that hit something within range (value > 0)
             if n_s == 0 and not near_s:
-                # only the arena's walls to hit: _ray_hit_rel's wall tests with selects, no call and no branch (a loop
-                # the compiler vectorises); the same operations on the same values
+                # only the arena's walls to hit: _ray_hit_rel's wall tests with selects, no call and no branch on
+                # the data; the same operations on the same values. A wall axis whose walls are both farther than
+                # the range from the mount point is not tested (its t exceeds the range: no division for it)
+                near_x = (half_w - abs(ox)) <= far
+                near_y = (half_h - abs(oy)) <= far
                 for k in range(nr):
                     dx = ray_cs[s, k, 0] * ch - ray_cs[s, k, 1] * sh
                     dy = ray_cs[s, k, 1] * ch + ray_cs[s, k, 0] * sh
-                    use_x = abs(dx) > 1e-12
-                    use_y = abs(dy) > 1e-12
-                    tx = ((half_w if dx > 0.0 else -half_w) - ox) / (dx if use_x else 1.0)
-                    ty = ((half_h if dy > 0.0 else -half_h) - oy) / (dy if use_y else 1.0)
-                    d = tx if use_x & (tx < rng_m) else rng_m
-                    d = ty if use_y & (ty < d) else d
+                    d = rng_m
+                    if near_x:  # (the same for every ray: the compiler hoists it out of the loop)
+                        use_x = abs(dx) > 1e-12
+                        tx = ((half_w if dx > 0.0 else -half_w) - ox) / (dx if use_x else 1.0)
+                        d = tx if use_x & (tx < rng_m) else rng_m
+                    if near_y:
+                        use_y = abs(dy) > 1e-12
+                        ty = ((half_h if dy > 0.0 else -half_h) - oy) / (dy if use_y else 1.0)
+                        d = ty if use_y & (ty < d) else d
                     d = 0.0 if d < 0.0 else d  # noqa: FURB136 - a select, as _ray_hit_rel
                     vals[k] = (rng_m - d) / rng_m if d < rng_m else 0.0
                     hits += np.int64(d < rng_m)
@@ -286,6 +292,16 @@ def _ir_kernel(poses, mount_cs, ray_cs, radius, rng_m, top_k, half_w, half_h, de
                 continue
             # mean of the top_k largest values, added largest first: each value goes down a sorted list of the
             # top_k largest so far with min / max only (no branch on the data; the values are in [0, 1], no NaN)
+            if top_k == 4:  # the default: the list in four locals (registers), the same selects and additions
+                t0 = t1 = t2 = t3 = -1.0
+                for k in range(nr):
+                    v = vals[k]
+                    t0, v = (v, t0) if v > t0 else (t0, v)
+                    t1, v = (v, t1) if v > t1 else (t1, v)
+                    t2, v = (v, t2) if v > t2 else (t2, v)
+                    t3 = v if v > t3 else t3  # noqa: FURB136 - a select
+                out[i, s] = (((0.0 + t0) + t1) + t2 + t3) / 4
+                continue
             for m2 in range(top_k):
                 top[m2] = -1.0
             for k in range(nr):

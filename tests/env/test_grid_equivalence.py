@@ -513,6 +513,26 @@ def test_ir_equals_dense_kernel(detect_robots, n):
         assert ir_b.tobytes() == ir_a.tobytes() and rays_b.tobytes() == rays_a.tobytes()
 
 
+@pytest.mark.parametrize("top_k", [1, 3, 4, 7])
+def test_ir_equals_dense_kernel_for_every_top_k(top_k):
+    """The kernel's top-k mean has a path of its own for the default k = 4 and a general one."""
+    n = 20
+    env = swarm_relay_v0.parallel_env(n_robots=n, ir_top_k=top_k, ir_detects_robots=True)
+    geom = SensorGeometry(env.config)
+    rng = np.random.default_rng(top_k)
+    h = 2.0 - geom.radius
+    for xy in (_corner_crowd(rng, n, 4.0, geom.radius), rng.uniform(-0.6, 0.6, (n, 2))):
+        poses = _poses(np.clip(xy, -h, h), rng)
+        rays_a = np.empty((n, 7, env.config.ir_rays_per_sensor))
+        ir_a = np.empty((n, 7))
+        dense_ir_kernel(poses, geom.mount_cs, geom.ray_cs, geom.radius, geom.range, geom.top_k, geom.half_w,
+                        geom.half_h, True, ir_a, rays_a)
+        rays_b = np.empty_like(rays_a)
+        ir_b = ir_readings(poses, geom, rays_out=rays_b)
+        assert (ir_a > 0).sum() > 20  # readings of several rays' values: the top-k mean is exercised
+        assert ir_b.tobytes() == ir_a.tobytes() and rays_b.tobytes() == rays_a.tobytes()
+
+
 def test_push_apart_counts_clamp_only_passes_as_the_dense_kernel():
     """No overlap, but robots beyond the clamp: one pass (the clamp moves robots, pushes nothing), as before."""
     k = 8
