@@ -17,6 +17,7 @@ numba-compiled call; :class:`Network` is a one-network convenience around it.
 
 from __future__ import annotations
 
+import numbers
 from collections import deque
 from dataclasses import dataclass
 from typing import Any
@@ -132,20 +133,27 @@ def compile_genome(genome: Genome) -> CompiledNetwork:
             src.append(s)
             weight.append(w)
         ptr.append(len(src))
+    # read-only: the network is cached on the (shared, immutable) genome and copied into every bank that installs it
     net = CompiledNetwork(
         n_inputs=len(in_ids),
         n_outputs=len(out_ids),
         node_ids=node_ids,
-        order=np.array([slot[nid] for nid in eval_ids], dtype=np.int64),
-        bias=np.array([bias_of[nid] for nid in eval_ids], dtype=np.float64),
-        ptr=np.array(ptr, dtype=np.int64),
-        src=np.array(src, dtype=np.int64),
-        weight=np.array(weight, dtype=np.float64),
+        order=_frozen(np.array([slot[nid] for nid in eval_ids], dtype=np.int64)),
+        bias=_frozen(np.array([bias_of[nid] for nid in eval_ids], dtype=np.float64)),
+        ptr=_frozen(np.array(ptr, dtype=np.int64)),
+        src=_frozen(np.array(src, dtype=np.int64)),
+        weight=_frozen(np.array(weight, dtype=np.float64)),
         depth=depth,
         recurrent=recurrent,
     )
     genome._cache["network"] = net
     return net
+
+
+def _frozen(a: NDArray[Any]) -> NDArray[Any]:
+    """``a`` made read-only (its own data: nothing else can write it)."""
+    a.flags.writeable = False
+    return a
 
 
 def _read_only(a: NDArray[Any]) -> NDArray[Any]:
@@ -183,6 +191,38 @@ def _forward(
             act[k, order[k, e]] = 1.0 / (1.0 + np.exp(-slope * s))
         for j in range(n_out):
             out[r, j] = act[k, n_in + j]
+
+
+@numba.njit(cache=True)
+def _forward_checked(x, out, act, order, bias, ptr, src, weight, n_eval, lo, slope):  # pragma: no cover - compiled
+    """:func:`_forward` after checking what it indexes (else ValueError, nothing written): rows ``lo .. lo + X - 1``
+    (X = ``x.shape[0]``) of ``act`` and the bank's arrays, ``act`` a column per input and output, and for each of
+    those rows ``n_eval`` in [0, columns of ``order``, ``bias``, ``ptr`` - 1], the pointers ``ptr[k, :n_eval[k] +
+    1]`` in [0, columns of ``src`` and ``weight``] and the node indices they reach columns of ``act`` (one pass over
+    the networks' index arrays, about the cost of a step; the bank's arrays are public attributes)."""
+    x_n = x.shape[0]
+    n_nodes = act.shape[1]
+    if lo < 0 or out.shape[0] < x_n or act.shape[0] < lo + x_n or order.shape[0] < lo + x_n \
+            or bias.shape[0] < lo + x_n or ptr.shape[0] < lo + x_n or src.shape[0] < lo + x_n \
+            or weight.shape[0] < lo + x_n or n_eval.shape[0] < lo + x_n or n_nodes < x.shape[1] + out.shape[1]:
+        raise ValueError("NetworkBank.forward: rows lo .. lo + len(x) - 1 must be rows of the bank, and its act "
+                         "arrays must have a column per input and output")
+    for k in range(lo, lo + x_n):
+        ne = n_eval[k]
+        if ne < 0 or ne > order.shape[1] or ne > bias.shape[1] or ne >= ptr.shape[1]:
+            raise ValueError("NetworkBank.forward: every n_eval[k] must be in [0, columns of order, bias and ptr - 1]")
+        for e in range(ne + 1):
+            if ptr[k, e] < 0 or ptr[k, e] > src.shape[1] or ptr[k, e] > weight.shape[1]:
+                raise ValueError("NetworkBank.forward: the pointers ptr[k, :n_eval[k] + 1] must be in [0, columns of "
+                                 "src and weight]")
+        for e in range(ne):
+            if order[k, e] < 0 or order[k, e] >= n_nodes:
+                raise ValueError("NetworkBank.forward: every order[k, e] (e < n_eval[k]) must be a column of act")
+            for m in range(ptr[k, e], ptr[k, e + 1]):
+                if src[k, m] < 0 or src[k, m] >= n_nodes:
+                    raise ValueError("NetworkBank.forward: every src[k, m] a row's pointers reach must be a column "
+                                     "of act")
+    _forward(x, out, act, order, bias, ptr, src, weight, n_eval, lo, slope)
 
 
 class NetworkBank:
@@ -273,8 +313,18 @@ class NetworkBank:
 
     def forward(self, x: NDArray[np.float64], lo: int = 0) -> NDArray[np.float64]:
         """Step rows ``lo .. lo + len(x) - 1`` on inputs ``x`` (``(rows, n_inputs)``); returns the outputs."""
+        if isinstance(lo, bool) or not isinstance(lo, numbers.Integral) or not 0 <= lo < self.n_rows:
+            raise ValueError(f"lo must be a row index in [0, {self.n_rows}), got {lo!r}")
+        lo = int(lo)
+        x = np.ascontiguousarray(x, dtype=np.float64)
+        if x.ndim != 2 or x.shape[1] != self.n_inputs:
+            raise ValueError(f"x must have shape (rows, {self.n_inputs}), got {x.shape}")
+        if x.shape[0] > self.n_rows - lo:
+            raise ValueError(f"x has {x.shape[0]} rows: rows {lo} .. {lo + x.shape[0] - 1} are not all rows of this "
+                             f"bank ({self.n_rows})")
         out = np.empty((x.shape[0], self.n_outputs), dtype=np.float64)
-        _forward(x, out, self.act, *self._read_views, lo, self.slope)
+        # the bank's arrays are public attributes: the kernel checks what it indexes with before stepping
+        _forward_checked(x, out, self.act, *self._read_views, lo, self.slope)
         return out
 
     def values(self, row: int) -> dict[int, float]:
