@@ -18,6 +18,7 @@ gives the same run bit for bit.
 from __future__ import annotations
 
 import itertools
+import math
 import numbers
 from collections.abc import Iterable, Sequence
 from typing import Any
@@ -475,6 +476,7 @@ class OdneatSwarm:
                     msgs.append(msg)
                 flat.append(k)
             counts.append(len(box))
+        self._check_received(msgs)
         ptr = np.zeros(self.n_robots + 1, dtype=np.int64)
         ptr[1:] = np.cumsum(counts)
         return msgs, np.array(flat, dtype=np.int64), ptr
@@ -497,7 +499,30 @@ class OdneatSwarm:
         q, c = K._pack_received(received, rows, len(msgs), flat, ptr, order)
         # rows in order of first reception, as _pack_lists numbers them (only received messages are packed)
         msgs = [msgs[j] for j in order[:c].tolist()]
+        self._check_received(msgs)
         return msgs, flat[:q], ptr
+
+    def _check_received(self, msgs: Sequence[GenomeMessage]) -> None:
+        """Refuse (ValueError / TypeError, before anything of the cycle is applied) a received message that the
+        reception kernel cannot hold: a genome of another network size (it would fail only when bred from, mid-
+        replacement), a fitness or energy that is not a finite number, a sample count that is not an int in
+        [0, 2**53] (the kernel's records are float64)."""
+        for msg in msgs:
+            g = msg.genome
+            if not isinstance(g, Genome):
+                raise TypeError(f"received message from robot {msg.sender_id!r}: genome must be an odneat.Genome, got "
+                                f"{type(g).__name__}")
+            if g.n_inputs != self.n_inputs or g.n_outputs != self.n_outputs:
+                raise ValueError(f"received genome {g.genome_id} has {g.n_inputs} inputs / {g.n_outputs} outputs, this "
+                                 f"swarm's networks have {self.n_inputs} / {self.n_outputs}")
+            for name in ("fitness", "energy"):
+                v = getattr(msg, name)
+                if isinstance(v, bool) or not isinstance(v, numbers.Real) or not math.isfinite(v):
+                    raise ValueError(f"received genome {g.genome_id}: {name} must be a finite number, got {v!r}")
+            c = msg.updates_count
+            if isinstance(c, bool) or not isinstance(c, numbers.Integral) or not 0 <= c <= 2**53:
+                raise ValueError(f"received genome {g.genome_id}: updates_count must be an int in [0, 2**53], got "
+                                 f"{c!r}")
 
     def _receive_packed(self, msgs: list[GenomeMessage], flat: NDArray[np.int64], ptr: NDArray[np.int64]) -> None:
         """Every robot receives its messages (``_pack_lists``' form), in the compiled reception kernel."""

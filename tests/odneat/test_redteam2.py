@@ -11,7 +11,15 @@ import textwrap
 import numpy as np
 import pytest
 
-from odneat import NetworkBank, OdneatConfig, compile_genome, initial_genome
+from odneat import (
+    GenomeMessage,
+    NetworkBank,
+    OdneatConfig,
+    OdneatLearner,
+    OdneatSwarm,
+    compile_genome,
+    initial_genome,
+)
 
 
 def _run_isolated(code: str, timeout: float = 120.0) -> subprocess.CompletedProcess[str]:
@@ -82,3 +90,50 @@ def test_compiled_networks_are_read_only():
         with pytest.raises(ValueError, match="read-only"):
             getattr(net, name)[...] = 10**9
     assert compile_genome(g) is net
+
+
+def _message(genome, **change):
+    fields = dict(sender_id=9, genome=genome, fitness=0.5, updates_count=3, adjusted_fitness=0.5, energy=0.5,  # noqa: C408
+                  species_id=0, sent_cycle=0)
+    fields.update(change)
+    return GenomeMessage(**fields)
+
+
+@pytest.mark.parametrize(("change", "match"), [
+    ({"genome": (3, 2)}, "has 3 inputs / 2 outputs, this swarm's networks have 7 / 2"),
+    ({"genome": (7, 5)}, "has 7 inputs / 5 outputs"),
+    ({"genome": "not a genome"}, "genome must be an odneat.Genome"),
+    ({"fitness": float("nan")}, "fitness must be a finite number"),
+    ({"fitness": "0.5"}, "fitness must be a finite number"),
+    ({"energy": float("inf")}, "energy must be a finite number"),
+    ({"updates_count": -5}, r"updates_count must be an int in \[0, 2\*\*53\]"),
+    ({"updates_count": 10**30}, r"updates_count must be an int in \[0, 2\*\*53\]"),
+    ({"updates_count": 2.0}, r"updates_count must be an int"),
+])
+def test_a_received_message_the_kernel_cannot_hold_is_refused_before_the_cycle(change, match):
+    """A genome of another network size was accepted and failed only when a robot bred from it (mid-replacement,
+    the robot's state half changed); a negative sample count raised ZeroDivisionError inside the reception kernel
+    after some robots had received; a NaN fitness or energy entered the population silently."""
+    cfg = OdneatConfig()
+    if "genome" in change and isinstance(change["genome"], tuple):
+        change["genome"] = initial_genome(*change["genome"], np.random.default_rng(1), cfg, "9.1")
+    msg = _message(change.pop("genome", initial_genome(7, 2, np.random.default_rng(1), cfg, "9.1")), **change)
+    swarm = OdneatSwarm(3, 7, 2, cfg, 0)
+    energies, stats = swarm.energies, swarm.stats()
+    exc = TypeError if match.startswith("genome must") else ValueError
+    with pytest.raises(exc, match=match):
+        swarm.end_step_all(np.full(3, -0.5), [[msg], [], [msg]], is_delta=True)
+    with pytest.raises(exc, match=match):
+        swarm.end_step_packed(np.full(3, -0.5), [msg], np.array([[True, False, True]]), is_delta=True)
+    with pytest.raises(exc, match=match):
+        OdneatLearner.view(swarm, 1).end_step([msg])
+    assert swarm.energies.tolist() == energies.tolist() and swarm.stats() == stats  # nothing applied
+
+
+def test_valid_received_messages_are_still_accepted():
+    cfg = OdneatConfig()
+    swarm = OdneatSwarm(3, 7, 2, cfg, 0)
+    msg = _message(initial_genome(7, 2, np.random.default_rng(1), cfg, "9.1"), fitness=np.float64(0.25),
+                   updates_count=np.int64(0))
+    swarm.end_step_all(None, [[msg], [], [msg]])
+    assert [s["genomes_accepted"] for s in swarm.stats()] == [1, 0, 1]
