@@ -9,6 +9,8 @@ population's (its arrays, :mod:`odneat.state`); an :class:`Individual` is that r
 
 from __future__ import annotations
 
+import math
+import numbers
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
 
@@ -29,6 +31,20 @@ def genome_id_for(robot_id: int, k: int) -> str:
     return f"{robot_id}.{k}"
 
 
+#: node ids and innovations stay below this: the kernels compare them as float64 (:meth:`Genome.link_matrix`)
+MAX_GENE_ID = 2**53
+
+
+def _check_id(genome_id: str, what: str, value: object) -> None:
+    if isinstance(value, bool) or not isinstance(value, numbers.Integral) or not 0 <= value < MAX_GENE_ID:
+        raise ValueError(f"genome {genome_id}: {what} must be an int in [0, 2**53), got {value!r}")
+
+
+def _check_finite(genome_id: str, what: str, value: object) -> None:
+    if isinstance(value, bool) or not isinstance(value, numbers.Real) or not math.isfinite(value):
+        raise ValueError(f"genome {genome_id}: {what} must be a finite number, got {value!r}")
+
+
 #: ``Genome._cache`` entries that depend on the genes' structure only (not on weights)
 _STRUCTURE_CACHE = frozenset({"ids1", "ids2", "ids3", "n_enabled", "topology"})
 
@@ -37,8 +53,9 @@ _STRUCTURE_CACHE = frozenset({"ids1", "ids2", "ids3", "n_enabled", "topology"})
 class Genome:
     """NEAT genome: ``genome_id``, ``nodes`` (sorted by id) and ``links`` (sorted by innovation).
 
-    Validated on construction: unique node ids, at least one input and one output, links between existing
-    nodes and never into an input, unique innovations that do not collide with node ids.
+    Validated on construction: node ids and innovations ints in [0, 2**53) (exact in the float64 link matrices the
+    kernels compare), unique node ids, at least one input and one output, links between existing nodes and never
+    into an input, unique innovations that do not collide with node ids, finite biases and weights.
     """
 
     genome_id: str
@@ -57,6 +74,8 @@ class Genome:
         for n in nodes:
             if not isinstance(n, NodeGene):
                 raise TypeError(f"genome {self.genome_id}: nodes must be NodeGene, got {n!r}")
+            _check_id(self.genome_id, "node id", n.id)
+            _check_finite(self.genome_id, f"node {n.id}: bias", n.bias)
             if n.id <= last:
                 raise ValueError(
                     f"genome {self.genome_id}: node ids must be unique and sorted, got {n.id} after {last}"
@@ -69,6 +88,8 @@ class Genome:
         for link in links:
             if not isinstance(link, LinkGene):
                 raise TypeError(f"genome {self.genome_id}: links must be LinkGene, got {link!r}")
+            _check_id(self.genome_id, "link innovation", link.innovation)
+            _check_finite(self.genome_id, f"link {link.innovation}: weight", link.weight)
             if link.innovation <= last:
                 raise ValueError(
                     f"genome {self.genome_id}: link innovations must be unique and sorted, got "

@@ -20,6 +20,8 @@ records read at the time of the call (a snapshot: read again to see later change
 
 from __future__ import annotations
 
+import math
+import numbers
 from collections.abc import Iterator
 
 import numpy as np
@@ -183,6 +185,13 @@ class Population:
             raise TypeError(f"rng must be a numpy.random.Generator, got {type(rng).__name__}")
         if ind.genome_id in self:
             raise ValueError(f"genome {ind.genome_id} is already in the population")
+        for name in ("fitness", "energy"):
+            v = getattr(ind, name)
+            if isinstance(v, bool) or not isinstance(v, numbers.Real) or not math.isfinite(v):
+                raise ValueError(f"genome {ind.genome_id}: {name} must be a finite number, got {v!r}")
+        c = ind.updates_count
+        if isinstance(c, bool) or not isinstance(c, numbers.Integral) or not 0 <= c <= 2**53:
+            raise ValueError(f"genome {ind.genome_id}: updates_count must be an int in [0, 2**53], got {c!r}")
         st, r = self._state, self._row
         protect_slot = self._protect(protect)
         slot = st.new_slot(r, ind.genome, float(ind.fitness), int(ind.updates_count), float(ind.energy))

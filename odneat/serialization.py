@@ -82,6 +82,16 @@ def _field(d: dict[str, Any], key: str, types: type | tuple[type, ...], where: s
     return value
 
 
+def _number(d: dict[str, Any], key: str, where: str) -> float:
+    """The int or float field ``key`` as a finite float (an int too large for a float is refused)."""
+    value = _field(d, key, (int, float), where)
+    try:
+        return float(value)
+    except OverflowError:
+        raise GenomeFormatError(f"malformed odNEAT genome: {where}.{key} must be finite, got an int of "
+                                f"{len(str(abs(value)))} digits") from None
+
+
 def _check_header(d: Any) -> None:
     if not isinstance(d, dict):
         raise GenomeFormatError(f"not an odNEAT genome: expected a JSON object, got {type(d).__name__}")
@@ -112,7 +122,7 @@ def genome_from_dict(d: Any) -> Genome:
                 f"malformed odNEAT genome: {where}.type must be one of {sorted(kinds)}, got {kind!r}"
             )
         nodes.append(
-            NodeGene(_field(n, "id", int, where), kinds[kind], float(_field(n, "bias", (int, float), where)))
+            NodeGene(_field(n, "id", int, where), kinds[kind], _number(n, "bias", where))
         )
     links = []
     for k, lk in enumerate(links_raw):
@@ -124,7 +134,7 @@ def genome_from_dict(d: Any) -> Genome:
                 _field(lk, "innovation", int, where),
                 _field(lk, "from", int, where),
                 _field(lk, "to", int, where),
-                float(_field(lk, "weight", (int, float), where)),
+                _number(lk, "weight", where),
                 _field(lk, "enabled", bool, where),
             )
         )
@@ -141,9 +151,11 @@ def genome_from_dict(d: Any) -> Genome:
 def individual_from_dict(d: Any) -> Individual:
     """The genome of ``d`` with its optional ``fitness``/``updates_count``/``energy`` (default 0)."""
     genome = genome_from_dict(d)
-    fitness = float(_field(d, "fitness", (int, float), "genome")) if "fitness" in d else 0.0
+    fitness = _number(d, "fitness", "genome") if "fitness" in d else 0.0
     count = int(_field(d, "updates_count", int, "genome")) if "updates_count" in d else 0
-    energy = float(_field(d, "energy", (int, float), "genome")) if "energy" in d else 0.0
+    if not 0 <= count <= 2**53:
+        raise GenomeFormatError(f"malformed odNEAT genome: genome.updates_count must be in [0, 2**53], got {count}")
+    energy = _number(d, "energy", "genome") if "energy" in d else 0.0
     return Individual(genome, fitness, count, energy)
 
 

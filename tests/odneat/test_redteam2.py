@@ -4,6 +4,7 @@ so that a regression fails the test instead of killing pytest."""
 
 from __future__ import annotations
 
+import json
 import subprocess
 import sys
 import textwrap
@@ -12,14 +13,23 @@ import numpy as np
 import pytest
 
 from odneat import (
+    Genome,
+    GenomeFormatError,
     GenomeMessage,
+    Individual,
+    LinkGene,
     NetworkBank,
+    NodeGene,
+    NodeType,
     OdneatConfig,
     OdneatLearner,
     OdneatSwarm,
+    Population,
     compile_genome,
+    genome_from_json,
     initial_genome,
 )
+from odneat.serialization import genome_from_dict, genome_to_dict, individual_from_dict
 
 
 def _run_isolated(code: str, timeout: float = 120.0) -> subprocess.CompletedProcess[str]:
@@ -137,3 +147,74 @@ def test_valid_received_messages_are_still_accepted():
                    updates_count=np.int64(0))
     swarm.end_step_all(None, [[msg], [], [msg]])
     assert [s["genomes_accepted"] for s in swarm.stats()] == [1, 0, 1]
+
+
+def _genome_dict():
+    return genome_to_dict(initial_genome(2, 1, np.random.default_rng(0), OdneatConfig(), "0.1"))
+
+
+def test_gene_ids_beyond_float64_precision_are_refused():
+    """Innovations 2**60 + 1 and 2**60 + 2 are one number in the float64 link matrices the kernels compare: two
+    different genes counted as matching (a wrong compatibility distance, a wrong tabu match, silently)."""
+    d = _genome_dict()
+    d["links"][0]["innovation"], d["links"][1]["innovation"] = 2**60 + 1, 2**60 + 2
+    with pytest.raises(GenomeFormatError, match=r"link innovation must be an int in \[0, 2\*\*53\)"):
+        genome_from_dict(d)
+    nodes = (NodeGene(0, NodeType.INPUT), NodeGene(2**53, NodeType.OUTPUT))
+    with pytest.raises(ValueError, match=r"node id must be an int in \[0, 2\*\*53\)"):
+        Genome("x", nodes, ())
+    with pytest.raises(ValueError, match="node id must be an int"):
+        Genome("x", (NodeGene(0, NodeType.INPUT), NodeGene(1.5, NodeType.OUTPUT)), ())
+    ok = Genome("x", (NodeGene(0, NodeType.INPUT), NodeGene(2**53 - 1, NodeType.OUTPUT)),
+                (LinkGene(1, 0, 2**53 - 1, 0.5),))
+    assert ok.link_matrix()[0, 2] == 2**53 - 1
+
+
+@pytest.mark.parametrize("what", ["bias", "weight"])
+def test_non_finite_biases_and_weights_are_refused(what):
+    nodes = [NodeGene(0, NodeType.INPUT), NodeGene(1, NodeType.OUTPUT)]
+    links = [LinkGene(2, 0, 1, 0.5)]
+    if what == "bias":
+        nodes[1] = NodeGene(1, NodeType.OUTPUT, float("nan"))
+    else:
+        links[0] = LinkGene(2, 0, 1, float("inf"))
+    with pytest.raises(ValueError, match=f"{what} must be a finite number"):
+        Genome("x", tuple(nodes), tuple(links))
+
+
+def test_a_genome_file_with_a_huge_int_is_a_format_error_not_an_overflow():
+    """``"weight": 10**400`` (valid JSON) raised OverflowError, which ``load_genome`` did not word as a format
+    error naming the file."""
+    for where, key in (("links", "weight"), ("nodes", "bias")):
+        d = _genome_dict()
+        d[where][0][key] = 10**400
+        with pytest.raises(GenomeFormatError, match=f"{where}\\[0\\].{key} must be finite"):
+            genome_from_json(json.dumps(d))
+    d = _genome_dict()
+    d["fitness"] = 10**400
+    with pytest.raises(GenomeFormatError, match="genome.fitness must be finite"):
+        individual_from_dict(d)
+    for count in (-3, 10**30):
+        d = _genome_dict()
+        d["updates_count"] = count
+        with pytest.raises(GenomeFormatError, match=r"updates_count must be in \[0, 2\*\*53\]"):
+            individual_from_dict(d)
+
+
+@pytest.mark.parametrize(("change", "match"), [
+    ({"updates_count": -3}, "updates_count must be an int"), ({"updates_count": 10**30}, "updates_count must be an int"),
+    ({"fitness": float("nan")}, "fitness must be a finite number"), ({"energy": "1"}, "energy must be a finite"),
+])
+def test_population_insert_refuses_records_the_arrays_cannot_hold(change, match):
+    """A negative sample count made the next fitness sample divide by zero inside a kernel; 10**30 raised numpy's
+    OverflowError after the genome had taken a slot (a slot in no species)."""
+    cfg = OdneatConfig()
+    pop = Population(cfg)
+    fields = dict(fitness=0.0, updates_count=0, energy=0.0)  # noqa: C408
+    fields.update(change)
+    ind = Individual(initial_genome(2, 1, np.random.default_rng(0), cfg, "0.1"), **fields)
+    with pytest.raises(ValueError, match=match):
+        pop.insert(ind, np.random.default_rng(0), None)
+    assert len(pop) == 0
+    pop.insert(Individual(ind.genome), np.random.default_rng(0), None)
+    assert len(pop) == 1
