@@ -798,7 +798,7 @@ class SwarmRelayVectorEnv(gym_vector.VectorEnv):
         else:
             cfg = make_config(config, arena=arena, n_robots=n_robots, **overrides)
         self._config = cfg
-        self.num_envs = b_ = int(num_envs)
+        self._num_envs = b_ = int(num_envs)
         self.autoreset_mode = autoreset_mode
         self.metadata = {**self.metadata, "autoreset_mode": modes[autoreset_mode]}
         n = cfg.n_robots
@@ -825,6 +825,16 @@ class SwarmRelayVectorEnv(gym_vector.VectorEnv):
     def config(self, value: Any) -> None:
         raise AttributeError("env.config is fixed for the env's life (its buffers are sized for it): build a new "
                              "vector env for another config")
+
+    @property
+    def num_envs(self) -> int:  # type: ignore[override]
+        """B, the number of arenas (read-only: the buffers are sized for it)."""
+        return self._num_envs
+
+    @num_envs.setter
+    def num_envs(self, value: Any) -> None:
+        raise AttributeError("env.num_envs is fixed for the env's life (its buffers are sized for it): build a new "
+                             "vector env for another number of arenas")
 
     # ------------------------------------------------------------------ reset
     def reset(self, *, seed: Any = None, options: dict[str, Any] | None = None
