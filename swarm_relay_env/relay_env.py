@@ -82,14 +82,14 @@ class SwarmRelayEnv(ParallelEnv):
         self.render_mode = render_mode
         self.render_ir = bool(render_ir)
         n = cfg.n_robots
-        self.possible_agents: list[AgentID] = cfg.agent_ids
-        self._index = {a: i for i, a in enumerate(self.possible_agents)}
+        self._possible: list[AgentID] = cfg.agent_ids  # robot i is agent i: possible_agents hands out copies
+        self._index = {a: i for i, a in enumerate(self._possible)}
         self.agents: list[AgentID] = []
         self.layout: ObsLayout = layout_for(cfg.observation_mode)
         self._obs_space = spaces.Box(self.layout.low, self.layout.high, dtype=np.float32)
         self._act_space = spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32)
-        self.observation_spaces = dict.fromkeys(self.possible_agents, self._obs_space)
-        self.action_spaces = dict.fromkeys(self.possible_agents, self._act_space)
+        self.observation_spaces = dict.fromkeys(self._possible, self._obs_space)
+        self.action_spaces = dict.fromkeys(self._possible, self._act_space)
         pose_low = np.tile(np.array([-1.0, -1.0, -1.0, -1.0], dtype=np.float32), n)
         self.state_space = spaces.Box(
             np.concatenate([pose_low, np.tile(self.layout.low, n)]),
@@ -114,6 +114,17 @@ class SwarmRelayEnv(ParallelEnv):
     def config(self, value: Any) -> None:
         raise AttributeError("env.config is fixed for the env's life (its buffers are sized for it): build a new "
                              "env, e.g. swarm_relay_v0.parallel_env(config=dataclasses.replace(env.config, ...))")
+
+    @property
+    def possible_agents(self) -> list[AgentID]:
+        """``thymio_0 .. thymio_{N-1}`` (a new list: robot i is agent i for the env's life, so editing it changes
+        nothing)."""
+        return list(self._possible)
+
+    @possible_agents.setter
+    def possible_agents(self, value: Any) -> None:
+        raise AttributeError("env.possible_agents is fixed for the env's life (robot i is thymio_i): build a new env "
+                             "for another number of robots")
 
     # ------------------------------------------------------------------ spaces
     def observation_space(self, agent: AgentID) -> spaces.Box:
@@ -237,7 +248,7 @@ class SwarmRelayEnv(ParallelEnv):
         obs, _rew = core.run(None)
         self._obs = obs[0]
         core.isc[0, _f.IS_MODE] = _f.MODE_STEP
-        self.agents = list(self.possible_agents)
+        self.agents = list(self._possible)
         self._live = True
 
     # ------------------------------------------------------------------ step
@@ -287,7 +298,8 @@ class SwarmRelayEnv(ParallelEnv):
         if not lock.acquire(blocking=False):
             raise _Guard.in_use()
         try:
-            if not self._live or self.agents != self.possible_agents:
+            agents = self.agents
+            if not self._live or type(agents) is not list or agents != self._possible:
                 self._check_live()
             n = self._n_robots
             arr = actions if type(actions) is np.ndarray else None
@@ -316,7 +328,7 @@ class SwarmRelayEnv(ParallelEnv):
             if self._core.physics[0] is None:
                 raise RuntimeError("the environment has not been reset: call env.reset(seed=...) first")
             raise RuntimeError("the episode is over (all agents terminated or truncated): call env.reset()")
-        if self.agents != self.possible_agents:
+        if type(self.agents) is not list or self.agents != self._possible:
             raise RuntimeError(
                 "env.agents was edited: step needs every agent live while the episode runs (env.agents is the env's "
                 "own list; read it, do not change it), so nothing was stepped; call env.reset() to start again")

@@ -30,3 +30,32 @@ def test_num_envs_is_fixed_for_the_env_life():
     assert venv.num_envs == 2
     st = venv.step_arrays(np.zeros((2, 3, 2), np.float32))
     assert st.observations.shape[0] == 2 and st.reset.shape == (2,)
+
+
+def test_editing_possible_agents_cannot_remap_robots():
+    """``env.possible_agents`` was the env's own list: permuting it made reset hand robot 0's observation to
+    thymio_2 and step drive robot 0 with thymio_2's action (silently); appending or removing an agent made every
+    later step fail with "the batched step's buffers are inconsistent (an internal error)"."""
+    env = swarm_relay_v0.parallel_env(n_robots=3, physics="kinematic", terminate_on_connection=False)
+    ref = swarm_relay_v0.parallel_env(n_robots=3, physics="kinematic", terminate_on_connection=False)
+    env.possible_agents.reverse()
+    env.possible_agents.append("thymio_3")
+    assert env.possible_agents == ["thymio_0", "thymio_1", "thymio_2"]
+    with pytest.raises(AttributeError, match="possible_agents is fixed for the env's life"):
+        env.possible_agents = ["thymio_2", "thymio_1", "thymio_0"]
+    obs, _ = env.reset(seed=0)
+    want, _ = ref.reset(seed=0)
+    assert list(obs) == list(want) and all(obs[a].tobytes() == want[a].tobytes() for a in want)
+    act = {"thymio_0": np.array([1.0, 0.5]), "thymio_1": np.zeros(2), "thymio_2": np.array([-1.0, 1.0])}
+    got, want = env.step(act)[0], ref.step(act)[0]
+    assert all(got[a].tobytes() == want[a].tobytes() for a in want)
+
+
+def test_agents_replaced_by_an_array_is_refused_with_the_edited_agents_error():
+    env = swarm_relay_v0.parallel_env(n_robots=3, physics="kinematic")
+    env.reset(seed=0)
+    env.agents = np.array(env.agents)  # was: "The truth value of an array ... is ambiguous"
+    for step in (lambda: env.step_arrays(np.zeros((3, 2))), lambda: env.step(dict.fromkeys(env.possible_agents,
+                                                                                            np.zeros(2)))):
+        with pytest.raises(RuntimeError, match="env.agents was edited"):
+            step()
