@@ -92,8 +92,10 @@ class Population:
     @classmethod
     def view(cls, state: SwarmState, row: int) -> Population:
         """The population of row ``row`` of ``state``."""
+        if not isinstance(state, SwarmState):
+            raise TypeError(f"state must be a SwarmState, got {type(state).__name__}")
         pop = cls.__new__(cls)
-        pop._bind(state, row)
+        pop._bind(state, state.check_row(row))
         return pop
 
     def _bind(self, state: SwarmState, row: int) -> None:

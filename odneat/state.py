@@ -12,6 +12,7 @@ change, they change through the kernels.
 from __future__ import annotations
 
 import dataclasses
+import numbers
 from dataclasses import dataclass
 from typing import Any
 
@@ -157,6 +158,13 @@ class SwarmState:
         self.genomes: list[Genome] = []  # by key
         self._topologies: dict[Any, int] = {}
         self._compact_at = self.COMPACT_MIN
+
+    def check_row(self, row: object) -> int:
+        """``row`` as an int if it is a row of this state's arrays (the kernels index rows unchecked), else
+        IndexError."""
+        if isinstance(row, bool) or not isinstance(row, numbers.Integral) or not 0 <= row < self.n_rows:
+            raise IndexError(f"row must be a row index in [0, {self.n_rows}), got {row!r}")
+        return int(row)
 
     # --- bounded memory ---------------------------------------------------------------------------------------
     def maybe_compact(self) -> bool:

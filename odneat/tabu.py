@@ -50,8 +50,10 @@ class TabuList:
     @classmethod
     def view(cls, state: SwarmState, row: int) -> TabuList:
         """The tabu list of row ``row`` of ``state``."""
+        if not isinstance(state, SwarmState):
+            raise TypeError(f"state must be a SwarmState, got {type(state).__name__}")
         tabu = cls.__new__(cls)
-        tabu._state, tabu._row, tabu.config = state, row, state.config
+        tabu._state, tabu._row, tabu.config = state, state.check_row(row), state.config
         return tabu
 
     def __len__(self) -> int:

@@ -218,3 +218,36 @@ def test_population_insert_refuses_records_the_arrays_cannot_hold(change, match)
     assert len(pop) == 0
     pop.insert(Individual(ind.genome), np.random.default_rng(0), None)
     assert len(pop) == 1
+
+
+def test_population_and_tabu_views_check_their_row():
+    """``TabuList.view(state, 2)`` on a two-row state (or any row outside it) let the tabu kernel write row 2 of
+    every tabu array: a segfault. (``Population.view``'s insert happened to hit numpy's bounds check first.)"""
+    out = _run_isolated("""
+        import numpy as np
+        from odneat import OdneatConfig, Population, TabuList, initial_genome
+        from odneat.state import SwarmState
+
+        cfg = OdneatConfig()
+        st = SwarmState(2, cfg)
+        g = initial_genome(2, 1, np.random.default_rng(0), cfg, "0.1")
+        n = 0
+        for row in (2, 10**6, -1, -10**6, 1.0, True, None):
+            for view in (TabuList.view, Population.view):
+                try:
+                    view(st, row)
+                except IndexError as exc:
+                    assert "row must be a row index in [0, 2)" in str(exc), exc
+                    n += 1
+        for view in (TabuList.view, Population.view):
+            try:
+                view(object(), 0)
+            except TypeError as exc:
+                assert "state must be a SwarmState" in str(exc)
+                n += 1
+        TabuList.view(st, 1).add(g, 0)
+        Population.view(st, 1).insert(__import__("odneat").Individual(g), np.random.default_rng(0), None)
+        print("ok", n, len(TabuList.view(st, 1)), len(Population.view(st, 1)), len(TabuList.view(st, 0)))
+    """)
+    assert out.returncode == 0, out.stderr[-2000:]
+    assert out.stdout.split() == ["ok", "16", "1", "1", "0"]
