@@ -121,6 +121,10 @@ class RandomWalk(SwarmController):
         if np.shape(flags) != (len(FLAG_NAMES), n):
             raise ValueError(f"flags must have shape ({len(FLAG_NAMES)}, {n}) (env.step_arrays' flags), "
                              f"got {np.shape(flags)}")
+        # the rows are masks: an int array would index robots by number instead (stopping the wrong robots)
+        if not isinstance(flags, np.ndarray) or flags.dtype != np.bool_:
+            raise TypeError(f"flags must be a bool array (env.step_arrays' flags), got "
+                            f"{getattr(flags, 'dtype', type(flags).__name__)}")
         return self._walk(self._hold_rows(flags))
 
     def _hold_rows(self, flags: NDArray[np.bool_]) -> NDArray[np.bool_]:
