@@ -186,6 +186,10 @@ def _as_tuple(value: Any, name: str, kind: type) -> tuple[Any, ...]:
     return items
 
 
+#: the most runs one sweep may hold (every run is a task in one list, and a line of the results file)
+MAX_SWEEP_RUNS = 1_000_000
+
+
 @dataclass(frozen=True, kw_only=True)
 class SweepSpec:
     """The grid of one sweep. Default: the paper's protocol for random walk and pre-programmed."""
@@ -247,6 +251,11 @@ class SweepSpec:
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, int) or v < (1 if name == "runs" else 0):
                 raise ValueError(f"SweepSpec.{name} must be an integer >= {1 if name == 'runs' else 0}, got {v!r}")
+        total = len(self.controllers) * len(self.arenas) * len(self.robots) * self.runs
+        if total > MAX_SWEEP_RUNS:  # the grid's tasks are built as one list: 10**22 runs hung the process
+            raise ValueError(f"the sweep has {total} runs ({len(self.controllers)} controllers x {len(self.arenas)} "
+                             f"arenas x {len(self.robots)} group sizes x {self.runs} runs): at most "
+                             f"{MAX_SWEEP_RUNS} are allowed; split it into sweeps with first_run")
         fidelity_overrides(self.fidelity)
         object.__setattr__(self, "overrides", dict(self.overrides))
         unknown = sorted(set(self.controller_options) - set(self.controllers))
@@ -834,9 +843,13 @@ def load_sweep_toml(path: str | os.PathLike[str]) -> dict[str, Any]:
             raise SweepError("reading TOML on Python 3.10 needs tomli: pip install tomli") from None
     p = Path(path)
     try:
-        data = tomllib.loads(p.read_text())
+        data = tomllib.loads(p.read_text(encoding="utf-8"))  # TOML is UTF-8, whatever the locale
     except tomllib.TOMLDecodeError as exc:
         raise ValueError(f"{p}: not valid TOML: {exc}") from None
+    except UnicodeDecodeError:
+        raise ValueError(f"{p}: not valid TOML: not UTF-8 text") from None
+    except RecursionError:  # the parser recurses per nesting level; a sweep file is 2 levels deep
+        raise ValueError(f"{p}: not valid TOML: nested too deeply") from None
     unknown = sorted(set(data) - _TOML_KEYS)
     if unknown:
         raise ValueError(f"{p}: unknown key(s) {', '.join(unknown)}: allowed are {', '.join(sorted(_TOML_KEYS))}")
