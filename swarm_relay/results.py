@@ -204,7 +204,20 @@ def _check_record(where: str, rec: Any) -> dict[str, Any]:
         if not isinstance(v, types) or (isinstance(v, bool) and bool not in types):
             want = " or ".join(t.__name__ for t in types)
             raise ResultsFileError(f"{where}: field {name!r} must be {want}, got {v!r}")
+    for name in _MEASURES:  # the report computes with these as float64: a damaged value must not reach it
+        v = rec[name]
+        if not 0 <= v <= 2**53:  # (NaN and inf fail too)
+            raise ResultsFileError(f"{where}: field {name!r} must be in [0, 2**53], got {_short(v)}")
     return rec
+
+
+#: the numeric fields of a record that the report computes with
+_MEASURES = ("time_to_connectivity", "max_cycles", "distance_m", "collisions")
+
+
+def _short(v: Any) -> str:
+    text = repr(v)
+    return text if len(text) <= 40 else f"{text[:20]}... ({len(text)} characters)"
 
 
 def _iter_lines(data: bytes) -> Iterator[tuple[int, bytes, bool]]:

@@ -7,6 +7,7 @@ import sys
 from pathlib import Path
 
 import pytest
+from relay_testing import record, write_results
 
 from swarm_relay.cli import main
 from swarm_relay.sweep import MAX_SWEEP_RUNS, SweepSpec
@@ -47,3 +48,19 @@ def test_a_sweep_file_nested_too_deeply_or_not_utf8_is_a_clean_error(tmp_path, c
     assert main(["sweep", "--config", str(path), "--results", str(tmp_path / "r.jsonl"), "--no-progress"]) == 2
     err = capsys.readouterr().err
     assert f"{path}: not valid TOML: {match}" in err and "Traceback" not in err
+
+
+@pytest.mark.parametrize(("field", "value"), [
+    ("time_to_connectivity", 10**400), ("distance_m", 10**400), ("collisions", 10**400), ("max_cycles", 10**400),
+    ("distance_m", float("nan")), ("distance_m", 1e308), ("distance_m", -1.0), ("time_to_connectivity", -1),
+    ("collisions", -1),
+])
+def test_a_damaged_number_in_a_results_file_is_a_clean_error(tmp_path, capsys, field, value):
+    """``"collisions": 1000...0`` (401 digits, valid JSON) ended the report in an OverflowError traceback; a NaN
+    distance entered the medians silently; 1e308 failed in the plots ("arange: cannot compute length")."""
+    recs = [record("random-walk", "2x5", 10, s, 100 + s) for s in range(2, 6)]
+    recs[1][field] = value
+    path = write_results(tmp_path / "r.jsonl", recs)
+    assert main(["report", str(path), "--quiet", "--no-plots", "--out", str(tmp_path / "rep")]) == 2
+    err = capsys.readouterr().err
+    assert f"line 3: field {field!r} must be in [0, 2**53]" in err and "Traceback" not in err
