@@ -352,7 +352,7 @@ class RelayConfig:
         pts = self.sink_path
         try:
             arr = np.array(pts, dtype=np.float64)
-        except (TypeError, ValueError):
+        except (TypeError, ValueError, OverflowError):
             arr = np.empty(0)
         if pts is None or arr.ndim != 2 or arr.shape[1] != 2 or arr.shape[0] < 2 or not np.isfinite(arr).all():
             raise ValueError(f"RelayConfig.sink_path={pts!r} is invalid: sink_motion='path' needs at least two "
@@ -458,7 +458,11 @@ def _check_number(
         raise TypeError(f"RelayConfig.{name} must be a number, got {type(v).__name__} {v!r}")
     ok_lo = v >= lo if lo_inclusive else v > lo
     ok_hi = v <= hi if hi_inclusive else v < hi
-    if not (math.isfinite(v) and ok_lo and ok_hi):
+    try:
+        finite = math.isfinite(v)
+    except OverflowError:  # an int beyond float64's range (e.g. --set dt_s=1000...0)
+        finite = False
+    if not (finite and ok_lo and ok_hi):
         _fail(cfg, name, f"allowed is {'[' if lo_inclusive else '('}{lo}, {hi}{']' if hi_inclusive else ')'}")
 
 

@@ -66,9 +66,14 @@ def check_obstacles(value: Any, *, half_w: float, half_h: float, name: str = "Re
     out = []
     for q, seg in enumerate(value):
         try:
+            if isinstance(seg, (str, bytes)):  # its characters are not coordinates
+                raise TypeError(f"{name}[{q}] is a string")
             vals = tuple(float(v) for v in seg)
         except (TypeError, ValueError) as exc:
             raise TypeError(f"{name}[{q}] must be 4 numbers (x0, y0, x1, y1), got {seg!r}") from exc
+        except OverflowError:
+            raise ValueError(f"{name}[{q}] is invalid: the coordinates must be finite (an int too large for a "
+                             "float)") from None
         if len(vals) != 4 or any(isinstance(v, bool) for v in seg):
             raise TypeError(f"{name}[{q}] must be 4 numbers (x0, y0, x1, y1), got {seg!r}")
         if not all(math.isfinite(v) for v in vals):

@@ -59,3 +59,27 @@ def test_agents_replaced_by_an_array_is_refused_with_the_edited_agents_error():
                                                                                             np.zeros(2)))):
         with pytest.raises(RuntimeError, match="env.agents was edited"):
             step()
+
+
+def test_an_int_too_large_for_a_float_is_a_config_error_not_an_overflow():
+    """``dt_s=10**400`` (``swarm-relay run --set dt_s=1000...0``: valid JSON) raised OverflowError from the config's
+    check, which neither the env's callers nor the CLI word as a configuration error (a traceback); the same for
+    every float field, an obstacle's or a Sink waypoint's coordinate."""
+    import dataclasses
+
+    from swarm_relay_env import RelayConfig, make_config
+
+    big = 10**400
+    floats = [f.name for f in dataclasses.fields(RelayConfig) if f.type in ("float", "float | None")]
+    assert len(floats) > 20
+    for name in floats:
+        for v in (big, -big):
+            with pytest.raises(ValueError, match=f"RelayConfig.{name}="):
+                make_config(**{name: v})
+    with pytest.raises(ValueError, match=r"obstacles\[0\] is invalid: the coordinates must be finite"):
+        make_config(obstacles=[[0, 0, big, 1]])
+    with pytest.raises(ValueError, match="sink_path="):
+        make_config(sink_motion="path", sink_path=[[0, 0], [big, 1]])
+    with pytest.raises(TypeError, match=r"obstacles\[0\] must be 4 numbers"):
+        make_config(obstacles=["0011"])  # was the wall (0, 0, 1, 1), from the string's characters
+

@@ -64,3 +64,10 @@ def test_a_damaged_number_in_a_results_file_is_a_clean_error(tmp_path, capsys, f
     assert main(["report", str(path), "--quiet", "--no-plots", "--out", str(tmp_path / "rep")]) == 2
     err = capsys.readouterr().err
     assert f"line 3: field {field!r} must be in [0, 2**53]" in err and "Traceback" not in err
+
+
+def test_cli_run_with_a_huge_int_setting_is_a_clean_error():
+    out = subprocess.run([sys.executable, "-m", "swarm_relay", "run", "--robots", "2", "--set", f"dt_s={10**400}"],
+                         capture_output=True, text=True, timeout=120, check=False, cwd=REPO)
+    assert out.returncode == 2 and "swarm-relay: error: RelayConfig.dt_s=" in out.stderr, out.stderr[-2000:]
+    assert "Traceback" not in out.stderr
