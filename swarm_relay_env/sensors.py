@@ -298,7 +298,22 @@ def ir_readings(
     Returns:
         (N, 7) readings in [0, 1], sensor order as ``IR_MOUNT_DEG``.
     """
-    n = poses.shape[0]
+    if not isinstance(geom, SensorGeometry):
+        raise TypeError(f"geom must be a SensorGeometry, got {type(geom).__name__}")
+    pos = np.ascontiguousarray(poses, dtype=np.float64)
+    if pos.ndim != 2 or pos.shape[1] != 3:
+        raise ValueError(f"poses must have shape (N, 3) (x, y, heading), got {np.shape(poses)}")
+    # the kernel indexes the geometry's arrays by their own sizes and out by the mount points: they must agree
+    mount, rays, segs = geom.mount_cs, geom.ray_cs, geom.segs
+    ok = (isinstance(mount, np.ndarray) and isinstance(rays, np.ndarray) and isinstance(segs, np.ndarray)
+          and mount.dtype == rays.dtype == segs.dtype == np.float64 and mount.ndim == 2 and mount.shape[1] == 2
+          and rays.ndim == 3 and rays.shape[0] == mount.shape[0] == geom.n_sensors and rays.shape[2] == 2
+          and rays.shape[1] == geom.ray_offsets_rad.shape[0] and segs.ndim == 2 and segs.shape[1] == 5
+          and isinstance(geom.top_k, int) and 1 <= geom.top_k <= rays.shape[1])
+    if not ok:
+        raise ValueError("geom's arrays are inconsistent (mount_cs (S, 2), ray_cs (S, K, 2) with S sensors and K "
+                         "rays, segs (M, 5), 1 <= top_k <= K, all float64): build a new SensorGeometry(config)")
+    n = pos.shape[0]
     shape = (n, geom.n_sensors, geom.ray_offsets_rad.shape[0])
     if out is None:
         out = np.empty(shape[:2], dtype=np.float64)
@@ -309,7 +324,7 @@ def ir_readings(
                 and a.flags.writeable):
             raise ValueError(f"{name} must be a writeable C-contiguous float64 array of shape {want}")
     _ir_kernel(
-        np.ascontiguousarray(poses, dtype=np.float64), geom.mount_cs, geom.ray_cs,
+        pos, geom.mount_cs, geom.ray_cs,
         geom.radius, geom.range, geom.top_k, geom.half_w, geom.half_h, geom.detect_robots, out, rays_out,
         geom.segs if geom.segs.shape[0] else None,
     )

@@ -83,3 +83,38 @@ def test_an_int_too_large_for_a_float_is_a_config_error_not_an_overflow():
     with pytest.raises(TypeError, match=r"obstacles\[0\] must be 4 numbers"):
         make_config(obstacles=["0011"])  # was the wall (0, 0, 1, 1), from the string's characters
 
+
+
+def test_ir_readings_checks_poses_and_the_geometry_it_indexes():
+    """``ir_readings`` handed poses and a SensorGeometry's arrays to its kernel unchecked: (N, 2) poses read past
+    the array (the heading of the last robot), a ``geom.mount_cs`` with more rows than the readings' columns wrote
+    past ``out`` (a segfault), ``top_k`` above the rays per sensor averaged uninitialised memory."""
+    out = _run_isolated("""
+        import numpy as np
+        from swarm_relay_env import make_config
+        from swarm_relay_env.sensors import SensorGeometry, ir_readings
+
+        cfg = make_config(n_robots=3, ir_detects_robots=True)
+        poses = np.array([[0.0, 0, 0], [0.3, 0, 1], [1.0, 1.0, 2.0]])
+        want = ir_readings(poses, SensorGeometry(cfg))
+        n = 0
+        for p in (poses[:, :2].copy(), poses[0], poses[:, :, None]):
+            try:
+                ir_readings(p, SensorGeometry(cfg))
+            except ValueError as exc:
+                assert "poses must have shape (N, 3)" in str(exc), exc
+                n += 1
+        for name, value in (("mount_cs", np.ones((5000, 2))), ("mount_cs", np.ones((7, 1))),
+                            ("ray_cs", np.ones((7, 7, 1))), ("ray_cs", np.ones((7, 5000, 2))), ("top_k", 10**6),
+                            ("top_k", 0), ("segs", np.ones((3, 2)))):
+            geom = SensorGeometry(cfg)
+            setattr(geom, name, value)
+            try:
+                ir_readings(poses, geom)
+            except ValueError as exc:
+                assert "geom's arrays are inconsistent" in str(exc), exc
+                n += 1
+        print("ok", n, ir_readings(poses.tolist(), SensorGeometry(cfg)).tobytes() == want.tobytes())
+    """)
+    assert out.returncode == 0, out.stderr[-2000:]
+    assert out.stdout.split() == ["ok", "10", "True"]
