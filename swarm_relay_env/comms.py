@@ -861,7 +861,10 @@ def compute_network(
     empty array), so the first call compiles it once for all."""
     if routing not in ROUTING_CODES:
         raise ValueError(f"routing={routing!r} is unknown: allowed values are {', '.join(map(repr, ROUTING_CODES))}")
-    pos = np.array(positions[:, :2], dtype=np.float64)  # copies (writable, C order): one kernel signature
+    pos = np.array(positions, dtype=np.float64)
+    if pos.ndim != 2 or pos.shape[1] < 2:
+        raise ValueError(f"positions must have shape (N, 2) (x, y; more columns are ignored), got {pos.shape}")
+    pos = np.array(pos[:, :2])  # a copy (writable, C order): one kernel signature
     n = pos.shape[0]
     if previous is None:
         none_yet = NetworkState.empty(n)
@@ -869,10 +872,17 @@ def compute_network(
     else:  # copies (an env's network is read-only): one kernel signature, and the kernel never writes them
         _check_state(previous, n, "previous", writable=False)
         prev_route, prev_length = np.array(previous.route), np.array(previous.length)
+        if prev_length.size and (prev_length.min() < -1 or prev_length.max() > n):  # the kernel copies that many
+            raise ValueError(f"previous.length must be in [-1, {n}] (-1: no route; hops of a route of {n} robots)")
     res = out if out is not None else NetworkState.empty(n)
     if out is not None:
         _check_state(out, n, "out", writable=True)
-    station = np.array([home_xy, sink_xy], dtype=np.float64)
+    try:
+        station = np.array([home_xy, sink_xy], dtype=np.float64)
+    except (TypeError, ValueError):
+        station = np.empty(0)
+    if station.shape != (2, 2):
+        raise ValueError(f"home_xy and sink_xy must be (x, y) points, got {home_xy!r} and {sink_xy!r}")
     # every option as an array, empty where it is off: one compiled signature of _network_kernel for all
     wl = _checked_walls(np.zeros((0, 5)) if walls is None else walls)  # read-only, as the kernel is compiled for
     rad = np.empty(0) if radio is None else np.array(radio, dtype=np.float64).reshape(-1)

@@ -118,3 +118,40 @@ def test_ir_readings_checks_poses_and_the_geometry_it_indexes():
     """)
     assert out.returncode == 0, out.stderr[-2000:]
     assert out.stdout.split() == ["ok", "10", "True"]
+
+
+def test_compute_network_checks_what_its_kernel_indexes():
+    """``compute_network`` checked ``previous``'s shapes but not its route lengths: a ``previous.length`` of 10**6
+    made the 'sequential' pass copy 10**6 route entries per robot (a segfault); (N, 1) positions and one-number
+    station points were read past their arrays (routes from memory beyond them, silently)."""
+    out = _run_isolated("""
+        import dataclasses
+        import numpy as np
+        from swarm_relay_env.comms import NetworkState, compute_network
+
+        pos = np.array([[0.0, 0.0], [0.5, 0.0], [1.0, 0.0]])
+        home, sink = (-0.5, 0.0), (1.5, 0.0)
+        prev = compute_network(pos, home, sink, routing="exact")
+        n = 0
+        for value in (10**6, 4, -2):
+            mine = NetworkState(**{f.name: np.array(getattr(prev, f.name)) if isinstance(getattr(prev, f.name),
+                                   np.ndarray) else getattr(prev, f.name) for f in dataclasses.fields(prev)})
+            mine.length[0, 0] = value
+            for routing in ("sequential", "propagate"):
+                try:
+                    compute_network(pos, home, sink, routing=routing, previous=mine)
+                except ValueError as exc:
+                    assert "previous.length must be in [-1, 3]" in str(exc), exc
+                    n += 1
+        for args in ((pos[:, :1].copy(), home, sink), (pos[0], home, sink), (pos, (0.0,), (1.0,)),
+                     (pos, (0.0, 0.0, 0.0), sink)):
+            try:
+                compute_network(*args)
+            except ValueError as exc:
+                assert "positions must have shape (N, 2)" in str(exc) or "must be (x, y) points" in str(exc), exc
+                n += 1
+        seq = compute_network(pos, home, sink, routing="sequential", previous=prev)
+        print("ok", n, seq.length.tolist())
+    """)
+    assert out.returncode == 0, out.stderr[-2000:]
+    assert out.stdout.split() == ["ok", "10", "[[0,", "0,", "1],", "[1,", "0,", "0]]"]
