@@ -956,7 +956,10 @@ def fill_neighbours(adj, dist, idx, d):  # pragma: no cover
 def neighbour_distances(pos: NDArray[np.float64], adj: NDArray[np.bool_]) -> NDArray[np.float64]:
     """The dense ``dist`` of a network from its robots' centres ``pos`` (N, >= 2) and links ``adj`` (N, N): the
     distance of every linked pair, 0 elsewhere, computed as :func:`_adjacency` does (bit for bit)."""
-    p = np.ascontiguousarray(pos[:, :2], dtype=np.float64)
+    p = np.asarray(pos, dtype=np.float64)
+    if p.ndim != 2 or p.shape[1] < 2:  # the kernel reads columns 0 and 1
+        raise ValueError(f"pos must have shape (N, >= 2) (x, y, ...), got {p.shape}")
+    p = np.ascontiguousarray(p[:, :2])
     a = np.ascontiguousarray(adj, dtype=np.bool_)
     if a.shape != (p.shape[0], p.shape[0]):
         raise ValueError(f"adj must have shape {(p.shape[0], p.shape[0])}, got {a.shape}")

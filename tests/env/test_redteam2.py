@@ -123,7 +123,8 @@ def test_ir_readings_checks_poses_and_the_geometry_it_indexes():
 def test_compute_network_checks_what_its_kernel_indexes():
     """``compute_network`` checked ``previous``'s shapes but not its route lengths: a ``previous.length`` of 10**6
     made the 'sequential' pass copy 10**6 route entries per robot (a segfault); (N, 1) positions and one-number
-    station points were read past their arrays (routes from memory beyond them, silently)."""
+    station points were read past their arrays (routes from memory beyond them, silently), as were (N, 1)
+    positions by ``neighbour_distances``."""
     out = _run_isolated("""
         import dataclasses
         import numpy as np
@@ -143,6 +144,12 @@ def test_compute_network_checks_what_its_kernel_indexes():
                 except ValueError as exc:
                     assert "previous.length must be in [-1, 3]" in str(exc), exc
                     n += 1
+        from swarm_relay_env.comms import neighbour_distances
+        try:
+            neighbour_distances(pos[:, :1].copy(), np.ones((3, 3), np.bool_))  # column 1 was read past the array
+        except ValueError as exc:
+            assert "pos must have shape (N, >= 2)" in str(exc), exc
+            n += 1
         for args in ((pos[:, :1].copy(), home, sink), (pos[0], home, sink), (pos, (0.0,), (1.0,)),
                      (pos, (0.0, 0.0, 0.0), sink)):
             try:
@@ -154,4 +161,4 @@ def test_compute_network_checks_what_its_kernel_indexes():
         print("ok", n, seq.length.tolist())
     """)
     assert out.returncode == 0, out.stderr[-2000:]
-    assert out.stdout.split() == ["ok", "10", "[[0,", "0,", "1],", "[1,", "0,", "0]]"]
+    assert out.stdout.split() == ["ok", "11", "[[0,", "0,", "1],", "[1,", "0,", "0]]"]
