@@ -915,7 +915,10 @@ class SwarmRelayVectorEnv(gym_vector.VectorEnv):
             obs[skipped] = self._obs[skipped]
             rewards[skipped] = 0.0
         modes[:] = np.where(self._live, _f.MODE_STEP, _f.MODE_SKIP)
-        self._obs = obs
+        # a copy: ``obs`` goes to the caller, who may write into it (an in-place normalisation), and the rows of
+        # the arenas this call leaves finished or not reset come back from here (only calls that reset or end an
+        # episode, or skip an arena, pass here: the common step keeps no copy)
+        self._obs = obs.copy()
 
     # ------------------------------------------------------------------ step
     def step(self, actions: Any) -> tuple[NDArray[np.float32], NDArray[np.float64], NDArray[np.bool_],

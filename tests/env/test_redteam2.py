@@ -162,3 +162,23 @@ def test_compute_network_checks_what_its_kernel_indexes():
     """)
     assert out.returncode == 0, out.stderr[-2000:]
     assert out.stdout.split() == ["ok", "11", "[[0,", "0,", "1],", "[1,", "0,", "0]]"]
+
+
+def test_writing_into_returned_observations_does_not_come_back_in_finished_arenas():
+    """The vector env kept the observations it returned and copied a finished (``autoreset_mode="disabled"``) or
+    not reset arena's rows from them into later results: a caller's in-place change (a normalisation) came back
+    as that arena's observation, silently."""
+    venv = swarm_relay_v0.vector_env(num_envs=2, n_robots=3, physics="kinematic", max_cycles=3,
+                                     autoreset_mode="disabled")
+    venv.reset(seed=0)
+    a = np.zeros((2, 3, 2))
+    for _ in range(3):
+        st = venv.step_arrays(a)
+    assert st.truncated.all()
+    final = st.observations.copy()
+    st.observations[:] = 99.0
+    after = venv.step_arrays(a)
+    assert after.observations.tobytes() == final.tobytes()
+    after.observations[:] = 7.0
+    obs, _ = venv.reset(seed=1, options={"reset_mask": np.array([True, False])})
+    assert obs[1].tobytes() == final[1].tobytes()
