@@ -798,7 +798,7 @@ class SwarmRelayVectorEnv(gym_vector.VectorEnv):
         else:
             cfg = make_config(config, arena=arena, n_robots=n_robots, **overrides)
         self._config = cfg
-        self.num_envs = b_ = int(num_envs)
+        self._num_envs = b_ = int(num_envs)
         self.autoreset_mode = autoreset_mode
         self.metadata = {**self.metadata, "autoreset_mode": modes[autoreset_mode]}
         n = cfg.n_robots
@@ -825,6 +825,16 @@ class SwarmRelayVectorEnv(gym_vector.VectorEnv):
     def config(self, value: Any) -> None:
         raise AttributeError("env.config is fixed for the env's life (its buffers are sized for it): build a new "
                              "vector env for another config")
+
+    @property
+    def num_envs(self) -> int:  # type: ignore[override]
+        """B, the number of arenas (read-only: the buffers are sized for it)."""
+        return self._num_envs
+
+    @num_envs.setter
+    def num_envs(self, value: Any) -> None:
+        raise AttributeError("env.num_envs is fixed for the env's life (its buffers are sized for it): build a new "
+                             "vector env for another number of arenas")
 
     # ------------------------------------------------------------------ reset
     def reset(self, *, seed: Any = None, options: dict[str, Any] | None = None
@@ -905,7 +915,10 @@ class SwarmRelayVectorEnv(gym_vector.VectorEnv):
             obs[skipped] = self._obs[skipped]
             rewards[skipped] = 0.0
         modes[:] = np.where(self._live, _f.MODE_STEP, _f.MODE_SKIP)
-        self._obs = obs
+        # a copy: ``obs`` goes to the caller, who may write into it (an in-place normalisation), and the rows of
+        # the arenas this call leaves finished or not reset come back from here (only calls that reset or end an
+        # episode, or skip an arena, pass here: the common step keeps no copy)
+        self._obs = obs.copy()
 
     # ------------------------------------------------------------------ step
     def step(self, actions: Any) -> tuple[NDArray[np.float32], NDArray[np.float64], NDArray[np.bool_],
