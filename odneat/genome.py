@@ -23,7 +23,7 @@ if TYPE_CHECKING:
     from odneat.config import OdneatConfig
     from odneat.population import Species
 
-__all__ = ["Genome", "Individual", "genome_id_for", "initial_genome"]
+__all__ = ["MAX_GENE_ID", "Genome", "Individual", "genome_id_for", "initial_genome", "is_finite_real", "is_int_in"]
 
 
 def genome_id_for(robot_id: int, k: int) -> str:
@@ -35,13 +35,30 @@ def genome_id_for(robot_id: int, k: int) -> str:
 MAX_GENE_ID = 2**53
 
 
+def is_finite_real(value: object) -> bool:
+    """Whether ``value`` is a finite real number (an int or float, numpy's included; not a bool). Plain floats and
+    ints are answered without the ``numbers`` ABC checks (a few hundred ns each): hot paths check every received
+    genome's records with it."""
+    t = type(value)
+    if t is float or t is int:
+        return math.isfinite(value)  # type: ignore[arg-type]
+    return not isinstance(value, bool) and isinstance(value, numbers.Real) and math.isfinite(value)
+
+
+def is_int_in(value: object, lo: int, hi: int) -> bool:
+    """Whether ``value`` is an int (numpy's included; not a bool) with ``lo <= value < hi``."""
+    if type(value) is int:
+        return lo <= value < hi  # type: ignore[operator]
+    return not isinstance(value, bool) and isinstance(value, numbers.Integral) and lo <= value < hi
+
+
 def _check_id(genome_id: str, what: str, value: object) -> None:
-    if isinstance(value, bool) or not isinstance(value, numbers.Integral) or not 0 <= value < MAX_GENE_ID:
+    if not is_int_in(value, 0, MAX_GENE_ID):
         raise ValueError(f"genome {genome_id}: {what} must be an int in [0, 2**53), got {value!r}")
 
 
 def _check_finite(genome_id: str, what: str, value: object) -> None:
-    if isinstance(value, bool) or not isinstance(value, numbers.Real) or not math.isfinite(value):
+    if not is_finite_real(value):
         raise ValueError(f"genome {genome_id}: {what} must be a finite number, got {value!r}")
 
 

@@ -20,15 +20,13 @@ records read at the time of the call (a snapshot: read again to see later change
 
 from __future__ import annotations
 
-import math
-import numbers
 from collections.abc import Iterator
 
 import numpy as np
 
 from odneat import kernels as K
 from odneat.config import OdneatConfig
-from odneat.genome import Genome, Individual
+from odneat.genome import Genome, Individual, is_finite_real, is_int_in
 from odneat.state import SwarmState
 
 __all__ = ["Population", "Species"]
@@ -189,10 +187,10 @@ class Population:
             raise ValueError(f"genome {ind.genome_id} is already in the population")
         for name in ("fitness", "energy"):
             v = getattr(ind, name)
-            if isinstance(v, bool) or not isinstance(v, numbers.Real) or not math.isfinite(v):
+            if not is_finite_real(v):
                 raise ValueError(f"genome {ind.genome_id}: {name} must be a finite number, got {v!r}")
         c = ind.updates_count
-        if isinstance(c, bool) or not isinstance(c, numbers.Integral) or not 0 <= c <= 2**53:
+        if not is_int_in(c, 0, 2**53 + 1):
             raise ValueError(f"genome {ind.genome_id}: updates_count must be an int in [0, 2**53], got {c!r}")
         st, r = self._state, self._row
         protect_slot = self._protect(protect)

@@ -18,7 +18,6 @@ gives the same run bit for bit.
 from __future__ import annotations
 
 import itertools
-import math
 import numbers
 from collections.abc import Iterable, Sequence
 from typing import Any
@@ -30,7 +29,7 @@ from odneat import kernels as K
 from odneat.channel import GenomeMessage
 from odneat.config import OdneatConfig
 from odneat.crossover import crossover
-from odneat.genome import Genome, genome_id_for, initial_genome
+from odneat.genome import Genome, genome_id_for, initial_genome, is_finite_real, is_int_in
 from odneat.innovation import InnovationCounter, check_io_sizes
 from odneat.kernels import quiet_cycle
 from odneat.mutation import mutate
@@ -517,10 +516,10 @@ class OdneatSwarm:
                                  f"swarm's networks have {self.n_inputs} / {self.n_outputs}")
             for name in ("fitness", "energy"):
                 v = getattr(msg, name)
-                if isinstance(v, bool) or not isinstance(v, numbers.Real) or not math.isfinite(v):
+                if not is_finite_real(v):
                     raise ValueError(f"received genome {g.genome_id}: {name} must be a finite number, got {v!r}")
             c = msg.updates_count
-            if isinstance(c, bool) or not isinstance(c, numbers.Integral) or not 0 <= c <= 2**53:
+            if not is_int_in(c, 0, 2**53 + 1):
                 raise ValueError(f"received genome {g.genome_id}: updates_count must be an int in [0, 2**53], got "
                                  f"{c!r}")
 
