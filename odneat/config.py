@@ -152,9 +152,9 @@ class OdneatConfig:
             elif f.type == "float":
                 if isinstance(value, bool) or not isinstance(value, (int, float)):
                     raise TypeError(f"OdneatConfig.{f.name} must be a number, got {value!r}")
-                if math.isnan(value):
+                if isinstance(value, float) and math.isnan(value):
                     raise ValueError(f"OdneatConfig.{f.name} must not be NaN")
-                if math.isinf(value) and f.name != "broadcast_range_m":
+                if not _finite(value) and (f.name != "broadcast_range_m" or isinstance(value, int)):
                     raise ValueError(f"OdneatConfig.{f.name} must be finite, got {value!r}")
         for name in (
             "pop_max",
@@ -165,7 +165,11 @@ class OdneatConfig:
             "add_link_tries",
         ):
             _require(name, getattr(self, name) >= 1, "an int >= 1", getattr(self, name))
+            hi = _INT_MAX.get(name, _INT64_SAFE)
+            _require(name, getattr(self, name) <= hi, f"an int in [1, {hi}]", getattr(self, name))
         _require("maturation_cycles", self.maturation_cycles >= 0, "an int >= 0", self.maturation_cycles)
+        _require("maturation_cycles", self.maturation_cycles <= _INT64_SAFE, f"an int in [0, {_INT64_SAFE}]",
+                 self.maturation_cycles)
         for name in ("c_excess", "c_disjoint", "c_weight", "weight_perturb"):
             _require(name, getattr(self, name) >= 0.0, "a number >= 0", getattr(self, name))
         for name in (
@@ -203,6 +207,19 @@ class OdneatConfig:
     def effective_maturation_cycles(self) -> int:
         """Age a controller must reach before it can be replaced (0 when the maturation ablation is on)."""
         return self.maturation_cycles if self.maturation else 0
+
+
+#: upper bounds of int fields: the population and tabu arrays grow as pop_max**2 and tabu_capacity per robot, and
+#: add_link_tries is a loop count of every add-link mutation; the others are int64 counters in the kernels
+_INT_MAX = {"pop_max": 1000, "tabu_capacity": 10_000, "add_link_tries": 1_000_000}
+_INT64_SAFE = 2**62
+
+
+def _finite(value: float) -> bool:
+    try:
+        return math.isfinite(value)
+    except OverflowError:  # an int beyond float64's range
+        return False
 
 
 def _require(name: str, ok: bool, allowed: str, value: object) -> None:

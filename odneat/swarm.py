@@ -292,6 +292,7 @@ class OdneatSwarm:
 
     def active_genome(self, robot: int) -> Genome:
         """The genome now driving robot ``robot`` (row index)."""
+        robot = self._row(robot)
         return self._state.slot_genome(robot, int(self._a.act[robot]))
 
     def population(self, robot: int) -> Population:
@@ -304,6 +305,7 @@ class OdneatSwarm:
 
     def population_genomes(self, robot: int) -> list[Genome]:
         """Robot ``robot``'s population: the genomes of its species (creation order), members in insertion order."""
+        robot = self._row(robot)
         a, st = self._a, self._state
         return [
             st.slot_genome(robot, int(s))
@@ -316,7 +318,7 @@ class OdneatSwarm:
         hidden_nodes and links (enabled) of the active genome, genomes_received / _accepted / _rejected_tabu /
         _known (a fitness sample added) / _dropped_duplicate (topological equality), broadcasts, species_count,
         population_size, energy, age, fitness, genome_id, cycle."""
-        a, r = self._a, robot
+        a, r = self._a, self._row(robot)
         c = a.ctr[r]
         g = self.active_genome(r)
         return {

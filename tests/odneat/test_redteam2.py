@@ -251,3 +251,34 @@ def test_population_and_tabu_views_check_their_row():
     """)
     assert out.returncode == 0, out.stderr[-2000:]
     assert out.stdout.split() == ["ok", "16", "1", "1", "0"]
+
+
+def test_odneat_config_bounds_what_the_arrays_and_loops_are_sized_by():
+    """``OdneatConfig(pop_max=10**6)`` was accepted and the swarm then asked for 14.6 TiB (the species arrays grow
+    as pop_max**2 per robot; a few thousand made a machine swap or the kernel kill the process); an int too large
+    for a float in a float field raised OverflowError, not the config's error."""
+    import dataclasses
+    import math
+
+    with pytest.raises(ValueError, match=r"OdneatConfig.pop_max must be an int in \[1, 1000\]"):
+        OdneatConfig(pop_max=10**6)
+    with pytest.raises(ValueError, match=r"OdneatConfig.tabu_capacity must be an int in \[1, 10000\]"):
+        OdneatConfig(tabu_capacity=10**5)
+    with pytest.raises(ValueError, match=r"OdneatConfig.add_link_tries must be an int in \[1, 1000000\]"):
+        OdneatConfig(add_link_tries=10**12)
+    with pytest.raises(ValueError, match=r"OdneatConfig.maturation_cycles must be an int in \[0, "):
+        OdneatConfig(maturation_cycles=2**63)
+    for f in dataclasses.fields(OdneatConfig):
+        if f.type == "float":
+            with pytest.raises(ValueError, match=f"OdneatConfig.{f.name} must"):
+                OdneatConfig(**{f.name: 10**400})
+    assert OdneatConfig(pop_max=1000, broadcast_range_m=math.inf).pop_max == 1000
+
+
+def test_swarm_row_queries_refuse_rows_outside_the_swarm():
+    swarm = OdneatSwarm(3, 7, 2, OdneatConfig(), 0)
+    for query in (swarm.active_genome, swarm.robot_stats, swarm.population_genomes):
+        for row in (-1, 3, 1.0):  # -1 was robot 2's (numpy's wrap-around), silently
+            with pytest.raises(IndexError, match=r"robot must be a row index in \[0, 3\)"):
+                query(row)
+    assert swarm.active_genome(2).genome_id == "2.1"
