@@ -799,7 +799,7 @@ class SwarmRelayVectorEnv(gym_vector.VectorEnv):
             cfg = make_config(config, arena=arena, n_robots=n_robots, **overrides)
         self._config = cfg
         self._num_envs = b_ = int(num_envs)
-        self.autoreset_mode = autoreset_mode
+        self._autoreset_mode = autoreset_mode
         self.metadata = {**self.metadata, "autoreset_mode": modes[autoreset_mode]}
         n = cfg.n_robots
         self.possible_agents: list[str] = cfg.agent_ids
@@ -835,6 +835,17 @@ class SwarmRelayVectorEnv(gym_vector.VectorEnv):
     def num_envs(self, value: Any) -> None:
         raise AttributeError("env.num_envs is fixed for the env's life (its buffers are sized for it): build a new "
                              "vector env for another number of arenas")
+
+    @property
+    def autoreset_mode(self) -> str:
+        """``"next_step"`` or ``"disabled"`` (read-only: ``metadata["autoreset_mode"]``, which Gymnasium's wrappers
+        read, says the same)."""
+        return self._autoreset_mode
+
+    @autoreset_mode.setter
+    def autoreset_mode(self, value: Any) -> None:
+        raise AttributeError("env.autoreset_mode is fixed for the env's life (metadata['autoreset_mode'] tells "
+                             "Gymnasium's wrappers): build a new vector env with autoreset_mode=...")
 
     # ------------------------------------------------------------------ reset
     def reset(self, *, seed: Any = None, options: dict[str, Any] | None = None
@@ -967,7 +978,7 @@ class SwarmRelayVectorEnv(gym_vector.VectorEnv):
                              "step_lean")
         reset = np.zeros(b_, dtype=np.bool_)
         all_live = np.count_nonzero(self._live) == b_
-        if not all_live and self.autoreset_mode == "next_step":
+        if not all_live and self._autoreset_mode == "next_step":
             for b in np.flatnonzero(~self._live).tolist():
                 self._reset_arena(b, None)
                 reset[b] = True

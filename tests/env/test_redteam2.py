@@ -19,7 +19,7 @@ def _run_isolated(code: str, timeout: float = 120.0) -> subprocess.CompletedProc
                           timeout=timeout, check=False)
 
 
-def test_num_envs_is_fixed_for_the_env_life():
+def test_num_envs_and_autoreset_mode_are_fixed_for_the_env_life():
     """``venv.num_envs = 1`` on a 2-arena env made the next reset reset arena 0 only and return a (1,) reset mask
     with (2, N, D) observations, silently; ``= 50`` made reset fail half done (an IndexError after two arenas)."""
     venv = swarm_relay_v0.vector_env(num_envs=2, n_robots=3, physics="kinematic")
@@ -28,6 +28,10 @@ def test_num_envs_is_fixed_for_the_env_life():
         with pytest.raises(AttributeError, match="num_envs is fixed for the env's life"):
             venv.num_envs = value
     assert venv.num_envs == 2
+    # "bogus" (or "disabled") behaved as "disabled" while metadata, which Gymnasium's wrappers read, said next_step
+    with pytest.raises(AttributeError, match="autoreset_mode is fixed for the env's life"):
+        venv.autoreset_mode = "bogus"
+    assert venv.autoreset_mode == "next_step"
     st = venv.step_arrays(np.zeros((2, 3, 2), np.float32))
     assert st.observations.shape[0] == 2 and st.reset.shape == (2,)
 
