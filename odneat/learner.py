@@ -100,7 +100,7 @@ class OdneatLearner:
     # --- the per-cycle API ----------------------------------------------------------------------------------
     def act(self, inputs: ArrayLike) -> NDArray[np.float64]:
         """Step the active network once on ``inputs`` (``(n_inputs,)``); returns float64 outputs in [0, 1]."""
-        out: NDArray[np.float64] = self._swarm._bank.forward(as_inputs(inputs, 1, self.n_inputs), self._row)[0]
+        out: NDArray[np.float64] = self._swarm._bank._forward_rows(as_inputs(inputs, 1, self.n_inputs), self._row)[0]
         return out
 
     def update_energy(self, energy: float | None = None, delta: float | None = None) -> float:

@@ -313,15 +313,25 @@ class NetworkBank:
 
     def forward(self, x: NDArray[np.float64], lo: int = 0) -> NDArray[np.float64]:
         """Step rows ``lo .. lo + len(x) - 1`` on inputs ``x`` (``(rows, n_inputs)``); returns the outputs."""
-        if isinstance(lo, bool) or not isinstance(lo, numbers.Integral) or not 0 <= lo < self.n_rows:
-            raise ValueError(f"lo must be a row index in [0, {self.n_rows}), got {lo!r}")
-        lo = int(lo)
-        x = np.ascontiguousarray(x, dtype=np.float64)
+        if type(lo) is not int:  # (the common call passes an int: one type test)
+            if isinstance(lo, bool) or not isinstance(lo, numbers.Integral):
+                raise ValueError(f"lo must be a row index in [0, {self.n_rows}), got {lo!r}")
+            lo = int(lo)
+        if not (type(x) is np.ndarray and x.dtype == np.float64 and x.flags.c_contiguous):
+            x = np.ascontiguousarray(x, dtype=np.float64)
         if x.ndim != 2 or x.shape[1] != self.n_inputs:
             raise ValueError(f"x must have shape (rows, {self.n_inputs}), got {x.shape}")
-        if x.shape[0] > self.n_rows - lo:
-            raise ValueError(f"x has {x.shape[0]} rows: rows {lo} .. {lo + x.shape[0] - 1} are not all rows of this "
-                             f"bank ({self.n_rows})")
+        rows = x.shape[0]
+        if not 0 <= lo < self.n_rows:
+            raise ValueError(f"lo must be a row index in [0, {self.n_rows}), got {lo!r}")
+        if rows > self.n_rows - lo:
+            raise ValueError(f"x has {rows} rows: rows {lo} .. {lo + rows - 1} are not all rows of this bank "
+                             f"({self.n_rows})")
+        return self._forward_rows(x, lo)
+
+    def _forward_rows(self, x: NDArray[np.float64], lo: int) -> NDArray[np.float64]:
+        """:meth:`forward` for a C-contiguous float64 ``x`` of ``n_inputs`` columns whose rows from the int ``lo`` on
+        are rows of the bank (checked by the caller)."""
         out = np.empty((x.shape[0], self.n_outputs), dtype=np.float64)
         # the bank's arrays are public attributes: the kernel checks what it indexes with before stepping
         _forward_checked(x, out, self.act, *self._read_views, lo, self.slope)
@@ -364,7 +374,7 @@ class Network:
 
     def step(self, inputs: ArrayLike) -> NDArray[np.float64]:
         """One update of every node; returns the outputs (float64, in [0, 1])."""
-        out: NDArray[np.float64] = self._bank.forward(as_inputs(inputs, 1, self.compiled.n_inputs))[0]
+        out: NDArray[np.float64] = self._bank._forward_rows(as_inputs(inputs, 1, self.compiled.n_inputs), 0)[0]
         return out
 
     def reset(self) -> None:

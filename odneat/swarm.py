@@ -148,7 +148,7 @@ class OdneatSwarm:
     def act_all(self, inputs: ArrayLike) -> NDArray[np.float64]:
         """Step every robot's network once; ``inputs`` has shape ``(n_robots, n_inputs)``, the result
         ``(n_robots, n_outputs)`` (float64 in [0, 1])."""
-        return self._bank.forward(as_inputs(inputs, self.n_robots, self.n_inputs), 0)
+        return self._bank._forward_rows(as_inputs(inputs, self.n_robots, self.n_inputs), 0)  # (the shape checked)
 
     def update_energies(self, values: ArrayLike, *, is_delta: bool | ArrayLike = False) -> None:
         """Set (or, where ``is_delta``, add) every robot's energy, clamped to [e_min, e_max]."""
