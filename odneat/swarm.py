@@ -147,7 +147,7 @@ class OdneatSwarm:
     def act_all(self, inputs: ArrayLike) -> NDArray[np.float64]:
         """Step every robot's network once; ``inputs`` has shape ``(n_robots, n_inputs)``, the result
         ``(n_robots, n_outputs)`` (float64 in [0, 1])."""
-        return self._bank.forward(as_inputs(inputs, self.n_robots, self.n_inputs), 0)
+        return self._bank._forward_rows(as_inputs(inputs, self.n_robots, self.n_inputs), 0)  # (the shape checked)
 
     def update_energies(self, values: ArrayLike, *, is_delta: bool | ArrayLike = False) -> None:
         """Set (or, where ``is_delta``, add) every robot's energy, clamped to [e_min, e_max]."""
@@ -291,6 +291,7 @@ class OdneatSwarm:
 
     def active_genome(self, robot: int) -> Genome:
         """The genome now driving robot ``robot`` (row index)."""
+        robot = self._row(robot)
         return self._state.slot_genome(robot, int(self._a.act[robot]))
 
     def population(self, robot: int) -> Population:
@@ -303,6 +304,7 @@ class OdneatSwarm:
 
     def population_genomes(self, robot: int) -> list[Genome]:
         """Robot ``robot``'s population: the genomes of its species (creation order), members in insertion order."""
+        robot = self._row(robot)
         a, st = self._a, self._state
         return [
             st.slot_genome(robot, int(s))
@@ -315,7 +317,7 @@ class OdneatSwarm:
         hidden_nodes and links (enabled) of the active genome, genomes_received / _accepted / _rejected_tabu /
         _known (a fitness sample added) / _dropped_duplicate (topological equality), broadcasts, species_count,
         population_size, energy, age, fitness, genome_id, cycle."""
-        a, r = self._a, robot
+        a, r = self._a, self._row(robot)
         c = a.ctr[r]
         g = self.active_genome(r)
         return {
