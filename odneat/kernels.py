@@ -31,7 +31,7 @@ from numba.typed import List
 from odneat import distance as _distance_module
 from odneat import network as _network_module
 from odneat.distance import _distance
-from odneat.network import _forward
+from odneat.network import _check_bank_rows, _forward
 from odneat.numba_cache import compile_on_fresh_stack as _compile_on_fresh_stack
 from odneat.numba_cache import depend_on as _depend_on_modules
 
@@ -512,27 +512,7 @@ def quiet_cycle(values, is_delta, e_lim, energy, age, cycle, flags, act, pfit, p
     for i in range(r_n):
         if act[i] < 0 or act[i] >= pfit.shape[1] or act[i] >= pcnt.shape[1]:
             raise ValueError("quiet_cycle: every act[i] must be a column of pfit and pcnt")
-    x_n = x.shape[0]
-    n_nodes = bact.shape[1]
-    if out.shape[0] < x_n or bact.shape[0] < x_n or order.shape[0] < x_n or bias.shape[0] < x_n \
-            or ptr.shape[0] < x_n or src.shape[0] < x_n or weight.shape[0] < x_n or n_eval.shape[0] < x_n \
-            or n_nodes < x.shape[1] + out.shape[1]:
-        raise ValueError("quiet_cycle: out and the bank's arrays must have a row per row of x, bact a column per "
-                         "input and output")
-    for k in range(x_n):
-        ne = n_eval[k]
-        if ne < 0 or ne > order.shape[1] or ne > bias.shape[1] or ne >= ptr.shape[1]:
-            raise ValueError("quiet_cycle: every n_eval[k] must be in [0, columns of order, bias and ptr - 1]")
-        for e in range(ne + 1):
-            if ptr[k, e] < 0 or ptr[k, e] > src.shape[1] or ptr[k, e] > weight.shape[1]:
-                raise ValueError("quiet_cycle: the pointers ptr[k, :n_eval[k] + 1] must be in [0, columns of src "
-                                 "and weight]")
-        for e in range(ne):
-            if order[k, e] < 0 or order[k, e] >= n_nodes:
-                raise ValueError("quiet_cycle: every order[k, e] (e < n_eval[k]) must be a column of bact")
-            for m in range(ptr[k, e], ptr[k, e + 1]):
-                if src[k, m] < 0 or src[k, m] >= n_nodes:
-                    raise ValueError("quiet_cycle: every src[k, m] a row's pointers reach must be a column of bact")
+    _check_bank_rows("quiet_cycle", np.int64(0), x, out, bact, order, bias, ptr, src, weight, n_eval)
     flagged = _energy_tick(values, is_delta, e_lim, energy, age, cycle, flags, act, pfit, pcnt, e_min,
                            maturation_cycles, sample_every, broadcast_period)
     if flagged == 0:

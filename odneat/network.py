@@ -194,34 +194,42 @@ def _forward(
 
 
 @numba.njit(cache=True)
-def _forward_checked(x, out, act, order, bias, ptr, src, weight, n_eval, lo, slope):  # pragma: no cover - compiled
-    """:func:`_forward` after checking what it indexes (else ValueError, nothing written): rows ``lo .. lo + X - 1``
-    (X = ``x.shape[0]``) of ``act`` and the bank's arrays, ``act`` a column per input and output, and for each of
-    those rows ``n_eval`` in [0, columns of ``order``, ``bias``, ``ptr`` - 1], the pointers ``ptr[k, :n_eval[k] +
-    1]`` in [0, columns of ``src`` and ``weight``] and the node indices they reach columns of ``act`` (one pass over
-    the networks' index arrays, about the cost of a step; the bank's arrays are public attributes)."""
+def _check_bank_rows(who, lo, x, out, act, order, bias, ptr, src, weight, n_eval):  # pragma: no cover - compiled
+    """Raise ValueError (message from ``who``, a constant: the caller's name) unless :func:`_forward` can step rows
+    ``lo .. lo + X - 1`` (X = ``x.shape[0]``) on ``x`` into ``out``: those rows exist in ``act`` and the bank's
+    arrays, ``act`` has a column per input and output, and for each row ``n_eval`` is in [0, columns of ``order``,
+    ``bias``, ``ptr`` - 1], the pointers ``ptr[k, :n_eval[k] + 1]`` in [0, columns of ``src`` and ``weight``] and the
+    node indices they reach (``order[k, :n_eval[k]]``, ``src[k, ptr...]``) columns of ``act``. One pass over the
+    networks' index arrays, about the cost of a step: the bank's arrays are public attributes, and
+    :func:`odneat.kernels.quiet_cycle` takes them as arguments."""
     x_n = x.shape[0]
     n_nodes = act.shape[1]
     if lo < 0 or out.shape[0] < x_n or act.shape[0] < lo + x_n or order.shape[0] < lo + x_n \
             or bias.shape[0] < lo + x_n or ptr.shape[0] < lo + x_n or src.shape[0] < lo + x_n \
             or weight.shape[0] < lo + x_n or n_eval.shape[0] < lo + x_n or n_nodes < x.shape[1] + out.shape[1]:
-        raise ValueError("NetworkBank.forward: rows lo .. lo + len(x) - 1 must be rows of the bank, and its act "
-                         "arrays must have a column per input and output")
+        raise ValueError(who + ": out and the bank's arrays must have a row per row of x (from lo on), its "
+                         "activations a column per input and output")
     for k in range(lo, lo + x_n):
         ne = n_eval[k]
         if ne < 0 or ne > order.shape[1] or ne > bias.shape[1] or ne >= ptr.shape[1]:
-            raise ValueError("NetworkBank.forward: every n_eval[k] must be in [0, columns of order, bias and ptr - 1]")
+            raise ValueError(who + ": every n_eval[k] must be in [0, columns of order, bias and ptr - 1]")
         for e in range(ne + 1):
             if ptr[k, e] < 0 or ptr[k, e] > src.shape[1] or ptr[k, e] > weight.shape[1]:
-                raise ValueError("NetworkBank.forward: the pointers ptr[k, :n_eval[k] + 1] must be in [0, columns of "
-                                 "src and weight]")
+                raise ValueError(who + ": the pointers ptr[k, :n_eval[k] + 1] must be in [0, columns of src and "
+                                 "weight]")
         for e in range(ne):
             if order[k, e] < 0 or order[k, e] >= n_nodes:
-                raise ValueError("NetworkBank.forward: every order[k, e] (e < n_eval[k]) must be a column of act")
+                raise ValueError(who + ": every order[k, e] (e < n_eval[k]) must be a column of the activations")
             for m in range(ptr[k, e], ptr[k, e + 1]):
                 if src[k, m] < 0 or src[k, m] >= n_nodes:
-                    raise ValueError("NetworkBank.forward: every src[k, m] a row's pointers reach must be a column "
-                                     "of act")
+                    raise ValueError(who + ": every src[k, m] a row's pointers reach must be a column of the "
+                                     "activations")
+
+
+@numba.njit(cache=True)
+def _forward_checked(x, out, act, order, bias, ptr, src, weight, n_eval, lo, slope):  # pragma: no cover - compiled
+    """:func:`_forward` after :func:`_check_bank_rows` (else ValueError, nothing written)."""
+    _check_bank_rows("NetworkBank.forward", lo, x, out, act, order, bias, ptr, src, weight, n_eval)
     _forward(x, out, act, order, bias, ptr, src, weight, n_eval, lo, slope)
 
 
