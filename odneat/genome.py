@@ -23,7 +23,16 @@ if TYPE_CHECKING:
     from odneat.config import OdneatConfig
     from odneat.population import Species
 
-__all__ = ["MAX_GENE_ID", "Genome", "Individual", "genome_id_for", "initial_genome", "is_finite_real", "is_int_in"]
+__all__ = [
+    "MAX_GENE_ID",
+    "Genome",
+    "Individual",
+    "check_records",
+    "genome_id_for",
+    "initial_genome",
+    "is_finite_real",
+    "is_int_in",
+]
 
 
 def genome_id_for(robot_id: int, k: int) -> str:
@@ -50,6 +59,19 @@ def is_int_in(value: object, lo: int, hi: int) -> bool:
     if type(value) is int:
         return lo <= value < hi  # type: ignore[operator]
     return not isinstance(value, bool) and isinstance(value, numbers.Integral) and lo <= value < hi
+
+
+def check_records(label: str, rec: object) -> None:
+    """Raise ValueError unless ``rec``'s ``fitness`` and ``energy`` are finite numbers and its ``updates_count`` an
+    int in [0, 2**53] (the population's records are float64): an :class:`Individual` entering a population, a
+    received message. ``label`` starts the message (``"genome 3.1"``)."""
+    for name in ("fitness", "energy"):
+        v = getattr(rec, name)
+        if not is_finite_real(v):
+            raise ValueError(f"{label}: {name} must be a finite number, got {v!r}")
+    c = rec.updates_count  # type: ignore[attr-defined]
+    if not is_int_in(c, 0, 2**53 + 1):
+        raise ValueError(f"{label}: updates_count must be an int in [0, 2**53], got {c!r}")
 
 
 def _check_id(genome_id: str, what: str, value: object) -> None:

@@ -26,7 +26,7 @@ import numpy as np
 
 from odneat import kernels as K
 from odneat.config import OdneatConfig
-from odneat.genome import Genome, Individual, is_finite_real, is_int_in
+from odneat.genome import Genome, Individual, check_records
 from odneat.state import SwarmState
 
 __all__ = ["Population", "Species"]
@@ -185,13 +185,7 @@ class Population:
             raise TypeError(f"rng must be a numpy.random.Generator, got {type(rng).__name__}")
         if ind.genome_id in self:
             raise ValueError(f"genome {ind.genome_id} is already in the population")
-        for name in ("fitness", "energy"):
-            v = getattr(ind, name)
-            if not is_finite_real(v):
-                raise ValueError(f"genome {ind.genome_id}: {name} must be a finite number, got {v!r}")
-        c = ind.updates_count
-        if not is_int_in(c, 0, 2**53 + 1):
-            raise ValueError(f"genome {ind.genome_id}: updates_count must be an int in [0, 2**53], got {c!r}")
+        check_records(f"genome {ind.genome_id}", ind)
         st, r = self._state, self._row
         protect_slot = self._protect(protect)
         slot = st.new_slot(r, ind.genome, float(ind.fitness), int(ind.updates_count), float(ind.energy))

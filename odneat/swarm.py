@@ -29,7 +29,7 @@ from odneat import kernels as K
 from odneat.channel import GenomeMessage
 from odneat.config import OdneatConfig
 from odneat.crossover import crossover
-from odneat.genome import Genome, genome_id_for, initial_genome, is_finite_real, is_int_in
+from odneat.genome import Genome, check_records, genome_id_for, initial_genome
 from odneat.innovation import InnovationCounter, check_io_sizes
 from odneat.kernels import quiet_cycle
 from odneat.mutation import mutate
@@ -516,14 +516,7 @@ class OdneatSwarm:
             if g.n_inputs != self.n_inputs or g.n_outputs != self.n_outputs:
                 raise ValueError(f"received genome {g.genome_id} has {g.n_inputs} inputs / {g.n_outputs} outputs, this "
                                  f"swarm's networks have {self.n_inputs} / {self.n_outputs}")
-            for name in ("fitness", "energy"):
-                v = getattr(msg, name)
-                if not is_finite_real(v):
-                    raise ValueError(f"received genome {g.genome_id}: {name} must be a finite number, got {v!r}")
-            c = msg.updates_count
-            if not is_int_in(c, 0, 2**53 + 1):
-                raise ValueError(f"received genome {g.genome_id}: updates_count must be an int in [0, 2**53], got "
-                                 f"{c!r}")
+            check_records(f"received genome {g.genome_id}", msg)
 
     def _receive_packed(self, msgs: list[GenomeMessage], flat: NDArray[np.int64], ptr: NDArray[np.int64]) -> None:
         """Every robot receives its messages (``_pack_lists``' form), in the compiled reception kernel."""

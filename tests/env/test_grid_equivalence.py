@@ -503,14 +503,20 @@ def test_ir_equals_dense_kernel(detect_robots, n):
     rng = np.random.default_rng(n)
     h = side / 2 - geom.radius
     for xy in _layouts(rng, n, side) + [rng.uniform(-0.6, 0.6, (n, 2)), _corner_crowd(rng, n, side, geom.radius)]:
-        poses = _poses(np.clip(xy, -h, h), rng)
-        rays_a = np.empty((n, 7, env.config.ir_rays_per_sensor))
-        ir_a = np.empty((n, 7))
-        dense_ir_kernel(poses, geom.mount_cs, geom.ray_cs, geom.radius, geom.range, geom.top_k, geom.half_w,
-                        geom.half_h, detect_robots, ir_a, rays_a)
-        rays_b = np.empty_like(rays_a)
-        ir_b = ir_readings(poses, geom, rays_out=rays_b)
-        assert ir_b.tobytes() == ir_a.tobytes() and rays_b.tobytes() == rays_a.tobytes()
+        _assert_ir_equals_dense(geom, _poses(np.clip(xy, -h, h), rng))
+
+
+def _assert_ir_equals_dense(geom, poses):
+    """ir_readings (its readings and ray distances) against dense_ir_kernel, bit for bit; returns the readings."""
+    n = poses.shape[0]
+    rays_a = np.empty((n, geom.n_sensors, geom.ray_cs.shape[1]))
+    ir_a = np.empty((n, geom.n_sensors))
+    dense_ir_kernel(poses, geom.mount_cs, geom.ray_cs, geom.radius, geom.range, geom.top_k, geom.half_w,
+                    geom.half_h, geom.detect_robots, ir_a, rays_a)
+    rays_b = np.empty_like(rays_a)
+    ir_b = ir_readings(poses, geom, rays_out=rays_b)
+    assert ir_b.tobytes() == ir_a.tobytes() and rays_b.tobytes() == rays_a.tobytes()
+    return ir_a
 
 
 @pytest.mark.parametrize("top_k", [1, 3, 4, 7])
@@ -522,15 +528,8 @@ def test_ir_equals_dense_kernel_for_every_top_k(top_k):
     rng = np.random.default_rng(top_k)
     h = 2.0 - geom.radius
     for xy in (_corner_crowd(rng, n, 4.0, geom.radius), rng.uniform(-0.6, 0.6, (n, 2))):
-        poses = _poses(np.clip(xy, -h, h), rng)
-        rays_a = np.empty((n, 7, env.config.ir_rays_per_sensor))
-        ir_a = np.empty((n, 7))
-        dense_ir_kernel(poses, geom.mount_cs, geom.ray_cs, geom.radius, geom.range, geom.top_k, geom.half_w,
-                        geom.half_h, True, ir_a, rays_a)
-        rays_b = np.empty_like(rays_a)
-        ir_b = ir_readings(poses, geom, rays_out=rays_b)
-        assert (ir_a > 0).sum() > 20  # readings of several rays' values: the top-k mean is exercised
-        assert ir_b.tobytes() == ir_a.tobytes() and rays_b.tobytes() == rays_a.tobytes()
+        ir = _assert_ir_equals_dense(geom, _poses(np.clip(xy, -h, h), rng))
+        assert (ir > 0).sum() > 20  # readings of several rays' values: the top-k mean is exercised
 
 
 def test_push_apart_counts_clamp_only_passes_as_the_dense_kernel():
