@@ -611,7 +611,12 @@ def _announce_compiles() -> None:
 
 
 def _print_compile_notice() -> None:
-    print(COMPILE_NOTICE, file=sys.stderr, flush=True)
+    try:  # a sweep's progress bar may be on the line: tqdm prints above it (and without a bar, as print does)
+        from tqdm import tqdm
+    except ImportError:
+        print(COMPILE_NOTICE, file=sys.stderr, flush=True)
+    else:
+        tqdm.write(COMPILE_NOTICE, file=sys.stderr)
 
 
 def _main(argv: list[str], debug: bool, clean_errors: tuple[type[BaseException], ...]) -> int:
