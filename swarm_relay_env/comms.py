@@ -861,7 +861,7 @@ def compute_network(
     empty array), so the first call compiles it once for all."""
     if routing not in ROUTING_CODES:
         raise ValueError(f"routing={routing!r} is unknown: allowed values are {', '.join(map(repr, ROUTING_CODES))}")
-    pos = np.array(positions, dtype=np.float64)
+    pos = np.asarray(positions, dtype=np.float64)
     if pos.ndim != 2 or pos.shape[1] < 2:
         raise ValueError(f"positions must have shape (N, 2) (x, y; more columns are ignored), got {pos.shape}")
     pos = np.array(pos[:, :2])  # a copy (writable, C order): one kernel signature

@@ -100,21 +100,6 @@ def _ray_hit_rel(ox, oy, dx, dy, half_w, half_h, walls, rel, m, radius, max_d): 
     return best
 
 
-@nb.njit(cache=True, fastmath=False)
-def _ray_hit(ox, oy, dx, dy, half_w, half_h, poses, cand, m, radius, max_d):  # pragma: no cover
-    """Distance along the unit ray (ox, oy) + t (dx, dy) to the nearest obstacle, or max_d if none nearer: the
-    walls and the robots ``cand[:m]`` (one ray on its own: what :func:`_ir_kernel` computes per ray, through
-    :func:`_ray_hit_rel`; the tests' ray-by-ray oracle calls it)."""
-    rel = np.empty((3, m))
-    for q in range(m):
-        cx = poses[cand[q], 0] - ox
-        cy = poses[cand[q], 1] - oy
-        rel[0, q] = cx
-        rel[1, q] = cy
-        rel[2, q] = cx * cx + cy * cy
-    return _ray_hit_rel(ox, oy, dx, dy, half_w, half_h, True, rel, m, radius, max_d)
-
-
 @nb.njit(cache=True)
 def _ray_walls(ox, oy, dx, dy, segs, best):  # pragma: no cover
     """``min(best, distance to the nearest interior wall of segs along the ray)`` (obstacles.ray_capsule). A

@@ -352,7 +352,7 @@ def dense_ir_kernel(poses, mount_cs, ray_cs, radius, rng_m, top_k, half_w, half_
             oy = y + radius * ms
             if not detect_robots and (half_w - abs(ox)) > far and (half_h - abs(oy)) > far:
                 # every wall is farther than the range from this mount point: every ray misses, exactly as
-                # _ray_hit would find (a wall's t is its distance over |direction| <= 1, so t > range)
+                # _ray_hit_rel would find (a wall's t is its distance over |direction| <= 1, so t > range)
                 out[i, s] = 0.0
                 for k in range(nr):
                     rays[i, s, k] = rng_m

@@ -21,7 +21,7 @@ from swarm_relay_env.fused import int_buffer_size, prepare_actions, sense_route_
 from swarm_relay_env.observations import fill_comm_features
 from swarm_relay_env.physics import ArenaPhysics, make_physics, numpy_block_sum
 from swarm_relay_env.rewards import step_rewards
-from swarm_relay_env.sensors import SensorGeometry, _ray_hit, ir_readings
+from swarm_relay_env.sensors import SensorGeometry, _ray_hit_rel, ir_readings
 
 CONFIGS = [
     {},
@@ -246,9 +246,11 @@ def test_ir_kernel_equals_ray_by_ray(detect_robots):
                 for k in range(cfg.ir_rays_per_sensor):
                     dx = geom.ray_cs[s, k, 0] * ch - geom.ray_cs[s, k, 1] * sh
                     dy = geom.ray_cs[s, k, 1] * ch + geom.ray_cs[s, k, 0] * sh
-                    others = np.array([j for j in range(12) if j != i and detect_robots], dtype=np.int64)
-                    d = _ray_hit(ox, oy, dx, dy, geom.half_w, geom.half_h, poses, others, len(others),
-                                 geom.radius, geom.range)
+                    others = [j for j in range(12) if j != i and detect_robots]
+                    cx, cy = poses[others, 0] - ox, poses[others, 1] - oy
+                    rel = np.array([cx, cy, cx * cx + cy * cy]).reshape(3, len(others))  # every other robot
+                    d = _ray_hit_rel(ox, oy, dx, dy, geom.half_w, geom.half_h, True, rel, len(others),
+                                     geom.radius, geom.range)
                     assert rays[i, s, k] == d
                     vals.append((geom.range - d) / geom.range if d < geom.range else 0.0)
                 top = sorted(vals, reverse=True)[: geom.top_k]
