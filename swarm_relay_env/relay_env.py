@@ -449,14 +449,16 @@ class SwarmRelayEnv(ParallelEnv):
 
     # ------------------------------------------------------------------ state, render
     def state(self) -> NDArray[np.float32]:
-        """Global state for centralised critics: per robot (x/(W/2), y/(H/2), cos h, sin h), then all observations."""
+        """Global state for centralised critics: per robot (x/(W/2), y/(H/2), cos h, sin h), then all observations
+        (those the last step or reset returned, built again from the env's own state: edits a caller makes to the
+        observation arrays it was given do not show here)."""
         self._require_reset()
         cfg = self._config
         p = self._core.poses[0]
         pose = np.stack([p[:, 0] / (cfg.arena_width_m / 2), p[:, 1] / (cfg.arena_height_m / 2),
                          np.cos(p[:, 2]), np.sin(p[:, 2])], axis=1)
         np.clip(pose, -1.0, 1.0, out=pose)
-        return np.concatenate([pose.reshape(-1), self._obs.reshape(-1)]).astype(np.float32)
+        return np.concatenate([pose.reshape(-1), self._core.observations(0).reshape(-1)]).astype(np.float32)
 
     def render(self) -> NDArray[np.uint8] | None:
         if self.render_mode is None:

@@ -58,7 +58,7 @@ from .comms import _ALL_PAIRS_MAX, ROUTING_CODES, NetworkState, neighbour_distan
 from .config import RelayConfig, make_config
 from .faults import FAULT_RADIO, FAULT_ROBOT, FaultInjector
 from .maintenance import MaintenanceTracker
-from .observations import layout_for
+from .observations import fill_comm_features, layout_for
 from .physics import (
     KINEMATIC_PASSES,
     SMALL_MAX,
@@ -636,6 +636,20 @@ class Core:
         rays = np.empty((self.n, g.n_sensors, g.ray_offsets_rad.shape[0]), dtype=np.float64)
         ir_readings(self.poses[b], g, rays_out=rays)
         return rays
+
+    def observations(self, b: int) -> NDArray[np.float32]:
+        """Arena b's observations after its last step or reset, (N, D) float32, a new array built again from the
+        state the step wrote them from (the IR readings and the network: ``observations.fill_comm_features``, the
+        writer the step's ``fill_comm_features_degrees`` runs), bit for bit what the step returned, whatever a
+        caller has since written into the arrays it was given."""
+        s = self.n_sensors
+        out = np.empty(self._obs_shape[1:], dtype=np.float32)
+        out[:, :s] = self.ir[b]
+        if out.shape[1] > s:
+            p = int(self.isc[b, _f.IS_PARITY])
+            fill_comm_features(out, s, self.in_range[b], self.length[b, p], self.adj[b], self.on_longest[b],
+                               self.in_optimal[b])
+        return out
 
     def network(self, b: int) -> NetworkState:
         """Arena b's radio network after its last step: read-only copies (kernels index with these arrays)."""

@@ -391,3 +391,29 @@ def test_a_forged_int_buffer_length_is_refused_before_any_arena_moves():
     """, timeout=600.0, prelude=_REFUSED)
     assert out.returncode == 0, out.stderr[-2000:]
     assert "refused 1 unmoved True moved after True" in out.stdout
+
+
+@pytest.mark.parametrize("kwargs", [
+    {},
+    {"physics": "kinematic", "observation_mode": "ir", "ir_noise_sd": 0.05},
+    {"scenario": "failures-4x4", "physics": "kinematic"},
+    {"scenario": "lossy-radio-4x4", "physics": "kinematic"},
+    {"scenario": "room-door", "physics": "kinematic", "radio_blocked_by_walls": True},
+], ids=["default", "ir-noisy", "failures", "lossy-radio", "walls"])
+def test_state_holds_the_observations_the_step_returned_whatever_the_caller_writes_into_them(kwargs):
+    # state() used to concatenate the array the step had returned, so a caller normalising its observations in
+    # place changed the critic's state; it is now built again from the env's own state, bit for bit the same
+    env = swarm_relay_v0.parallel_env(**kwargs)
+    obs, _ = env.reset(seed=4)
+    rng = np.random.default_rng(0)
+    for t in range(40):
+        n = len(env.possible_agents)
+        pose_part = n * 4
+        expected = np.concatenate([np.asarray(env.state()[:pose_part]),
+                                   np.stack([obs[a] for a in env.possible_agents]).reshape(-1)]).astype(np.float32)
+        for a in env.possible_agents:
+            obs[a] *= -3.0  # the caller's in-place edit
+            obs[a] += 0.5
+        got = env.state()
+        assert got.tobytes() == expected.tobytes(), f"step {t}"
+        obs, *_ = env.step({a: rng.uniform(-1, 1, 2).astype(np.float32) for a in env.agents})
