@@ -502,7 +502,8 @@ def quiet_cycle(values, is_delta, e_lim, energy, age, cycle, flags, act, pfit, p
     at least X rows, ``bact`` at least ``x.shape[1] + out.shape[1]`` columns; for each row k < X: ``n_eval[k]`` in
     [0, columns of ``order``, ``bias``, ``ptr`` - 1], the pointers ``ptr[k, :n_eval[k] + 1]`` in [0, columns of
     ``src`` and ``weight``] and the node indices they reach (``order[k, :n_eval[k]]``, ``src[k, ptr...]``) columns
-    of ``bact`` (one pass over the networks' index arrays, about the cost of a step)."""
+    of ``bact``, and every input ``x`` finite (one pass over the inputs and the networks' index arrays, about
+    the cost of a step)."""
     r_n = energy.shape[0]
     if values.shape[0] < r_n or is_delta.shape[0] < r_n or e_lim.shape[0] < 2 or age.shape[0] < r_n \
             or cycle.shape[0] < r_n or flags.shape[0] < r_n or act.shape[0] < r_n or pfit.shape[0] < r_n \

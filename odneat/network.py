@@ -17,6 +17,7 @@ numba-compiled call; :class:`Network` is a one-network convenience around it.
 
 from __future__ import annotations
 
+import math
 import numbers
 from collections import deque
 from dataclasses import dataclass
@@ -199,9 +200,9 @@ def _check_bank_rows(who, lo, x, out, act, order, bias, ptr, src, weight, n_eval
     ``lo .. lo + X - 1`` (X = ``x.shape[0]``) on ``x`` into ``out``: those rows exist in ``act`` and the bank's
     arrays, ``act`` has a column per input and output, and for each row ``n_eval`` is in [0, columns of ``order``,
     ``bias``, ``ptr`` - 1], the pointers ``ptr[k, :n_eval[k] + 1]`` in [0, columns of ``src`` and ``weight``] and the
-    node indices they reach (``order[k, :n_eval[k]]``, ``src[k, ptr...]``) columns of ``act``. One pass over the
-    networks' index arrays, about the cost of a step: the bank's arrays are public attributes, and
-    :func:`odneat.kernels.quiet_cycle` takes them as arguments."""
+    node indices they reach (``order[k, :n_eval[k]]``, ``src[k, ptr...]``) columns of ``act``, and every input
+    ``x`` is finite. One pass over the inputs and the networks' index arrays, about the cost of a step: the
+    bank's arrays are public attributes, and :func:`odneat.kernels.quiet_cycle` takes them as arguments."""
     x_n = x.shape[0]
     n_nodes = act.shape[1]
     if lo < 0 or out.shape[0] < x_n or act.shape[0] < lo + x_n or order.shape[0] < lo + x_n \
@@ -209,6 +210,11 @@ def _check_bank_rows(who, lo, x, out, act, order, bias, ptr, src, weight, n_eval
             or weight.shape[0] < lo + x_n or n_eval.shape[0] < lo + x_n or n_nodes < x.shape[1] + out.shape[1]:
         raise ValueError(who + ": out and the bank's arrays must have a row per row of x (from lo on), its "
                          "activations a column per input and output")
+    for k in range(x_n):
+        for c in range(x.shape[1]):
+            if not math.isfinite(x[k, c]):
+                raise ValueError(who + ": every input must be finite (a NaN or infinity would stay in a recurrent "
+                                 "network's activations)")
     for k in range(lo, lo + x_n):
         ne = n_eval[k]
         if ne < 0 or ne > order.shape[1] or ne > bias.shape[1] or ne >= ptr.shape[1]:

@@ -91,6 +91,30 @@ def test_network_bank_forward_still_steps_valid_rows():
     assert one.tobytes() == both[1:].tobytes()
 
 
+@pytest.mark.parametrize("bad", [float("nan"), float("inf"), -float("inf")])
+def test_non_finite_network_inputs_are_refused_with_nothing_changed(bad):
+    """A NaN input gave NaN outputs silently, and stayed in a recurrent network's activations for good; now the
+    bank, the swarm's ``act_all`` and the fused ``quiet_step`` refuse it before anything is written."""
+    bank = _bank()
+    act_before = bank.act.copy()
+    x = np.full((2, 3), 0.25)
+    x[1, 2] = bad
+    with pytest.raises(ValueError, match="NetworkBank.forward: every input must be finite"):
+        bank.forward(x)
+    assert bank.act.tobytes() == act_before.tobytes()
+    swarm = OdneatSwarm(3, 4, 2, OdneatConfig(), seed=1)
+    inputs = np.full((3, 4), 0.5)
+    inputs[0, 0] = bad
+    with pytest.raises(ValueError, match="every input must be finite"):
+        swarm.act_all(inputs)
+    energy_before, age_before = swarm.energies, swarm.ages
+    with pytest.raises(ValueError, match="quiet_cycle: every input must be finite"):
+        swarm.quiet_step(np.zeros(3), np.ones(3, dtype=np.bool_), inputs, np.empty((3, 2)))
+    assert swarm.energies.tobytes() == energy_before.tobytes() and swarm.ages.tobytes() == age_before.tobytes()
+    inputs[0, 0] = 0.5  # and the same swarm steps on once the inputs are finite
+    assert np.isfinite(swarm.act_all(inputs)).all()
+
+
 def test_compiled_networks_are_read_only():
     """A genome's compiled network is cached on the genome and shared by every robot that installs it: writing into
     its arrays changed every later install of that genome (and reached the kernel unchecked)."""
