@@ -75,6 +75,11 @@ class OdneatSwarm:
     One control cycle: :meth:`act_all` (every network steps once), then :meth:`end_step_all` (the energies, the
     genomes received since the last cycle, the cycle's end: :mod:`odneat.learner` gives the exact order); it
     returns per robot the message to deliver to the robots in range, or ``None``.
+
+    A swarm is driven by one thread at a time (it has no lock: calls from two threads at once interleave its
+    cycles, so the run no longer follows from its seed). That cannot make a kernel read or write out of bounds:
+    every kernel checks the sizes and indices of the arrays it is given, and a caller's cached
+    :meth:`quiet_args` keep the arrays they name alive after the bank grows.
     """
 
     def __init__(

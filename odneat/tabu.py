@@ -23,10 +23,21 @@ from dataclasses import dataclass
 
 from odneat import kernels as K
 from odneat.config import OdneatConfig
-from odneat.genome import Genome
+from odneat.genome import Genome, is_int_in
 from odneat.state import SwarmState
 
 __all__ = ["TabuEntry", "TabuList"]
+
+#: clock values are int64 in the kernels, and ``now - stamp`` must not overflow
+_CLOCK_MAX = 2**62
+
+
+def _clock(now: object) -> int:
+    """``now`` as an int, or a ValueError saying what a clock value may be."""
+    if not is_int_in(now, 0, _CLOCK_MAX + 1):
+        raise ValueError(f"now must be an int clock value in [0, 2**62] (a cycle or received-genome count), "
+                         f"got {now!r}")
+    return int(now)  # type: ignore[call-overload]
 
 
 @dataclass(slots=True)
@@ -71,12 +82,13 @@ class TabuList:
 
     def live_entries(self, now: int) -> list[TabuEntry]:
         """The entries that have not expired at ``now``."""
+        now = _clock(now)
         return [e for e in self.entries if now - e.stamp <= self.config.tabu_expiry]
 
     def purge(self, now: int) -> None:
         """Drop the expired entries."""
         a = self._state.arrays
-        K._tabu_purge(self._row, int(now), a.tb_key, a.tb_links, a.tb_nl, a.tb_stamp, a.n_tb, a.ip)
+        K._tabu_purge(self._row, _clock(now), a.tb_key, a.tb_links, a.tb_nl, a.tb_stamp, a.n_tb, a.ip)
 
     def add(self, genome: Genome, now: int) -> None:
         """Insert ``genome`` stamped ``now``, dropping expired and (beyond capacity) the oldest entries."""
@@ -84,17 +96,18 @@ class TabuList:
         links = genome.link_matrix()
         st.fit_links(links.shape[0])
         a = st.arrays
-        K._tabu_add(self._row, st.key(genome), links, links.shape[0], int(now), a.tb_key, a.tb_links, a.tb_nl,
+        K._tabu_add(self._row, st.key(genome), links, links.shape[0], _clock(now), a.tb_key, a.tb_links, a.tb_nl,
                     a.tb_stamp, a.n_tb, a.ip)
 
     def find_similar(self, genome: Genome, now: int) -> TabuEntry | None:
         """The first live entry closer than ``tabu_threshold`` to ``genome``, or ``None``."""
         a, r = self._state.arrays, self._row
-        t = int(K._tabu_find(r, genome.link_matrix(), int(now), a.tb_links, a.tb_nl, a.tb_stamp, a.n_tb, a.ip, a.fp))
+        t = int(K._tabu_find(r, genome.link_matrix(), _clock(now), a.tb_links, a.tb_nl, a.tb_stamp, a.n_tb, a.ip,
+                             a.fp))
         return None if t < 0 else TabuEntry(self._state.genomes[int(a.tb_key[r, t])], int(a.tb_stamp[r, t]))
 
     def check(self, genome: Genome, now: int) -> bool:
         """Whether ``genome`` is rejected; a matching entry is refreshed (stamped ``now``)."""
         a, r = self._state.arrays, self._row
-        return bool(K._tabu_check(r, genome.link_matrix(), int(now), a.tb_links, a.tb_nl, a.tb_stamp, a.n_tb, a.ip,
-                                  a.fp))
+        return bool(K._tabu_check(r, genome.link_matrix(), _clock(now), a.tb_links, a.tb_nl, a.tb_stamp, a.n_tb,
+                                  a.ip, a.fp))

@@ -25,6 +25,7 @@ from odneat import (
     OdneatLearner,
     OdneatSwarm,
     Population,
+    TabuList,
     compile_genome,
     genome_from_json,
     initial_genome,
@@ -306,3 +307,17 @@ def test_swarm_row_queries_refuse_rows_outside_the_swarm():
             with pytest.raises(IndexError, match=r"robot must be a row index in \[0, 3\)"):
                 query(row)
     assert swarm.active_genome(2).genome_id == "2.1"
+
+
+@pytest.mark.parametrize("now", [2**63, 2**62 + 1, -1, 1.5, True, "3", None])
+def test_tabu_clock_values_outside_int64_headroom_are_refused(now):
+    """A clock value >= 2**63 gave numba's TypingError from the kernel; a float was truncated silently."""
+    tabu = TabuList(OdneatConfig())
+    g = initial_genome(3, 2, np.random.default_rng(0), OdneatConfig(), "0.1")
+    for call in (lambda: tabu.add(g, now), lambda: tabu.check(g, now), lambda: tabu.find_similar(g, now),
+                 lambda: tabu.purge(now), lambda: tabu.live_entries(now)):
+        with pytest.raises(ValueError, match=r"now must be an int clock value in \[0, 2\*\*62\]"):
+            call()
+    assert len(tabu) == 0
+    tabu.add(g, 2**62)  # the largest clock value still works
+    assert tabu.check(g, np.int64(2**62)) and len(tabu.live_entries(2**62)) == 1
