@@ -37,6 +37,8 @@ from dataclasses import dataclass
 
 import numba as nb
 import numpy as np
+from numba import types as _nbt
+from numba.core.extending import intrinsic
 from numba.cpython.unsafe.numbers import trailing_zeros
 from numpy.typing import NDArray
 
@@ -65,6 +67,18 @@ ROUTING_CODES = {"propagate": 0, "sequential": 1, "exact": 2}
 
 #: up to this many robots, :func:`_adjacency` tests all pairs (cheaper than building cells)
 _ALL_PAIRS_MAX = 48
+
+
+@intrinsic
+def _popcount(typingctx, x):  # pragma: no cover - compiled
+    """The number of set bits of a uint64 (LLVM's ctpop), as an int64."""
+    if x != _nbt.uint64:
+        return None
+
+    def codegen(context, builder, signature, args):
+        return builder.ctpop(args[0])
+
+    return _nbt.int64(_nbt.uint64), codegen
 
 
 @nb.njit(cache=True, inline="always")
@@ -513,12 +527,9 @@ def _adjacency_bit_rows(pos, station, r2, opt_range, adj, dist, in_station, rows
                 c |= bit * np.uint64(a & (d2 <= opt2))
         rows[i] = r
         close[i] = c
-    if degree.shape[0] == n:
+    if degree.shape[0] == n:  # a robot's neighbours: the bits of its row
         for i in range(n):
-            k = np.int64(0)
-            for j in range(n):
-                k += np.int64(adj[i, j])
-            degree[i] = k
+            degree[i] = _popcount(rows[i])
 
 
 @nb.njit(cache=True, inline="always")
@@ -534,29 +545,30 @@ def _station_bits(flags):  # pragma: no cover
 def _route_step_bits(rows, in_station, old_route, old_len, new_route, new_len, on_longest, work,
                      in_place=False):  # pragma: no cover
     """:func:`_route_step` (nothing lost) then :func:`_longest`, for up to 64 robots: robot i takes, among its
-    neighbours with a route of 0 <= hops < N - 1 that does not contain i, one with the fewest hops (``hops[L]``:
-    the robots with a usable route of L hops), the lowest id (the lowest bit) among those. ``in_place`` (the
-    'sequential' routing): as :func:`_route_step` with ``in_place``, the robots are visited in id order and each
-    reads the routes written before it in this pass: its old route leaves the sets (``hops``, ``holds``) when its
-    turn comes and its new one enters them, so the sets always describe the routes the reference loop reads.
-    ``work``: (4, N) uint64 scratch (at least; else ValueError). Returns the longest route's robot (-1: none)."""
+    neighbours with a route of 0 <= hops < N - 1 that does not contain i, one with the fewest hops (``level[j]``:
+    robot j's hops when its route is usable, else N), the lowest id among those (its candidates are visited in id
+    order: a bit mask, lowest bit first). ``in_place`` (the 'sequential' routing): as :func:`_route_step` with
+    ``in_place``, the robots are visited in id order and each reads the routes written before it in this pass: its
+    old route leaves the sets (``level``, ``holds``) when its turn comes and its new one enters them, so the sets
+    always describe the routes the reference loop reads. ``work``: (4, N) uint64 scratch (at least; else
+    ValueError). Returns the longest route's robot (-1: none)."""
     n = in_station.shape[0]
     if work.shape[0] < 4 or work.shape[1] < n:
         raise ValueError("_route_step_bits: work must be (4, N) or larger")
-    # rows of ``work`` (indexed directly: no views, so no reference counting per call): HOPS: ``hops``; HOLDS:
+    # rows of ``work`` (indexed directly: no views, so no reference counting per call): LEVEL: ``level``; HOLDS:
     # ``holds[r]``, the robots whose usable route contains r; MASK[j]: the robots on j's route (old; in place: the
     # one the pass reads); NEW[j]: j's new mask (in place: MASK itself, each new mask replacing the old one)
-    HOPS, HOLDS, MASK = 0, 1, 2
+    LEVEL, HOLDS, MASK = 0, 1, 2
     NEW = 2 if in_place else 3
+    unusable = np.uint64(n)
     for j in range(n):
-        work[HOPS, j] = 0
         work[HOLDS, j] = 0
         work[NEW, j] = 0  # (in place: mask, written in full below)
     for j in range(n):
         lj = old_len[j]
         ok = (lj >= 0) & (lj < n - 1)
         bit = np.uint64(1) << np.uint64(j)
-        work[HOPS, lj if ok else 0] |= bit * np.uint64(ok)
+        work[LEVEL, j] = np.uint64(lj) if ok else unusable
         m = np.uint64(0)
         for k in range(lj if ok else 0):
             r = old_route[j, k]
@@ -575,7 +587,7 @@ def _route_step_bits(rows, in_station, old_route, old_len, new_route, new_len, o
         if in_place:  # i's route (the old one) leaves the sets before i chooses
             li = old_len[i]
             if (li >= 0) & (li < n - 1):
-                work[HOPS, li] &= ~bit_i
+                work[LEVEL, i] = unusable
                 m = work[MASK, i]
                 while m != 0:
                     work[HOLDS, np.int64(trailing_zeros(m))] &= ~bit_i
@@ -585,23 +597,24 @@ def _route_step_bits(rows, in_station, old_route, old_len, new_route, new_len, o
             if in_place:
                 work[MASK, i] = 0
                 if n > 1:  # 0 hops is usable (0 < N - 1): a route through nobody
-                    work[HOPS, 0] |= bit_i
+                    work[LEVEL, i] = 0
             continue
         cand = rows[i] & ~work[HOLDS, i]
         best = -1
-        best_len = 0
-        if cand != 0:
-            for lv in range(n - 1):
-                m = cand & work[HOPS, lv]
-                if m != 0:
-                    best = np.int64(trailing_zeros(m))
-                    best_len = lv
-                    break
+        best_level = unusable
+        while cand != 0:  # the fewest hops, the lowest id among those (strictly fewer replaces)
+            j = np.int64(trailing_zeros(cand))
+            cand &= cand - np.uint64(1)
+            lj = work[LEVEL, j]
+            if lj < best_level:
+                best_level = lj
+                best = j
         if best < 0:
             new_len[i] = -1
             if in_place:
                 work[MASK, i] = 0
         else:
+            best_len = np.int64(best_level)
             for k in range(best_len):
                 new_route[i, k] = src_route[best, k]
             new_route[i, best_len] = best
@@ -610,7 +623,7 @@ def _route_step_bits(rows, in_station, old_route, old_len, new_route, new_len, o
             m = work[MASK, best] | (np.uint64(1) << np.uint64(best))
             work[NEW, i] = m
             if in_place and ln < n - 1:  # the new route is usable: it enters the sets
-                work[HOPS, ln] |= bit_i
+                work[LEVEL, i] = np.uint64(ln)
                 while m != 0:
                     work[HOLDS, np.int64(trailing_zeros(m))] |= bit_i
                     m &= m - np.uint64(1)
@@ -689,7 +702,8 @@ def _network_degrees(pos, station, comm_range, opt_range, mode, route, length, n
         if radio.shape[0] == 1:
             sink_r = radio[0]
     bits = n <= _BITS_MAX
-    work = np.empty((6, n) if bits else (6, 0), dtype=np.uint64)  # rows, close, _route_step_bits' scratch
+    # one allocation: rows, close, _route_step_bits' scratch (4 rows), then (the small variant) the centres' x, y
+    work = np.empty((8, n) if bits else (8, 0), dtype=np.uint64)
     rows = work[0]
     close = work[1]
     # (both before anything is written)
@@ -699,12 +713,12 @@ def _network_degrees(pos, station, comm_range, opt_range, mode, route, length, n
         raise ValueError("_network_degrees: routes None needs routing 'propagate' or 'sequential' (mode 0 or 1)")
     if cells is None and routes is None and radio is None and walls is None and lost is None:
         # (pruned when numba compiles: the small variant of the step) the bit masks only, no CSR lists
-        xy = np.empty((2, n), dtype=np.float64)
+        xy = work[6:8].view(np.float64)
         _adjacency_bit_rows(pos, station, comm_range * comm_range, opt_range, adj, dist, in_station, rows, close,
                             xy, degree)
         for s in range(2):
             _route_step_bits(rows, in_station[s], route[s], length[s], new_route[s], new_len[s], on_longest[s],
-                             work[2:], mode == 1)
+                             work[2:6], mode == 1)
         _optimal_component_bits(rows, close, on_longest[0], in_station[0], in_optimal, reach)
     else:
         if dist.shape[0] != n or dist.shape[1] != n:
@@ -734,13 +748,13 @@ def _network_degrees(pos, station, comm_range, opt_range, mode, route, length, n
         for s in range(2):
             if routes is None:  # (pruned when numba compiles: a test on the argument's type)
                 _route_step_bits(rows, in_station[s], route[s], length[s], new_route[s], new_len[s], on_longest[s],
-                                 work[2:], mode == 1)
+                                 work[2:6], mode == 1)
                 continue
             if mode == 2:
                 _route_bfs(ptr, nbr, in_station[s], new_route[s], new_len[s])
             elif bits and not lossy:  # 'propagate' or 'sequential'
                 _route_step_bits(rows, in_station[s], route[s], length[s], new_route[s], new_len[s], on_longest[s],
-                                 work[2:], mode == 1)
+                                 work[2:6], mode == 1)
                 continue
             else:
                 _route_step(ptr, nbr, in_station[s], route[s], length[s], new_route[s], new_len[s], mode == 1, lost)

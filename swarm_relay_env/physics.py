@@ -644,53 +644,68 @@ def resolve_overlaps(pos, radius, half_w, half_h, max_iter=1000, cells=True):  #
     # without the square root; every other pair is tested exactly as written below
     far2 = 4.0 * radius * radius * (1.0 + 1e-6)
     reach = math.sqrt(far2)
-    big = False
-    if cells is not None:  # (pruned when numba compiles, as is the _pass_piece call below)
-        big = n > _ALL_PAIRS_MAX
+    if cells is not None:  # (pruned when numba compiles, as is the _resolve_with_cells call)
+        if n > _ALL_PAIRS_MAX:
+            return _resolve_with_cells(pos, radius, lo_x, lo_y, far2, reach, max_iter)
     elif n > 64:
         raise ValueError("resolve_overlaps: cells None needs at most 64 robots (the active set is one integer)")
-    cand = np.empty(n if big else 0, dtype=np.int64)
-    active = np.ones(n if big else 0, dtype=np.bool_)  # first pass: every pair
-    moved_now = np.zeros(n if big else 0, dtype=np.bool_)
-    # a handful of robots (n <= _ALL_PAIRS_MAX < 64): the active robots as bits of ``act`` (first pass: all)
+    # a handful of robots (n <= _ALL_PAIRS_MAX < 64): all pairs (one cell), no lists to build and nothing to
+    # allocate; the active robots are the bits of ``act`` (first pass: all), and after the first pass only pairs
+    # with an active robot are tested
     act = ~np.uint64(0)
     for it in range(max_iter):
         moved = False
-        if not big:  # all pairs (one cell), no lists to build; after the first pass only those with an active robot
-            pushed = np.uint64(0)
-            for i in range(n):
-                bi = np.uint64(1) << np.uint64(i)
-                j = i + 1
-                while j < n:
-                    if not act & bi:  # i at rest: on to its next active partner
-                        rest = act >> np.uint64(j)
-                        if rest == 0:
-                            break
-                        j += np.int64(trailing_zeros(rest))
-                    if _push_pair(pos, i, j, radius, far2):
-                        moved = True
-                        bj = np.uint64(1) << np.uint64(j)
-                        act |= bi | bj
-                        pushed |= bi | bj
-                    j += 1
-            act = pushed  # next pass: the robots pushed in this one, or clamped (below)
-        elif cells is not None:
-            i0 = np.int64(0)  # not literals: one compiled _pass_piece
-            after = np.int64(0)
-            while i0 >= 0:  # a pass, in pieces: each piece ends where the cells must be rebuilt
-                i0, after = _pass_piece(pos, radius, far2, reach, i0, after, cand, active, moved_now)
+        pushed = np.uint64(0)
+        for i in range(n):
+            bi = np.uint64(1) << np.uint64(i)
+            j = i + 1
+            while j < n:
+                if not act & bi:  # i at rest: on to its next active partner
+                    rest = act >> np.uint64(j)
+                    if rest == 0:
+                        break
+                    j += np.int64(trailing_zeros(rest))
+                if _push_pair(pos, i, j, radius, far2):
+                    moved = True
+                    bj = np.uint64(1) << np.uint64(j)
+                    act |= bi | bj
+                    pushed |= bi | bj
+                j += 1
+        act = pushed  # next pass: the robots pushed in this one, or clamped (below)
         for i in range(n):
             x = pos[i, 0]
             y = pos[i, 1]
             pos[i, 0] = min(max(x, lo_x), -lo_x)
             pos[i, 1] = min(max(y, lo_y), -lo_y)
-            if not big:
-                act |= np.uint64((pos[i, 0] != x) | (pos[i, 1] != y)) << np.uint64(i)
-            else:
-                moved = moved or moved_now[i]  # pushed in this pass
-                # next pass: the robots pushed or clamped in this one
-                active[i] = moved_now[i] or pos[i, 0] != x or pos[i, 1] != y
-                moved_now[i] = False
+            act |= np.uint64((pos[i, 0] != x) | (pos[i, 1] != y)) << np.uint64(i)
+        if not moved:
+            return it
+    return max_iter
+
+
+@nb.njit(cache=True)
+def _resolve_with_cells(pos, radius, lo_x, lo_y, far2, reach, max_iter):  # pragma: no cover
+    """:func:`resolve_overlaps` for more than ``_ALL_PAIRS_MAX`` robots: each pass in pieces on fresh cell lists
+    (:func:`_pass_piece`), the active robots in arrays. Returns the number of passes used."""
+    n = pos.shape[0]
+    cand = np.empty(n, dtype=np.int64)
+    active = np.ones(n, dtype=np.bool_)  # first pass: every pair
+    moved_now = np.zeros(n, dtype=np.bool_)
+    for it in range(max_iter):
+        moved = False
+        i0 = np.int64(0)  # not literals: one compiled _pass_piece
+        after = np.int64(0)
+        while i0 >= 0:  # a pass, in pieces: each piece ends where the cells must be rebuilt
+            i0, after = _pass_piece(pos, radius, far2, reach, i0, after, cand, active, moved_now)
+        for i in range(n):
+            x = pos[i, 0]
+            y = pos[i, 1]
+            pos[i, 0] = min(max(x, lo_x), -lo_x)
+            pos[i, 1] = min(max(y, lo_y), -lo_y)
+            moved = moved or moved_now[i]  # pushed in this pass
+            # next pass: the robots pushed or clamped in this one
+            active[i] = moved_now[i] or pos[i, 0] != x or pos[i, 1] != y
+            moved_now[i] = False
         if not moved:
             return it
     return max_iter
@@ -1081,8 +1096,8 @@ class KinematicPhysics(_ArenaState):
         self.finish_step(*_kinematic_kernel(wheels, *ka))
 
 
-depend_on((contact_flags, _push_pair, _pass_piece, resolve_overlaps, _post_step, _step_kernel,
-                       _kinematic_kernel), (_grid, _obstacles))
+depend_on((contact_flags, _push_pair, _pass_piece, resolve_overlaps, _resolve_with_cells, _post_step,
+           _step_kernel, _kinematic_kernel), (_grid, _obstacles))
 
 
 def make_physics(cfg: RelayConfig, poses: NDArray[np.float64], views: ArenaViews | None = None

@@ -156,14 +156,19 @@ def _ir_kernel(poses, mount_cs, ray_cs, radius, rng_m, top_k, half_w, half_h, de
     nr = ray_cs.shape[1]
     # the ray distances are written only into a (N, S, K) ``rays``; an empty one: not wanted (fused.batch_step)
     keep = rays.shape[0] == n and rays.shape[1] == ns and rays.shape[2] == nr
-    fbuf = np.empty(nr + top_k)  # a sensor's ray values, then the top_k largest
+    # one allocation for the scratch: a sensor's ray values, the top_k largest, then (detect_robots) its robots'
+    # centres relative to its mount point and squared distances (3, N), then the robot's candidates (N int64)
+    nd = n if detect_robots else 0
+    fbuf = np.empty(nr + top_k + 4 * nd)
     vals = fbuf[:nr]
-    top = fbuf[nr:]
+    top = fbuf[nr:nr + top_k]
+    rel = fbuf[nr + top_k:nr + top_k + 3 * nd].reshape((3, nd))
+    cand = fbuf[nr + top_k + 3 * nd:].view(np.int64)
     reach = radius + rng_m + 1e-9
     far = rng_m + 1e-9
     ncx = 1
     ncy = 1
-    g = np.zeros(0, dtype=np.int64)
+    g = cand[:0]  # (no cell lists: never read)
     side = (rng_m + 2.0 * radius) * (1.0 + 1e-6)  # a robot farther than this cannot be hit
     all_pairs = True
     if cells is not None:  # (pruned when numba compiles: a test on the argument's type)
@@ -175,8 +180,6 @@ def _ir_kernel(poses, mount_cs, ray_cs, radius, rng_m, top_k, half_w, half_h, de
     # is within range of it, on the other disc); the margin covers the rounding of _ray_hit_rel's t (about 1e-8 where
     # a ray grazes a disc), so every robot left out is one _ray_hit_rel would find at t > range: the same readings
     reach_s2 = (rng_m + radius + 1e-6) ** 2
-    cand = np.empty(n if detect_robots else 0, dtype=np.int64)  # the robot's candidates
-    rel = np.empty((3, n if detect_robots else 0))  # a sensor's: centres relative to its mount point, squared distances
     for i in range(n):
         x = poses[i, 0]
         y = poses[i, 1]
