@@ -702,8 +702,7 @@ def _network_degrees(pos, station, comm_range, opt_range, mode, route, length, n
         if radio.shape[0] == 1:
             sink_r = radio[0]
     bits = n <= _BITS_MAX
-    # one allocation: rows, close, _route_step_bits' scratch (4 rows), then (the small variant) the centres' x, y
-    work = np.empty((8, n) if bits else (8, 0), dtype=np.uint64)
+    work = np.empty((6, n) if bits else (6, 0), dtype=np.uint64)  # rows, close, _route_step_bits' scratch
     rows = work[0]
     close = work[1]
     # (both before anything is written)
@@ -713,12 +712,12 @@ def _network_degrees(pos, station, comm_range, opt_range, mode, route, length, n
         raise ValueError("_network_degrees: routes None needs routing 'propagate' or 'sequential' (mode 0 or 1)")
     if cells is None and routes is None and radio is None and walls is None and lost is None:
         # (pruned when numba compiles: the small variant of the step) the bit masks only, no CSR lists
-        xy = work[6:8].view(np.float64)
+        xy = np.empty((2, n), dtype=np.float64)  # (apart from work: two small blocks, each in malloc's fast bins)
         _adjacency_bit_rows(pos, station, comm_range * comm_range, opt_range, adj, dist, in_station, rows, close,
                             xy, degree)
         for s in range(2):
             _route_step_bits(rows, in_station[s], route[s], length[s], new_route[s], new_len[s], on_longest[s],
-                             work[2:6], mode == 1)
+                             work[2:], mode == 1)
         _optimal_component_bits(rows, close, on_longest[0], in_station[0], in_optimal, reach)
     else:
         if dist.shape[0] != n or dist.shape[1] != n:
@@ -748,13 +747,13 @@ def _network_degrees(pos, station, comm_range, opt_range, mode, route, length, n
         for s in range(2):
             if routes is None:  # (pruned when numba compiles: a test on the argument's type)
                 _route_step_bits(rows, in_station[s], route[s], length[s], new_route[s], new_len[s], on_longest[s],
-                                 work[2:6], mode == 1)
+                                 work[2:], mode == 1)
                 continue
             if mode == 2:
                 _route_bfs(ptr, nbr, in_station[s], new_route[s], new_len[s])
             elif bits and not lossy:  # 'propagate' or 'sequential'
                 _route_step_bits(rows, in_station[s], route[s], length[s], new_route[s], new_len[s], on_longest[s],
-                                 work[2:6], mode == 1)
+                                 work[2:], mode == 1)
                 continue
             else:
                 _route_step(ptr, nbr, in_station[s], route[s], length[s], new_route[s], new_len[s], mode == 1, lost)

@@ -553,7 +553,8 @@ def batch_step(actions, obs, rewards, F, I, Bo, U, C, CI, X, cells, routes):  # 
 
     Noise is drawn by the caller into ``F_MOTOR_Z`` / ``F_IR_Z`` (standard normal) before the call, as are the
     radio's shadowing, the lost route messages and a moving Sink's position. Returns
-    ``(status, arena)``: ``(OK, -1)``; ``(BAD_ARRAYS, -1)`` when an argument disagrees with the dimensions in
+    ``(status, arena)``: ``(OK, E)``, E the number of stepped arenas whose episode ended at this step (terminated or
+    truncated); ``(BAD_ARRAYS, -1)`` when an argument disagrees with the dimensions in
     ``CI`` (nothing done); ``(BAD_ACTION, b)`` when arena b's actions hold NaN or inf (nothing done, in any arena).
 
     The same functions as a single env's stages, in the same order, on the same values: every arena's results
@@ -637,6 +638,7 @@ def batch_step(actions, obs, rewards, F, I, Bo, U, C, CI, X, cells, routes):  # 
     radius, ir_range, half_w, half_h = C[C_RADIUS], C[C_IR_RANGE], C[C_HALF_W], C[C_HALF_H]
     max_speed, motor_sd, ir_sd = C[C_MAX_SPEED], C[C_MOTOR_SD], C[C_IR_SD]
     detect = CI[CI_DETECT] != 0
+    n_ended = 0  # stepped arenas whose episode ended at this step
     for b in range(nb_):
         isc = isc_all[b]
         mode = isc[IS_MODE]
@@ -751,9 +753,12 @@ def batch_step(actions, obs, rewards, F, I, Bo, U, C, CI, X, cells, routes):  # 
         for i in range(n):
             rewards[b, i] = r_hit if flags[5, i] else r_free
         term = CI[CI_TERMINATE] != 0 and connected
+        trunc = not term and step >= CI[CI_MAX_CYCLES]
         isc[IS_TERM] = 1 if term else 0
-        isc[IS_TRUNC] = 1 if (not term and step >= CI[CI_MAX_CYCLES]) else 0
-    return OK, -1
+        isc[IS_TRUNC] = 1 if trunc else 0
+        if term or trunc:
+            n_ended += 1
+    return OK, n_ended
 
 
 depend_on(

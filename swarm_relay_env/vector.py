@@ -251,6 +251,7 @@ class Core:
         self._obs_shape = (b_, n, d)
         self._rew_shape = (b_, n)
         self._noisy = cfg.motor_noise_sd > 0.0 or cfg.ir_noise_sd > 0.0
+        self.ended = 0  # (run() sets it: the stepped arenas whose episode ended at the call)
         #: run() has Python work after the kernel: pymunk's pose write-back, numpy's sum of long distance arrays
         self._python_after = pym or n > _SUM_BLOCK
         # per arena: seed sequence, generators, physics, outbox, episodes finished
@@ -499,6 +500,8 @@ class Core:
             if status == _f.BAD_ACTION:
                 self._raise_bad_action(actions, bad)
             raise RuntimeError("the batched step's buffers are inconsistent (an internal error; nothing was done)")
+        #: stepped arenas whose episode ended at the last call (terminated or truncated)
+        self.ended = bad
         if self._python_after:
             if self.num_envs == 1 and self.n <= _SUM_BLOCK:  # the single env: one flag to look at
                 if self.isc[0, _f.IS_FIX]:
@@ -815,7 +818,7 @@ class SwarmRelayVectorEnv(gym_vector.VectorEnv):
         self._num_envs = b_ = int(num_envs)
         self._autoreset_mode = autoreset_mode
         self.metadata = {**self.metadata, "autoreset_mode": modes[autoreset_mode]}
-        n = cfg.n_robots
+        self._n_robots = n = cfg.n_robots
         self.possible_agents: list[str] = cfg.agent_ids
         self.layout = layout_for(cfg.observation_mode)
         low, high = np.tile(self.layout.low, (n, 1)), np.tile(self.layout.high, (n, 1))
@@ -957,10 +960,15 @@ class SwarmRelayVectorEnv(gym_vector.VectorEnv):
         """Step every arena with ``actions`` (B, N, 2) (row [b, i]: robot i of arena b; float32, float64 or int,
         clipped into [-1, 1]); arenas whose episode ended at the last step are reset instead (``next_step``
         autoreset: their actions are ignored) or left as they are (``disabled``)."""
-        with self._guard:
+        lock = self._guard._lock  # the guard, inline (the hot path)
+        if not lock.acquire(blocking=False):
+            raise _Guard.in_use()
+        try:
             obs, rewards, term, trunc, reset, inboxes = self._step(actions, True)
             core = self._core
             return VectorStep(obs, rewards, term, trunc, core.flags.copy(), inboxes, core.metrics_arrays(), reset)
+        finally:
+            lock.release()
 
     def step_lean(self, actions: Any) -> tuple[NDArray[np.float32], NDArray[np.float64], NDArray[np.bool_],
                                                NDArray[np.bool_]]:
@@ -970,9 +978,14 @@ class SwarmRelayVectorEnv(gym_vector.VectorEnv):
         ``next_step`` autoreset are those whose ``truncated`` or ``terminated`` was True at the step before). It
         refuses (``ValueError``, nothing stepped) while a broadcast message waits: its delivery is in
         ``step_arrays``' inboxes only."""
-        with self._guard:
+        lock = self._guard._lock  # the guard, inline (the hot path)
+        if not lock.acquire(blocking=False):
+            raise _Guard.in_use()
+        try:
             obs, rewards, term, trunc, _, _ = self._step(actions, False)
             return obs, rewards, term, trunc
+        finally:
+            lock.release()
 
     def _step(self, actions: Any, deliver: bool) -> tuple[NDArray[np.float32], NDArray[np.float64],
                                                          NDArray[np.bool_], NDArray[np.bool_], NDArray[np.bool_],
@@ -981,7 +994,7 @@ class SwarmRelayVectorEnv(gym_vector.VectorEnv):
         inboxes (``deliver``; else no messages may wait)."""
         if not self._reset_called:
             raise RuntimeError("the vector env has not been reset: call env.reset(seed=...) first")
-        b_, n = self.num_envs, self._config.n_robots
+        b_, n = self._num_envs, self._n_robots
         arr = actions if type(actions) is np.ndarray else None
         if arr is None or arr.shape != (b_, n, 2) or not (arr.dtype is _F32 or arr.dtype is _F64) \
                 or not arr.flags.c_contiguous:
@@ -996,20 +1009,22 @@ class SwarmRelayVectorEnv(gym_vector.VectorEnv):
             for b in np.flatnonzero(~self._live).tolist():
                 self._reset_arena(b, None)
                 reset[b] = True
-        modes = core.isc[:, _f.IS_MODE]
-        stepping = None if all_live else np.flatnonzero(modes == _f.MODE_STEP).tolist()
+        stepping = None if all_live else np.flatnonzero(core.isc[:, _f.IS_MODE] == _f.MODE_STEP).tolist()
         obs, rewards = core.run(arr, stepping)
-        isc = core.isc
-        ends = np.not_equal(isc.T[_TERM_TRUNC], 0, order="C")  # (2, B), new: terminated, truncated
-        if not all_live:
-            ends[:, isc[:, _f.IS_MODE] != _f.MODE_STEP] = False
+        if all_live and core.ended == 0:  # the common call: every arena stepped, none ended
+            ends = np.zeros((2, b_), dtype=np.bool_)
+        else:
+            isc = core.isc
+            ends = np.not_equal(isc.T[_TERM_TRUNC], 0, order="C")  # (2, B), new: terminated, truncated
+            if not all_live:
+                ends[:, isc[:, _f.IS_MODE] != _f.MODE_STEP] = False
         term, trunc = ends[0], ends[1]
         inboxes: list[Inboxes | None] = [None] * b_
         if deliver and any(core.outbox):
             for b in range(b_) if stepping is None else stepping:
                 if core.outbox[b]:
                     inboxes[b] = core.deliver(b)
-        if not all_live or np.count_nonzero(ends):
+        if not all_live or core.ended:
             self._live[term | trunc] = False
             self._finish_call(obs, rewards, reset, [])
         else:
