@@ -102,7 +102,7 @@ class SwarmRelayEnv(ParallelEnv):
         self._isc0 = self._core.isc[0]  # arena 0's int scalars and flags (views of the batch's buffers)
         self._flags0 = self._core.flags[0]
         self._live = False
-        self._obs = np.zeros((n, self.layout.size), dtype=np.float32)
+        self._obs = np.zeros((n, self.layout.size), dtype=np.float32)  # what the last reset returned
         self._n_robots = n
 
     @property
@@ -261,7 +261,7 @@ class SwarmRelayEnv(ParallelEnv):
             core = self._core
             core.isc[0, _f.IS_INFOS] = 1
             obs_b, _rew = core.run(arr[None], _ONE)
-            self._obs = obs = obs_b[0]
+            obs = obs_b[0]
             agents = self.agents
             isc = core.isc[0]
             metrics = core.metrics(0)
@@ -310,7 +310,7 @@ class SwarmRelayEnv(ParallelEnv):
             isc = self._isc0
             isc[_f.IS_INFOS] = 0
             obs_b, rew_b = core.run(arr[None], _ONE)
-            self._obs = obs = obs_b[0]
+            obs = obs_b[0]
             term, trunc = isc[_f.IS_TERM] != 0, isc[_f.IS_TRUNC] != 0
             out = ArrayStep(obs, rew_b[0], bool(term), bool(trunc), self._flags0.copy(),
                             core.deliver(0) if core.outbox[0] else None)
